@@ -1,0 +1,124 @@
+"""`roost ...`: parse, call, print (SPEC §5).
+
+Each subcommand's arguments are declared here; its work lives in the module named in ``_HANDLERS``
+and is imported only when that command runs, so `roost history` never pays for Zenoh or matplotlib.
+Input errors (:class:`roost.errors.InputError`) become one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from roost.errors import InputError
+
+# command -> "module:function"; the function takes the parsed namespace and returns an exit status.
+_HANDLERS = {
+    "up": "roost.launch:cmd_up",
+    "history": "roost.commands:cmd_history",
+    "estimate": "roost.commands:cmd_estimate",
+    "montecarlo": "roost.commands:cmd_montecarlo",
+    "campaign": "roost.commands:cmd_campaign",
+    "report": "gcs.report:cmd_report",
+    "monitor": "gcs.monitor:cmd_monitor",
+    "plot": "gcs.plots:cmd_plot",
+    "wrench-demo": "sitl.octocopter.demo:cmd_wrench_demo",
+}
+
+
+def _speedup(text: str) -> float:
+    if text == "max":
+        return float("inf")
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number or 'max', got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be > 0 or 'max', got {text!r}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="roost", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("up", help="run a scenario as separate processes over MAVLink/UDP and Zenoh")
+    p.add_argument("scenario")
+    p.add_argument("--speedup", type=_speedup, default=float("inf"), metavar="N|max",
+                   help="sim seconds per wall second, or 'max' for lockstep as fast as possible (default)")
+    p.add_argument("--summary", metavar="FILE", help="write the summary JSON here")
+    p.add_argument("--run-dir", metavar="DIR", help="run directory (default runs/<scenario>-<timestamp>/)")
+    p.add_argument("--seed", type=int, help="override the scenario's seed")
+    p.add_argument("--monitor", action="store_true", help="open the live monitor too")
+    p.add_argument("--link-faults", metavar="SPEC", help="inject loss/duplication/reordering/delay on links")
+    p.add_argument("--zenoh", metavar="ENDPOINT", default="tcp/127.0.0.1:7447", help="router endpoint")
+
+    p = sub.add_parser("history", help="write the noisy history the aircraft will broadcast")
+    p.add_argument("scenario")
+    p.add_argument("-o", "--output", required=True, metavar="FILE.csv")
+    p.add_argument("--seed", type=int, help="override the scenario's seed")
+
+    p = sub.add_parser("estimate", help="estimate the circle q and its covariance from history CSVs")
+    p.add_argument("files", nargs="+", metavar="FILE.csv")
+    p.add_argument("--noise-std", required=True, metavar="SX,SY,SZ,SPSI")
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("montecarlo", help="the estimator over N fresh histories against the CRLB")
+    p.add_argument("scenario")
+    p.add_argument("--runs", type=_positive_int, default=1000)
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("campaign", help="the closed loop in-process over N seeds")
+    p.add_argument("scenario")
+    p.add_argument("--runs", type=_positive_int, default=100)
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("report", help="regenerate the problem-set report (tables and figures)")
+    p.add_argument("--out", default="docs/report", metavar="DIR")
+    p.add_argument("--runs", type=_positive_int, default=2000, help="Monte Carlo runs per table")
+
+    p = sub.add_parser("monitor", help="live ground-station monitor of a running scenario")
+    p.add_argument("--zenoh", metavar="ENDPOINT", default="tcp/127.0.0.1:7447")
+    p.add_argument("--run", default="*", help="run name to attach to (default: any)")
+    p.add_argument("--plain", action="store_true", help="plain text even on a terminal")
+    p.add_argument("--duration", type=float, help="stop after this many wall seconds")
+
+    p = sub.add_parser("plot", help="figures from a recorded run directory")
+    p.add_argument("run_dir")
+    p.add_argument("--out", metavar="DIR", help="where to write the figures (default: RUN_DIR/plots)")
+
+    p = sub.add_parser("wrench-demo", help="source 001's momentum-based wrench estimator experiment")
+    p.add_argument("--order", type=_positive_int, default=1, help="estimator order r")
+    p.add_argument("--c0", type=float, default=10.0, help="pole c0 of (c0/(s+c0))^r")
+    p.add_argument("--json", action="store_true")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    module, func = _HANDLERS[args.command].split(":")
+    try:
+        handler = getattr(importlib.import_module(module), func)
+        return int(handler(args) or 0)
+    except InputError as exc:
+        print(f"roost {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,410 @@
+"""The scenario file (SPEC §3): schema, loading, and its error messages.
+
+Every run is one YAML file. Anything wrong with it — an unknown key, a missing key, a wrong type, a
+value out of range — raises :class:`ScenarioError` whose text names the file and the dotted key, e.g.
+``scenarios/x.yaml: aircraft.speed: must be > 0, got -3``. The command line turns it into exit 2.
+
+The loaded scenario is a tree of frozen dataclasses holding plain floats and numpy arrays, so the
+maths never sees YAML.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import yaml
+
+from roost.errors import InputError
+
+
+class ScenarioError(InputError):
+    """A scenario file that cannot be used; the message is one line naming the key."""
+
+
+# --------------------------------------------------------------------------------------------------
+# The schema
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Origin:
+    lat: float
+    lon: float
+    alt: float
+
+
+@dataclass(frozen=True)
+class Aircraft:
+    x0: float
+    y0: float
+    z0: float
+    psi0: float
+    speed: float
+    radius: float
+    pad_offset: float
+    pad_radius: float
+    footprint_radius: float
+
+    @property
+    def q(self) -> np.ndarray:
+        """True parameter vector q = (x0, y0, z0, ψ0, v, ρ) (SPEC §2)."""
+        return np.array([self.x0, self.y0, self.z0, self.psi0, self.speed, self.radius])
+
+
+@dataclass(frozen=True)
+class NoiseStd:
+    x: float
+    y: float
+    z: float
+    psi: float
+
+    @property
+    def vector(self) -> np.ndarray:
+        return np.array([self.x, self.y, self.z, self.psi])
+
+
+@dataclass(frozen=True)
+class History:
+    t_start: float
+    t_comms_loss: float
+    samples: int
+    noise_std: NoiseStd
+    # Optional, not in the seed: each sample time moved by U(-jitter, +jitter) × the nominal spacing,
+    # for testing the estimator on uneven sampling. 0 gives the evenly spaced history of SPEC §3.
+    jitter: float = 0.0
+
+
+@dataclass(frozen=True)
+class InitialCov:
+    position: np.ndarray  # diagonal of P_r(0), m²
+    velocity: np.ndarray  # diagonal of P_v(0), (m/s)²
+
+
+@dataclass(frozen=True)
+class Gps:
+    rate_hz: float
+    noise_cov: np.ndarray  # R_ε, 3×3, m², seed frame
+    # Optional: sim-time windows [start, end) with no fix (GPS dropout).
+    dropouts: tuple[tuple[float, float], ...] = ()
+
+
+@dataclass(frozen=True)
+class Drone:
+    model: str
+    position: np.ndarray
+    velocity: np.ndarray
+    initial_cov: InitialCov
+    drag: float
+    accel_limit: float
+    accel_noise_density: float
+    gps: Gps
+    # Raw, validated later by sitl.octocopter: only meaningful when model == "octocopter".
+    octocopter: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Mission:
+    t_battery_low: float
+    max_touchdown_speed: float
+
+
+@dataclass(frozen=True)
+class Sim:
+    duration: float
+    physics_rate_hz: int
+    control_rate_hz: int
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    seed: int
+    origin: Origin
+    aircraft: Aircraft
+    history: History
+    drone: Drone
+    mission: Mission
+    sim: Sim
+    source: str = "<memory>"  # where it was loaded from, for messages
+
+    def with_seed(self, seed: int) -> "Scenario":
+        return replace(self, seed=int(seed))
+
+
+# --------------------------------------------------------------------------------------------------
+# Validation helpers: each takes the raw value and the dotted key, returns the clean value
+# --------------------------------------------------------------------------------------------------
+
+
+class _Reader:
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, key: str, msg: str) -> None:
+        raise ScenarioError(f"{self.source}: {key}: {msg}")
+
+    def mapping(self, raw: Any, key: str, required: set[str], optional: set[str] = frozenset()) -> dict:
+        if not isinstance(raw, dict):
+            self.fail(key or "<top>", f"must be a mapping, got {type(raw).__name__}")
+        for k in raw:
+            if not isinstance(k, str):
+                self.fail(key or "<top>", f"keys must be strings, got {k!r}")
+            if k not in required and k not in optional:
+                self.fail(_join(key, k), "unknown key")
+        for k in sorted(required):
+            if k not in raw:
+                self.fail(_join(key, k), "missing")
+        return raw
+
+    def number(self, raw: Any, key: str, check: Callable[[float], str | None] | None = None) -> float:
+        if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+            self.fail(key, f"must be a number, got {_show(raw)}")
+        value = float(raw)
+        if not math.isfinite(value):
+            self.fail(key, f"must be finite, got {raw}")
+        if check is not None:
+            problem = check(value)
+            if problem:
+                self.fail(key, f"{problem}, got {_fmt(raw)}")
+        return value
+
+    def integer(self, raw: Any, key: str, check: Callable[[float], str | None] | None = None) -> int:
+        if isinstance(raw, bool) or not isinstance(raw, int):
+            self.fail(key, f"must be an integer, got {_show(raw)}")
+        if check is not None:
+            problem = check(raw)
+            if problem:
+                self.fail(key, f"{problem}, got {raw}")
+        return int(raw)
+
+    def string(self, raw: Any, key: str, choices: tuple[str, ...] | None = None) -> str:
+        if not isinstance(raw, str) or not raw:
+            self.fail(key, f"must be a non-empty string, got {_show(raw)}")
+        if choices is not None and raw not in choices:
+            self.fail(key, f"must be one of {', '.join(choices)}, got {raw!r}")
+        return raw
+
+    def vector(self, raw: Any, key: str, n: int, check: Callable[[float], str | None] | None = None) -> np.ndarray:
+        if not isinstance(raw, (list, tuple)) or len(raw) != n:
+            self.fail(key, f"must be a list of {n} numbers, got {_show(raw)}")
+        return np.array([self.number(v, f"{key}[{i}]", check) for i, v in enumerate(raw)])
+
+
+def _join(prefix: str, key: str) -> str:
+    return f"{prefix}.{key}" if prefix else key
+
+
+def _show(raw: Any) -> str:
+    text = repr(raw)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _fmt(raw: Any) -> str:
+    return str(raw)
+
+
+def _positive(v: float) -> str | None:
+    return None if v > 0 else "must be > 0"
+
+
+def _non_negative(v: float) -> str | None:
+    return None if v >= 0 else "must be >= 0"
+
+
+def _nonzero(v: float) -> str | None:
+    return None if v != 0 else "must be non-zero"
+
+
+def _between(lo: float, hi: float) -> Callable[[float], str | None]:
+    return lambda v: None if lo <= v <= hi else f"must be in [{lo}, {hi}]"
+
+
+# --------------------------------------------------------------------------------------------------
+# Loading
+# --------------------------------------------------------------------------------------------------
+
+_TOP = {"name", "seed", "origin", "aircraft", "history", "drone", "mission", "sim"}
+
+
+def parse(raw: Any, source: str = "<memory>") -> Scenario:
+    """Validate a raw YAML tree and build the :class:`Scenario`."""
+    r = _Reader(source)
+    top = r.mapping(raw, "", _TOP)
+
+    name = r.string(top["name"], "name")
+    seed = r.integer(top["seed"], "seed", lambda v: None if 0 <= v < 2**63 else "must be in [0, 2**63)")
+
+    o = r.mapping(top["origin"], "origin", {"lat", "lon", "alt"})
+    origin = Origin(
+        lat=r.number(o["lat"], "origin.lat", _between(-89.0, 89.0)),
+        lon=r.number(o["lon"], "origin.lon", _between(-180.0, 180.0)),
+        alt=r.number(o["alt"], "origin.alt", _between(-500.0, 9000.0)),
+    )
+
+    a = r.mapping(top["aircraft"], "aircraft",
+                  {"x0", "y0", "z0", "psi0", "speed", "radius", "pad_offset", "pad_radius", "footprint_radius"})
+    aircraft = Aircraft(
+        x0=r.number(a["x0"], "aircraft.x0"),
+        y0=r.number(a["y0"], "aircraft.y0"),
+        z0=r.number(a["z0"], "aircraft.z0"),
+        psi0=r.number(a["psi0"], "aircraft.psi0", _between(-4 * math.pi, 4 * math.pi)),
+        speed=r.number(a["speed"], "aircraft.speed", _positive),
+        radius=r.number(a["radius"], "aircraft.radius", _nonzero),
+        pad_offset=r.number(a["pad_offset"], "aircraft.pad_offset", _non_negative),
+        pad_radius=r.number(a["pad_radius"], "aircraft.pad_radius", _positive),
+        footprint_radius=r.number(a["footprint_radius"], "aircraft.footprint_radius", _positive),
+    )
+    if aircraft.footprint_radius < aircraft.pad_radius:
+        r.fail("aircraft.footprint_radius", f"must be >= aircraft.pad_radius ({aircraft.pad_radius}), "
+                                            f"got {aircraft.footprint_radius}")
+
+    h = r.mapping(top["history"], "history", {"t_start", "t_comms_loss", "samples", "noise_std"}, {"jitter"})
+    ns = r.mapping(h["noise_std"], "history.noise_std", {"x", "y", "z", "psi"})
+    noise = NoiseStd(**{k: r.number(ns[k], f"history.noise_std.{k}", _non_negative) for k in ("x", "y", "z", "psi")})
+    history = History(
+        t_start=r.number(h["t_start"], "history.t_start", _non_negative),
+        t_comms_loss=r.number(h["t_comms_loss"], "history.t_comms_loss", _positive),
+        samples=r.integer(h["samples"], "history.samples", lambda v: None if 4 <= v <= 100_000 else "must be in [4, 100000]"),
+        noise_std=noise,
+        jitter=r.number(h.get("jitter", 0.0), "history.jitter", _between(0.0, 0.45)),
+    )
+    if history.t_comms_loss <= history.t_start:
+        r.fail("history.t_comms_loss", f"must be > history.t_start ({history.t_start}), got {history.t_comms_loss}")
+
+    d = r.mapping(top["drone"], "drone",
+                  {"model", "position", "velocity", "initial_cov", "drag", "accel_limit", "accel_noise_density", "gps"},
+                  {"octocopter"})
+    ic = r.mapping(d["initial_cov"], "drone.initial_cov", {"position", "velocity"})
+    g = r.mapping(d["gps"], "drone.gps", {"rate_hz", "noise_cov"}, {"dropouts"})
+    noise_cov = _covariance(r, g["noise_cov"], "drone.gps.noise_cov")
+    dropouts = _windows(r, g.get("dropouts", []), "drone.gps.dropouts")
+    octo = d.get("octocopter", {})
+    if not isinstance(octo, dict):
+        r.fail("drone.octocopter", f"must be a mapping, got {_show(octo)}")
+    drone = Drone(
+        model=r.string(d["model"], "drone.model", ("point_mass", "octocopter")),
+        position=r.vector(d["position"], "drone.position", 3),
+        velocity=r.vector(d["velocity"], "drone.velocity", 3),
+        initial_cov=InitialCov(
+            position=r.vector(ic["position"], "drone.initial_cov.position", 3, _non_negative),
+            velocity=r.vector(ic["velocity"], "drone.initial_cov.velocity", 3, _non_negative),
+        ),
+        drag=r.number(d["drag"], "drone.drag", _non_negative),
+        accel_limit=r.number(d["accel_limit"], "drone.accel_limit", _positive),
+        accel_noise_density=r.number(d["accel_noise_density"], "drone.accel_noise_density", _non_negative),
+        gps=Gps(rate_hz=r.number(g["rate_hz"], "drone.gps.rate_hz", _between(0.1, 1000.0)),
+                noise_cov=noise_cov, dropouts=dropouts),
+        octocopter=dict(octo),
+    )
+
+    m = r.mapping(top["mission"], "mission", {"t_battery_low", "max_touchdown_speed"})
+    mission = Mission(
+        t_battery_low=r.number(m["t_battery_low"], "mission.t_battery_low", _non_negative),
+        max_touchdown_speed=r.number(m["max_touchdown_speed"], "mission.max_touchdown_speed", _positive),
+    )
+    if mission.t_battery_low < history.t_comms_loss:
+        r.fail("mission.t_battery_low",
+               f"must be >= history.t_comms_loss ({history.t_comms_loss}), got {mission.t_battery_low}")
+
+    s = r.mapping(top["sim"], "sim", {"duration", "physics_rate_hz", "control_rate_hz"})
+    sim = Sim(
+        duration=r.number(s["duration"], "sim.duration", _positive),
+        physics_rate_hz=r.integer(s["physics_rate_hz"], "sim.physics_rate_hz", _between(1, 100_000)),
+        control_rate_hz=r.integer(s["control_rate_hz"], "sim.control_rate_hz", _between(1, 10_000)),
+    )
+    if sim.physics_rate_hz % sim.control_rate_hz:
+        r.fail("sim.physics_rate_hz",
+               f"must be a multiple of sim.control_rate_hz ({sim.control_rate_hz}), got {sim.physics_rate_hz}")
+    if sim.duration <= mission.t_battery_low:
+        r.fail("sim.duration", f"must be > mission.t_battery_low ({mission.t_battery_low}), got {sim.duration}")
+
+    return Scenario(name=name, seed=seed, origin=origin, aircraft=aircraft, history=history, drone=drone,
+                    mission=mission, sim=sim, source=source)
+
+
+def _covariance(r: _Reader, raw: Any, key: str) -> np.ndarray:
+    if not isinstance(raw, (list, tuple)) or len(raw) != 3:
+        r.fail(key, f"must be a 3×3 list of lists, got {_show(raw)}")
+    m = np.array([r.vector(row, f"{key}[{i}]", 3) for i, row in enumerate(raw)])
+    if not np.allclose(m, m.T, rtol=0, atol=1e-12):
+        r.fail(key, "must be symmetric")
+    if np.linalg.eigvalsh(m).min() <= 0:
+        r.fail(key, "must be positive definite")
+    return m
+
+
+def _windows(r: _Reader, raw: Any, key: str) -> tuple[tuple[float, float], ...]:
+    if not isinstance(raw, (list, tuple)):
+        r.fail(key, f"must be a list of [start, end] pairs, got {_show(raw)}")
+    out = []
+    for i, w in enumerate(raw):
+        v = r.vector(w, f"{key}[{i}]", 2, _non_negative)
+        if v[1] <= v[0]:
+            r.fail(f"{key}[{i}]", f"end must be > start, got {list(v)}")
+        out.append((float(v[0]), float(v[1])))
+    return tuple(out)
+
+
+def load(path: str | Path) -> Scenario:
+    """Load and validate a scenario file; a bare name such as ``scenario1`` looks in ``scenarios/``."""
+    p = resolve(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}: " if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ScenarioError(f"{path}: {where}not valid YAML: {problem}") from None
+    return parse(raw, str(path))
+
+
+def resolve(path: str | Path) -> Path:
+    p = Path(path)
+    if p.exists() or p.suffix:
+        return p
+    for candidate in (Path("scenarios") / f"{p}.yaml", _BUNDLED / f"{p}.yaml"):
+        if candidate.exists():
+            return candidate
+    return p
+
+
+_BUNDLED = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+def to_dict(scn: Scenario) -> dict:
+    """The scenario as a plain YAML-able tree (written into every run directory)."""
+    d = scn.drone
+    out = {
+        "name": scn.name,
+        "seed": scn.seed,
+        "origin": {"lat": scn.origin.lat, "lon": scn.origin.lon, "alt": scn.origin.alt},
+        "aircraft": {k: getattr(scn.aircraft, k) for k in
+                     ("x0", "y0", "z0", "psi0", "speed", "radius", "pad_offset", "pad_radius", "footprint_radius")},
+        "history": {"t_start": scn.history.t_start, "t_comms_loss": scn.history.t_comms_loss,
+                    "samples": scn.history.samples,
+                    "noise_std": {k: getattr(scn.history.noise_std, k) for k in ("x", "y", "z", "psi")}},
+        "drone": {"model": d.model, "position": d.position.tolist(), "velocity": d.velocity.tolist(),
+                  "initial_cov": {"position": d.initial_cov.position.tolist(),
+                                  "velocity": d.initial_cov.velocity.tolist()},
+                  "drag": d.drag, "accel_limit": d.accel_limit, "accel_noise_density": d.accel_noise_density,
+                  "gps": {"rate_hz": d.gps.rate_hz, "noise_cov": d.gps.noise_cov.tolist()}},
+        "mission": {"t_battery_low": scn.mission.t_battery_low,
+                    "max_touchdown_speed": scn.mission.max_touchdown_speed},
+        "sim": {"duration": scn.sim.duration, "physics_rate_hz": scn.sim.physics_rate_hz,
+                "control_rate_hz": scn.sim.control_rate_hz},
+    }
+    if scn.history.jitter:
+        out["history"]["jitter"] = scn.history.jitter
+    if d.gps.dropouts:
+        out["drone"]["gps"]["dropouts"] = [list(w) for w in d.gps.dropouts]
+    if d.octocopter:
+        out["drone"]["octocopter"] = d.octocopter
+    return out
