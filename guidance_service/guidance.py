@@ -1,0 +1,56 @@
+"""The guidance law (seed 000, Problem 4): feed-forward plus state feedback.
+
+    u = u0(t) + F (X̂ − X_l(t)),   u0 = r̈_l + C_d ṙ_l,   |u| ≤ accel_limit
+
+u0 makes the landing point's own motion a solution of the drone's dynamics (so a drone exactly on
+X_l stays on it); F places the error dynamics δẊ = (A + BF) δX. F comes from LQR by default
+(``lqr_gain``); ``pole_gain`` places the seed's poles for comparison. F here is the gain with the
+sign of the seed's law (A + BF Hurwitz), i.e. F = −K for the usual u = −Kx.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import solve_continuous_are
+from scipy.signal import place_poles
+
+from roost.pointmass import PointMass
+
+# The worked answer's poles (its `place(A, -B, poles)`): slow, kept for comparison only.
+SEED_POLES = (-0.1, -0.3, -0.12, -0.18, -0.45, -0.2)
+
+
+def lqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(K, S, E) as python-control's ``lqr``: u = −Kx minimises ∫ xᵀQx + uᵀRu, E the closed-loop poles."""
+    S = solve_continuous_are(A, B, Q, R)
+    K = np.linalg.solve(R, B.T @ S)
+    return K, S, np.linalg.eigvals(A - B @ K)
+
+
+def lqr_gain(model: PointMass, position_weight: float = 1.0, velocity_weight: float = 1.0,
+             accel_weight: float = 1.0) -> np.ndarray:
+    """F (3×6) from LQR with Q = diag(q_r I, q_v I), R = r I."""
+    Q = np.diag([position_weight] * 3 + [velocity_weight] * 3)
+    K, _, _ = lqr(model.A, model.B, Q, accel_weight * np.eye(3))
+    return -K
+
+
+def pole_gain(model: PointMass, poles=SEED_POLES) -> np.ndarray:
+    """F (3×6) placing the eigenvalues of A + BF at ``poles`` (6 of them)."""
+    return -place_poles(model.A, model.B, np.asarray(poles, dtype=float)).gain_matrix
+
+
+def feedforward(vel_l: np.ndarray, acc_l: np.ndarray, drag: float) -> np.ndarray:
+    """u0 = r̈_l + C_d ṙ_l: the input that keeps the drone on the landing point's trajectory."""
+    return np.asarray(acc_l, float) + drag * np.asarray(vel_l, float)
+
+
+def saturate(u: np.ndarray, limit: float) -> np.ndarray:
+    """Scale u onto the ball |u| ≤ limit (keeps its direction)."""
+    n = float(np.linalg.norm(u))
+    return u if n <= limit else u * (limit / n)
+
+
+def command(xhat: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, F: np.ndarray, limit: float) -> np.ndarray:
+    """u = sat(u_ref + F (X̂ − X_ref))."""
+    return saturate(np.asarray(u_ref, float) + F @ (np.asarray(xhat, float) - np.asarray(x_ref, float)), limit)
