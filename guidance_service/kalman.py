@@ -8,7 +8,7 @@ E[ε εᵀ] = R_c δ, the covariance obeys the Riccati equation
 and with process noise present (Q_c ≠ 0) it converges to the stabilising solution of the algebraic
 equation (``steady_state``, from scipy.linalg.solve_continuous_are). With Q_c = 0 there is no such
 solution: the pair (A, Q_c^½) is not stabilisable (A's eigenvalues at 0 are untouched by noise), P(t)
-decays to 0 (position variance like 1/t³ for a double integrator) and so does the gain — the filter
+decays to 0 (for a double integrator P_rr → 4R_c/t, P_vv → 12R_c/t³) and so does the gain — the filter
 ends up trusting its model completely. That is why the seed's "P_δX = 0" is a degenerate limit, not an
 answer.
 

@@ -1,0 +1,94 @@
+"""The guidance law: stable gains, LQR optimality by simulated cost, and the feed-forward that keeps a
+noise-free drone on the landing point of scenario 1's circle."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.linalg import expm
+
+from guidance_service import guidance
+from roost import circle
+from roost.pointmass import PointMass
+
+
+def test_lqr_and_seed_pole_gains_make_a_plus_bf_hurwitz():
+    model = PointMass(0.1, 0.05)
+    F = guidance.lqr_gain(model)
+    assert np.linalg.eigvals(model.A + model.B @ F).real.max() < -0.5
+    Fp = guidance.pole_gain(model)
+    poles = np.sort(np.linalg.eigvals(model.A + model.B @ Fp).real)
+    np.testing.assert_allclose(poles, np.sort(guidance.SEED_POLES), atol=1e-8)
+
+
+def test_lqr_cost_equals_simulated_cost():
+    """x₀ᵀSx₀ is the cost ∫ xᵀQx + uᵀRu of the closed loop u = −Kx, computed by quadrature."""
+    model = PointMass(0.1, 0.0)
+    Q, R = np.diag([2.0, 1.0, 0.5, 1.0, 0.3, 0.2]), np.diag([1.0, 2.0, 0.5])
+    K, S, E = guidance.lqr(model.A, model.B, Q, R)
+    Acl = model.A - model.B @ K
+    np.testing.assert_allclose(np.sort_complex(E), np.sort_complex(np.linalg.eigvals(Acl)))
+    x0 = np.array([3.0, -1.0, 2.0, 0.5, 0.0, -1.0])
+    t = np.linspace(0.0, 60.0, 6001)
+    xs = np.array([expm(Acl * tk) @ x0 for tk in t])
+    us = -xs @ K.T
+    integrand = np.einsum("ti,ij,tj->t", xs, Q, xs) + np.einsum("ti,ij,tj->t", us, R, us)
+    cost = np.trapezoid(integrand, t)
+    np.testing.assert_allclose(cost, x0 @ S @ x0, rtol=1e-4)
+    # Any other stabilising gain costs more: the seed's slow poles do.
+    Fp = guidance.pole_gain(model)
+    xs_p = np.array([expm((model.A + model.B @ Fp) * tk) @ x0 for tk in np.linspace(0, 200, 4001)])
+    us_p = xs_p @ Fp.T
+    cost_p = np.trapezoid(np.einsum("ti,ij,tj->t", xs_p, Q, xs_p) + np.einsum("ti,ij,tj->t", us_p, R, us_p),
+                          np.linspace(0, 200, 4001))
+    assert cost_p > 1.1 * cost
+
+
+def _landing_point(scn, t):
+    pos, vel, acc = circle.kinematics(scn.aircraft.q, t)
+    pos = pos + np.array([0.0, 0.0, scn.aircraft.pad_offset])
+    return np.concatenate([pos, vel], axis=1), acc
+
+
+@pytest.mark.parametrize("gain", ["none", "lqr", "seed_poles"])
+def test_feedforward_keeps_a_noise_free_drone_on_the_landing_point(scenario1, gain):
+    d = scenario1.drone
+    model = PointMass(d.drag, 0.0)
+    F = {"none": np.zeros((3, 6)), "lqr": guidance.lqr_gain(model), "seed_poles": guidance.pole_gain(model)}[gain]
+
+    def rhs(t, x):
+        xl, acc = _landing_point(scenario1, t)
+        u = guidance.command(x, xl[0], guidance.feedforward(xl[0, 3:], acc[0], d.drag), F, d.accel_limit)
+        return model.A @ x + model.B @ u
+
+    t = np.linspace(0.0, 300.0, 301)
+    x0 = _landing_point(scenario1, 0.0)[0][0]
+    sol = solve_ivp(rhs, (0.0, 300.0), x0, t_eval=t, rtol=1e-11, atol=1e-11, method="DOP853")
+    err = sol.y.T - _landing_point(scenario1, t)[0]
+    assert np.abs(err).max() < 1e-6
+
+
+def test_without_feedforward_the_drone_falls_behind(scenario1):
+    """The same loop without u0 (the test above has power): the drag alone costs metres of tracking."""
+    d = scenario1.drone
+    model = PointMass(d.drag, 0.0)
+    F = guidance.lqr_gain(model)
+
+    def rhs(t, x):
+        xl, _ = _landing_point(scenario1, t)
+        u = guidance.command(x, xl[0], np.zeros(3), F, d.accel_limit)
+        return model.A @ x + model.B @ u
+
+    x0 = _landing_point(scenario1, 0.0)[0][0]
+    sol = solve_ivp(rhs, (0.0, 100.0), x0, t_eval=[100.0], rtol=1e-9, atol=1e-9)
+    err = sol.y[:3, -1] - _landing_point(scenario1, 100.0)[0][0, :3]
+    # Steady state of δẍ + (C_d + k_v)δẋ + k_p δx = −u0 with |u0| = |r̈_l + C_d ṙ_l| ≈ 2.6 m/s², k_p = 1.
+    u0 = np.hypot(24.0 ** 2 / 500.0, 0.1 * 24.0)
+    np.testing.assert_allclose(np.linalg.norm(err), u0, rtol=0.1)
+
+
+def test_saturate_keeps_direction_and_bounds_norm():
+    u = np.array([3.0, -4.0, 12.0])
+    s = guidance.saturate(u, 6.5)
+    np.testing.assert_allclose(np.linalg.norm(s), 6.5)
+    np.testing.assert_allclose(s / np.linalg.norm(s), u / np.linalg.norm(u))
+    np.testing.assert_array_equal(guidance.saturate(u, 20.0), u)
