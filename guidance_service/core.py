@@ -1,0 +1,198 @@
+"""The guidance service's brain, without I/O: history, comms-loss detection, estimate, filter, landing.
+
+The service process (service.py) and the in-process closed loop (roost/closedloop.py) feed it the
+same decoded messages in the same order at each control tick:
+
+    core.on_aircraft_heartbeat(t) / core.on_aircraft_sample(t, t_sample, y)   # from sysid 2
+    core.on_battery_low(t)                                                    # drone's event
+    core.on_gps(t_fix, r)                                                     # GPS_RAW_INT
+    u = core.tick(t)                                                          # the setpoint
+
+It knows only what the drone may know: the aircraft's broadcast noise, its own model and sensors,
+the pad's geometry. It is never told the aircraft's circle or t_comms_loss: comms loss is detected
+by silence (``comms_timeout`` of sim time without any message from the aircraft).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from guidance_service import estimation, guidance, landing
+from guidance_service.kalman import KalmanFilter
+from roost import circle
+from roost.pointmass import PointMass
+from roost.scenario import Scenario
+
+COMMS_TIMEOUT = 3.0   # s: three missed 1 Hz heartbeats, as ground stations judge a link lost
+
+
+@dataclass(frozen=True)
+class GuidanceConfig:
+    noise_std: np.ndarray        # σ of the aircraft's broadcast (x, y, z, ψ)
+    drag: float
+    accel_noise_density: float
+    accel_limit: float
+    gps_cov: np.ndarray
+    r0: np.ndarray
+    v0: np.ndarray
+    pr0: np.ndarray              # diag P_r(0)
+    pv0: np.ndarray              # diag P_v(0)
+    landing: landing.LandingConfig
+    comms_timeout: float = COMMS_TIMEOUT
+
+    @classmethod
+    def from_scenario(cls, scn: Scenario) -> "GuidanceConfig":
+        """Only the drone's side of the scenario: never ``aircraft.*`` but the pad's geometry."""
+        d = scn.drone
+        return cls(
+            noise_std=scn.history.noise_std.vector, drag=d.drag, accel_noise_density=d.accel_noise_density,
+            accel_limit=d.accel_limit, gps_cov=d.gps.noise_cov, r0=d.position, v0=d.velocity,
+            pr0=d.initial_cov.position, pv0=d.initial_cov.velocity,
+            landing=landing.LandingConfig(pad_offset=scn.aircraft.pad_offset, drag=d.drag,
+                                          accel_limit=d.accel_limit,
+                                          descent_rate=min(0.6, 0.6 * scn.mission.max_touchdown_speed)),
+        )
+
+
+def predicted_miss_sigma(q: np.ndarray, cov: np.ndarray, t: float) -> float:
+    """√trace of the horizontal block of G(t) P_q G(t)ᵀ (SPEC §5): the RMS miss the estimate alone predicts."""
+    G = circle.position_jacobian(q, [t])[0, :2, :]
+    return float(math.sqrt(max(0.0, np.trace(G @ cov @ G.T))))
+
+
+@dataclass
+class Event:
+    t: float
+    name: str
+    text: str
+
+
+class GuidanceCore:
+    def __init__(self, cfg: GuidanceConfig):
+        self.cfg = cfg
+        self.model = PointMass(cfg.drag, cfg.accel_noise_density)
+        self.kf = KalmanFilter.from_initial(self.model, cfg.gps_cov, cfg.r0, cfg.v0, cfg.pr0, cfg.pv0)
+        self.t_kf = 0.0
+        self.u = np.zeros(3)
+        F = guidance.lqr_gain(self.model)
+        self.lander = landing.Lander(cfg.landing, F, cfg.r0)
+        self.samples: dict[int, np.ndarray] = {}     # key: sample time in ms (duplicates dropped)
+        self.t_last_aircraft: float | None = None
+        self.t_comms_lost: float | None = None
+        self.fit: estimation.CircleFit | None = None
+        self._fit_count = 0
+        self.t_battery_low: float | None = None
+        self.predicted_sigma: float | None = None
+        self.events: list[Event] = []
+        self.rejected_samples = 0
+        self.last_nis: float | None = None
+
+    # --- inputs --------------------------------------------------------------------------------------
+
+    def on_aircraft_heartbeat(self, t: float) -> None:
+        self._heard(t)
+
+    def on_aircraft_sample(self, t: float, t_sample: float, y) -> None:
+        y = np.asarray(y, float)
+        if y.shape != (4,) or not np.all(np.isfinite(y)) or not math.isfinite(t_sample) or t_sample > t + 1.0:
+            self.rejected_samples += 1
+            return
+        self._heard(t)
+        key = int(round(t_sample * 1000.0))
+        if key not in self.samples:
+            self.samples[key] = y
+
+    def on_battery_low(self, t: float) -> None:
+        if self.t_battery_low is None:
+            self.t_battery_low = t
+            self._event(t, "battery_low", "battery low: landing")
+
+    def on_gps(self, t: float, r) -> None:
+        r = np.asarray(r, float)
+        if r.shape != (3,) or not np.all(np.isfinite(r)) or t < self.t_kf - 1e-9:
+            return   # stale or malformed fixes never move the filter backwards
+        self._predict_to(t)
+        self.last_nis = self.kf.update(r)
+
+    def on_landed(self, t: float) -> None:
+        self.lander.finish()
+
+    # --- the control tick ----------------------------------------------------------------------------
+
+    def tick(self, t: float) -> np.ndarray:
+        self._predict_to(t)
+        if (self.t_comms_lost is None and self.t_last_aircraft is not None
+                and t - self.t_last_aircraft > self.cfg.comms_timeout):
+            self.t_comms_lost = t
+            self._event(t, "comms_loss", f"aircraft silent for {self.cfg.comms_timeout:.0f} s: history closed "
+                                         f"with {len(self.samples)} samples")
+        if self.t_comms_lost is not None and len(self.samples) != self._fit_count:
+            self._estimate(t)
+        if self.t_battery_low is not None and self.lander.phase == landing.HOLD:
+            if self.fit is None and len(self.samples) != self._fit_count:
+                self._estimate(t)
+            if self.fit is not None:
+                plan = self.lander.start_landing(t, self.kf.x, self.fit.q)
+                td = self.lander.planned_touchdown
+                self.predicted_sigma = predicted_miss_sigma(self.fit.q, self.fit.cov, td)
+                self._event(t, "landing", f"rendezvous planned: T={plan.horizon:.1f} s, touchdown at "
+                                          f"t={td:.1f} s, predicted miss sigma {self.predicted_sigma:.2f} m")
+        elif self.fit is not None and self.lander.q is not None and self.lander.q is not self.fit.q:
+            self.lander.q = self.fit.q   # a late sample refined the estimate: follow it
+        self.u = self.lander.command(t, self.kf.x)
+        return self.u
+
+    # --- internals -----------------------------------------------------------------------------------
+
+    def _heard(self, t: float) -> None:
+        self.t_last_aircraft = t if self.t_last_aircraft is None else max(self.t_last_aircraft, t)
+        if self.t_comms_lost is not None and t > self.t_comms_lost:
+            self._event(t, "comms_restored", "aircraft heard again after the history was closed")
+            self.t_comms_lost = None
+
+    def _predict_to(self, t: float) -> None:
+        if t > self.t_kf:
+            self.kf.predict(self.u, t - self.t_kf)
+            self.t_kf = t
+
+    def _estimate(self, t: float) -> None:
+        self._fit_count = len(self.samples)
+        keys = sorted(self.samples)
+        ts = np.array(keys, float) / 1000.0
+        Y = np.array([self.samples[k] for k in keys])
+        try:
+            self.fit = estimation.fit(ts, Y, self.cfg.noise_std)
+        except estimation.EstimationError as exc:
+            self._event(t, "estimate_failed", str(exc))
+            return
+        s = self.fit.std
+        self._event(t, "estimate", f"circle estimated from {len(keys)} samples: rho={self.fit.q[5]:.1f}"
+                                   f"+-{s[5]:.1f} m, v={self.fit.q[4]:.2f}+-{s[4]:.2f} m/s")
+
+    def _event(self, t: float, name: str, text: str) -> None:
+        self.events.append(Event(t, name, text))
+
+    # --- what the service publishes ------------------------------------------------------------------
+
+    def estimate_message(self, t: float) -> dict | None:
+        if self.fit is None:
+            return None
+        out = self.fit.as_dict()
+        out.update(t=t, residual_rms=self.fit.residual_rms.tolist(), samples=self._fit_count)
+        return out
+
+    def nav_message(self, t: float) -> dict:
+        return {"t": t, "x": self.kf.x.tolist(), "P": self.kf.P.tolist(), "position_sigma": self.kf.position_sigma}
+
+    def plan_message(self, t: float) -> dict:
+        out = {"t": t, "phase": self.lander.phase, "predicted_miss_sigma": self.predicted_sigma,
+               "touchdown_time": self.lander.planned_touchdown}
+        if self.lander.q is not None:
+            pos, vel, _ = circle.kinematics(self.lander.q, [t])
+            pad = pos[0] + [0.0, 0.0, self.cfg.landing.pad_offset]
+            out.update(pad=pad.tolist(), pad_velocity=vel[0].tolist(),
+                       distance_to_pad=float(np.linalg.norm(self.kf.x[:3] - pad)))
+        return out

@@ -1,0 +1,60 @@
+"""The aircraft as the world sees it: its true circle and the broadcasts it makes before comms loss.
+
+Pure and clocked from outside: ``due(t)`` hands out, in time order, every heartbeat (1 Hz of sim time)
+and every history sample whose time has come, until t_comms_loss; after it the aircraft is silent
+but keeps flying (``truth``). The process in sitl/aircraft.py only puts these on the wire.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from roost import circle
+from roost.scenario import Scenario
+from sitl.history import measurements
+
+HEARTBEAT_PERIOD = 1.0
+
+
+@dataclass(frozen=True)
+class Sample:
+    t: float
+    y: np.ndarray   # noisy [x, y, z, ψ], ψ wrapped
+
+
+@dataclass(frozen=True)
+class Heartbeat:
+    t: float
+
+
+class AircraftSim:
+    def __init__(self, scn: Scenario, seed: int | None = None):
+        self.q = scn.aircraft.q
+        self.t_loss = scn.history.t_comms_loss
+        t, Y = measurements(scn, seed)
+        self._samples = [Sample(float(ti), yi) for ti, yi in zip(t, Y)]
+        self._i = 0
+        self._next_hb = 0.0
+
+    def due(self, t: float) -> list:
+        out: list = []
+        eps = 1e-9
+        while self._next_hb <= min(t, self.t_loss) + eps:
+            out.append(Heartbeat(self._next_hb))
+            self._next_hb += HEARTBEAT_PERIOD
+        while self._i < len(self._samples) and self._samples[self._i].t <= t + eps:
+            out.append(self._samples[self._i])
+            self._i += 1
+        out.sort(key=lambda m: m.t)
+        return out
+
+    @property
+    def silent(self) -> bool:
+        return self._i >= len(self._samples) and self._next_hb > self.t_loss
+
+    def truth(self, t: float) -> tuple[np.ndarray, np.ndarray, float]:
+        """(position, velocity, heading) of the true aircraft at t."""
+        pos, vel, _ = circle.kinematics(self.q, [t])
+        return pos[0], vel[0], float(circle.measure(self.q, [t])[0, 3])

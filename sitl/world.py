@@ -1,0 +1,117 @@
+"""The drone's world: true dynamics, GPS, battery, command acceptance, failsafe and the judge.
+
+Pure and clocked from outside, one control period at a time, so the drone SITL process and the
+in-process closed loop drive the very same object (the noise streams live here, not in the I/O):
+
+    fix = world.gps_fix()            # None unless a fix is due at world.t
+    world.command(u, t_received)     # an accepted setpoint (the process checks who sent it)
+    verdict = world.advance()        # physics over one control period; a Verdict ends the run
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from roost import rng
+from roost.pointmass import PointMass
+from roost.scenario import Scenario
+from sitl.judge import TIMEOUT, Judge, Verdict
+
+COMMAND_HOLD = 0.5      # s of sim time a silent link keeps the last setpoint
+BRAKE_GAIN = 1.0        # 1/s: failsafe deceleration towards hover, u = −k v (bounded by accel_limit)
+BATTERY_LOW_LEVEL = 20  # % remaining at the low-battery event
+
+
+class DroneWorld:
+    def __init__(self, scn: Scenario, seed: int | None = None):
+        self.scn = scn
+        seed = scn.seed if seed is None else seed
+        d = scn.drone
+        self.model = PointMass(d.drag, d.accel_noise_density)
+        init = rng.stream(seed, "drone.initial")
+        r0 = d.position + np.sqrt(d.initial_cov.position) * init.standard_normal(3)
+        v0 = d.velocity + np.sqrt(d.initial_cov.velocity) * init.standard_normal(3)
+        self.x = np.concatenate([r0, v0])
+        self.t = 0.0
+        self.tick = 0
+        self.control_dt = 1.0 / scn.sim.control_rate_hz
+        self.substeps = scn.sim.physics_rate_hz // scn.sim.control_rate_hz
+        self.physics_dt = self.control_dt / self.substeps
+        self._process = rng.stream(seed, "drone.process")
+        self._gps = rng.stream(seed, "drone.gps")
+        self._gps_chol = np.linalg.cholesky(d.gps.noise_cov)
+        self._gps_period = 1.0 / d.gps.rate_hz
+        self._next_fix = 0
+        self.judge = Judge.from_scenario(scn)
+        self.u_last = np.zeros(3)
+        self.t_command: float | None = None
+        self.failsafe = False
+        self.verdict: Verdict | None = None
+        self.battery_low_sent = False
+
+    # --- sensors -----------------------------------------------------------------------------------
+
+    def gps_fix(self) -> np.ndarray | None:
+        """A noisy position fix if one is due at the current tick (GPS runs on its own schedule)."""
+        due = self._next_fix * self._gps_period
+        if self.t + 1e-9 < due:
+            return None
+        while self._next_fix * self._gps_period <= self.t + 1e-9:
+            self._next_fix += 1
+        noise = self._gps_chol @ self._gps.standard_normal(3)   # drawn even in a dropout: streams stay aligned
+        if any(a <= self.t < b for a, b in self.scn.drone.gps.dropouts):
+            return None
+        return self.x[:3] + noise
+
+    def battery(self) -> float:
+        """Remaining charge, %: a linear drain that reaches the low level at t_battery_low."""
+        tw = self.scn.mission.t_battery_low
+        return max(0.0, 100.0 - (100.0 - BATTERY_LOW_LEVEL) * self.t / tw) if tw > 0 else BATTERY_LOW_LEVEL
+
+    def battery_low_due(self) -> bool:
+        """True once, at the first tick at or after t_battery_low."""
+        if not self.battery_low_sent and self.t + 1e-9 >= self.scn.mission.t_battery_low:
+            self.battery_low_sent = True
+            return True
+        return False
+
+    # --- commands ----------------------------------------------------------------------------------
+
+    def command(self, u: np.ndarray, t: float | None = None) -> None:
+        u = np.asarray(u, float)
+        if u.shape != (3,) or not np.all(np.isfinite(u)):
+            return
+        self.u_last = u
+        self.t_command = self.t if t is None else t
+        self.failsafe = False
+
+    def effective_command(self) -> np.ndarray:
+        """The acceleration the vehicle flies: the last setpoint, or the brake-to-hover failsafe."""
+        limit = self.scn.drone.accel_limit
+        if self.t_command is None or self.t - self.t_command > COMMAND_HOLD:
+            self.failsafe = self.t_command is not None
+            u = -BRAKE_GAIN * self.x[3:] + self.model.drag * self.x[3:]
+        else:
+            u = self.u_last
+        n = float(np.linalg.norm(u))
+        return u if n <= limit else u * (limit / n)
+
+    # --- physics -----------------------------------------------------------------------------------
+
+    def advance(self) -> Verdict | None:
+        """Fly one control period; returns the verdict if one falls in it (or at the timeout)."""
+        if self.verdict is not None:
+            return self.verdict
+        u = self.effective_command()
+        for _ in range(self.substeps):
+            t0, x0 = self.t, self.x
+            self.x = self.model.step(x0, u, self.physics_dt, self._process.standard_normal(6))
+            self.tick += 1
+            self.t = self.tick * self.physics_dt   # from an integer count: no rounding drift
+            v = self.judge.check(t0, x0, self.t, self.x)
+            if v is not None:
+                self.verdict = v
+                return v
+        if self.t >= self.scn.sim.duration - 1e-9:
+            self.verdict = Verdict(TIMEOUT, self.t, reason="no verdict by sim.duration")
+        return self.verdict
