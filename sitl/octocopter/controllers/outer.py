@@ -1,0 +1,69 @@
+"""The part all three controllers share: the wanted thrust vector and the desired attitude.
+
+F is the force the rotors should produce, world NED; the thrust acts along −b3, so b3_d = −F/|F|.
+Its first two time derivatives give the desired body rate Ω_d and angular acceleration Ω̇_d
+analytically (Lee, Leok, McClamroch 2010, §IV): nothing is differentiated numerically here.
+
+* Acceleration mode (the guidance's setpoint a, already smooth, see :mod:`.setpoint`):
+  F = m (a − g e3) − f̂, Ḟ = m ȧ, F̈ = m ä. No drag compensation: the guidance law plans with the
+  point-mass model v̇ = u − C_d v, so the drag is the vehicle's to feel, not to cancel.
+* Position mode (p_d and its derivatives up to snap): a_des = a_d − k_p e_p − k_v e_v + C_d v,
+  F = m (a_des − g e3); Ḟ and F̈ use the vehicle's model acceleration g e3 − (f/m) b3 − C_d v and its
+  derivative, so they need the current attitude and body rate (Lee et al. do the same).
+"""
+
+from __future__ import annotations
+
+import math
+
+from sitl.octocopter.rigidbody import GRAVITY
+from sitl.octocopter.so3 import add, cross, dot, from_columns, scale, sub, unit_derivatives
+
+
+def thrust_accel(m, a, da, dda, fhat=(0.0, 0.0, 0.0)):
+    F = (m * a[0] - fhat[0], m * a[1] - fhat[1], m * (a[2] - GRAVITY) - fhat[2])
+    return F, scale(m, da), scale(m, dda)
+
+
+def thrust_position(m, cd, kp, kv, p, v, R, W, ref):
+    """(F, Ḟ, F̈) for a position reference ref = (p_d, v_d, a_d, j_d, s_d) (NED, each 3)."""
+    pd, vd, ad, jd, sd = ref
+    ep, ev = sub(p, pd), sub(v, vd)
+    F = tuple(m * (ad[i] - kp[i] * ep[i] - kv[i] * ev[i] + cd * v[i]) for i in range(3))
+    F = (F[0], F[1], F[2] - m * GRAVITY)
+    b1, b2, b3 = (R[0], R[3], R[6]), (R[1], R[4], R[7]), (R[2], R[5], R[8])
+    f = -dot(F, b3)
+    acc = tuple((GRAVITY if i == 2 else 0.0) - f / m * b3[i] - cd * v[i] for i in range(3))
+    eacc = sub(acc, ad)
+    dF = tuple(m * (jd[i] - kp[i] * ev[i] - kv[i] * eacc[i] + cd * acc[i]) for i in range(3))
+    db3 = sub(scale(W[1], b1), scale(W[0], b2))  # R Ω̂ e3
+    df = -dot(dF, b3) - dot(F, db3)
+    jerk = tuple(-(df * b3[i] + f * db3[i]) / m - cd * acc[i] for i in range(3))
+    ddF = tuple(m * (sd[i] - kp[i] * eacc[i] - kv[i] * (jerk[i] - jd[i]) + cd * jerk[i]) for i in range(3))
+    return F, dF, ddF
+
+
+def desired_attitude(F, dF, ddF, psi, dpsi, ddpsi):
+    """R_d (row-major 9-tuple), Ω_d and Ω̇_d (body, 3-tuples) from the thrust vector and the yaw.
+
+    b3 = −F/|F|, b1c = (cos ψ, sin ψ, 0), b2 = b3 × b1c / |b3 × b1c|, b1 = b2 × b3; then
+    Ω̂_d = R_dᵀ Ṙ_d and Ω̇_d from R_dᵀ R̈_d. Singular only when the thrust is zero or horizontal along
+    the heading (b3 ∥ b1c).
+    """
+    b3, db3, ddb3 = unit_derivatives(scale(-1.0, F), scale(-1.0, dF), scale(-1.0, ddF))
+    c, s = math.cos(psi), math.sin(psi)
+    b1c = (c, s, 0.0)
+    t = (-s, c, 0.0)
+    db1c = scale(dpsi, t)
+    ddb1c = sub(scale(ddpsi, t), scale(dpsi * dpsi, b1c))
+    u = cross(b3, b1c)
+    du = add(cross(db3, b1c), cross(b3, db1c))
+    ddu = add(add(cross(ddb3, b1c), scale(2.0, cross(db3, db1c))), cross(b3, ddb1c))
+    b2, db2, ddb2 = unit_derivatives(u, du, ddu)
+    b1 = cross(b2, b3)
+    db1 = add(cross(db2, b3), cross(b2, db3))
+    ddb1 = add(add(cross(ddb2, b3), scale(2.0, cross(db2, db3))), cross(b2, ddb3))
+    Rd = from_columns(b1, b2, b3)
+    Wd = (dot(b3, db2), dot(b1, db3), dot(b2, db1))
+    dWd = (dot(db3, db2) + dot(b3, ddb2), dot(db1, db3) + dot(b1, ddb3), dot(db2, db1) + dot(b2, ddb1))
+    return Rd, Wd, dWd

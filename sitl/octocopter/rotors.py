@@ -1,0 +1,25 @@
+"""First-order motor dynamics: τ_m ω̇ = ω_cmd − ω, with ω_cmd clipped to [ω_min, ω_max].
+
+Solved exactly over a step with the command held (a zero-order hold), so the rotor speed at any
+fraction θ of the step is ω_cmd + (ω₀ − ω_cmd) e^{−θh/τ_m}; the rigid-body RK4 reads it at its stage
+times instead of freezing the thrust for the whole step.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+def decay(h: float, tau: float) -> tuple[float, float, float]:
+    """e^{−θh/τ} for θ = 0, ½, 1."""
+    return (1.0, math.exp(-0.5 * h / tau), math.exp(-h / tau))
+
+
+def speeds_at(w0, wc, e):
+    """Rotor speeds at a stage with decay factor e."""
+    return [c + (a - c) * e for a, c in zip(w0, wc)]
+
+
+def command(omega_sq, omega_min, omega_max):
+    """Wanted ω² (from the allocator) → clipped speed commands."""
+    return [min(max(math.sqrt(max(w, 0.0)), omega_min), omega_max) for w in omega_sq]

@@ -1,0 +1,123 @@
+"""Plain-float 3-vector, rotation-matrix and quaternion helpers for the 1 kHz loop.
+
+Small numpy arrays cost about a microsecond per operation; the inner loop needs a few hundred of
+them per millisecond of sim time, so its maths runs on tuples of Python floats. Rotation matrices are
+9-tuples in row-major order; quaternions are (w, x, y, z), Hamilton convention, rotating body vectors
+into the world frame. The numpy-facing helpers at the end convert for tests and plots.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def scale(k, a):
+    return (k * a[0], k * a[1], k * a[2])
+
+
+def dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def norm(a):
+    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+
+
+def mul(R, a):
+    """R a."""
+    return (R[0] * a[0] + R[1] * a[1] + R[2] * a[2],
+            R[3] * a[0] + R[4] * a[1] + R[5] * a[2],
+            R[6] * a[0] + R[7] * a[1] + R[8] * a[2])
+
+
+def tmul(R, a):
+    """Rᵀ a."""
+    return (R[0] * a[0] + R[3] * a[1] + R[6] * a[2],
+            R[1] * a[0] + R[4] * a[1] + R[7] * a[2],
+            R[2] * a[0] + R[5] * a[1] + R[8] * a[2])
+
+
+def tmatmul(A, B):
+    """Aᵀ B for row-major 9-tuples."""
+    return tuple(A[k] * B[j] + A[3 + k] * B[3 + j] + A[6 + k] * B[6 + j] for k in range(3) for j in range(3))
+
+
+def from_columns(c1, c2, c3):
+    return (c1[0], c2[0], c3[0], c1[1], c2[1], c3[1], c1[2], c2[2], c3[2])
+
+
+def vee_skew(M):
+    """(½(M − Mᵀ))^∨ of a row-major 3×3."""
+    return (0.5 * (M[7] - M[5]), 0.5 * (M[2] - M[6]), 0.5 * (M[3] - M[1]))
+
+
+def quat_to_rot(q):
+    w, x, y, z = q
+    return (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+
+
+def quat_from_yaw(psi):
+    return (math.cos(0.5 * psi), 0.0, 0.0, math.sin(0.5 * psi))
+
+
+def normalized(a):
+    """(a/|a|, |a|)."""
+    n = norm(a)
+    return (a[0] / n, a[1] / n, a[2] / n), n
+
+
+def unit_derivatives(u, du, ddu):
+    """b = u/|u| and its first two time derivatives from those of u."""
+    n = norm(u)
+    b = (u[0] / n, u[1] / n, u[2] / n)
+    dn = dot(b, du)
+    db = ((du[0] - dn * b[0]) / n, (du[1] - dn * b[1]) / n, (du[2] - dn * b[2]) / n)
+    ddn = dot(db, du) + dot(b, ddu)
+    ddb = ((ddu[0] - ddn * b[0] - 2 * dn * db[0]) / n,
+           (ddu[1] - ddn * b[1] - 2 * dn * db[1]) / n,
+           (ddu[2] - ddn * b[2] - 2 * dn * db[2]) / n)
+    return b, db, ddb
+
+
+# ---- numpy-facing ---------------------------------------------------------------------------------
+
+
+def hat(w) -> np.ndarray:
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def vee(M) -> np.ndarray:
+    return np.array([M[2, 1], M[0, 2], M[1, 0]])
+
+
+def as_matrix(R9) -> np.ndarray:
+    return np.array(R9, dtype=float).reshape(3, 3)
+
+
+def attitude_error(R, Rd) -> float:
+    """Geodesic angle between two rotations, rad (the attitude error of the docs and tests)."""
+    c = (np.trace(np.asarray(Rd).T @ np.asarray(R)) - 1.0) / 2.0
+    return float(math.acos(max(-1.0, min(1.0, c))))
+
+
+def euler_zyx(R) -> np.ndarray:
+    """Roll, pitch, yaw (ZYX) of a body→world rotation — for plots only, never for state."""
+    R = np.asarray(R)
+    return np.array([math.atan2(R[2, 1], R[2, 2]), -math.asin(max(-1.0, min(1.0, R[2, 0]))),
+                     math.atan2(R[1, 0], R[0, 0])])

@@ -1,0 +1,185 @@
+"""The octocopter as the drone SITL steps it: a 1 kHz onboard loop behind a seed-frame API.
+
+Each inner period: setpoint filter → controller (believing the nominal mass/inertia) → saturation-
+aware allocation → first-order motors → rigid body (RK4 on SO(3), rotor speeds exact within the
+step, ground effect per rotor over the landing surface) → wrench observer. Internally everything is
+world NED / body FRD (see :mod:`sitl.octocopter`); this class is the one place that converts from and
+to the seed frame (x north, y east, z up), via :func:`roost.frames.seed_to_ned`.
+
+    v = Octocopter(params, drag=0.1)
+    v.reset(position=[13, 12, 112], velocity=[0, 0, 0])
+    v.step(accel_cmd_seed=np.array([1.0, 0, 0]), yaw_cmd=0.0, dt_outer=0.02, surface_height=104.0)
+    v.position, v.velocity, v.attitude, v.estimated_wrench
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from roost.frames import ned_to_seed, seed_to_ned
+from sitl.octocopter import aero, allocation, rigidbody, rotors
+from sitl.octocopter.controllers import base
+from sitl.octocopter.controllers.setpoint import SetpointFilter
+from sitl.octocopter.so3 import quat_from_yaw, quat_to_rot, tmul
+from sitl.octocopter.wrench import WrenchObserver
+
+_ZERO = (0.0, 0.0, 0.0)
+
+
+class Octocopter:
+    """True vehicle ``params``; ``nominal_mass``/``nominal_inertia`` are what its software believes.
+
+    ``feedforward``: subtract the observer's force estimate from the thrust vector in acceleration
+    mode, so wind and mass error stop biasing the achieved acceleration. ``rng`` and
+    ``sensor_noise`` = (velocity σ m/s, gyro σ rad/s) corrupt what the observer measures.
+    """
+
+    def __init__(self, params, drag: float = 0.0, rng: np.random.Generator | None = None, *,
+                 nominal_mass: float | None = None, nominal_inertia=None, controller: str | None = None,
+                 feedforward: bool = False, sensor_noise=(0.0, 0.0)):
+        self.params = params
+        self.drag = float(drag)
+        self.dt = 1.0 / params.rate_hz
+        table = allocation.rotor_table(params.frame, params.arm_length)
+        alloc = allocation.Allocator.build(table, params.thrust_coefficient, params.torque_coefficient,
+                                           params.omega_min, params.omega_max)
+        self._cols, self._lo, self._hi = alloc.columns(), alloc.lo, alloc.hi
+        A = alloc.A
+        self._ct = float(params.thrust_coefficient)
+        self._arm_x = tuple(float(x) for x in A[1] / self._ct)  # τx per newton of rotor i
+        self._arm_y = tuple(float(x) for x in A[2] / self._ct)
+        self._yaw = tuple(float(x) for x in A[3])
+        self._hubs = tuple(tuple(float(c) for c in h) for h in allocation.positions(table))
+        self._decay = rotors.decay(self.dt, params.motor_time_constant)
+        nm = params.mass if nominal_mass is None else float(nominal_mass)
+        nJ = tuple(params.inertia if nominal_inertia is None else nominal_inertia)
+        self.controller = base.make(params, mass=nm, inertia=nJ, drag=self.drag, law=controller)
+        self.observer = WrenchObserver(nm, nJ, self.drag, params.estimator_order, params.estimator_c0, self.dt)
+        self.filter = SetpointFilter(params.setpoint_filter, self.dt)
+        self.feedforward = bool(feedforward)
+        self._rng = rng
+        self._noise = (float(sensor_noise[0]), float(sensor_noise[1]))
+        if any(self._noise) and rng is None:
+            raise ValueError("sensor_noise needs an rng")
+        self.reset([0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+
+    # ---- seed-frame API (the drone SITL) ------------------------------------------------------------
+
+    def reset(self, position, velocity, yaw: float = 0.0):
+        """Trimmed hover at ``position``/``velocity`` (seed frame), level, heading ``yaw``."""
+        self.t = 0.0
+        self.s = rigidbody.initial_state(seed_to_ned(position), seed_to_ned(velocity), quat_from_yaw(yaw))
+        w = math.sqrt(self.params.mass * rigidbody.GRAVITY / (8 * self._ct))
+        self.omega = [min(max(w, self.params.omega_min), self.params.omega_max)] * 8
+        self.filter.reset(_ZERO, yaw)
+        self.last_command = (0.0, _ZERO)
+        self._observe(reset=True)
+
+    def step(self, accel_cmd_seed, yaw_cmd: float, dt_outer: float, wind_force_seed=None, surface_height=None):
+        """Run the inner loop for ``dt_outer`` s holding the guidance's acceleration setpoint (seed
+        frame, m/s²) and yaw (rad). ``wind_force_seed`` (N, seed frame) acts on the body;
+        ``surface_height`` (seed z of the landing surface under the drone, or None) gives ground effect."""
+        a = tuple(float(x) for x in seed_to_ned(accel_cmd_seed))
+        fext = _ZERO if wind_force_seed is None else tuple(float(x) for x in seed_to_ned(wind_force_seed))
+        surf = None if surface_height is None else -float(surface_height)
+        n = max(1, int(round(dt_outer / self.dt)))
+        for _ in range(n):
+            self.step_accel_ned(a, float(yaw_cmd), fext, _ZERO, surf)
+
+    @property
+    def position(self) -> np.ndarray:
+        return ned_to_seed(self.s[0:3])
+
+    @property
+    def velocity(self) -> np.ndarray:
+        return ned_to_seed(self.s[3:6])
+
+    @property
+    def attitude(self) -> np.ndarray:
+        """Body FRD → world NED rotation matrix (3×3)."""
+        return np.array(quat_to_rot(self.s[6:10])).reshape(3, 3)
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        """(w, x, y, z), body FRD → world NED."""
+        return np.array(self.s[6:10])
+
+    @property
+    def body_rates(self) -> np.ndarray:
+        return np.array(self.s[10:13])
+
+    @property
+    def estimated_wrench(self) -> np.ndarray:
+        """(f̂x, f̂y, f̂z, τ̂x, τ̂y, τ̂z): the observer's external force and torque, world NED (N, N·m)."""
+        R = quat_to_rot(self.s[6:10])
+        return np.array(self.observer.force + self.observer.world_torque(R))
+
+    @property
+    def estimated_force_seed(self) -> np.ndarray:
+        return ned_to_seed(self.observer.force)
+
+    # ---- NED inner loop (offline analyses call these directly) ---------------------------------------
+
+    def step_accel_ned(self, a, yaw, fext=_ZERO, text=_ZERO, surface_down=None):
+        y, dy, ddy = self.filter.step(a, yaw)
+        R = quat_to_rot(self.s[6:10])
+        fhat = self.observer.force if self.feedforward else _ZERO
+        f, tau, Rd = self.controller.accel(R, self.s[10:13], y, dy, ddy, y[3], dy[3], ddy[3], fhat)
+        self._advance(R, f, tau, fext, text, surface_down)
+        return f, tau, Rd
+
+    def step_track_ned(self, ref, yaw, fext=_ZERO, text=_ZERO, surface_down=None):
+        """One period tracking ref = (p_d, v_d, a_d, j_d, s_d) with yaw = (ψ, ψ̇, ψ̈), all NED."""
+        s = self.s
+        R = quat_to_rot(s[6:10])
+        f, tau, Rd = self.controller.track(s[0:3], s[3:6], R, s[10:13], ref, *yaw)
+        self._advance(R, f, tau, fext, text, surface_down)
+        return f, tau, Rd
+
+    def _advance(self, R, f, tau, fext, text, surface_down):
+        p = self.params
+        self.last_command = (f, tau)
+        wsq = allocation.allocate(self._cols, self._lo, self._hi, f, tau[0], tau[1], tau[2])
+        wc = rotors.command(wsq, p.omega_min, p.omega_max)
+        w0 = self.omega
+        ge = aero.ground_factors(self.s[0:3], R, self._hubs, surface_down, p.rotor_radius, p.ground_clip)
+        tb = tmul(R, text) if text is not _ZERO else _ZERO
+        ct, ax, ay, az = self._ct, self._arm_x, self._arm_y, self._yaw
+        stages = [rotors.speeds_at(w0, wc, e) for e in self._decay]
+
+        def wrench_at(k):
+            w = stages[k]
+            sq = [x * x for x in w]
+            T = [ct * sq[i] * ge[i] for i in range(8)]
+            return sum(T), (sum(ax[i] * T[i] for i in range(8)) + tb[0],
+                            sum(ay[i] * T[i] for i in range(8)) + tb[1],
+                            sum(az[i] * sq[i] for i in range(8)) + tb[2])
+
+        self.s = rigidbody.rk4_step(self.s, self.dt, wrench_at, fext, p.mass, p.inertia, self.drag)
+        self.omega = stages[2]
+        self.t += self.dt
+        self._observe()
+
+    def _observe(self, reset=False):
+        """Feed the observer what the onboard software measures: v, Ω, R and the rotor speeds
+        (ESC telemetry) mapped through the nominal thrust model (it cannot see ground effect)."""
+        s = self.s
+        v, W = s[3:6], s[10:13]
+        if self._rng is not None and any(self._noise):
+            nv, nw = self._noise
+            e = self._rng.standard_normal(6)
+            v = [v[i] + nv * e[i] for i in range(3)]
+            W = [W[i] + nw * e[3 + i] for i in range(3)]
+        R = quat_to_rot(s[6:10])
+        ct, ax, ay, az = self._ct, self._arm_x, self._arm_y, self._yaw
+        sq = [x * x for x in self.omega]
+        T = [ct * x for x in sq]
+        f = sum(T)
+        tau = (sum(ax[i] * T[i] for i in range(8)), sum(ay[i] * T[i] for i in range(8)),
+               sum(az[i] * sq[i] for i in range(8)))
+        if reset:
+            self.observer.reset(v, W, R, f, tau)
+        else:
+            self.observer.update(v, W, R, f, tau)

@@ -1,0 +1,85 @@
+"""Momentum-based external-wrench observer of order r (seed 001, Q4), discrete at the loop rate.
+
+Generalised momentum: linear q_l = m v (world NED), angular q_a = J Ω (body). Their model rates are
+q̇_l = m g e3 − f R e3 − m C_d v + f_e and q̇_a = τ − Ω × JΩ + τ_e, with the nominal m and J (the
+observer never knows the true mass). The estimate ŵ = (f̂_e, τ̂_e) follows the true wrench through
+
+    G(s) = c0^r / (s + c0)^r   per channel (unit DC gain, k0 = c0)
+
+realised as a chain of r integrators (source 001):
+
+    γ1(k+1) = γ1(k) + K1 (q(k+1) − q(k) − Ts (ŵ(k) + known(k)))
+    γi(k+1) = γi(k) + Ki Ts (γ_{i−1}(k) − ŵ(k)),  i = 2..r,   ŵ = γr
+
+The chain has characteristic polynomial s^r + c_{r−1} s^{r−1} + … + c0 with ∏_{i=j+1}^{r} Ki = c_j,
+so with c_j = C(r, j) c0^{r−j} (the coefficients of (s + c0)^r):
+
+    Ki = c_{i−1} / c_i = c0 · i / (r − i + 1),   K_r = r c0
+
+The forward-Euler chain is only stable while every Ki·Ts is small (K_r Ts = r c0 Ts): at 1 kHz and
+c0 = 10 that fails near r = 100, the instability source 001 reports beyond r ≈ 100.
+The torque estimate is in the body frame; :meth:`world_torque` rotates it into NED.
+"""
+
+from __future__ import annotations
+
+from sitl.octocopter.rigidbody import GRAVITY
+
+
+def gains(order: int, c0: float) -> list[float]:
+    return [c0 * i / (order - i + 1) for i in range(1, order + 1)]
+
+
+class WrenchObserver:
+    def __init__(self, mass, inertia, drag, order, c0, dt):
+        self.m, self.J, self.cd = float(mass), tuple(float(x) for x in inertia), float(drag)
+        self.K = gains(order, c0)
+        self.dt = float(dt)
+        self.order = int(order)
+        self.reset((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0), 0.0, (0.0, 0.0, 0.0))
+
+    def reset(self, v, W, R, f, tau):
+        """Start from ŵ = 0 with q(0) the momentum now (source 001 starts the observer before take-off)."""
+        self.gamma = [[0.0] * 6 for _ in range(self.order)]
+        self.q = self._momentum(v, W)
+        self.known = self._known(v, W, R, f, tau)
+
+    def _momentum(self, v, W):
+        m, J = self.m, self.J
+        return [m * v[0], m * v[1], m * v[2], J[0] * W[0], J[1] * W[1], J[2] * W[2]]
+
+    def _known(self, v, W, R, f, tau):
+        """Model rate of the momentum without the external wrench."""
+        m, (Jx, Jy, Jz), cd = self.m, self.J, self.cd
+        return [-f * R[2] - m * cd * v[0], -f * R[5] - m * cd * v[1], m * GRAVITY - f * R[8] - m * cd * v[2],
+                tau[0] - (Jz - Jy) * W[1] * W[2], tau[1] - (Jx - Jz) * W[2] * W[0], tau[2] - (Jy - Jx) * W[0] * W[1]]
+
+    def update(self, v, W, R, f, tau):
+        """One sample: v (NED), Ω (body), R now, and the rotor thrust f and torque τ now.
+
+        Forward Euler as in source 001: the interval's known rate is the previous sample's.
+        """
+        q = self._momentum(v, W)
+        g, K, dt, known = self.gamma, self.K, self.dt, self.known
+        w = g[-1]
+        new1 = [g[0][i] + K[0] * (q[i] - self.q[i] - dt * (w[i] + known[i])) for i in range(6)]
+        for k in range(self.order - 1, 0, -1):  # descending, so g[k-1] is still the old value
+            gk, gp, Kk = g[k], g[k - 1], K[k] * dt
+            g[k] = [gk[i] + Kk * (gp[i] - w[i]) for i in range(6)]
+        g[0] = new1
+        self.q = q
+        self.known = self._known(v, W, R, f, tau)
+
+    @property
+    def force(self):
+        """f̂_e, world NED (N)."""
+        return tuple(self.gamma[-1][:3])
+
+    @property
+    def torque_body(self):
+        return tuple(self.gamma[-1][3:])
+
+    def world_torque(self, R):
+        t = self.gamma[-1][3:]
+        return (R[0] * t[0] + R[1] * t[1] + R[2] * t[2], R[3] * t[0] + R[4] * t[1] + R[5] * t[2],
+                R[6] * t[0] + R[7] * t[1] + R[8] * t[2])
