@@ -33,6 +33,9 @@ def ceiling_effect_ratio(z: float, radius: float, k1: float = 16.0, k2: float = 
     return 1.0 / d
 
 
+NO_EFFECT = (1.0,) * 8  # the factors without a surface; identity-checked by the vehicle's fast path
+
+
 def rotor_heights(p, R, hubs, surface_down: float):
     """Height (m) of each rotor hub above a horizontal surface at NED depth ``surface_down``.
 
@@ -44,7 +47,7 @@ def rotor_heights(p, R, hubs, surface_down: float):
 def ground_factors(p, R, hubs, surface_down, radius, clip):
     """Thrust multiplier of every rotor over a landing surface (1 everywhere when there is none)."""
     if surface_down is None:
-        return [1.0] * len(hubs)
+        return NO_EFFECT
     return [ground_effect_ratio(z, radius, clip) for z in rotor_heights(p, R, hubs, surface_down)]
 
 

@@ -101,6 +101,9 @@ def allocate(cols, lo, hi, thrust, tx, ty, tz):
     """Plain-float core of :meth:`Allocator.speeds_squared`; ``cols`` from :meth:`Allocator.columns`."""
     ct, cx, cy, cz = cols
     n = len(ct)
+    out = [thrust * a + tx * b + ty * c + tz * d for a, b, c, d in zip(ct, cx, cy, cz)]
+    if lo <= min(out) and max(out) <= hi:  # nothing saturates: A⁺w exactly
+        return out
     # Uniform speeds give thrust k·ct_i; clip it so the base point itself is feasible.
     t_lo = max(lo / c for c in ct if c > 0.0)
     t_hi = min(hi / c for c in ct if c > 0.0)

@@ -22,4 +22,5 @@ def speeds_at(w0, wc, e):
 
 def command(omega_sq, omega_min, omega_max):
     """Wanted ω² (from the allocator) → clipped speed commands."""
-    return [min(max(math.sqrt(max(w, 0.0)), omega_min), omega_max) for w in omega_sq]
+    lo, hi = omega_min * omega_min, omega_max * omega_max
+    return [omega_min if w <= lo else omega_max if w >= hi else math.sqrt(w) for w in omega_sq]

@@ -53,7 +53,11 @@ def tmul(R, a):
 
 def tmatmul(A, B):
     """Aᵀ B for row-major 9-tuples."""
-    return tuple(A[k] * B[j] + A[3 + k] * B[3 + j] + A[6 + k] * B[6 + j] for k in range(3) for j in range(3))
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = B
+    return (a0 * b0 + a3 * b3 + a6 * b6, a0 * b1 + a3 * b4 + a6 * b7, a0 * b2 + a3 * b5 + a6 * b8,
+            a1 * b0 + a4 * b3 + a7 * b6, a1 * b1 + a4 * b4 + a7 * b7, a1 * b2 + a4 * b5 + a7 * b8,
+            a2 * b0 + a5 * b3 + a8 * b6, a2 * b1 + a5 * b4 + a8 * b7, a2 * b2 + a5 * b5 + a8 * b8)
 
 
 def from_columns(c1, c2, c3):

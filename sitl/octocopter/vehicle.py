@@ -122,21 +122,34 @@ class Octocopter:
 
     # ---- NED inner loop (offline analyses call these directly) ---------------------------------------
 
-    def step_accel_ned(self, a, yaw, fext=_ZERO, text=_ZERO, surface_down=None):
-        y, dy, ddy = self.filter.step(a, yaw)
+    def step_accel_ned(self, a, yaw, fext=_ZERO, text=_ZERO, surface_down=None, derivatives=None):
+        """One period holding the acceleration setpoint a (NED) and yaw. With ``derivatives`` =
+        (ȧ, ä, ψ̇, ψ̈) of an analytic setpoint the filter is bypassed (offline comparisons)."""
+        if derivatives is None:
+            y, dy, ddy = self.filter.step(a, yaw)
+        else:
+            da, dda, dpsi, ddpsi = derivatives
+            y, dy, ddy = (*a, yaw), (*da, dpsi), (*dda, ddpsi)
         R = quat_to_rot(self.s[6:10])
         fhat = self.observer.force if self.feedforward else _ZERO
-        f, tau, Rd = self.controller.accel(R, self.s[10:13], y, dy, ddy, y[3], dy[3], ddy[3], fhat)
-        self._advance(R, f, tau, fext, text, surface_down)
-        return f, tau, Rd
+        out = self.controller.accel(R, self.s[10:13], y, dy, ddy, y[3], dy[3], ddy[3], fhat)
+        self._advance(R, out[0], out[1], fext, text, surface_down)
+        return out
 
     def step_track_ned(self, ref, yaw, fext=_ZERO, text=_ZERO, surface_down=None):
         """One period tracking ref = (p_d, v_d, a_d, j_d, s_d) with yaw = (ψ, ψ̇, ψ̈), all NED."""
         s = self.s
         R = quat_to_rot(s[6:10])
-        f, tau, Rd = self.controller.track(s[0:3], s[3:6], R, s[10:13], ref, *yaw)
-        self._advance(R, f, tau, fext, text, surface_down)
-        return f, tau, Rd
+        out = self.controller.track(s[0:3], s[3:6], R, s[10:13], ref, *yaw)
+        self._advance(R, out[0], out[1], fext, text, surface_down)
+        return out
+
+    def step_attitude_ned(self, Rd, Wd, dWd, thrust, fext=_ZERO, text=_ZERO):
+        """One period tracking an attitude reference at a fixed thrust (for the attitude-law comparison)."""
+        R = quat_to_rot(self.s[6:10])
+        out = self.controller.attitude(R, self.s[10:13], Rd, Wd, dWd, thrust)
+        self._advance(R, out[0], out[1], fext, text, None)
+        return out
 
     def _advance(self, R, f, tau, fext, text, surface_down):
         p = self.params
@@ -147,18 +160,23 @@ class Octocopter:
         ge = aero.ground_factors(self.s[0:3], R, self._hubs, surface_down, p.rotor_radius, p.ground_clip)
         tb = tmul(R, text) if text is not _ZERO else _ZERO
         ct, ax, ay, az = self._ct, self._arm_x, self._arm_y, self._yaw
-        stages = [rotors.speeds_at(w0, wc, e) for e in self._decay]
-
-        def wrench_at(k):
-            w = stages[k]
-            sq = [x * x for x in w]
-            T = [ct * sq[i] * ge[i] for i in range(8)]
-            return sum(T), (sum(ax[i] * T[i] for i in range(8)) + tb[0],
-                            sum(ay[i] * T[i] for i in range(8)) + tb[1],
-                            sum(az[i] * sq[i] for i in range(8)) + tb[2])
-
-        self.s = rigidbody.rk4_step(self.s, self.dt, wrench_at, fext, p.mass, p.inertia, self.drag)
+        # Rotor speeds and the wrench they make at the RK4 stage times (θ = 0, ½, 1 of the step).
+        stages, wrenches = [], []
+        for e in self._decay:
+            w = [c + (a - c) * e for a, c in zip(w0, wc)]
+            f = tx = ty = tz = 0.0
+            for i in range(8):
+                sq = w[i] * w[i]
+                T = ct * sq * ge[i]
+                f += T
+                tx += ax[i] * T
+                ty += ay[i] * T
+                tz += az[i] * sq
+            stages.append(w)
+            wrenches.append((f, (tx + tb[0], ty + tb[1], tz + tb[2])))
+        self.s = rigidbody.rk4_step(self.s, self.dt, wrenches.__getitem__, fext, p.mass, p.inertia, self.drag)
         self.omega = stages[2]
+        self._omega_wrench = wrenches[2] if ge is aero.NO_EFFECT and tb is _ZERO else None
         self.t += self.dt
         self._observe()
 
@@ -173,12 +191,16 @@ class Octocopter:
             v = [v[i] + nv * e[i] for i in range(3)]
             W = [W[i] + nw * e[3 + i] for i in range(3)]
         R = quat_to_rot(s[6:10])
-        ct, ax, ay, az = self._ct, self._arm_x, self._arm_y, self._yaw
-        sq = [x * x for x in self.omega]
-        T = [ct * x for x in sq]
-        f = sum(T)
-        tau = (sum(ax[i] * T[i] for i in range(8)), sum(ay[i] * T[i] for i in range(8)),
-               sum(az[i] * sq[i] for i in range(8)))
+        known = getattr(self, "_omega_wrench", None)
+        if known is not None and not reset:  # the last stage's wrench is the measured one already
+            f, tau = known
+        else:
+            ct, ax, ay, az = self._ct, self._arm_x, self._arm_y, self._yaw
+            sq = [x * x for x in self.omega]
+            T = [ct * x for x in sq]
+            f = sum(T)
+            tau = (sum(ax[i] * T[i] for i in range(8)), sum(ay[i] * T[i] for i in range(8)),
+                   sum(az[i] * sq[i] for i in range(8)))
         if reset:
             self.observer.reset(v, W, R, f, tau)
         else:

@@ -48,19 +48,23 @@ class Controller:
     gains: Gains
 
     def accel(self, R, W, a, da, dda, psi, dpsi, ddpsi, fhat=(0.0, 0.0, 0.0)):
-        """(f, τ, R_d) for an acceleration setpoint (NED) with its first two derivatives, and yaw."""
+        """(f, τ, R_d, Ω_d) for an acceleration setpoint (NED) with its first two derivatives, and yaw."""
         F, dF, ddF = outer.thrust_accel(self.mass, a, da, dda, fhat)
         return self._finish(F, dF, ddF, R, W, psi, dpsi, ddpsi)
 
     def track(self, p, v, R, W, ref, psi, dpsi, ddpsi):
-        """(f, τ, R_d) for a position reference ref = (p_d, v_d, a_d, j_d, s_d) (NED)."""
+        """(f, τ, R_d, Ω_d) for a position reference ref = (p_d, v_d, a_d, j_d, s_d) (NED)."""
         g = self.gains
         F, dF, ddF = outer.thrust_position(self.mass, self.drag, g.kp, g.kv, p, v, R, W, ref)
         return self._finish(F, dF, ddF, R, W, psi, dpsi, ddpsi)
 
+    def attitude(self, R, W, Rd, Wd, dWd, thrust):
+        """(f, τ, R_d, Ω_d) for a direct attitude reference at a given thrust (attitude-only tests)."""
+        return thrust, self.law.torque(R, W, Rd, Wd, dWd), Rd, Wd
+
     def _finish(self, F, dF, ddF, R, W, psi, dpsi, ddpsi):
         Rd, Wd, dWd = outer.desired_attitude(F, dF, ddF, psi, dpsi, ddpsi)
-        return self.law.thrust(F, R), self.law.torque(R, W, Rd, Wd, dWd), Rd
+        return self.law.thrust(F, R), self.law.torque(R, W, Rd, Wd, dWd), Rd, Wd
 
 
 def make(params, mass=None, inertia=None, drag=0.0, law=None) -> Controller:

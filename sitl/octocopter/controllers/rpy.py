@@ -58,3 +58,13 @@ def desired_rates(Rd, Wd, dWd):
 def angle_error(a, b):
     """a − b with the yaw component wrapped to (−π, π]."""
     return (a[0] - b[0], a[1] - b[1], math.remainder(a[2] - b[2], 2 * math.pi))
+
+
+def rotation(eta):
+    """R = Rz(ψ) Ry(θ) Rx(φ), row-major."""
+    sf, cf = math.sin(eta[0]), math.cos(eta[0])
+    st, ct = math.sin(eta[1]), math.cos(eta[1])
+    sp, cp = math.sin(eta[2]), math.cos(eta[2])
+    return (cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf,
+            sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf,
+            -st, ct * sf, ct * cf)
