@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from guidance_service import estimation, guidance, landing
+from guidance_service.error_analysis import predicted_miss_sigma
 from guidance_service.kalman import KalmanFilter
 from roost import circle
 from roost.pointmass import PointMass
@@ -53,14 +54,8 @@ class GuidanceConfig:
             pr0=d.initial_cov.position, pv0=d.initial_cov.velocity,
             landing=landing.LandingConfig(pad_offset=scn.aircraft.pad_offset, drag=d.drag,
                                           accel_limit=d.accel_limit,
-                                          descent_rate=min(0.6, 0.6 * scn.mission.max_touchdown_speed)),
+                                          descent_rate=0.5 * scn.mission.max_touchdown_speed),
         )
-
-
-def predicted_miss_sigma(q: np.ndarray, cov: np.ndarray, t: float) -> float:
-    """√trace of the horizontal block of G(t) P_q G(t)ᵀ (SPEC §5): the RMS miss the estimate alone predicts."""
-    G = circle.position_jacobian(q, [t])[0, :2, :]
-    return float(math.sqrt(max(0.0, np.trace(G @ cov @ G.T))))
 
 
 @dataclass

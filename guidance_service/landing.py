@@ -114,6 +114,14 @@ def plan_transfer(t0: float, delta0: np.ndarray, target: np.ndarray, horizon: fl
     return Plan(t0=float(t0), horizon=float(horizon), delta0=d0, target=dT, coef=coef, drag=float(drag))
 
 
+def peak_command(plan: Plan, q: np.ndarray, samples: int = 81) -> float:
+    """max |u0 + w| over the plan's horizon: the acceleration the plan needs, before feedback."""
+    taus = np.linspace(0.0, plan.horizon, samples)
+    _, vel, acc = circle.kinematics(q, plan.t0 + taus)
+    u0 = guidance.feedforward(vel, acc, plan.drag)
+    return float(np.max(np.linalg.norm(u0 + plan.control(taus), axis=1)))
+
+
 class Lander:
     """The phase machine. Pure: it is told the time, the filter's state and the circle estimate."""
 
@@ -125,12 +133,13 @@ class Lander:
         self.plan: Plan | None = None
         self.q: np.ndarray | None = None
         self.t_descent: float | None = None
+        self.h_descent = cfg.approach_height
 
     # --- the hover point riding on the predicted pad -------------------------------------------
 
     def hover_reference(self, q, t: float, height: float, sink: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """(X_h(t), u0(t)) of the point ``height`` above the pad of circle q, sinking at ``sink``."""
-        pos, vel, acc = (a[0] for a in circle.kinematics(q, [t]))
+        pos, vel, acc = circle.state_at(q, t)
         pos = pos + np.array([0.0, 0.0, self.cfg.pad_offset + height])
         vel = vel + np.array([0.0, 0.0, -sink])
         return np.concatenate([pos, vel]), guidance.feedforward(vel, acc, self.cfg.drag)
@@ -145,14 +154,9 @@ class Lander:
         delta0 = np.asarray(xhat, float) - xh
         target = np.array([0, 0, 0, 0, 0, -cfg.descent_rate], float)
         limit = cfg.plan_margin * cfg.accel_limit
-        grid = np.linspace(0.0, 1.0, 81)
 
         def peak(T: float) -> float:
-            p = plan_transfer(t, delta0, target, T, cfg.drag)
-            taus = grid * T
-            _, vel, acc = circle.kinematics(self.q, t + taus)
-            u0 = guidance.feedforward(vel, acc, cfg.drag)
-            return float(np.max(np.linalg.norm(u0 + p.control(taus), axis=1)))
+            return peak_command(plan_transfer(t, delta0, target, T, cfg.drag), self.q)
 
         T, feasible = cfg.min_horizon, False
         while T <= cfg.max_horizon:
@@ -186,14 +190,18 @@ class Lander:
         if self.phase == DONE:
             return np.zeros(3)
         if self.phase == RENDEZVOUS and t >= self.plan.t_end:
-            self.phase, self.t_descent = DESCENT, self.plan.t_end
+            # Descend from where the drone is, not from where the plan wanted it: a lag left by the
+            # transfer would otherwise be caught up vertically, i.e. by sinking faster than planned.
+            xh, _ = self.hover_reference(self.q, t, 0.0)
+            self.phase, self.t_descent = DESCENT, t
+            self.h_descent = float(np.clip(xhat[2] - xh[2], 0.0, 2.0 * cfg.approach_height))
         if self.phase == RENDEZVOUS:
             tau = t - self.plan.t0
             xh, u0 = self.hover_reference(self.q, t, cfg.approach_height)
             x_ref = xh + self.plan.state(tau)
             u_ref = u0 + self.plan.control(tau)[0]
         else:
-            height = cfg.approach_height - cfg.descent_rate * (t - self.t_descent)
+            height = self.h_descent - cfg.descent_rate * (t - self.t_descent)
             x_ref, u_ref = self.hover_reference(self.q, t, height, sink=cfg.descent_rate)
         return guidance.command(xhat, x_ref, u_ref, self.F, cfg.accel_limit)
 

@@ -87,6 +87,17 @@ def kinematics(q, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return pos, vel, acc
 
 
+def state_at(q, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position, velocity and acceleration at one time, each shape (3,): the scalar fast path of
+    :func:`kinematics` for per-step loops (the judge, the guidance tick)."""
+    x0, y0, z0, psi0, v, rho = (float(a) for a in q)
+    w = v / rho
+    phi = psi0 + w * t
+    s, c = math.sin(phi), math.cos(phi)
+    pos = np.array([x0 + rho * (s - math.sin(psi0)), y0 + rho * (math.cos(psi0) - c), z0])
+    return pos, np.array([v * c, v * s, 0.0]), np.array([-v * w * s, v * w * c, 0.0])
+
+
 def centre(q) -> np.ndarray:
     """Centre of the circle (x, y)."""
     x0, y0, _, psi0, _, rho = q

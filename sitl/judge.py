@@ -49,9 +49,9 @@ class Judge:
 
     def relative(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Drone position and velocity relative to the true pad at time t."""
-        pos, vel, _ = circle.kinematics(self.q, [t])
-        pad = pos[0] + np.array([0.0, 0.0, self.pad_offset])
-        return x[:3] - pad, x[3:] - vel[0]
+        pos, vel, _ = circle.state_at(self.q, t)
+        pos[2] += self.pad_offset
+        return x[:3] - pos, x[3:] - vel
 
     def check(self, t0: float, x0: np.ndarray, t1: float, x1: np.ndarray) -> Verdict | None:
         """The verdict if one falls in the physics step (t0, t1], else None."""

@@ -60,3 +60,11 @@ def test_wrap_angle_is_half_open():
     w = circle.wrap_angle(a)
     assert np.all((w > -math.pi) & (w <= math.pi))
     assert np.allclose(np.cos(w), np.cos(a)) and np.allclose(np.sin(w), np.sin(a))
+
+
+@pytest.mark.parametrize("q", CASES)
+def test_scalar_fast_path_matches_vectorised(q):
+    for t in (0.0, 17.3, 400.0):
+        pos, vel, acc = circle.kinematics(q, [t])
+        p, v, a = circle.state_at(q, t)
+        assert np.allclose(p, pos[0], atol=1e-12) and np.allclose(v, vel[0]) and np.allclose(a, acc[0])

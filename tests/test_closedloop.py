@@ -1,0 +1,52 @@
+"""The landing mission in-process: start scenario 1, wait for comms loss, battery low, expect LANDED."""
+
+import numpy as np
+import pytest
+
+from guidance_service.core import GuidanceConfig
+from roost import campaign, closedloop, scenario
+from tests.conftest import SCENARIOS
+
+
+@pytest.mark.parametrize("name", ["scenario1", "scenario2", "scenario3"])
+def test_standard_scenarios_land(name):
+    scn = scenario.load(SCENARIOS / f"{name}.yaml")
+    res = closedloop.run(scn)
+    s = res.summary()
+    assert s["outcome"] == "landed", s
+    # Comms loss is detected by silence, after the last broadcast and before the battery event.
+    assert scn.history.t_comms_loss < s["t_comms_loss_detected"] <= scn.history.t_comms_loss + 3.1
+    assert s["touchdown_time"] - scn.mission.t_battery_low <= 35.0
+    assert s["miss_distance"] <= scn.aircraft.pad_radius
+    assert s["touchdown_relative_speed"] <= scn.mission.max_touchdown_speed
+    assert 0.3 < s["predicted_miss_sigma"] < 3.0
+    names = [e.name for e in res.core.events]
+    assert names.index("comms_loss") < names.index("battery_low") < names.index("landing")
+
+
+def test_same_seed_same_flight():
+    scn = scenario.load(SCENARIOS / "scenario1.yaml")
+    a, b = closedloop.run(scn, 11), closedloop.run(scn, 11)
+    assert a.verdict == b.verdict
+    assert closedloop.run(scn, 12).verdict.t != a.verdict.t
+
+
+def test_guidance_is_never_told_the_circle():
+    scn = scenario.load(SCENARIOS / "scenario1.yaml")
+    raw = scenario.to_dict(scn)
+    raw["aircraft"].update(x0=-900.0, y0=40.0, z0=300.0, psi0=0.3, speed=31.0, radius=-250.0)
+    raw["history"]["t_comms_loss"] = 120.0
+    other = scenario.parse(raw)
+    a, b = GuidanceConfig.from_scenario(scn), GuidanceConfig.from_scenario(other)
+    for field in a.__dataclass_fields__:
+        va, vb = getattr(a, field), getattr(b, field)
+        assert (np.array_equal(va, vb) if isinstance(va, np.ndarray) else va == vb), field
+
+
+def test_campaign_statistics_over_a_few_seeds():
+    scn = scenario.load(SCENARIOS / "scenario3.yaml")
+    stats = campaign.campaign(scn, 6, jobs=1)
+    assert stats["runs"] == 6 and sum(stats["outcomes"].values()) == 6
+    assert stats["landed_fraction"] == stats["outcomes"]["landed"] / 6
+    assert stats["miss_ratio"] == pytest.approx(stats["miss_rms"] / stats["predicted_sigma_rms"])
+    assert stats["touchdown_after_tw"]["max"] <= 35.0

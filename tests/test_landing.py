@@ -1,0 +1,81 @@
+"""The landing planner and phase machine: the transfer is exact, feasible and (nearly) shortest."""
+
+import numpy as np
+import pytest
+
+from guidance_service import guidance, landing
+from roost import circle, scenario
+from roost.pointmass import PointMass
+from tests.conftest import SCENARIOS
+
+
+@pytest.fixture
+def setup():
+    s = scenario.load(SCENARIOS / "scenario1.yaml")
+    model = PointMass(s.drone.drag, 0.0)
+    cfg = landing.LandingConfig(pad_offset=s.aircraft.pad_offset, drag=s.drone.drag, accel_limit=s.drone.accel_limit)
+    return s, model, cfg
+
+
+@pytest.mark.parametrize("drag", [0.0, 0.1, 0.7])
+def test_transfer_reaches_its_target_exactly(drag):
+    model = PointMass(drag, 0.0)
+    d0 = np.array([-480.0, 30.0, 6.0, -20.0, 12.0, 0.0])
+    dT = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -0.5])
+    p = landing.plan_transfer(10.0, d0, dT, 25.0, drag)
+    # Integrate δ̇ = Aδ + Bw with the plan's own w (fine exact ZOH steps).
+    x, dt = d0.copy(), 0.001
+    for k in range(25000):
+        x = model.step(x, p.control((k + 0.5) * dt)[0], dt)
+    assert np.allclose(x, dT, atol=2e-3)
+    assert np.allclose(p.state(0.0), d0, atol=1e-9) and np.allclose(p.state(25.0), dT, atol=1e-9)
+    # state() is the solution at intermediate times too.
+    x, mid = d0.copy(), 12000
+    for k in range(mid):
+        x = model.step(x, p.control((k + 0.5) * dt)[0], dt)
+    assert np.allclose(x, p.state(mid * dt), atol=2e-3)
+
+
+def test_plan_is_feasible_and_nearly_shortest(setup):
+    s, model, cfg = setup
+    L = landing.Lander(cfg, guidance.lqr_gain(model), s.drone.position)
+    x0 = np.concatenate([s.drone.position, np.zeros(3)])
+    plan = L.start_landing(140.0, x0, s.aircraft.q)
+
+    d0 = np.concatenate([plan.delta0[:, 0], plan.delta0[:, 1]])
+    dT = np.concatenate([plan.target[:, 0], plan.target[:, 1]])
+
+    def peak(T):   # on a finer grid than the planner's own
+        return landing.peak_command(landing.plan_transfer(140.0, d0, dT, T, cfg.drag), s.aircraft.q, 400)
+
+    limit = cfg.plan_margin * cfg.accel_limit
+    assert peak(plan.horizon) <= limit * 1.01
+    assert peak(0.97 * plan.horizon) > limit
+    assert 10.0 < plan.horizon < 35.0
+
+
+def test_noise_free_landing_touches_down_on_the_pad_slowly(setup):
+    s, model, cfg = setup
+    q = s.aircraft.q
+    L = landing.Lander(cfg, guidance.lqr_gain(model), s.drone.position)
+    x = np.concatenate([s.drone.position, np.zeros(3)])
+    t, dt = 0.0, 0.02
+    while t < 140.0:                        # hold: stays at the start point
+        x = model.step(x, L.command(t, x), dt)
+        t += dt
+    assert np.linalg.norm(x[:3] - s.drone.position) < 1e-6 and L.phase == landing.HOLD
+    L.start_landing(t, x, q)
+    umax = 0.0
+    while t < 200.0:
+        u = L.command(t, x)
+        umax = max(umax, np.linalg.norm(u))
+        x = model.step(x, u, dt)
+        t += dt
+        pos, vel, _ = circle.state_at(q, t)
+        rel = x[:3] - pos - [0, 0, cfg.pad_offset]
+        if rel[2] <= 0:
+            break
+    assert np.hypot(rel[0], rel[1]) < 0.05
+    assert abs(np.linalg.norm(x[3:] - vel) - cfg.descent_rate) < 0.05
+    assert t - 140.0 < 35.0 and umax <= cfg.accel_limit + 1e-9
+    assert L.phase == landing.DESCENT
