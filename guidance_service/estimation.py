@@ -1,0 +1,427 @@
+"""The aircraft's circle from its broadcast history (seed 000, Problems 1b, 1c): initialisation,
+maximum likelihood, covariance.
+
+Measurements y_i = h(q, t_i) + ξ_i, ξ_i ~ N(0, diag(σx², σy², σz², σψ²)), h from :mod:`roost.circle`.
+The maximum-likelihood estimate minimises χ²(q) = Σ_i Σ_c ((y_ic − h_c(q, t_i)) / σ_c)², the heading
+residual wrapped to (−π, π] (a receiver sees ψ wrapped). Its covariance to first order is the
+Cramér–Rao bound at the estimate, (Jᵀ R⁻¹ J)⁻¹.
+
+1. Initial guess, no hand-picked numbers: the heading, unwrapped in time order, regressed on time
+   gives ψ and ω = v/ρ; a Hyper algebraic circle fit of (x, y) gives the centre and radius R (Kåsa's
+   fit is biased towards small circles on short arcs; Hyper has no essential bias); the turn sense is
+   sign(ω); ρ = sign(ω) R, v = |ω| R.
+2. Gauss–Newton with a Levenberg–Marquardt fallback on the whitened residuals of all four channels.
+   The fit is done for the state at a reference time t_ref inside the history (its mean time): for a
+   late history the t = 0 parameters are an extrapolation and their Jacobian columns are nearly
+   collinear. The circle model is a flow, so q(0) = [h(q_ref, −t_ref), v, ρ] exactly, and the
+   covariance is carried over by that map's Jacobian.
+3. Convergence: the step's Mahalanobis length √(Δᵀ A Δ) (A = Jᵀ R⁻¹ J), i.e. the step measured in
+   standard deviations of the estimate, falls below ``STEP_TOL``.
+
+A zero σ means "far more precise than the other channels": it is replaced by ``SIGMA_FLOOR`` × the
+smallest positive σ (by 1 when all are zero: with perfect data any equal weights give the same
+answer). The covariance is then that of the floored σ.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import lapack
+
+from roost import circle
+from roost.errors import InputError
+
+STEP_TOL = 1e-5          # converged when the distance still to go is below this many standard deviations
+MAX_ITER = 50
+ROUNDOFF = 1e-13         # ... or when no parameter moves by more than this relative amount
+FINAL_STEP = 0.05        # a last step this short (in σ) needs no Jacobian after it
+SIGMA_FLOOR = 1e-3       # a zero σ becomes this fraction of the smallest positive σ
+MIN_TURN_SE = 5.0        # the heading must turn at least this many standard errors over the history
+MIN_TURN_RAD = 1e-6      # ... and at least this much (for exact data, whose standard error is ~0)
+
+_TWO_PI = 2.0 * math.pi
+
+
+class EstimationError(InputError):
+    """A history from which the circle cannot be estimated; the message says why, on one line."""
+
+
+@dataclass(frozen=True)
+class CircleFit:
+    """The estimate q = (x0, y0, z0, ψ0, v, ρ) at t = 0 (ψ0 wrapped to (−π, π]) and its covariance.
+
+    ``residual_rms`` is per channel (x, y, z in m, ψ in rad), unweighted; ``chi2`` is the weighted
+    cost χ² at the estimate, with ``dof`` = 4N − 6 degrees of freedom.
+    """
+
+    q: np.ndarray
+    cov: np.ndarray
+    iterations: int
+    converged: bool
+    residual_rms: np.ndarray
+    chi2: float
+    dof: int
+
+    @property
+    def std(self) -> np.ndarray:
+        return np.sqrt(np.diag(self.cov))
+
+    def as_dict(self) -> dict:
+        """The JSON shape of SPEC §5 (`roost estimate --json`)."""
+        return {"q": dict(zip(circle.PARAMS, map(float, self.q))), "cov": self.cov.tolist(),
+                "iterations": int(self.iterations), "converged": bool(self.converged)}
+
+
+# --------------------------------------------------------------------------------------------------
+# Input checks
+# --------------------------------------------------------------------------------------------------
+
+
+def _check_history(t, Y) -> tuple[np.ndarray, np.ndarray]:
+    t = np.asarray(t, dtype=float)
+    Y = np.asarray(Y, dtype=float)
+    if t.ndim != 1:
+        raise EstimationError(f"sample times must be a 1-D array, got shape {t.shape}")
+    if Y.ndim != 2 or Y.shape[1] != 4:
+        raise EstimationError(f"measurements must have shape (N, 4) [x, y, z, psi], got {Y.shape}")
+    if Y.shape[0] != t.size:
+        raise EstimationError(f"{t.size} sample times but {Y.shape[0]} measurement rows")
+    if t.size < 4:
+        raise EstimationError(f"need at least 4 samples, got {t.size}")
+    if not np.isfinite(t).all():
+        raise EstimationError(f"sample time {int(np.flatnonzero(~np.isfinite(t))[0])} is not finite")
+    bad = ~np.isfinite(Y)
+    if bad.any():
+        i, c = np.argwhere(bad)[0]
+        raise EstimationError(f"measurement {i} ({circle.CHANNELS[c]}) is not finite")
+    span = t.max() - t.min()
+    if not span > 1e-9 * max(1.0, np.abs(t).max()):
+        raise EstimationError(f"the sample times span zero time (all at t = {t[0]:g} s)")
+    if np.any(np.diff(t) < 0):
+        order = np.argsort(t, kind="stable")
+        t, Y = t[order], Y[order]
+    return t, Y
+
+
+def effective_sigma(sigma) -> np.ndarray:
+    """Per-channel σ with zeros floored (see the module docstring); rejects negative or non-finite σ."""
+    s = np.asarray(sigma, dtype=float)
+    if s.shape != (4,):
+        raise EstimationError(f"noise std must have 4 entries (x, y, z, psi), got shape {s.shape}")
+    if not np.isfinite(s).all() or (s < 0).any():
+        bad = next(i for i in range(4) if not (math.isfinite(s[i]) and s[i] >= 0))
+        raise EstimationError(f"noise std of {circle.CHANNELS[bad]} must be finite and >= 0, got {s[bad]}")
+    if (s == 0).any():
+        pos = s[s > 0]
+        s = np.where(s > 0, s, SIGMA_FLOOR * pos.min() if pos.size else 1.0)
+    return s
+
+
+# --------------------------------------------------------------------------------------------------
+# Initial guess
+# --------------------------------------------------------------------------------------------------
+
+
+def hyper_circle(x, y) -> tuple[np.ndarray, float]:
+    """Algebraic circle fit of points (x, y) with the Hyper constraint (Al-Sharadqa & Chernov 2009):
+    centre (2,) and radius.
+
+    The circle A z + B x + C y + D = 0 (z = x² + y²) minimises aᵀ M a, M the moment matrix of
+    [z, x, y, 1], subject to aᵀ N a = 1 with N = 2 N_Taubin − N_Pratt, which removes the essential
+    bias of the algebraic fits. With the data centred and scaled so that mean z = 1, eliminating D
+    (D = (2η − 1) A from the last row of M a = η N a) leaves the symmetric 3×3 pencil K(η) (A, B, C) = 0;
+    the solution is the smallest non-negative root of det K(η), which Newton's method reaches
+    monotonically from η = 0.
+    """
+    n = x.size
+    mx, my = x.sum() / n, y.sum() / n
+    xc, yc = x - mx, y - my
+    z = xc * xc + yc * yc
+    s2 = z.sum() / n
+    if not s2 > 0:
+        raise EstimationError("all positions are the same point: no circle can be fitted")
+    n = n * s2
+    # Moments of the centred data scaled by s = √s2 (so that mean z = 1).
+    mxx, myy, mxy = (xc @ xc) / n, (yc @ yc) / n, (xc @ yc) / n
+    mxz, myz, mzz = (xc @ z) / (n * s2 ** 0.5), (yc @ z) / (n * s2 ** 0.5), (z @ z) / (n * s2)
+    var_z = mzz - 1.0
+    eta = 0.0
+    for _ in range(100):
+        k11 = var_z - 4.0 * eta - 4.0 * eta * eta
+        k22, k33 = mxx - eta, myy - eta
+        a = k22 * k33 - mxy * mxy
+        p = k11 * a - mxz * mxz * k33 + 2.0 * mxz * myz * mxy - myz * myz * k22
+        dp = (-4.0 - 8.0 * eta) * a - k11 * (k22 + k33) + mxz * mxz + myz * myz
+        if dp == 0.0:
+            break
+        step = p / dp
+        eta -= step
+        if abs(step) <= 1e-15 * (1.0 + eta):
+            break
+    k22, k33 = mxx - eta, myy - eta
+    a = k22 * k33 - mxy * mxy
+    if not (eta >= -1e-12 and math.isfinite(eta) and abs(a) > 1e-15):
+        raise EstimationError("the positions admit no circle fit (they lie on a straight line or a point)")
+    b = -(mxz * k33 - myz * mxy) / a          # with A = 1
+    c = -(myz * k22 - mxz * mxy) / a
+    r2 = 0.25 * (b * b + c * c) + 1.0 - 2.0 * eta
+    if not (r2 > 0 and r2 < 1e16):
+        raise EstimationError("the positions lie on a straight line: the turn radius is not identifiable")
+    s = math.sqrt(s2)
+    return np.array([mx - 0.5 * b * s, my - 0.5 * c * s]), math.sqrt(r2) * s
+
+
+def _heading_line(tau, psi, sigma_psi) -> tuple[float, float, float, np.ndarray]:
+    """Unwrapped heading regressed on time τ: (ψ at τ = 0, ω, standard error of ω, unwrapped ψ).
+
+    The standard error uses the smaller of σψ and the regression's own scatter: this early check
+    only keeps Gauss–Newton off straight lines; the fit's covariance has the last word."""
+    psi_u = np.unwrap(psi)
+    n = tau.size
+    tm = tau.sum() / n
+    dt = tau - tm
+    stt = dt @ dt
+    pm = psi_u.sum() / n
+    omega = (dt @ psi_u) / stt
+    psi_ref = pm - omega * tm
+    e = psi_u - (psi_ref + omega * tau)
+    scatter = math.sqrt((e @ e) / (n - 2))
+    return psi_ref, omega, min(sigma_psi, scatter) / math.sqrt(stt), psi_u
+
+
+def _check_turn(omega: float, se_omega: float, span: float) -> None:
+    turn, se_turn = abs(omega) * span, se_omega * span
+    if not (turn > MIN_TURN_SE * se_turn and turn > MIN_TURN_RAD):
+        raise EstimationError(
+            f"straight-line history: the heading turns {turn:.3g} rad over {span:.3g} s, less than "
+            f"{MIN_TURN_SE:g} standard errors ({MIN_TURN_SE * se_turn:.3g} rad); the turn radius is not identifiable")
+
+
+def _guess_at(tau, Y, sigma_psi) -> tuple[np.ndarray, np.ndarray]:
+    """Initial guess of the state at τ = 0 (the reference time), and the unwrapped headings."""
+    psi_ref, omega, se, psi_u = _heading_line(tau, Y[:, 3], sigma_psi)
+    _check_turn(omega, se, tau[-1] - tau[0])
+    centre, R = hyper_circle(Y[:, 0], Y[:, 1])
+    rho = math.copysign(R, omega)
+    q = np.array([centre[0] + rho * math.sin(psi_ref), centre[1] - rho * math.cos(psi_ref),
+                  Y[:, 2].sum() / Y.shape[0], psi_ref, abs(omega) * R, rho])
+    return q, psi_u
+
+
+def _shift(q_ref: np.ndarray, dt: float) -> np.ndarray:
+    """The circle's state dt seconds after the state q_ref (exact: the model is a flow)."""
+    out = q_ref.copy()
+    out[:4] = circle.measure(q_ref, dt)[0]
+    return out
+
+
+def _shift_jacobian(q_ref: np.ndarray, dt: float) -> np.ndarray:
+    """∂ _shift(q_ref, dt) / ∂ q_ref."""
+    M = np.eye(6)
+    M[:4] = circle.jacobian(q_ref, dt)[0]
+    return M
+
+
+def _reference_time(t: np.ndarray) -> float:
+    return float(t.sum() / t.size)
+
+
+def initial_guess(t, Y, sigma_psi: float = 0.0) -> np.ndarray:
+    """Initial guess of q (the state at t = 0), ψ0 wrapped. ``sigma_psi`` only sets how much turn the
+    straight-line check demands."""
+    t, Y = _check_history(t, Y)
+    t_ref = _reference_time(t)
+    q = _shift(_guess_at(t - t_ref, Y, float(sigma_psi))[0], -t_ref)
+    q[3] = circle.wrap_angle(q[3])
+    return q
+
+
+# --------------------------------------------------------------------------------------------------
+# Maximum likelihood
+# --------------------------------------------------------------------------------------------------
+
+
+class _Problem:
+    """Whitened residuals and Jacobian of one history in the reference-time parametrisation.
+
+    The headings are put on one branch, that of the model (ψ_i + 2πk_i nearest h_ψ(q, t_i)), so the
+    iterations need no wrapping; :func:`fit` re-anchors them if the estimate ends off that branch.
+    """
+
+    def __init__(self, tau, Y, sigma):
+        self.tau = tau
+        self.Y = Y.copy()
+        self.sigma = sigma
+        self.w = (1.0 / sigma)[None, :, None]
+        # One buffer [J | r] (N, 4, 7): a single product gives JᵀWJ, JᵀWr and the cost.
+        self.aug = np.empty((tau.size, 4, 7))
+        self.at = None                  # the q of the last evaluation
+        self._r, self._r_at = None, None
+
+    def residual(self, q) -> np.ndarray:
+        """Unweighted residuals (N, 4) at q."""
+        if self.at is q:
+            return self.aug[:, :, 6] * self.sigma
+        if self._r_at is not q:
+            self._r, self._r_at = self.Y - circle.measure(q, self.tau), q
+        return self._r
+
+    def anchor(self, q) -> bool:
+        """Move the headings more than π from q's onto its branch; True if any moved."""
+        d = self.residual(q)[:, 3]
+        off = np.abs(d) > math.pi
+        if off.any():
+            self.Y[off, 3] -= d[off] - circle.wrap_angle(d[off])
+            self.at = self._r_at = None
+            return True
+        return False
+
+    def evaluate(self, q) -> tuple[np.ndarray, np.ndarray, float]:
+        aug = self.aug
+        aug[:, :, :6] = circle.jacobian(q, self.tau)
+        np.subtract(self.Y, circle.measure(q, self.tau), out=aug[:, :, 6])
+        aug *= self.w
+        self.at = q
+        a = aug.reshape(-1, 7)
+        G = a.T @ a
+        return G[:6, :6], G[:6, 6], float(G[6, 6])
+
+
+def _solve(A, g, lam):
+    """Solve (A + λ diag A) Δ = g with Jacobi scaling and Cholesky; None if not positive definite."""
+    d = 1.0 / np.sqrt(np.diag(A))
+    As = A * d[:, None] * d[None, :]
+    if lam:
+        As[np.diag_indices(6)] += lam
+    c, info = lapack.dpotrf(As, lower=0, clean=1)
+    if info != 0:
+        return None
+    x, _ = lapack.dpotrs(c, g * d, lower=0)
+    return x * d
+
+
+def _inverse(A) -> np.ndarray:
+    d = 1.0 / np.sqrt(np.diag(A))
+    c, info = lapack.dpotrf(A * d[:, None] * d[None, :], lower=0, clean=1)
+    if info != 0 or not np.isfinite(d).all():
+        raise EstimationError("the information matrix is singular: the history does not determine the circle")
+    # potrs against I rather than potri: OpenBLAS threads potri, which stalls on a busy machine.
+    inv, _ = lapack.dpotrs(c, _EYE6, lower=0)
+    return inv * d[:, None] * d[None, :]
+
+
+_EYE6 = np.eye(6)
+
+
+def _gauss_newton(prob: _Problem, q: np.ndarray, max_iter: int):
+    """Minimise the cost from q: (q, A, iterations, converged).
+
+    Undamped Gauss–Newton while the cost falls, Levenberg–Marquardt damping when it does not.
+    Converged when the distance still to go, predicted from the step's Mahalanobis length m_k and the
+    observed contraction m_k / m_(k−1), is below STEP_TOL standard deviations, or when the step is at
+    the round-off level of the parameters (which matters only as σ → 0). A final step that small
+    (m_k ≤ FINAL_STEP) is taken without evaluating the Jacobian after it: A is then from the previous
+    iterate, within m_k standard deviations of the estimate, which changes the covariance by a
+    relative O(m_k σ / |q|), far below anything measurable.
+    """
+    A, g, cost = prob.evaluate(q)
+    lam, m_prev = 0.0, math.inf
+    for it in range(1, max_iter + 1):
+        step = _solve(A, g, lam)
+        if step is None:                               # not positive definite: damp harder
+            lam = max(1e-3, 10 * lam)
+            continue
+        m = math.sqrt(max(step @ A @ step, 0.0))
+        to_go = m * min(1.0, m / m_prev) if m_prev < math.inf else m
+        # For σ near 0 the σ-scaled test can sit below double precision; stop at round-off as well.
+        if not (np.abs(step) > ROUNDOFF * np.maximum(np.abs(q), 1.0)).any():
+            return q + step, A, it, True
+        if lam == 0.0 and m_prev < math.inf and m <= FINAL_STEP and to_go <= STEP_TOL:
+            return q + step, A, it, True
+        q_new = q + step
+        if q_new[4] > 0 and q_new[5] * q[5] > 0:
+            A_new, g_new, cost_new = prob.evaluate(q_new)
+        else:                                          # left the domain (v ≤ 0, or ρ through ∞)
+            cost_new = math.inf
+        if cost_new <= cost * (1 + 1e-12):
+            q, A, g, cost = q_new, A_new, g_new, cost_new
+            undamped = lam == 0.0
+            lam = 0.0 if lam < 1e-6 else lam / 10
+            m_prev = m
+            if undamped and to_go <= STEP_TOL:
+                return q, A, it, True
+        elif m <= STEP_TOL:                            # at the round-off floor: nothing left to gain
+            return q, A, it, True
+        else:
+            lam = max(1e-3, 10 * lam)
+            if lam > 1e12:
+                break
+    return q, A, it, False
+
+
+def fit(t, Y, sigma, q0=None, *, t_ref: float | None = None, max_iter: int = MAX_ITER,
+        strict: bool = True) -> CircleFit:
+    """Maximum-likelihood circle from samples ``t`` (N,) and measurements ``Y`` (N, 4) = [x, y, z, ψ]
+    (ψ may be wrapped), with per-channel noise std ``sigma`` (4,).
+
+    ``q0``: initial guess at t = 0 (default: :func:`initial_guess`). ``t_ref``: the reference time of
+    the internal parametrisation (default: the history's mean time). ``strict``: raise
+    :class:`EstimationError` on non-convergence (else return ``converged=False``).
+    """
+    t, Y = _check_history(t, Y)
+    sigma = effective_sigma(sigma)
+    t_ref = _reference_time(t) if t_ref is None else float(t_ref)
+    tau = t - t_ref
+    prob = _Problem(tau, Y, sigma)
+    if q0 is None:
+        q, prob.Y[:, 3] = _guess_at(tau, Y, sigma[3])
+    else:
+        q0 = np.asarray(q0, dtype=float)
+        if q0.shape != (6,) or not np.isfinite(q0).all() or q0[4] <= 0 or q0[5] == 0:
+            raise EstimationError(f"initial guess must be 6 finite numbers with v > 0, rho != 0, got {q0}")
+        q = _shift(q0, t_ref)
+        prob.anchor(q)
+    iterations = 0
+    for _ in range(3):
+        q, A, it, converged = _gauss_newton(prob, q, max_iter - iterations)
+        iterations += it
+        if not (converged and prob.anchor(q)):
+            break
+    if not converged and strict:
+        raise EstimationError(f"the fit did not converge in {iterations} iterations")
+
+    cov_ref = _inverse(A)
+    omega, span = q[4] / q[5], tau[-1] - tau[0]
+    grad_w = np.array([1 / q[5], -omega / q[5]])
+    se_omega = math.sqrt(max(grad_w @ cov_ref[4:, 4:] @ grad_w, 0.0))
+    _check_turn(omega, se_omega, span)
+
+    M = _shift_jacobian(q, -t_ref)
+    q_out = _shift(q, -t_ref)
+    q_out[3] = circle.wrap_angle(q_out[3])
+    cov = M @ cov_ref @ M.T
+    raw = prob.residual(q)
+    sq = raw * raw
+    return CircleFit(q=q_out, cov=0.5 * (cov + cov.T), iterations=iterations, converged=converged,
+                     residual_rms=np.sqrt(sq.sum(axis=0) / t.size), chi2=float(sq.sum(axis=0) @ sigma ** -2),
+                     dof=4 * t.size - 6)
+
+
+def information(q, t, sigma) -> np.ndarray:
+    """Fisher information Jᵀ R⁻¹ J about q of samples at times ``t`` (σ floored as in :func:`fit`)."""
+    w = 1.0 / effective_sigma(sigma)
+    J = (circle.jacobian(np.asarray(q, dtype=float), t) * w[None, :, None]).reshape(-1, 6)
+    return J.T @ J
+
+
+def crlb(q, t, sigma) -> np.ndarray:
+    """Cramér–Rao bound (Jᵀ R⁻¹ J)⁻¹ on unbiased estimates of q (at t = 0) from samples at ``t``.
+    Inverted in the reference-time parametrisation, as in :func:`fit`, and mapped back."""
+    t = np.asarray(t, dtype=float)
+    t_ref = _reference_time(t)
+    q_ref = _shift(np.asarray(q, dtype=float), t_ref)
+    M = _shift_jacobian(q_ref, -t_ref)
+    return M @ _inverse(information(q_ref, t - t_ref, sigma)) @ M.T

@@ -1,0 +1,98 @@
+"""History files: CSV with a header naming the columns t, x, y, z, psi (seed frame, s, m, rad).
+
+Columns may come in any order; every other row is one sample. A bad file raises
+:class:`HistoryFileError` naming the file and the line, e.g. ``h.csv: line 7: psi: not a number: 'abc'``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from roost.errors import InputError
+
+COLUMNS = ("t", "x", "y", "z", "psi")
+
+
+class HistoryFileError(InputError):
+    """A history file that cannot be read; the message names the file and the line."""
+
+
+def write(path: str | Path, t, Y) -> None:
+    """Write samples ``t`` (N,) and ``Y`` (N, 4) = [x, y, z, ψ] with 12 significant digits.
+
+    12 digits keep 10⁻¹⁰ m of a kilometre, far below any noise or the wire's own resolution
+    (GLOBAL_POSITION_INT: 1e-7 degree, about 1 cm), and parse three times faster than the 17 of an
+    exact round trip."""
+    t = np.asarray(t, dtype=float)
+    Y = np.asarray(Y, dtype=float)
+    if t.ndim != 1 or Y.shape != (t.size, 4):
+        raise InputError(f"history to write must be t (N,) and Y (N, 4), got {t.shape} and {Y.shape}")
+    rows = np.column_stack([t, Y]).tolist()
+    text = ",".join(COLUMNS) + "\n" + "".join(",".join(f"{v:.12g}" for v in row) + "\n" for row in rows)
+    try:
+        Path(path).write_text(text)
+    except OSError as exc:
+        raise HistoryFileError(f"{path}: cannot write: {exc.strerror or exc}") from None
+
+
+def read(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(t, Y) from a history file; see the module docstring for the format."""
+    try:
+        text = Path(path).read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise HistoryFileError(f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
+    return parse(text, str(path))
+
+
+def parse(text: str, source: str = "<history>") -> tuple[np.ndarray, np.ndarray]:
+    lines = text.splitlines()
+    if not lines or not lines[0].strip():
+        raise HistoryFileError(f"{source}: line 1: missing header {','.join(COLUMNS)}")
+    header = [h.strip() for h in lines[0].split(",")]
+    if sorted(header) != sorted(COLUMNS):
+        raise HistoryFileError(f"{source}: line 1: header must name the columns {','.join(COLUMNS)}, "
+                               f"got {lines[0].strip()!r}")
+    body = [ln for ln in lines[1:] if ln.strip()]
+    # Fast path: the whole body as one array; anything odd falls through to the row-by-row
+    # check, which finds the first bad line and says what is wrong with it.
+    data = None
+    if len(body) == len(lines) - 1:
+        cells = ",".join(body).split(",")
+        if len(cells) == 5 * len(body):
+            try:
+                data = np.array(cells, dtype=float).reshape(-1, 5)
+            except ValueError:
+                data = None
+            if data is not None and not np.isfinite(data).all():
+                data = None
+    if data is None:
+        data = _parse_rows(lines, header, source)
+    if data.shape[0] == 0:
+        raise HistoryFileError(f"{source}: no samples after the header")
+    if header != list(COLUMNS):
+        data = data[:, [header.index(c) for c in COLUMNS]]
+    return data[:, 0].copy(), data[:, 1:].copy()
+
+
+def _parse_rows(lines: list[str], header: list[str], source: str) -> np.ndarray:
+    rows = []
+    for n, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        cells = line.split(",")
+        if len(cells) != 5:
+            raise HistoryFileError(f"{source}: line {n}: expected 5 columns, got {len(cells)}")
+        row = []
+        for name, cell in zip(header, cells):
+            try:
+                value = float(cell)
+            except ValueError:
+                raise HistoryFileError(f"{source}: line {n}: {name}: not a number: {cell.strip()!r}") from None
+            if not math.isfinite(value):
+                raise HistoryFileError(f"{source}: line {n}: {name}: must be finite, got {cell.strip()}")
+            row.append(value)
+        rows.append(row)
+    return np.array(rows, dtype=float).reshape(-1, 5)
