@@ -63,6 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--monitor", action="store_true", help="open the live monitor too")
     p.add_argument("--link-faults", metavar="SPEC", help="inject loss/duplication/reordering/delay on links")
     p.add_argument("--zenoh", metavar="ENDPOINT", default="tcp/127.0.0.1:7447", help="router endpoint")
+    p.add_argument("--free-ports", action="store_true",
+                   help="give every link a free port (runs and tests that coexist); else ROOST_* or the defaults")
 
     p = sub.add_parser("history", help="write the noisy history the aircraft will broadcast")
     p.add_argument("scenario")
@@ -82,6 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("campaign", help="the closed loop in-process over N seeds")
     p.add_argument("scenario")
     p.add_argument("--runs", type=_positive_int, default=100)
+    p.add_argument("--jobs", type=_positive_int, help="worker processes (default: one per CPU)")
     p.add_argument("--json", action="store_true")
 
     p = sub.add_parser("report", help="regenerate the problem-set report (tables and figures)")
