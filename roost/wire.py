@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mavlink  # the generated dialect only, not mavutil
 
 from roost.frames import LocalFrame, ned_to_seed, seed_to_ned
 
@@ -89,3 +90,206 @@ def quantize_accel(u_seed) -> np.ndarray:
 
 def finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
+
+
+# --- the MAVLink message layer ------------------------------------------------------------------------
+#
+# Builders return pymavlink message objects (the socket layer packs them with its own MAVLink instance,
+# so sequence numbers and, later, signing live in one place). Decoders take a parsed message and return
+# plain values, or raise Reject naming the kind of hostile or unusable input, which the processes
+# count and otherwise ignore.
+
+STATUSTEXT_LEN = 50          # bytes of text per STATUSTEXT; longer texts go out as chunks (MAVLink 2 id/chunk_seq)
+UNKNOWN_U16 = 0xFFFF         # GPS_RAW_INT "unknown" for vel, cog, eph, epv
+ABSURD_ACCEL = 100.0         # m/s²: no setpoint of a multirotor is beyond 10 g; real commands are clipped by the world
+ABSURD_DISTANCE = 100_000.0  # m from the scenario origin: a position beyond it is not a fix of this scenario
+BATTERY_CELLS = 6
+CELL_FULL_MV, CELL_EMPTY_MV = 4200, 3300
+
+
+class Reject(Exception):
+    """A message (or datagram) that must be ignored; ``kind`` is the counter it goes to."""
+
+    def __init__(self, kind: str, detail: str = ""):
+        super().__init__(f"{kind}: {detail}" if detail else kind)
+        self.kind = kind
+
+
+def new_mav(sysid: int, compid: int) -> "mavlink.MAVLink":
+    mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    mav.robust_parsing = True   # bad data comes back as MAVLink_bad_data instead of an exception
+    return mav
+
+
+_BAD_DATA_KINDS = (("CRC", "bad_crc"), ("signature", "bad_signature"), ("prefix", "unparsable"))
+
+
+def parse_datagram(mav: "mavlink.MAVLink", data: bytes) -> tuple[list, list[str]]:
+    """(messages, reject kinds) of one UDP datagram; never raises.
+
+    Each datagram is parsed on its own: a truncated frame at the end of one must not swallow the
+    start of the next, so the parser's buffer is reset first.
+    """
+    mav.buf = bytearray()
+    mav.buf_index = 0
+    mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+    try:
+        parsed = mav.parse_buffer(bytes(data)) or []
+    except Exception:   # robust parsing should not raise; a hostile datagram must never kill the process
+        return [], ["unparsable"]
+    rejects = ["truncated"] if mav.buf_len() > 0 else []
+    msgs = []
+    for m in parsed:
+        if isinstance(m, mavlink.MAVLink_bad_data):
+            reason = str(m.reason)
+            rejects.append(next((k for word, k in _BAD_DATA_KINDS if word in reason), "malformed"))
+        elif isinstance(m, mavlink.MAVLink_unknown):
+            rejects.append("unknown_id")
+        else:
+            msgs.append(m)
+    return msgs, rejects
+
+
+def sender(msg) -> tuple[int, int]:
+    return msg.get_srcSystem(), msg.get_srcComponent()
+
+
+def expect_sender(msg, sysid: int, compid: int) -> None:
+    if sender(msg) != (sysid, compid):
+        raise Reject("wrong_sender", f"{msg.get_type()} from {sender(msg)}")
+
+
+def _finite_or_reject(*values: float) -> None:
+    if not finite(*values):
+        raise Reject("non_finite")
+
+
+def _position_or_reject(frame: LocalFrame, lat_e7: int, lon_e7: int, alt_mm: int) -> np.ndarray:
+    if not (-900_000_000 <= lat_e7 <= 900_000_000 and -1_800_000_000 <= lon_e7 <= 1_800_000_000):
+        raise Reject("out_of_range", "lat/lon")
+    r = position_from_fields(frame, lat_e7, lon_e7, alt_mm)
+    if not (np.all(np.isfinite(r)) and float(np.linalg.norm(r)) <= ABSURD_DISTANCE):
+        raise Reject("out_of_range", "position")
+    return r
+
+
+# builders ------------------------------------------------------------------------------------------
+
+
+def heartbeat(mav_type: int, autopilot: int, state: int = mavlink.MAV_STATE_ACTIVE):
+    base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    if mav_type != mavlink.MAV_TYPE_ONBOARD_CONTROLLER:
+        base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    return mavlink.MAVLink_heartbeat_message(mav_type, autopilot, base, 0, state, 3)
+
+
+def statustexts(severity: int, text: str, ident: int = 0) -> list:
+    """One STATUSTEXT, or for a text over 50 bytes the MAVLink 2 chunks sharing a non-zero id."""
+    raw = text.encode("ascii", "replace")
+    if len(raw) <= STATUSTEXT_LEN:
+        return [mavlink.MAVLink_statustext_message(severity, raw, 0, 0)]
+    ident = (ident % 0xFFFF) + 1
+    chunks = [raw[i:i + STATUSTEXT_LEN] for i in range(0, len(raw), STATUSTEXT_LEN)]
+    return [mavlink.MAVLink_statustext_message(severity, c, ident, k) for k, c in enumerate(chunks)]
+
+
+def global_position(frame: LocalFrame, t: float, xyz_seed, vel_seed=(0.0, 0.0, 0.0), psi: float | None = None):
+    """GLOBAL_POSITION_INT: lat/lon/alt (AMSL mm), relative_alt above the origin, NED velocity cm/s, hdg cdeg."""
+    lat, lon, alt = position_fields(frame, xyz_seed)
+    vn, ve, vd = (int(round(max(-32767.0, min(32767.0, c * 100.0)))) for c in seed_to_ned(vel_seed))
+    hdg = UNKNOWN_U16 if psi is None else heading_cdeg(psi)
+    return mavlink.MAVLink_global_position_int_message(time_ms(t), lat, lon, alt, alt - int(round(frame.alt * 1000.0)),
+                                                       vn, ve, vd, hdg)
+
+
+def attitude(t: float, yaw: float, roll: float = 0.0, pitch: float = 0.0):
+    return mavlink.MAVLink_attitude_message(time_ms(t), roll, pitch, yaw, 0.0, 0.0, 0.0)
+
+
+def local_position(t: float, x_seed):
+    n = seed_to_ned(np.asarray(x_seed[:3], float))
+    v = seed_to_ned(np.asarray(x_seed[3:6], float))
+    return mavlink.MAVLink_local_position_ned_message(time_ms(t), *n.tolist(), *v.tolist())
+
+
+def gps_raw(frame: LocalFrame, t: float, xyz_seed, h_acc_mm: int = 0, v_acc_mm: int = 0):
+    """GPS_RAW_INT: a 3-D fix at sim time t (time_usec = sim µs); velocity, course and DOPs "unknown"."""
+    lat, lon, alt = position_fields(frame, xyz_seed)
+    return mavlink.MAVLink_gps_raw_int_message(int(round(t * 1e6)), mavlink.GPS_FIX_TYPE_3D_FIX, lat, lon, alt,
+                                               UNKNOWN_U16, UNKNOWN_U16, UNKNOWN_U16, UNKNOWN_U16, 255,
+                                               0, h_acc_mm, v_acc_mm, 0, 0, 0)
+
+
+def tick_marker(t: float):
+    """SYSTEM_TIME with time_boot_ms = sim ms: "every input of this control tick has been sent"."""
+    return mavlink.MAVLink_system_time_message(0, time_ms(t))
+
+
+def setpoint(t: float, u_seed, target: tuple[int, int] = (DRONE_SYSID, DRONE_COMPID)):
+    """SET_POSITION_TARGET_LOCAL_NED, acceleration only, answering the tick at sim time t."""
+    afx, afy, afz = (float(a) for a in accel_ned_float32(u_seed))
+    return mavlink.MAVLink_set_position_target_local_ned_message(
+        time_ms(t), target[0], target[1], mavlink.MAV_FRAME_LOCAL_NED, TYPE_MASK_ACCEL_ONLY,
+        0.0, 0.0, 0.0, 0.0, 0.0, 0.0, afx, afy, afz, 0.0, 0.0)
+
+
+def battery_cells_mv(percent: float) -> int:
+    return int(round(CELL_EMPTY_MV + (CELL_FULL_MV - CELL_EMPTY_MV) * max(0.0, min(100.0, percent)) / 100.0))
+
+
+def battery_status(percent: float, low: bool):
+    cells = [battery_cells_mv(percent)] * BATTERY_CELLS + [UNKNOWN_U16] * (10 - BATTERY_CELLS)
+    state = mavlink.MAV_BATTERY_CHARGE_STATE_LOW if low else mavlink.MAV_BATTERY_CHARGE_STATE_OK
+    return mavlink.MAVLink_battery_status_message(0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO,
+                                                  0x7FFF, cells, -1, -1, -1, int(round(percent)), 0, state)
+
+
+def sys_status(percent: float):
+    sensors = mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
+    return mavlink.MAVLink_sys_status_message(sensors, sensors, sensors, 0, battery_cells_mv(percent) * BATTERY_CELLS,
+                                              -1, int(round(percent)), 0, 0, 0, 0, 0, 0)
+
+
+# decoders ------------------------------------------------------------------------------------------
+
+
+def decode_setpoint(msg, target: tuple[int, int] = (DRONE_SYSID, DRONE_COMPID)) -> tuple[float, np.ndarray]:
+    """(sim time of the tick it answers, u in the seed frame) of a guidance setpoint, or Reject."""
+    expect_sender(msg, GUIDANCE_SYSID, GUIDANCE_COMPID)
+    if (msg.target_system, msg.target_component) != target:
+        raise Reject("wrong_target", f"{msg.target_system}/{msg.target_component}")
+    if msg.coordinate_frame != mavlink.MAV_FRAME_LOCAL_NED:
+        raise Reject("wrong_frame", str(msg.coordinate_frame))
+    if msg.type_mask != TYPE_MASK_ACCEL_ONLY:
+        raise Reject("wrong_type_mask", str(msg.type_mask))
+    _finite_or_reject(msg.afx, msg.afy, msg.afz)
+    if max(abs(msg.afx), abs(msg.afy), abs(msg.afz)) > ABSURD_ACCEL:
+        raise Reject("out_of_range", "acceleration")
+    return msg.time_boot_ms / 1000.0, accel_from_ned(msg.afx, msg.afy, msg.afz)
+
+
+def decode_aircraft_sample(frame: LocalFrame, msg) -> tuple[float, np.ndarray]:
+    """(sample time, [x, y, z, ψ]) of the aircraft's GLOBAL_POSITION_INT, or Reject."""
+    expect_sender(msg, AIRCRAFT_SYSID, AIRCRAFT_COMPID)
+    if msg.hdg > 35999:
+        raise Reject("out_of_range", "hdg")
+    r = _position_or_reject(frame, msg.lat, msg.lon, msg.alt)
+    return msg.time_boot_ms / 1000.0, np.array([r[0], r[1], r[2], heading_from_cdeg(msg.hdg)])
+
+
+def decode_gps(frame: LocalFrame, msg) -> tuple[float, np.ndarray]:
+    """(fix time, position in the seed frame) of the drone's GPS_RAW_INT, or Reject."""
+    expect_sender(msg, DRONE_SYSID, DRONE_COMPID)
+    if msg.fix_type < mavlink.GPS_FIX_TYPE_3D_FIX:
+        raise Reject("no_fix")
+    return msg.time_usec / 1e6, _position_or_reject(frame, msg.lat, msg.lon, msg.alt)
+
+
+def decode_tick(msg) -> float:
+    expect_sender(msg, DRONE_SYSID, DRONE_COMPID)
+    return msg.time_boot_ms / 1000.0
+
+
+def is_battery_low(msg) -> bool:
+    expect_sender(msg, DRONE_SYSID, DRONE_COMPID)
+    return msg.charge_state >= mavlink.MAV_BATTERY_CHARGE_STATE_LOW

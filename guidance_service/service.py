@@ -1,0 +1,186 @@
+"""`roost-guidance`: the guidance service process (SPEC §1, §4). A shell around guidance_service.core.
+
+No maths here: it decodes MAVLink, feeds GuidanceCore in the order of roost.closedloop.run, and puts
+the core's answers on the wire and on Zenoh.
+
+- As 1/191 (MAV_TYPE_ONBOARD_CONTROLLER) it sends HEARTBEAT to the drone SITL (--drone-udp) until
+  the drone answers, so the drone learns our address, then at 1 Hz of sim time.
+- It listens for the aircraft (--guidance-udp) but reads that socket only when a tick marker arrives:
+  the drone sends the marker (SYSTEM_TIME, time_boot_ms = sim ms) after the aircraft has acked its
+  broadcasts of the tick, so draining the socket then gives exactly the messages closedloop.run feeds.
+- At the marker of sim time t: aircraft messages → core.on_aircraft_heartbeat/sample(t, ...), then
+  the battery-low event (BATTERY_STATUS charge_state ≥ LOW), then the GPS fix (GPS_RAW_INT), then
+  u = core.tick(t) → SET_POSITION_TARGET_LOCAL_NED answering that tick (same time_boot_ms).
+- Publishes guidance/estimate when the estimate changes, guidance/nav and guidance/plan at 10 Hz of
+  sim time, each core event on `events` and as STATUSTEXT (to the drone and the ground station).
+- Never subscribes to truth/**: only `events`, to learn the verdict, after which it exits.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+from guidance_service.core import GuidanceConfig, GuidanceCore
+from roost import proc, wire
+from roost.bus import Bus, open_client
+from roost.frames import local_frame
+from roost.udp import MavSocket
+
+PROG = "roost-guidance"
+PUBLISH_PERIOD = 0.1       # s of sim time: guidance/nav and guidance/plan
+HELLO_PERIOD = 0.2         # s of wall time between heartbeats until the drone answers
+M = wire.mavlink
+
+
+def build_parser():
+    return proc.parser(PROG, "the guidance service: history, comms-loss detection, estimate, filter, landing")
+
+
+def main(argv: list[str] | None = None) -> int:
+    return proc.main(PROG, build_parser, run, argv)
+
+
+class Service:
+    def __init__(self, args):
+        self.scn, _seed, run_name = proc.load_scenario(args)
+        self.frame = local_frame(self.scn.origin)
+        self.core = GuidanceCore(GuidanceConfig.from_scenario(self.scn))
+        self.aircraft = MavSocket(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID, peer="aircraft",
+                                  bind=proc.endpoint(args, "guidance_udp"))
+        self.drone = MavSocket(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID, peer="drone")
+        self.drone_addr = proc.endpoint(args, "drone_udp")
+        self.gcs = proc.endpoint(args, "gcs_udp")
+        self.bus = Bus(open_client(args.zenoh), run_name)
+        self.verdict = threading.Event()
+        self.t_verdict: float | None = None
+        self.bus.subscribe("events", self._on_event)
+        self.hb = wire.heartbeat(M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID)
+        self.heartbeat = proc.Every(1.0)
+        self.publish = proc.Every(PUBLISH_PERIOD)
+        self.t = -1.0                 # sim time of the last tick handled
+        self.battery_low = False      # announced since the last tick
+        self.fix = None               # (t_fix, r) received since the last tick
+        self.n_events = 0
+        self.fit = None
+        self.busy = proc.BusyClock()
+
+    def _on_event(self, _key: str, payload: dict) -> None:
+        if payload.get("name") == "verdict" and payload.get("source") == "drone":
+            t = payload.get("t")
+            self.t_verdict = float(t) if isinstance(t, (int, float)) else None
+            self.verdict.set()
+
+    # --- inputs ------------------------------------------------------------------------------------
+
+    def _from_drone(self, msg) -> None:
+        kind = msg.get_type()
+        try:
+            if kind == "SYSTEM_TIME":
+                t = wire.decode_tick(msg)
+                if t <= self.t:
+                    raise wire.Reject("stale")
+                self._tick(t)
+            elif kind == "GPS_RAW_INT":
+                self.fix = wire.decode_gps(self.frame, msg)
+            elif kind == "BATTERY_STATUS":
+                self.battery_low = self.battery_low or wire.is_battery_low(msg)
+        except wire.Reject as r:
+            self.drone.reject(r.kind)
+
+    def _from_aircraft(self, msg, t: float) -> None:
+        kind = msg.get_type()
+        try:
+            if kind == "HEARTBEAT":
+                wire.expect_sender(msg, wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID)
+                self.core.on_aircraft_heartbeat(t)
+            elif kind == "GLOBAL_POSITION_INT":
+                t_sample, y = wire.decode_aircraft_sample(self.frame, msg)
+                self.core.on_aircraft_sample(t, t_sample, y)
+        except wire.Reject as r:
+            self.aircraft.reject(r.kind)
+
+    # --- the tick ----------------------------------------------------------------------------------
+
+    def _tick(self, t: float) -> None:
+        w0 = time.perf_counter()
+        self.t = t
+        for msg, _addr in self.aircraft.drain():
+            self._from_aircraft(msg, t)
+        if self.battery_low:
+            self.core.on_battery_low(t)
+            self.battery_low = False
+        if self.fix is not None:
+            self.core.on_gps(*self.fix)
+            self.fix = None
+        u = self.core.tick(t)
+        self.drone.send(wire.setpoint(t, u), self.drone_addr)
+        self._publish(t)
+        self.busy.ticks += 1
+        self.busy.busy += time.perf_counter() - w0
+
+    def _publish(self, t: float) -> None:
+        if self.heartbeat.due(t):
+            self.drone.send(self.hb, self.drone_addr)
+            self.drone.send(self.hb, self.gcs, "gcs")
+        core = self.core
+        for ev in core.events[self.n_events:]:
+            self.n_events += 1
+            severity = M.MAV_SEVERITY_WARNING if ev.name in ("comms_loss", "estimate_failed") else M.MAV_SEVERITY_INFO
+            texts = wire.statustexts(severity, ev.text, self.n_events)
+            self.drone.send_all(texts, self.drone_addr)
+            self.drone.send_all(texts, self.gcs, "gcs")
+            self.bus.put("events", {"t": ev.t, "source": "guidance", "name": ev.name, "text": ev.text})
+        if core.fit is not None and core.fit is not self.fit:
+            self.fit = core.fit
+            self.bus.put("guidance/estimate", core.estimate_message(t))
+        if self.publish.due(t):
+            self.bus.put("guidance/nav", core.nav_message(t))
+            self.bus.put("guidance/plan", core.plan_message(t))
+
+    # --- the loop ----------------------------------------------------------------------------------
+
+    def run(self) -> int:
+        heard = False
+        next_hello = 0.0
+        while not self.verdict.is_set():
+            if not heard and time.perf_counter() >= next_hello:
+                self.drone.send(self.hb, self.drone_addr)
+                next_hello = time.perf_counter() + HELLO_PERIOD
+            for msg, _addr in self.drone.recv(HELLO_PERIOD if not heard else 0.5):
+                if wire.sender(msg) != (wire.DRONE_SYSID, wire.DRONE_COMPID):
+                    self.drone.reject("wrong_sender")
+                    continue
+                heard = True
+                self._from_drone(msg)
+        if self.t_verdict is not None:
+            self.core.on_landed(self.t_verdict)
+        return 0
+
+    def stats(self) -> dict:
+        c = self.core
+        return {"t": self.t, "links": {**self.drone.stats(), **self.aircraft.stats()},
+                "t_comms_loss_detected": c.t_comms_lost, "t_battery_low": c.t_battery_low,
+                "predicted_miss_sigma": c.predicted_sigma,
+                "estimate": c.fit.as_dict() if c.fit is not None else None,
+                "rejected_samples": c.rejected_samples, **self.busy.as_dict()}
+
+    def close(self) -> None:
+        self.bus.put("stats/guidance", self.stats())
+        time.sleep(0.05)   # let the router take the last samples before the session goes
+        self.bus.close()
+        self.aircraft.close()
+        self.drone.close()
+
+
+def run(args) -> int:
+    service = Service(args)
+    try:
+        return service.run()
+    finally:
+        service.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,291 @@
+"""`roost up SCENARIO`: start the router and the three processes, wait for the verdict, stop, summarise.
+
+The Zenoh router is embedded in this process (a router-mode session); aircraft, guidance service and
+drone SITL are separate OS processes (their console scripts) in one new process group of their own.
+They are stopped by signalling that group; if this process dies without cleaning up (even SIGKILL),
+each child sees the write end of a "lifeline" pipe close and exits by itself, so no orphan survives.
+
+The run directory (default runs/<scenario>-<UTC timestamp>/) gets scenario.yaml (a copy of the file),
+summary.json, and one log per process. ``--free-ports`` gives every link a port the OS says is free,
+so that runs (and tests) can coexist; otherwise the endpoints are ROOST_* or the SPEC §4 defaults.
+"""
+
+from __future__ import annotations
+
+import atexit
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import asdict, dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+from roost import proc, scenario
+from roost.bus import Bus, open_router
+from roost.errors import InputError
+from roost.udp import free_port
+
+# name -> (console script, module), in start order: the drone last, it waits for the others.
+PROCESSES = {"guidance": ("roost-guidance", "guidance_service.service"),
+             "aircraft": ("roost-aircraft", "sitl.aircraft"),
+             "drone": ("roost-drone", "sitl.drone")}
+STATS_WAIT = 5.0     # wall s to wait for every process's stats after the verdict
+STOP_WAIT = 3.0      # wall s between SIGTERM and SIGKILL
+
+
+@dataclass(frozen=True)
+class Endpoints:
+    zenoh: str
+    guidance_udp: str
+    drone_udp: str
+    gcs_udp: str
+
+    @classmethod
+    def choose(cls, zenoh: str, free: bool) -> "Endpoints":
+        if free:
+            udp = [f"127.0.0.1:{free_port()}" for _ in range(3)]
+            return cls(f"tcp/127.0.0.1:{free_port(kind=1)}", *udp)
+        if zenoh == proc.DEFAULTS["zenoh"]:
+            zenoh = proc.env_or("zenoh", zenoh)
+        return cls(zenoh, *(proc.env_or(n, proc.DEFAULTS[n]) for n in ("guidance_udp", "drone_udp", "gcs_udp")))
+
+    def argv(self) -> list[str]:
+        return ["--zenoh", self.zenoh, "--guidance-udp", self.guidance_udp, "--drone-udp", self.drone_udp,
+                "--gcs-udp", self.gcs_udp]
+
+
+def script(name: str, module: str) -> list[str]:
+    """The console script of this environment, or ``python -m module`` when it is not installed."""
+    exe = Path(sys.executable).with_name(name)
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", module]
+
+
+class Group:
+    """The child processes: one process group, one lifeline, stopped together."""
+
+    def __init__(self, log_dir: Path):
+        self.log_dir = log_dir
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.pgid: int | None = None
+        self._read, self._write = os.pipe()
+
+    def start(self, name: str, argv: list[str], env: dict | None = None) -> subprocess.Popen:
+        log = open(self.log_dir / f"{name}.log", "wb")
+        p = subprocess.Popen(argv + ["--lifeline", str(self._read)], stdin=subprocess.DEVNULL, stdout=log,
+                             stderr=subprocess.STDOUT, pass_fds=(self._read,), env=env,
+                             process_group=0 if self.pgid is None else self.pgid)
+        log.close()
+        if self.pgid is None:
+            self.pgid = p.pid
+        self.procs[name] = p
+        return p
+
+    def wait(self, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        for p in self.procs.values():
+            try:
+                p.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                return False
+        return True
+
+    def stop(self) -> None:
+        if self.pgid is not None:
+            for sig in (signal.SIGTERM, signal.SIGKILL):
+                try:
+                    os.killpg(self.pgid, sig)
+                except ProcessLookupError:
+                    break
+                if self.wait(STOP_WAIT):
+                    break
+            for p in self.procs.values():
+                if p.poll() is None:
+                    p.kill()
+                    p.wait()
+        for fd in (self._read, self._write):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        self._read = self._write = -1
+        self.pgid = None
+
+    def log_tail(self, name: str, lines: int = 5) -> str:
+        try:
+            text = (self.log_dir / f"{name}.log").read_text(errors="replace").strip().splitlines()
+        except OSError:
+            return ""
+        return " | ".join(text[-lines:])
+
+
+class Collector:
+    """What the launcher hears on Zenoh: the verdict, the events, each process's final stats."""
+
+    def __init__(self, bus: Bus):
+        self.verdict: dict | None = None
+        self.events: list[dict] = []
+        self.stats: dict[str, dict] = {}
+        self.done = threading.Event()
+        self._lock = threading.Lock()
+        bus.subscribe("events", self._on_event)
+        bus.subscribe("stats/*", self._on_stats)
+
+    def _on_event(self, _key: str, payload: dict) -> None:
+        with self._lock:
+            self.events.append(payload)
+            if payload.get("name") == "verdict" and payload.get("source") == "drone":
+                self.verdict = payload
+                self.done.set()
+
+    def _on_stats(self, key: str, payload: dict) -> None:
+        with self._lock:
+            self.stats[key.rsplit("/", 1)[-1]] = payload
+
+    def first_event(self, name: str) -> dict | None:
+        with self._lock:
+            return next((e for e in self.events if e.get("name") == name), None)
+
+
+def summary(scn, seed: int, run: str, verdict: dict | None, stats: dict, total_wall: float, speedup: float) -> dict:
+    """The SPEC §5 summary from the verdict and the processes' final stats."""
+    drone, guidance = stats.get("drone", {}), stats.get("guidance", {})
+    v = verdict or {}
+    contact = v.get("miss_distance") is not None
+    sim_time, wall = drone.get("sim_time"), drone.get("run_wall_time")
+    return {
+        "scenario": scn.name,
+        "seed": seed,
+        "run": run,
+        "outcome": v.get("outcome"),
+        "reason": v.get("reason", "no verdict" if verdict is None else ""),
+        "t_comms_loss_detected": guidance.get("t_comms_loss_detected"),
+        "t_battery_low": drone.get("t_battery_low"),
+        "touchdown_time": v.get("t") if contact else None,
+        "miss_distance": v.get("miss_distance"),
+        "touchdown_relative_speed": v.get("relative_speed"),
+        "predicted_miss_sigma": guidance.get("predicted_miss_sigma"),
+        "estimate": guidance.get("estimate"),
+        "sim_time": sim_time,
+        "wall_time": wall,                       # the lockstep, tick 0 to the verdict
+        "realtime_factor": sim_time / wall if sim_time and wall else None,
+        "total_wall_time": total_wall,           # including start-up and shut-down
+        "speedup": "max" if speedup == float("inf") else speedup,
+        "links": {name: s.get("links", {}) for name, s in stats.items()},
+        "processes": {name: {k: s.get(k) for k in ("ticks", "busy_us_per_tick", "cpu_us_per_tick")}
+                      for name, s in stats.items()},
+    }
+
+
+def _fmt(x, spec: str = ".2f", unit: str = "") -> str:
+    return "—" if x is None else f"{x:{spec}}{unit}"
+
+
+def render(s: dict, run_dir: Path) -> str:
+    est = (s.get("estimate") or {}).get("q") or {}
+    lines = [
+        f"roost up {s['scenario']} (seed {s['seed']}, speedup {s['speedup']}): {str(s['outcome']).upper()}"
+        + (f" ({s['reason']})" if s.get("reason") else ""),
+        f"  comms loss detected  {_fmt(s['t_comms_loss_detected'], '.2f', ' s')}",
+        f"  battery low          {_fmt(s['t_battery_low'], '.2f', ' s')}",
+        f"  touchdown            {_fmt(s['touchdown_time'], '.2f', ' s')}",
+        f"  miss distance        {_fmt(s['miss_distance'], '.3f', ' m')}   "
+        f"(predicted sigma {_fmt(s['predicted_miss_sigma'], '.3f', ' m')})",
+        f"  relative speed       {_fmt(s['touchdown_relative_speed'], '.3f', ' m/s')}",
+        "  estimate             " + (", ".join(f"{k}={v:.3f}" for k, v in est.items()) if est else "—"),
+        f"  sim {_fmt(s['sim_time'], '.1f', ' s')} in {_fmt(s['wall_time'], '.2f', ' s')} wall: "
+        f"real-time factor {_fmt(s['realtime_factor'], '.1f')}",
+    ]
+    for name, links in sorted(s["links"].items()):
+        parts = []
+        for peer, c in sorted(links.items()):
+            rej = sum(c.get("rejected", {}).values())
+            parts.append(f"{peer}: {c.get('sent', 0)} sent, {c.get('received', 0)} received, {rej} rejected")
+        lines.append(f"  {name:<9} " + "; ".join(parts))
+    lines.append(f"  run directory        {run_dir}")
+    return "\n".join(lines)
+
+
+def _exit_on_signal(signum, frame):
+    raise SystemExit(128 + signum)   # unwinds through cmd_up's finally, which stops the children
+
+
+def _run_name(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", text)
+
+
+def cmd_up(args) -> int:
+    scn = scenario.load(args.scenario)
+    if getattr(args, "link_faults", None):
+        raise InputError("--link-faults: link fault injection is not available yet")
+    seed = scn.seed if args.seed is None else int(args.seed)
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    run = _run_name(os.environ.get("ROOST_RUN") or f"{scn.name}-{stamp}-{os.getpid()}")
+    run_dir = Path(args.run_dir) if args.run_dir else Path("runs") / f"{scn.name}-{stamp}"
+    ep = Endpoints.choose(args.zenoh, getattr(args, "free_ports", False))
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--run-dir {run_dir}: cannot create: {exc.strerror or exc}") from None
+    shutil.copyfile(scenario.resolve(args.scenario), run_dir / "scenario.yaml")
+    try:
+        router = open_router(ep.zenoh)
+    except Exception as exc:   # zenoh's own error type: a taken or malformed endpoint
+        raise InputError(f"--zenoh {ep.zenoh}: cannot listen: {exc}") from None
+    bus = Bus(router, run)
+    collector = Collector(bus)
+    group = Group(run_dir)
+    atexit.register(group.stop)
+    previous = signal.signal(signal.SIGTERM, _exit_on_signal)
+    start = time.perf_counter()
+    try:
+        common = [str(scenario.resolve(args.scenario)), "--seed", str(seed), "--run", run, *ep.argv()]
+        speed = "max" if args.speedup == float("inf") else repr(args.speedup)
+        for name, (exe, module) in PROCESSES.items():
+            extra = ["--speedup", speed] if name == "drone" else []
+            group.start(name, script(exe, module) + common + extra)
+        if getattr(args, "monitor", False):
+            group.start("monitor", script("roost", "roost.cli") + ["monitor", "--zenoh", ep.zenoh, "--run", run])
+        failure = _wait_verdict(collector, group, scn, args.speedup)
+        deadline = time.monotonic() + STATS_WAIT
+        while time.monotonic() < deadline and not {"drone", "guidance", "aircraft"} <= set(collector.stats):
+            time.sleep(0.02)
+        group.wait(STOP_WAIT)
+    finally:
+        group.stop()
+        atexit.unregister(group.stop)
+        signal.signal(signal.SIGTERM, previous)
+        bus.close()
+    s = summary(scn, seed, run, collector.verdict, dict(collector.stats), time.perf_counter() - start, args.speedup)
+    s["run_dir"] = str(run_dir)
+    s["endpoints"] = asdict(ep)
+    if failure:
+        s["error"] = failure
+    text = json.dumps(s, indent=2, allow_nan=False, default=str)
+    (run_dir / "summary.json").write_text(text + "\n")
+    if args.summary:
+        Path(args.summary).write_text(text + "\n")
+    print(render(s, run_dir))
+    if failure:
+        print(f"roost up: error: {failure}", file=sys.stderr)
+    return 0 if s["outcome"] == "landed" else 1
+
+
+def _wait_verdict(collector: Collector, group: Group, scn, speedup: float) -> str | None:
+    """None once the verdict is in; else why there will be none (a process died, or far too slow)."""
+    limit = scn.sim.duration / min(speedup, 10.0) + 120.0
+    deadline = time.monotonic() + limit
+    while not collector.done.wait(0.1):
+        for name, p in group.procs.items():
+            if p.poll() is not None and name != "monitor" and not collector.done.is_set():
+                collector.done.wait(1.0)   # a verdict may still be in flight from a process that just ended
+                if not collector.done.is_set():
+                    return f"{name} exited with status {p.returncode} before a verdict: {group.log_tail(name)}"
+        if time.monotonic() > deadline:
+            return f"no verdict after {limit:.0f} s of wall time"
+    return None

@@ -1,0 +1,138 @@
+"""What the process shells share: their command line and ROOST_* environment, start-up and shut-down.
+
+Each process (roost-aircraft, roost-drone, roost-guidance, roost-router) takes its endpoints from its
+command line, else from the environment (docker-compose sets these), else from the SPEC §4 defaults:
+
+| option            | environment          | default             | meaning                                          |
+|-------------------|----------------------|---------------------|--------------------------------------------------|
+| SCENARIO          | ROOST_SCENARIO       | (required)          | scenario file, or a name in scenarios/           |
+| --seed            | ROOST_SEED           | the scenario's      | seed of every random draw                        |
+| --run             | ROOST_RUN            | the scenario's name | Zenoh keys are roost/<run>/...                   |
+| --zenoh           | ROOST_ZENOH          | tcp/127.0.0.1:7447  | router endpoint                                  |
+| --guidance-udp    | ROOST_GUIDANCE_UDP   | 127.0.0.1:14560     | the guidance service listens here for the aircraft |
+| --drone-udp       | ROOST_DRONE_UDP      | 127.0.0.1:14540     | the drone SITL listens here for the guidance service |
+| --gcs-udp         | ROOST_GCS_UDP        | 127.0.0.1:14550     | both vehicles send ground-station traffic here   |
+
+A listener binds to the address its host name resolves to (so in docker-compose the service name
+``guidance`` works for both the guidance service and the aircraft that sends to it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+import threading
+import time
+from typing import Callable
+
+from roost import wire
+from roost.errors import InputError
+from roost.udp import Address, format_endpoint, parse_endpoint
+
+ENV = {"scenario": "ROOST_SCENARIO", "seed": "ROOST_SEED", "run": "ROOST_RUN", "zenoh": "ROOST_ZENOH",
+       "guidance_udp": "ROOST_GUIDANCE_UDP", "drone_udp": "ROOST_DRONE_UDP", "gcs_udp": "ROOST_GCS_UDP",
+       "speedup": "ROOST_SPEEDUP"}
+DEFAULTS = {"zenoh": wire.ZENOH_ROUTER, "guidance_udp": format_endpoint(wire.AIRCRAFT_TO_GUIDANCE),
+            "drone_udp": format_endpoint(wire.GUIDANCE_TO_DRONE), "gcs_udp": format_endpoint(wire.GROUND_STATION)}
+
+
+def env_or(name: str, default=None):
+    value = os.environ.get(ENV[name], "")
+    return value if value != "" else default
+
+
+def parser(prog: str, description: str, *, scenario: bool = True) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=prog, description=description)
+    if scenario:
+        p.add_argument("scenario", nargs="?", default=env_or("scenario"),
+                       help=f"scenario file or name (env {ENV['scenario']})")
+        p.add_argument("--seed", type=int, default=env_or("seed"), help=f"override the scenario's seed (env {ENV['seed']})")
+        p.add_argument("--run", default=env_or("run"), help=f"run name of the Zenoh keys (env {ENV['run']})")
+    p.add_argument("--zenoh", default=env_or("zenoh", DEFAULTS["zenoh"]), metavar="ENDPOINT",
+                   help=f"Zenoh router endpoint (env {ENV['zenoh']})")
+    for name, what in (("guidance_udp", "the guidance service listens for the aircraft"),
+                       ("drone_udp", "the drone SITL listens for the guidance service"),
+                       ("gcs_udp", "ground-station traffic goes")):
+        flag = "--" + name.replace("_", "-")
+        p.add_argument(flag, default=env_or(name, DEFAULTS[name]), metavar="HOST:PORT",
+                       help=f"where {what} (env {ENV[name]}, default {DEFAULTS[name]})")
+    p.add_argument("--lifeline", type=int, help=argparse.SUPPRESS)   # fd whose EOF means "the launcher died"
+    return p
+
+
+def endpoint(args, name: str) -> Address:
+    return parse_endpoint(getattr(args, name), "--" + name.replace("_", "-"))
+
+
+def load_scenario(args):
+    """(scenario, seed, run name) from the parsed options; InputError when missing or bad."""
+    from roost.scenario import load
+    if not args.scenario:
+        raise InputError(f"no scenario: give SCENARIO or set {ENV['scenario']}")
+    scn = load(args.scenario)
+    seed = scn.seed if args.seed is None else int(args.seed)
+    return scn, seed, args.run or scn.name
+
+
+def _terminate(signum, frame):
+    raise SystemExit(128 + signum)
+
+
+def _watch_lifeline(fd: int) -> None:
+    try:
+        while os.read(fd, 64):
+            pass
+    except OSError:
+        pass
+    os.kill(os.getpid(), signal.SIGTERM)
+    time.sleep(3.0)       # the main thread had its chance to close cleanly
+    os._exit(1)
+
+
+def main(prog: str, build: Callable[[], argparse.ArgumentParser], body: Callable[[argparse.Namespace], int],
+         argv: list[str] | None = None) -> int:
+    """Parse, install the shut-down handlers, run ``body``; InputError → one stderr line, exit 2."""
+    args = build().parse_args(argv)
+    signal.signal(signal.SIGTERM, _terminate)
+    if args.lifeline is not None:
+        threading.Thread(target=_watch_lifeline, args=(args.lifeline,), daemon=True).start()
+    try:
+        return int(body(args) or 0)
+    except InputError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+class Every:
+    """A sim-time schedule: ``due(t)`` is True at the first call at or after each multiple of ``period``."""
+
+    def __init__(self, period: float):
+        self.period = period
+        self._k = 0
+
+    def due(self, t: float) -> bool:
+        if t + 1e-9 < self._k * self.period:
+            return False
+        while self._k * self.period <= t + 1e-9:
+            self._k += 1
+        return True
+
+
+class BusyClock:
+    """Wall time a process spends working (not waiting), per control tick, for stats/<process>."""
+
+    def __init__(self):
+        self.busy = 0.0
+        self.ticks = 0
+        self._cpu0 = time.process_time()
+        self._wall0 = time.perf_counter()
+
+    def as_dict(self) -> dict:
+        n = max(1, self.ticks)
+        return {"ticks": self.ticks, "busy_us_per_tick": 1e6 * self.busy / n,
+                "cpu_us_per_tick": 1e6 * (time.process_time() - self._cpu0) / n,
+                "wall_time": time.perf_counter() - self._wall0}

@@ -1,0 +1,101 @@
+"""`roost-aircraft`: the aircraft simulator process (SPEC §1, §4). A shell around sitl.aircraft_sim.
+
+On each `clock` tick it puts on the wire every broadcast that is due (AircraftSim.due), to the
+guidance service and to the ground-station port, then publishes `aircraft/ack` so the drone SITL,
+which waits for that ack only at ticks where it knows something is due, can go on in lockstep.
+
+What goes on the wire, from sysid 2 / compid 1:
+- HEARTBEAT at 1 Hz of sim time, MAV_TYPE_FIXED_WING, until t_comms_loss;
+- at each history sample time, GLOBAL_POSITION_INT whose lat/lon/alt and hdg carry the noisy
+  (x, y, z, ψ) and whose time_boot_ms is the sample time, and ATTITUDE with yaw = the noisy ψ.
+  The velocity fields are 0 and roll/pitch are 0: the experiment's measurement is (x, y, z, ψ) only,
+  and broadcasting the aircraft's true speed would hand the estimator a parameter it must estimate.
+After t_comms_loss it is silent on MAVLink and keeps publishing `truth/aircraft` (10 Hz of sim time).
+A repeated clock tick (the drone retries when an ack is late) is acked again and sends nothing new.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import sys
+import threading
+import time
+
+from roost import proc, wire
+from roost.bus import Bus, open_client
+from roost.frames import local_frame
+from roost.udp import MavSocket
+from sitl.aircraft_sim import AircraftSim, Heartbeat
+
+PROG = "roost-aircraft"
+TRUTH_PERIOD = 0.1   # s of sim time between truth/aircraft samples
+
+
+def build_parser():
+    return proc.parser(PROG, "the aircraft simulator: flies the circle, broadcasts until comms loss")
+
+
+def main(argv: list[str] | None = None) -> int:
+    return proc.main(PROG, build_parser, run, argv)
+
+
+def _clock(payload: dict) -> tuple[int, float] | None:
+    tick, t = payload.get("tick"), payload.get("t")
+    if isinstance(tick, int) and isinstance(t, (int, float)) and math.isfinite(t):
+        return tick, float(t)
+    return None
+
+
+def run(args) -> int:
+    scn, seed, run_name = proc.load_scenario(args)
+    frame = local_frame(scn.origin)
+    sim = AircraftSim(scn, seed)
+    guidance, gcs = proc.endpoint(args, "guidance_udp"), proc.endpoint(args, "gcs_udp")
+    sock = MavSocket(wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID, peer="guidance")
+    bus = Bus(open_client(args.zenoh), run_name)
+    clock: queue.SimpleQueue = queue.SimpleQueue()
+    stop = threading.Event()
+    bus.subscribe("clock", lambda _k, p: clock.put(p))
+    bus.subscribe("events", lambda _k, p: stop.set() if p.get("name") == "verdict" else None)
+    hb = wire.heartbeat(wire.mavlink.MAV_TYPE_FIXED_WING, wire.mavlink.MAV_AUTOPILOT_GENERIC)
+    truth_every = proc.Every(TRUTH_PERIOD)
+    busy = proc.BusyClock()
+    last_tick, t = -1, 0.0
+    try:
+        while not stop.is_set():
+            try:
+                tick_t = _clock(clock.get(timeout=0.2))
+            except queue.Empty:
+                continue
+            if tick_t is None:
+                continue
+            w0 = time.perf_counter()
+            tick, t = tick_t
+            if tick <= last_tick:
+                bus.put("aircraft/ack", {"t": t, "tick": tick})
+                continue
+            last_tick = tick
+            due = sim.due(t)
+            for m in due:
+                msgs = [hb] if isinstance(m, Heartbeat) else [
+                    wire.global_position(frame, m.t, m.y[:3], psi=float(m.y[3])), wire.attitude(m.t, float(m.y[3]))]
+                sock.send_all(msgs, guidance, "guidance")
+                sock.send_all(msgs, gcs, "gcs")
+            if due:
+                bus.put("aircraft/ack", {"t": t, "tick": tick})
+            if truth_every.due(t):
+                pos, vel, psi = sim.truth(t)
+                bus.put("truth/aircraft", {"t": t, "position": pos, "velocity": vel, "psi": psi})
+            busy.ticks += 1
+            busy.busy += time.perf_counter() - w0
+    finally:
+        bus.put("stats/aircraft", {"t": t, "links": sock.stats(), **busy.as_dict()})
+        time.sleep(0.05)   # let the router take the last samples before the session goes
+        bus.close()
+        sock.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,304 @@
+"""`roost-drone`: the drone SITL process (SPEC §1, §4, §6). A shell around sitl.world.DroneWorld.
+
+It owns the sim clock and runs the lockstep schedule of roost.closedloop.run, one control tick k at
+sim time t at a time:
+
+1. publish `clock` {t, tick: k};
+2. if the aircraft has broadcasts due at t (known from a private AircraftSim of the same scenario and
+   seed: the schedule, not the data), wait for `aircraft/ack` {tick: k}, republishing the clock while
+   waiting, so the aircraft's datagrams are in the guidance service's socket before step 5;
+3. at the battery-low event, STATUSTEXT (WARNING) and BATTERY_STATUS with charge_state LOW;
+4. when a fix is due, GPS_RAW_INT (3-D fix, time_usec = sim µs, vel/cog/eph/epv unknown);
+5. the tick marker: SYSTEM_TIME with time_boot_ms = sim ms of t;
+6. wait for the SET_POSITION_TARGET_LOCAL_NED whose time_boot_ms is that of t (type_mask 3135,
+   MAV_FRAME_LOCAL_NED, from 1/191 to 1/1: anything else is counted by kind and ignored), then
+   world.command(u, t) and world.advance().
+
+The guidance service is whoever sends valid setpoints/heartbeats as 1/191 to our port: we answer that
+address (PX4's offboard convention). A wall-clock timeout on step 6 keeps a dead guidance service from
+hanging the world: the drone then stops waiting (until it hears a setpoint again) and the world's
+failsafe flies (hold the last setpoint 0.5 s of sim time, then brake to hover). ``--speedup N`` paces
+the same lockstep at N × wall time; ``max`` runs it as fast as the processes allow.
+
+Ground stations (--gcs-udp) get HEARTBEAT, SYS_STATUS, BATTERY_STATUS at 1 Hz, GLOBAL_POSITION_INT,
+LOCAL_POSITION_NED and ATTITUDE at 10 Hz of sim time (true state: this is the simulator speaking),
+GPS_RAW_INT, and STATUSTEXT for every event. The verdict goes out as STATUSTEXT and on `events`,
+then `stats/drone`, and the process exits 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import threading
+import time
+
+import numpy as np
+
+from roost import proc, wire
+from roost.bus import Bus, open_client
+from roost.frames import local_frame
+from roost.udp import MavSocket
+from sitl.aircraft_sim import AircraftSim
+from sitl.judge import LANDED
+from sitl.world import DroneWorld
+
+PROG = "roost-drone"
+TELEMETRY_PERIOD = 0.1   # s of sim time: position telemetry and truth/drone
+STATUS_PERIOD = 1.0      # s of sim time: heartbeat, SYS_STATUS, BATTERY_STATUS
+ACK_RETRY = 0.05         # s of wall time between clock republications while waiting for the aircraft
+M = wire.mavlink
+
+
+def _speedup(text: str) -> float:
+    if str(text).strip().lower() == "max":
+        return math.inf
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number or 'max', got {text!r}") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be > 0 or 'max', got {text!r}")
+    return value
+
+
+def build_parser():
+    p = proc.parser(PROG, "the drone SITL: sim clock, dynamics, GPS, battery, failsafe, judge")
+    p.add_argument("--speedup", type=_speedup, default=_speedup(proc.env_or("speedup", "max")), metavar="N|max",
+                   help=f"sim seconds per wall second, or max (env {proc.ENV['speedup']})")
+    p.add_argument("--command-timeout", type=float, default=2.0, metavar="S",
+                   help="wall seconds to wait for a tick's setpoint before flying on without it")
+    p.add_argument("--startup-timeout", type=float, default=60.0, metavar="S",
+                   help="wall seconds to wait for the guidance service and the aircraft at start")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    return proc.main(PROG, build_parser, run, argv)
+
+
+class AckWaiter:
+    """The aircraft's acks, from the Zenoh callback thread to the lockstep loop."""
+
+    def __init__(self):
+        self._cond = threading.Condition()
+        self._acked: set[int] = set()
+
+    def on_ack(self, _key: str, payload: dict) -> None:
+        tick = payload.get("tick")
+        if isinstance(tick, int):
+            with self._cond:
+                self._acked.add(tick)
+                self._cond.notify_all()
+
+    def wait(self, tick: int, timeout: float, retry) -> bool:
+        deadline = time.perf_counter() + timeout
+        with self._cond:
+            while tick not in self._acked:
+                left = deadline - time.perf_counter()
+                if left <= 0:
+                    return False
+                if not self._cond.wait(min(left, ACK_RETRY)):
+                    retry()
+            self._acked.discard(tick)
+            return True
+
+
+class Drone:
+    def __init__(self, args):
+        self.scn, seed, run_name = proc.load_scenario(args)
+        self.args = args
+        self.frame = local_frame(self.scn.origin)
+        self.world = DroneWorld(self.scn, seed)
+        self.schedule = AircraftSim(self.scn, seed)
+        self.gcs = proc.endpoint(args, "gcs_udp")
+        self.sock = MavSocket(wire.DRONE_SYSID, wire.DRONE_COMPID, peer="guidance", bind=proc.endpoint(args, "drone_udp"))
+        self.bus = Bus(open_client(args.zenoh), run_name)
+        self.acks = AckWaiter()
+        self.bus.subscribe("aircraft/ack", self.acks.on_ack)
+        self.guidance: tuple[str, int] | None = None   # learnt from its packets
+        self.guidance_lost = False
+        self.aircraft_lost = False
+        self.t_battery_low: float | None = None
+        self.busy = proc.BusyClock()
+        self.telemetry = proc.Every(TELEMETRY_PERIOD)
+        self.status = proc.Every(STATUS_PERIOD)
+        self.hb = wire.heartbeat(M.MAV_TYPE_OCTOROTOR, M.MAV_AUTOPILOT_GENERIC)
+        g = self.scn.drone.gps.noise_cov
+        self.h_acc_mm = int(round(1000 * math.sqrt(0.5 * (g[0, 0] + g[1, 1]))))
+        self.v_acc_mm = int(round(1000 * math.sqrt(g[2, 2])))
+        self.n_text = 0
+        self.was_failsafe = False
+        self._waited = 0.0   # wall s spent blocked on the aircraft and the guidance service (not busy)
+
+    # --- messages in -------------------------------------------------------------------------------
+
+    def _handle(self, msg, addr, want_ms: int | None) -> np.ndarray | None:
+        """Learn the guidance service's address; return u if msg is the setpoint for tick ``want_ms``."""
+        kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            if wire.sender(msg) == (wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID):
+                self.guidance = addr
+            return None
+        if kind != "SET_POSITION_TARGET_LOCAL_NED":
+            return None
+        try:
+            t_cmd, u = wire.decode_setpoint(msg)
+        except wire.Reject as r:
+            self.sock.reject(r.kind)
+            return None
+        self.guidance = addr
+        if want_ms is None or msg.time_boot_ms != want_ms:
+            self.sock.reject("stale")
+            return None
+        return u
+
+    def _wait_setpoint(self, t: float) -> np.ndarray | None:
+        want = wire.time_ms(t)
+        timeout = 0.0 if self.guidance_lost else self.args.command_timeout
+        deadline = time.perf_counter() + timeout
+        while True:
+            left = deadline - time.perf_counter()
+            for msg, addr in self.sock.recv(max(0.0, left)):
+                u = self._handle(msg, addr, want)
+                if u is not None:
+                    if self.guidance_lost:
+                        self.guidance_lost = False
+                        self._event(t, "guidance_restored", "guidance service heard again")
+                    return u
+            if left <= 0:
+                break
+        # Non-blocking pass: a setpoint may be queued behind what we read.
+        for msg, addr in self.sock.drain():
+            u = self._handle(msg, addr, want)
+            if u is not None:
+                return u
+        if not self.guidance_lost:
+            self.guidance_lost = True
+            self._event(t, "guidance_timeout", f"no setpoint within {self.args.command_timeout:g} s wall: "
+                                               "flying on, failsafe after 0.5 s")
+        return None
+
+    def wait_for_guidance(self) -> None:
+        deadline = time.perf_counter() + self.args.startup_timeout
+        while self.guidance is None and time.perf_counter() < deadline:
+            for msg, addr in self.sock.recv(0.2):
+                self._handle(msg, addr, None)
+
+    # --- messages out ------------------------------------------------------------------------------
+
+    def _to_all(self, msgs) -> None:
+        self.sock.send_all(msgs, self.guidance, "guidance")
+        self.sock.send_all(msgs, self.gcs, "gcs")
+
+    def _event(self, t: float, name: str, text: str, severity: int = M.MAV_SEVERITY_INFO, **extra) -> None:
+        self.n_text += 1
+        self._to_all(wire.statustexts(severity, text, self.n_text))
+        self.bus.put("events", {"t": t, "source": "drone", "name": name, "text": text, **extra})
+
+    def _telemetry(self, t: float) -> None:
+        w = self.world
+        if self.status.due(t):
+            self._to_all([self.hb])
+            pct = w.battery()
+            self.sock.send_all([wire.sys_status(pct), wire.battery_status(pct, self.t_battery_low is not None)],
+                               self.gcs, "gcs")
+        if self.telemetry.due(t):
+            x = w.x
+            psi = math.atan2(x[4], x[3]) if math.hypot(x[3], x[4]) > 0.1 else 0.0
+            self.sock.send_all([wire.global_position(self.frame, t, x[:3], x[3:], psi), wire.local_position(t, x),
+                                wire.attitude(t, psi)], self.gcs, "gcs")
+            self.bus.put("truth/drone", {"t": t, "position": x[:3], "velocity": x[3:], "u": w.effective_command(),
+                                         "failsafe": w.failsafe, "battery": w.battery()})
+        if w.failsafe and not self.was_failsafe:
+            self._event(t, "failsafe", "command lost: braking to hover", M.MAV_SEVERITY_WARNING)
+        self.was_failsafe = w.failsafe
+
+    # --- the lockstep ------------------------------------------------------------------------------
+
+    def tick(self, k: int) -> object:
+        w = self.world
+        t = w.t
+        self.bus.put("clock", {"t": t, "tick": k})
+        if self.schedule.due(t):
+            timeout = self.args.startup_timeout if k == 0 else self.args.command_timeout
+            if self.aircraft_lost:
+                timeout = 0.0
+            w0 = time.perf_counter()
+            acked = self.acks.wait(k, timeout, lambda: self.bus.put("clock", {"t": t, "tick": k}))
+            self._waited += time.perf_counter() - w0
+            if not acked:
+                if not self.aircraft_lost:
+                    self.aircraft_lost = True
+                    self._event(t, "aircraft_timeout", "no ack from the aircraft simulator: going on without it")
+        if w.battery_low_due():
+            self.t_battery_low = t
+            self._to_all([wire.battery_status(w.battery(), True)])
+            self._event(t, "battery_low", f"battery low ({w.battery():.0f}%): landing", M.MAV_SEVERITY_WARNING)
+        fix = w.gps_fix()
+        if fix is not None:
+            gps = wire.gps_raw(self.frame, t, fix, self.h_acc_mm, self.v_acc_mm)
+            self._to_all([gps])
+        self.sock.send(wire.tick_marker(t), self.guidance, "guidance")
+        w0 = time.perf_counter()
+        u = self._wait_setpoint(t)
+        self._waited += time.perf_counter() - w0
+        if u is not None:
+            w.command(u, t)
+        self._telemetry(t)
+        return w.advance()
+
+    def run(self) -> int:
+        self.wait_for_guidance()
+        if self.guidance is None:
+            self._event(0.0, "guidance_timeout", "no guidance service heartbeat at start: flying without it")
+            self.guidance_lost = True
+        speedup = self.args.speedup
+        wall0 = time.perf_counter()
+        k = 0
+        verdict = None
+        while verdict is None:
+            w0 = time.perf_counter()
+            waited0 = self._waited
+            verdict = self.tick(k)
+            k += 1
+            self.busy.ticks += 1
+            self.busy.busy += (time.perf_counter() - w0) - (self._waited - waited0)
+            if math.isfinite(speedup):
+                lag = wall0 + self.world.t / speedup - time.perf_counter()
+                if lag > 0:
+                    time.sleep(lag)
+        self.finish(verdict, time.perf_counter() - wall0)
+        return 0
+
+    def finish(self, verdict, wall: float) -> None:
+        v = verdict.as_dict()
+        text = verdict.outcome.upper()
+        if verdict.miss_distance is not None:
+            text += f": miss {verdict.miss_distance:.2f} m at {verdict.relative_speed:.2f} m/s, t={verdict.t:.2f} s"
+        if verdict.reason:
+            text += f" ({verdict.reason})"
+        severity = M.MAV_SEVERITY_NOTICE if verdict.outcome == LANDED else M.MAV_SEVERITY_CRITICAL
+        self._event(verdict.t, "verdict", text, severity, **{k: v[k] for k in
+                                                             ("outcome", "miss_distance", "relative_speed", "reason")})
+        self.bus.put("stats/drone", {"t": verdict.t, "links": self.sock.stats(), "t_battery_low": self.t_battery_low,
+                                     "verdict": v, "sim_time": self.world.t, "run_wall_time": wall,
+                                     **self.busy.as_dict()})
+
+    def close(self) -> None:
+        time.sleep(0.05)   # let the router take the last samples before the session goes
+        self.bus.close()
+        self.sock.close()
+
+
+def run(args) -> int:
+    drone = Drone(args)
+    try:
+        return drone.run()
+    finally:
+        drone.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
