@@ -16,8 +16,9 @@ so with c_j = C(r, j) c0^{r−j} (the coefficients of (s + c0)^r):
 
     Ki = c_{i−1} / c_i = c0 · i / (r − i + 1),   K_r = r c0
 
-The forward-Euler chain is only stable while every Ki·Ts is small (K_r Ts = r c0 Ts): at 1 kHz and
-c0 = 10 that fails near r = 100, the instability source 001 reports beyond r ≈ 100.
+Forward Euler replaces each 1/s of the chain by Ts/(z − 1), so in σ = (z − 1)/Ts the characteristic
+polynomial is still (σ + c0)^r: all r poles sit at z = 1 − c0·Ts, stable for every r while
+c0·Ts < 2 (and without ringing while c0·Ts < 1). Only the delay grows with r (mean r/c0).
 The torque estimate is in the body frame; :meth:`world_torque` rotates it into NED.
 """
 
