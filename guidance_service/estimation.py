@@ -12,11 +12,13 @@ Cramér–Rao bound at the estimate, (Jᵀ R⁻¹ J)⁻¹.
    sign(ω); ρ = sign(ω) R, v = |ω| R.
 2. Gauss–Newton with a Levenberg–Marquardt fallback on the whitened residuals of all four channels.
    The fit is done for the state at a reference time t_ref inside the history (its mean time): for a
-   late history the t = 0 parameters are an extrapolation and their Jacobian columns are nearly
-   collinear. The circle model is a flow, so q(0) = [h(q_ref, −t_ref), v, ρ] exactly, and the
-   covariance is carried over by that map's Jacobian.
-3. Convergence: the step's Mahalanobis length √(Δᵀ A Δ) (A = Jᵀ R⁻¹ J), i.e. the step measured in
-   standard deviations of the estimate, falls below ``STEP_TOL``.
+   late history the t = 0 parameters are an extrapolation, strongly correlated (the scaled normal
+   matrix of the t = 400…530 s test history is 200× worse conditioned at t = 0). The circle model is
+   a flow, so q(0) = [h(q_ref, −t_ref), v, ρ] exactly, and the covariance is carried over by that
+   map's Jacobian.
+3. Convergence is measured in standard deviations of the estimate: the step's Mahalanobis length
+   √(Δᵀ A Δ) (A = Jᵀ R⁻¹ J) and the distance still to go predicted from it (see
+   :func:`_gauss_newton`), not a vector comparison.
 
 A zero σ means "far more precise than the other channels": it is replaced by ``SIGMA_FLOOR`` × the
 smallest positive σ (by 1 when all are zero: with perfect data any equal weights give the same
@@ -41,8 +43,6 @@ FINAL_STEP = 0.05        # a last step this short (in σ) needs no Jacobian afte
 SIGMA_FLOOR = 1e-3       # a zero σ becomes this fraction of the smallest positive σ
 MIN_TURN_SE = 5.0        # the heading must turn at least this many standard errors over the history
 MIN_TURN_RAD = 1e-6      # ... and at least this much (for exact data, whose standard error is ~0)
-
-_TWO_PI = 2.0 * math.pi
 
 
 class EstimationError(InputError):
