@@ -184,7 +184,10 @@ class GuidanceCore:
 
     def plan_message(self, t: float) -> dict:
         out = {"t": t, "phase": self.lander.phase, "predicted_miss_sigma": self.predicted_sigma,
-               "touchdown_time": self.lander.planned_touchdown}
+               "touchdown_time": self.lander.planned_touchdown,
+               # comms state for the ground station, which hears the aircraft only through us
+               "t_last_aircraft": self.t_last_aircraft, "t_comms_lost": self.t_comms_lost,
+               "samples": len(self.samples)}
         if self.lander.q is not None:
             pos, vel, _ = circle.kinematics(self.lander.q, [t])
             pad = pos[0] + [0.0, 0.0, self.cfg.landing.pad_offset]

@@ -10,7 +10,7 @@ Keys live under ``roost/<run>/``; payloads are JSON objects with a ``t`` field (
 | truth/drone          | drone SITL        | position, velocity, u (the acceleration flown), failsafe, battery |
 | guidance/estimate    | guidance service  | q {x0..rho}, cov 6×6, iterations, converged, residual_rms, samples |
 | guidance/nav         | guidance service  | x [r; v], P 6×6, position_sigma                                |
-| guidance/plan        | guidance service  | phase, predicted_miss_sigma, touchdown_time, pad, pad_velocity, distance_to_pad |
+| guidance/plan        | guidance service  | phase, predicted_miss_sigma, touchdown_time, pad, pad_velocity, distance_to_pad, t_last_aircraft, t_comms_lost, samples |
 | events               | any               | source, name, text (and for the verdict: outcome, miss_distance, relative_speed) |
 | stats/<process>      | each process      | counters (sent, received, rejected by kind) at the end of a run |
 
