@@ -28,19 +28,23 @@ def test_lqr_cost_equals_simulated_cost():
     Acl = model.A - model.B @ K
     np.testing.assert_allclose(np.sort_complex(E), np.sort_complex(np.linalg.eigvals(Acl)))
     x0 = np.array([3.0, -1.0, 2.0, 0.5, 0.0, -1.0])
-    t = np.linspace(0.0, 60.0, 6001)
-    xs = np.array([expm(Acl * tk) @ x0 for tk in t])
-    us = -xs @ K.T
-    integrand = np.einsum("ti,ij,tj->t", xs, Q, xs) + np.einsum("ti,ij,tj->t", us, R, us)
-    cost = np.trapezoid(integrand, t)
-    np.testing.assert_allclose(cost, x0 @ S @ x0, rtol=1e-4)
+    np.testing.assert_allclose(_cost(Acl, -K, Q, R, x0, 60.0), x0 @ S @ x0, rtol=1e-4)
     # Any other stabilising gain costs more: the seed's slow poles do.
     Fp = guidance.pole_gain(model)
-    xs_p = np.array([expm((model.A + model.B @ Fp) * tk) @ x0 for tk in np.linspace(0, 200, 4001)])
-    us_p = xs_p @ Fp.T
-    cost_p = np.trapezoid(np.einsum("ti,ij,tj->t", xs_p, Q, xs_p) + np.einsum("ti,ij,tj->t", us_p, R, us_p),
-                          np.linspace(0, 200, 4001))
-    assert cost_p > 1.1 * cost
+    assert _cost(model.A + model.B @ Fp, Fp, Q, R, x0, 200.0) > 1.1 * x0 @ S @ x0
+
+
+def _cost(Acl, F, Q, R, x0, horizon, n=20000):
+    """∫₀ᵀ xᵀQx + uᵀRu dt along x(t) = e^{A_cl t} x0, u = Fx, by the trapezoidal rule."""
+    t = np.linspace(0.0, horizon, n + 1)
+    step = expm(Acl * (t[1] - t[0]))
+    xs = np.empty((t.size, x0.size))
+    xs[0] = x0
+    for k in range(n):
+        xs[k + 1] = step @ xs[k]
+    us = xs @ F.T
+    integrand = np.einsum("ti,ij,tj->t", xs, Q, xs) + np.einsum("ti,ij,tj->t", us, R, us)
+    return np.trapezoid(integrand, t)
 
 
 def _landing_point(scn, t):
@@ -55,9 +59,12 @@ def test_feedforward_keeps_a_noise_free_drone_on_the_landing_point(scenario1, ga
     model = PointMass(d.drag, 0.0)
     F = {"none": np.zeros((3, 6)), "lqr": guidance.lqr_gain(model), "seed_poles": guidance.pole_gain(model)}[gain]
 
+    offset = np.array([0.0, 0.0, scenario1.aircraft.pad_offset])
+
     def rhs(t, x):
-        xl, acc = _landing_point(scenario1, t)
-        u = guidance.command(x, xl[0], guidance.feedforward(xl[0, 3:], acc[0], d.drag), F, d.accel_limit)
+        pos, vel, acc = circle.state_at(scenario1.aircraft.q, t)
+        xl = np.concatenate([pos + offset, vel])
+        u = guidance.command(x, xl, guidance.feedforward(vel, acc, d.drag), F, d.accel_limit)
         return model.A @ x + model.B @ u
 
     t = np.linspace(0.0, 300.0, 301)
