@@ -13,6 +13,7 @@ import math
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink  # the generated dialect only, not mavutil
 
+from roost import signing
 from roost.frames import LocalFrame, ned_to_seed, seed_to_ned
 
 # --- identities -------------------------------------------------------------------------------------
@@ -142,7 +143,8 @@ def parse_datagram(mav: "mavlink.MAVLink", data: bytes) -> tuple[list, list[str]
     for m in parsed:
         if isinstance(m, mavlink.MAVLink_bad_data):
             reason = str(m.reason)
-            rejects.append(next((k for word, k in _BAD_DATA_KINDS if word in reason), "malformed"))
+            kind = next((k for word, k in _BAD_DATA_KINDS if word in reason), "malformed")
+            rejects.append(signing.reject_kind(mav) if kind == "bad_signature" else kind)
         elif isinstance(m, mavlink.MAVLink_unknown):
             rejects.append("unknown_id")
         else:

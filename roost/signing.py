@@ -1,0 +1,179 @@
+"""MAVLink 2 message signing on the guidance ↔ drone link: where the key comes from, and how a
+pymavlink codec signs, verifies and sorts what it rejects.
+
+The key (32 bytes, the MAVLink 2 secret) is found in this order, never in code:
+
+1. ``ROOST_SIGNING_KEY``: 64 hex digits in the environment;
+2. ``ROOST_SIGNING_KEY_FILE``: a file holding 32 raw bytes or 64 hex digits;
+3. the scenario's ``link.signing_key_file`` (relative to the scenario file).
+
+`roost up` writes a fresh random key to ``<run dir>/signing.key`` (mode 0600) when none of these is
+set, and hands it to the drone and guidance processes through ``ROOST_SIGNING_KEY_FILE``; a process
+started on its own with no key runs the link unsigned and says so on stderr.
+
+Verification uses pymavlink's own machinery (``MAVLink.signing``: secret_key, link_id, timestamp,
+sign_outgoing, allow_unsigned_callback) with one change: pymavlink's ``check_signature`` records a
+frame's timestamp for its stream *before* it checks the hash, so one forged frame with a wrong key
+and a timestamp far in the future would make every later genuine frame look like a replay. Here the
+hash is checked first and only an authentic frame moves its stream's timestamp forward. Rejects are
+sorted into ``unsigned``, ``bad_signature`` (wrong key or altered bytes) and ``replayed`` (a timestamp
+not newer than the last authentic one of the same stream, or a new stream over a minute old).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import os
+import secrets
+import struct
+import time
+from collections import deque
+from pathlib import Path
+from typing import Callable
+
+from roost.errors import InputError
+
+KEY_BYTES = 32
+ENV_KEY = "ROOST_SIGNING_KEY"
+ENV_KEY_FILE = "ROOST_SIGNING_KEY_FILE"
+KEY_FILE_NAME = "signing.key"
+
+# MAVLink signing timestamps count 10 µs units since 2015-01-01 00:00:00 UTC.
+_EPOCH_2015 = 1420070400
+_TICKS_PER_S = 100_000
+_NEW_STREAM_SLACK = 60 * _TICKS_PER_S   # the MAVLink rule: a new stream may be up to a minute behind
+_SIGNED_TAIL = 13                        # link id (1) + timestamp (6) + signature (6)
+
+UNSIGNED, BAD_SIGNATURE, REPLAYED = "unsigned", "bad_signature", "replayed"
+KINDS = (UNSIGNED, BAD_SIGNATURE, REPLAYED)
+
+
+class SigningKeyError(InputError):
+    """A signing key that cannot be used (missing file, wrong length, not hex)."""
+
+
+def parse_key(data: bytes, what: str) -> bytes:
+    """32 raw bytes, or 64 hex digits (whitespace around them ignored) → the 32-byte key."""
+    if len(data) == KEY_BYTES:
+        return bytes(data)
+    text = data.strip()
+    if len(text) == 2 * KEY_BYTES:
+        try:
+            return bytes.fromhex(text.decode("ascii"))
+        except (ValueError, UnicodeDecodeError):
+            pass
+    raise SigningKeyError(f"{what}: must hold {KEY_BYTES} bytes (raw, or {2 * KEY_BYTES} hex digits), "
+                    f"got {len(data)} bytes")
+
+
+def read_key(path: str | Path, what: str | None = None) -> bytes:
+    what = what or str(path)
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise SigningKeyError(f"{what}: cannot read {path}: {exc.strerror or exc}") from None
+    return parse_key(data, what)
+
+
+def key_from(environ: dict | None = None, scenario_key_file: str | None = None) -> bytes | None:
+    """The key by the precedence above, or None when none is configured."""
+    env = os.environ if environ is None else environ
+    if env.get(ENV_KEY, ""):
+        return parse_key(env[ENV_KEY].encode(), ENV_KEY)
+    if env.get(ENV_KEY_FILE, ""):
+        return read_key(env[ENV_KEY_FILE], ENV_KEY_FILE)
+    if scenario_key_file:
+        return read_key(scenario_key_file, "link.signing_key_file")
+    return None
+
+
+def write_new_key(directory: str | Path) -> Path:
+    """A fresh random key in ``directory/signing.key``, readable by its owner only."""
+    path = Path(directory) / KEY_FILE_NAME
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(secrets.token_hex(KEY_BYTES) + "\n")
+    return path
+
+
+def timestamp_now(clock: Callable[[], float] = time.time) -> int:
+    return int((clock() - _EPOCH_2015) * _TICKS_PER_S)
+
+
+class Signer:
+    """Signing state of one pymavlink codec; ``rejects`` holds the kind of each refused frame, in order.
+
+    ``accept_unsigned(msg_id)`` says which unsigned messages this end still takes (none by default).
+    The outgoing timestamp starts at the wall clock (so a restarted process is newer than its former
+    self) or at ``start_timestamp`` if that is later, and grows by one per frame signed.
+    """
+
+    def __init__(self, mav, key: bytes, link_id: int, *, accept_unsigned: Callable[[int], bool] | None = None,
+                 start_timestamp: int = 0):
+        if len(key) != KEY_BYTES:
+            raise SigningKeyError(f"signing key: must be {KEY_BYTES} bytes, got {len(key)}")
+        self.mav = mav
+        self.key = bytes(key)
+        self.accept_unsigned = accept_unsigned or (lambda _msg_id: False)
+        self.rejects: deque[str] = deque()
+        self._pending: str | None = None
+        s = mav.signing
+        s.secret_key = self.key
+        s.link_id = int(link_id) & 0xFF
+        s.timestamp = max(timestamp_now(), int(start_timestamp))
+        s.sign_outgoing = True
+        s.allow_unsigned_callback = self._unsigned
+        mav.check_signature = self._check   # instance attribute: pymavlink calls self.check_signature
+
+    @property
+    def timestamp(self) -> int:
+        return self.mav.signing.timestamp
+
+    def _check(self, msgbuf, src_system: int, src_component: int) -> bool:
+        s = self.mav.signing
+        expected = hashlib.sha256(self.key + bytes(msgbuf[:-6])).digest()[:6]
+        if not hmac.compare_digest(expected, bytes(msgbuf[-6:])):
+            self._pending = BAD_SIGNATURE
+            return False
+        link_id = msgbuf[-_SIGNED_TAIL]
+        lo, hi = struct.unpack("<IH", bytes(msgbuf[-12:-6]))
+        stamp = lo + (hi << 32)
+        stream = (link_id, src_system, src_component)
+        last = s.stream_timestamps.get(stream)
+        if (last is not None and stamp <= last) or (last is None and stamp + _NEW_STREAM_SLACK < s.timestamp):
+            self._pending = REPLAYED
+            return False
+        s.stream_timestamps[stream] = stamp
+        s.timestamp = max(s.timestamp, stamp)
+        return True
+
+    def _unsigned(self, _mav, msg_id: int) -> bool:
+        # pymavlink asks this both for unsigned frames and for signed frames that failed _check.
+        if self._pending is not None:
+            kind, self._pending = self._pending, None
+            self.rejects.append(kind)
+            return False
+        if self.accept_unsigned(msg_id):
+            return True
+        self.rejects.append(UNSIGNED)
+        return False
+
+    def take_reject(self) -> str:
+        """The kind of the oldest refused frame not yet counted (pymavlink reports only 'Invalid signature')."""
+        return self.rejects.popleft() if self.rejects else BAD_SIGNATURE
+
+
+def enable(mav, key: bytes | None, link_id: int, **kw) -> Signer | None:
+    """Sign and verify on ``mav`` with ``key``; None (unsigned link) when there is no key."""
+    if key is None:
+        return None
+    signer = Signer(mav, key, link_id, **kw)
+    mav.roost_signer = signer
+    return signer
+
+
+def reject_kind(mav) -> str:
+    """For wire.parse_datagram: the kind of the signature reject pymavlink just reported."""
+    signer = getattr(mav, "roost_signer", None)
+    return signer.take_reject() if signer is not None else BAD_SIGNATURE

@@ -1,0 +1,127 @@
+"""MAVLink 2 signing on the guidance ↔ drone link: what is accepted, what is refused, and why."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from roost import signing, wire
+
+KEY = bytes(range(32))
+OTHER = bytes(range(1, 33))
+
+
+def _pair(key_out=KEY, key_in=KEY, link_id=0):
+    out = wire.new_mav(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID)
+    if key_out is not None:
+        signing.enable(out, key_out, link_id)
+    inp = wire.new_mav(wire.DRONE_SYSID, wire.DRONE_COMPID)
+    signing.enable(inp, key_in, 1)
+    return out, inp
+
+
+def _frame(mav, t=1.0, u=(0.0, 0.0, 1.0)) -> bytes:
+    data = wire.setpoint(t, u).pack(mav)
+    mav.seq = (mav.seq + 1) % 256
+    return data
+
+
+def test_genuine_is_accepted_and_its_copy_is_a_replay():
+    out, inp = _pair()
+    data = _frame(out)
+    msgs, rejects = wire.parse_datagram(inp, data)
+    assert len(msgs) == 1 and rejects == []
+    assert wire.decode_setpoint(msgs[0])[0] == 1.0
+    assert wire.parse_datagram(inp, data) == ([], ["replayed"])
+    msgs, rejects = wire.parse_datagram(inp, _frame(out, 1.02))
+    assert len(msgs) == 1 and rejects == []
+
+
+def test_unsigned_and_wrong_key_are_refused_and_told_apart():
+    _, inp = _pair()
+    unsigned = wire.new_mav(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID)
+    forger = wire.new_mav(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID)
+    signing.enable(forger, OTHER, 0)
+    assert wire.parse_datagram(inp, _frame(unsigned)) == ([], ["unsigned"])
+    assert wire.parse_datagram(inp, _frame(forger)) == ([], ["bad_signature"])
+
+
+def test_forged_future_timestamp_does_not_lock_out_the_genuine_sender():
+    # pymavlink's own check records the timestamp before checking the hash; ours must not.
+    out, inp = _pair()
+    forger = wire.new_mav(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID)
+    signing.enable(forger, OTHER, 0)
+    forger.signing.timestamp = 2 ** 48 - 10
+    assert wire.parse_datagram(inp, _frame(forger)) == ([], ["bad_signature"])
+    msgs, rejects = wire.parse_datagram(inp, _frame(out))
+    assert len(msgs) == 1 and rejects == []
+
+
+def test_new_stream_more_than_a_minute_old_is_a_replay():
+    out, inp = _pair()
+    out.signing.timestamp = inp.signing.timestamp - 61 * 100_000
+    assert wire.parse_datagram(inp, _frame(out)) == ([], ["replayed"])
+    out.signing.timestamp = inp.signing.timestamp - 59 * 100_000
+    assert len(wire.parse_datagram(inp, _frame(out))[0]) == 1
+
+
+def test_restarted_sender_is_newer_than_its_former_self():
+    out, inp = _pair()
+    for k in range(50):
+        assert len(wire.parse_datagram(inp, _frame(out, 0.02 * k))[0]) == 1
+    # A fresh process starts at the wall clock, or past the last timestamp its journal recorded.
+    again = wire.new_mav(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID)
+    signing.enable(again, KEY, 0, start_timestamp=out.signing.timestamp)
+    assert again.signing.timestamp >= out.signing.timestamp
+    assert len(wire.parse_datagram(inp, _frame(again, 5.0))[0]) == 1
+
+
+def test_unsigned_exceptions_are_explicit():
+    inp = wire.new_mav(wire.DRONE_SYSID, wire.DRONE_COMPID)
+    signing.enable(inp, KEY, 1, accept_unsigned=lambda msg_id: msg_id == wire.mavlink.MAVLINK_MSG_ID_HEARTBEAT)
+    plain = wire.new_mav(wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID)
+    hb = wire.heartbeat(wire.mavlink.MAV_TYPE_FIXED_WING, wire.mavlink.MAV_AUTOPILOT_GENERIC).pack(plain)
+    assert len(wire.parse_datagram(inp, hb)[0]) == 1
+    assert wire.parse_datagram(inp, _frame(plain)) == ([], ["unsigned"])
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.data())
+def test_any_change_to_a_signed_frame_is_refused(data):
+    out, inp = _pair()
+    frame = bytearray(_frame(out, 2.0, (1.0, -2.0, 0.5)))
+    i = data.draw(st.integers(0, len(frame) - 1), label="byte")
+    flip = data.draw(st.integers(1, 255), label="xor")
+    frame[i] ^= flip
+    msgs, rejects = wire.parse_datagram(inp, bytes(frame))
+    assert msgs == [] and rejects
+
+
+def test_key_sources_and_their_errors(tmp_path):
+    hexfile = tmp_path / "k.hex"
+    hexfile.write_text(KEY.hex() + "\n")
+    raw = tmp_path / "k.bin"
+    raw.write_bytes(OTHER)
+    assert signing.key_from({signing.ENV_KEY: OTHER.hex(), signing.ENV_KEY_FILE: str(hexfile)}) == OTHER
+    assert signing.key_from({signing.ENV_KEY_FILE: str(hexfile)}, str(raw)) == KEY
+    assert signing.key_from({}, str(raw)) == OTHER
+    assert signing.key_from({}) is None
+    short = tmp_path / "short"
+    short.write_bytes(b"abc")
+    with pytest.raises(signing.SigningKeyError, match=r"^link.signing_key_file: must hold 32 bytes .* got 3 bytes$"):
+        signing.key_from({}, str(short))
+    with pytest.raises(signing.SigningKeyError, match="ROOST_SIGNING_KEY: must hold 32 bytes"):
+        signing.key_from({signing.ENV_KEY: "zz" * 32})
+    with pytest.raises(signing.SigningKeyError, match="ROOST_SIGNING_KEY_FILE: cannot read"):
+        signing.key_from({signing.ENV_KEY_FILE: str(tmp_path / "missing")})
+
+
+def test_generated_key_is_private_and_random(tmp_path):
+    a = signing.write_new_key(tmp_path)
+    assert a.stat().st_mode & 0o077 == 0
+    k1 = signing.read_key(a)
+    (tmp_path / "b").mkdir()
+    k2 = signing.read_key(signing.write_new_key(tmp_path / "b"))
+    assert len(k1) == 32 and k1 != k2 and os.path.basename(a) == signing.KEY_FILE_NAME
