@@ -120,6 +120,13 @@ class Sim:
 
 
 @dataclass(frozen=True)
+class Link:
+    # Optional: the MAVLink 2 signing key of the guidance ↔ drone link (roost.signing), resolved
+    # against the scenario file's folder. The key itself never enters the scenario tree.
+    signing_key_file: str | None = None
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     seed: int
@@ -130,6 +137,7 @@ class Scenario:
     mission: Mission
     sim: Sim
     source: str = "<memory>"  # where it was loaded from, for messages
+    link: Link = Link()
 
     def with_seed(self, seed: int) -> "Scenario":
         return replace(self, seed=int(seed))
@@ -233,7 +241,7 @@ _TOP = {"name", "seed", "origin", "aircraft", "history", "drone", "mission", "si
 def parse(raw: Any, source: str = "<memory>") -> Scenario:
     """Validate a raw YAML tree and build the :class:`Scenario`."""
     r = _Reader(source)
-    top = r.mapping(raw, "", _TOP)
+    top = r.mapping(raw, "", _TOP, {"link"})
 
     name = r.string(top["name"], "name")
     seed = r.integer(top["seed"], "seed", lambda v: None if 0 <= v < 2**63 else "must be in [0, 2**63)")
@@ -323,7 +331,22 @@ def parse(raw: Any, source: str = "<memory>") -> Scenario:
         r.fail("sim.duration", f"must be > mission.t_battery_low ({mission.t_battery_low}), got {sim.duration}")
 
     return Scenario(name=name, seed=seed, origin=origin, aircraft=aircraft, history=history, drone=drone,
-                    mission=mission, sim=sim, source=source)
+                    mission=mission, sim=sim, source=source, link=_link(r, top.get("link", {}), source))
+
+
+def _link(r: _Reader, raw: Any, source: str) -> Link:
+    from roost import signing
+    lk = r.mapping(raw, "link", set(), {"signing_key_file"})
+    if "signing_key_file" not in lk:
+        return Link()
+    path = Path(r.string(lk["signing_key_file"], "link.signing_key_file")).expanduser()
+    if not path.is_absolute() and source != "<memory>":
+        path = Path(source).parent / path
+    try:
+        signing.read_key(path, "key")
+    except signing.SigningKeyError as exc:
+        r.fail("link.signing_key_file", str(exc).removeprefix("key: "))
+    return Link(signing_key_file=str(path.resolve()))
 
 
 def _covariance(r: _Reader, raw: Any, key: str) -> np.ndarray:
@@ -407,4 +430,6 @@ def to_dict(scn: Scenario) -> dict:
         out["drone"]["gps"]["dropouts"] = [list(w) for w in d.gps.dropouts]
     if d.octocopter:
         out["drone"]["octocopter"] = d.octocopter
+    if scn.link.signing_key_file:
+        out["link"] = {"signing_key_file": scn.link.signing_key_file}
     return out

@@ -125,3 +125,26 @@ def test_generated_key_is_private_and_random(tmp_path):
     (tmp_path / "b").mkdir()
     k2 = signing.read_key(signing.write_new_key(tmp_path / "b"))
     assert len(k1) == 32 and k1 != k2 and os.path.basename(a) == signing.KEY_FILE_NAME
+
+
+def test_scenario_names_a_key_file_relative_to_itself(tmp_path):
+    import yaml
+
+    from roost import scenario
+    from tests.conftest import SCENARIOS
+
+    raw = yaml.safe_load((SCENARIOS / "scenario1.yaml").read_text())
+    (tmp_path / "link.key").write_text(KEY.hex())
+    raw["link"] = {"signing_key_file": "link.key"}
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    scn = scenario.load(path)
+    assert signing.key_from({}, scn.link.signing_key_file) == KEY
+    assert scenario.to_dict(scn)["link"] == {"signing_key_file": str((tmp_path / "link.key").resolve())}
+    (tmp_path / "link.key").write_text("00" * 31)
+    with pytest.raises(scenario.ScenarioError, match=r"s.yaml: link.signing_key_file: must hold 32 bytes"):
+        scenario.load(path)
+    raw["link"] = {"signing_key": "link.key"}
+    path.write_text(yaml.safe_dump(raw))
+    with pytest.raises(scenario.ScenarioError, match=r"s.yaml: link.signing_key: unknown key"):
+        scenario.load(path)
