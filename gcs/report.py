@@ -282,6 +282,15 @@ def _p4(lp: Loop) -> list[str]:
          "(`guidance_service/error_analysis.py`; the seed writes A + GC with G = −K). The system is "
          "block-triangular, so its poles are those of the guidance loop and of the filter (separation): "
          f"{_poles(es.A)}.", ""]
+    # F and K∞ act axis by axis (isotropic weights, diagonal R_ε), so one axis shows all the numbers.
+    ix = [0, 3, 6, 9]
+    axis = np.arange(12) % 3
+    coupling = float(np.abs(es.A[axis[:, None] != axis[None, :]]).max())
+    decoupled = "so each axis is its own 4-state system" if coupling < 1e-12 else "so the axes are coupled"
+    L += [f"The scenario's numbers, x axis (largest entry of 𝒜 coupling different axes: {g(coupling, 2)}, "
+          f"{decoupled}), state (δx, δvx, x̃, ṽx), noise (w_vx, ε_x):", "",
+          "𝒜_x =", "", matrix(es.A[np.ix_(ix, ix)]), "",
+          "𝒢_x =", "", matrix(es.G[np.ix_(ix, [3, 6])]), ""]
     return L
 
 
