@@ -29,7 +29,7 @@ from pathlib import Path
 from roost import proc, scenario
 from roost.bus import Bus, open_router
 from roost.errors import InputError
-from roost.udp import free_port
+from roost.udp import free_port, parse_endpoint
 
 # name -> (console script, module), in start order: the drone last, it waits for the others.
 PROCESSES = {"guidance": ("roost-guidance", "guidance_service.service"),
@@ -53,7 +53,12 @@ class Endpoints:
             return cls(f"tcp/127.0.0.1:{free_port(kind=1)}", *udp)
         if zenoh == proc.DEFAULTS["zenoh"]:
             zenoh = proc.env_or("zenoh", zenoh)
-        return cls(zenoh, *(proc.env_or(n, proc.DEFAULTS[n]) for n in ("guidance_udp", "drone_udp", "gcs_udp")))
+        udp = []
+        for name in ("guidance_udp", "drone_udp", "gcs_udp"):
+            value = proc.env_or(name, proc.DEFAULTS[name])
+            parse_endpoint(value, f"--{name.replace('_', '-')} (env {proc.ENV[name]})")   # fail here, not in a child
+            udp.append(value)
+        return cls(zenoh, *udp)
 
     def argv(self) -> list[str]:
         return ["--zenoh", self.zenoh, "--guidance-udp", self.guidance_udp, "--drone-udp", self.drone_udp,

@@ -81,24 +81,31 @@ class MavSocket:
     # --- out ---------------------------------------------------------------------------------------
 
     def send(self, msg, addr: Address | None, peer: str | None = None) -> None:
-        if addr is None:
-            return
-        data = msg.pack(self.mav)
-        self.mav.seq = (self.mav.seq + 1) % 256
-        self._out(data, addr, peer or self.peer)
+        self.send_all((msg,), addr, peer)
 
     def send_all(self, msgs, addr: Address | None, peer: str | None = None) -> None:
-        for m in msgs:
-            self.send(m, addr, peer)
+        """Several messages in one datagram, in order (MAVLink parsers take any number per datagram).
 
-    def _out(self, data: bytes, addr: Address, peer: str) -> None:
+        One datagram instead of several: on a loaded 2-core machine each loopback sendto costs tens
+        of µs, the largest share of a lockstep tick.
+        """
+        if addr is None:
+            return
+        frames = []
+        for m in msgs:
+            frames.append(m.pack(self.mav))
+            self.mav.seq = (self.mav.seq + 1) % 256
+        if frames:
+            self._out(b"".join(frames), len(frames), addr, peer or self.peer)
+
+    def _out(self, data: bytes, count: int, addr: Address, peer: str) -> None:
         try:
             self.sock.sendto(data, addr)
         except OSError:
             # Nobody listening (ICMP refused), or an unresolvable ground station: the run goes on.
-            self.link(peer).rejected["send_error"] += 1
+            self.link(peer).rejected["send_error"] += count
             return
-        self.link(peer).sent += 1
+        self.link(peer).sent += count
 
     # --- in ----------------------------------------------------------------------------------------
 

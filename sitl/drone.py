@@ -3,13 +3,15 @@
 It owns the sim clock and runs the lockstep schedule of roost.closedloop.run, one control tick k at
 sim time t at a time:
 
-1. publish `clock` {t, tick: k};
+1. publish `clock` {t, tick: k} (at the ticks where the aircraft has something due, and at 10 Hz of
+   sim time for the aircraft's truth and the monitor: a Zenoh put per tick would cost more than
+   the physics);
 2. if the aircraft has broadcasts due at t (known from a private AircraftSim of the same scenario and
    seed: the schedule, not the data), wait for `aircraft/ack` {tick: k}, republishing the clock while
    waiting, so the aircraft's datagrams are in the guidance service's socket before step 5;
 3. at the battery-low event, STATUSTEXT (WARNING) and BATTERY_STATUS with charge_state LOW;
 4. when a fix is due, GPS_RAW_INT (3-D fix, time_usec = sim µs, vel/cog/eph/epv unknown);
-5. the tick marker: SYSTEM_TIME with time_boot_ms = sim ms of t;
+5. the tick marker: SYSTEM_TIME with time_boot_ms = sim ms of t (in the same datagram as the fix);
 6. wait for the SET_POSITION_TARGET_LOCAL_NED whose time_boot_ms is that of t (type_mask 3135,
    MAV_FRAME_LOCAL_NED, from 1/191 to 1/1: anything else is counted by kind and ignored), then
    world.command(u, t) and world.advance().
@@ -197,20 +199,20 @@ class Drone:
         self._to_all(wire.statustexts(severity, text, self.n_text))
         self.bus.put("events", {"t": t, "source": "drone", "name": name, "text": text, **extra})
 
-    def _telemetry(self, t: float) -> None:
+    def _telemetry(self, t: float, publish: bool, gcs: list) -> None:
         w = self.world
         if self.status.due(t):
-            self._to_all([self.hb])
+            self.sock.send(self.hb, self.guidance, "guidance")
             pct = w.battery()
-            self.sock.send_all([wire.sys_status(pct), wire.battery_status(pct, self.t_battery_low is not None)],
-                               self.gcs, "gcs")
-        if self.telemetry.due(t):
+            gcs += [self.hb, wire.sys_status(pct), wire.battery_status(pct, self.t_battery_low is not None)]
+        if publish:
             x = w.x
             psi = math.atan2(x[4], x[3]) if math.hypot(x[3], x[4]) > 0.1 else 0.0
-            self.sock.send_all([wire.global_position(self.frame, t, x[:3], x[3:], psi), wire.local_position(t, x),
-                                wire.attitude(t, psi)], self.gcs, "gcs")
+            gcs += [wire.global_position(self.frame, t, x[:3], x[3:], psi), wire.local_position(t, x),
+                    wire.attitude(t, psi)]
             self.bus.put("truth/drone", {"t": t, "position": x[:3], "velocity": x[3:], "u": w.effective_command(),
                                          "failsafe": w.failsafe, "battery": w.battery()})
+        self.sock.send_all(gcs, self.gcs, "gcs")
         if w.failsafe and not self.was_failsafe:
             self._event(t, "failsafe", "command lost: braking to hover", M.MAV_SEVERITY_WARNING)
         self.was_failsafe = w.failsafe
@@ -220,8 +222,11 @@ class Drone:
     def tick(self, k: int) -> object:
         w = self.world
         t = w.t
-        self.bus.put("clock", {"t": t, "tick": k})
-        if self.schedule.due(t):
+        aircraft_due = bool(self.schedule.due(t))
+        publish = self.telemetry.due(t)
+        if aircraft_due or publish:
+            self.bus.put("clock", {"t": t, "tick": k})
+        if aircraft_due:
             timeout = self.args.startup_timeout if k == 0 else self.args.command_timeout
             if self.aircraft_lost:
                 timeout = 0.0
@@ -237,16 +242,19 @@ class Drone:
             self._to_all([wire.battery_status(w.battery(), True)])
             self._event(t, "battery_low", f"battery low ({w.battery():.0f}%): landing", M.MAV_SEVERITY_WARNING)
         fix = w.gps_fix()
+        inputs = [wire.tick_marker(t)]
+        gcs = []
         if fix is not None:
             gps = wire.gps_raw(self.frame, t, fix, self.h_acc_mm, self.v_acc_mm)
-            self._to_all([gps])
-        self.sock.send(wire.tick_marker(t), self.guidance, "guidance")
+            inputs.insert(0, gps)
+            gcs.append(gps)
+        self.sock.send_all(inputs, self.guidance, "guidance")
+        self._telemetry(t, publish, gcs)   # while the guidance service thinks
         w0 = time.perf_counter()
         u = self._wait_setpoint(t)
         self._waited += time.perf_counter() - w0
         if u is not None:
             w.command(u, t)
-        self._telemetry(t)
         return w.advance()
 
     def run(self) -> int:

@@ -1,0 +1,144 @@
+"""Flight procedures with the real processes (`roost up`): router, aircraft, drone SITL, guidance service.
+
+Each test starts a run the way a user does, watches it the way a ground station does, and checks the
+outcome against the in-process closed loop (the shells must add nothing)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import time
+
+import pytest
+
+from roost import closedloop, scenario, udp, wire
+from tests.conftest import SCENARIOS, roost_cmd
+from tests.sitl_support import (SITL_SCENARIOS, GroundStation, RoostUp, free_env, hostile_datagrams, pids_with,
+                                send_while)
+
+M = wire.mavlink
+pytestmark = pytest.mark.timeout(180)
+
+
+def _same_as_closed_loop(summary: dict, scn, *, miss_tol: float) -> None:
+    ref = closedloop.run(scn).verdict
+    period = 1.0 / scn.sim.control_rate_hz
+    assert summary["outcome"] == ref.outcome
+    assert abs(summary["touchdown_time"] - ref.t) <= period
+    assert abs(summary["miss_distance"] - ref.miss_distance) <= miss_tol
+
+
+def test_scenario1_lands_within_35_s_of_battery_low_while_under_attack(tmp_path):
+    """Start scenario 1 with a ground station on the GCS port and garbage thrown at both listening
+    ports; wait for comms loss, battery low; expect LANDED within 35 s of t_battery_low, every hostile
+    datagram counted under its kind, and the same landing as the in-process closed loop."""
+    scn = scenario.load(SCENARIOS / "scenario1.yaml")
+    env = free_env()
+    hostile = hostile_datagrams()
+    with GroundStation(env["ROOST_GCS_UDP"]) as gcs, RoostUp(tmp_path, SCENARIOS / "scenario1.yaml", env=env) as up:
+        running = lambda: up.proc.poll() is None   # noqa: E731
+        send_while(running, env["ROOST_DRONE_UDP"], [d for d, _ in hostile["drone"]], period=0.1)
+        send_while(running, env["ROOST_GUIDANCE_UDP"], [d for d, _ in hostile["aircraft"]], period=0.1)
+        rc, out, err = up.wait()
+        s = up.summary
+    assert rc == 0, (out, err)
+    assert s["outcome"] == "landed"
+    # comms loss is detected by silence: after the last broadcast, within the 3 s timeout and a tick
+    assert scn.history.t_comms_loss < s["t_comms_loss_detected"] <= scn.history.t_comms_loss + 3.0 + 0.05
+    assert s["t_battery_low"] == pytest.approx(scn.mission.t_battery_low, abs=1e-6)
+    assert 0.0 < s["touchdown_time"] - s["t_battery_low"] <= 35.0
+    assert s["miss_distance"] <= scn.aircraft.pad_radius
+    assert s["touchdown_relative_speed"] <= scn.mission.max_touchdown_speed
+    assert s["predicted_miss_sigma"] > 0 and s["estimate"]["converged"]
+    _same_as_closed_loop(s, scn, miss_tol=0.05)
+
+    # the hostile datagrams were counted, by kind, and changed nothing above
+    drone_rejects = s["links"]["drone"]["guidance"]["rejected"]
+    guidance_rejects = s["links"]["guidance"]["aircraft"]["rejected"]
+    assert {k for _, k in hostile["drone"]} <= set(drone_rejects), drone_rejects
+    assert {k for _, k in hostile["aircraft"]} <= set(guidance_rejects), guidance_rejects
+    # ... and no honest message was lost: every tick got its setpoint
+    assert s["links"]["guidance"]["drone"]["sent"] >= s["processes"]["drone"]["ticks"]
+
+    # the ground station saw both vehicles, their positions and the events
+    assert {m.type for m in gcs.of("HEARTBEAT", 1, 1)} == {M.MAV_TYPE_OCTOROTOR}
+    assert {m.type for m in gcs.of("HEARTBEAT", 2, 1)} == {M.MAV_TYPE_FIXED_WING}
+    assert {m.type for m in gcs.of("HEARTBEAT", 1, 191)} == {M.MAV_TYPE_ONBOARD_CONTROLLER}
+    assert len(gcs.of("GLOBAL_POSITION_INT", 2, 1)) == scn.history.samples
+    assert len(gcs.of("GLOBAL_POSITION_INT", 1, 1)) >= 10 * s["touchdown_time"] - 2
+    texts = " | ".join(gcs.texts())
+    assert "battery low" in texts and "LANDED" in texts and "aircraft silent" in texts
+
+
+def test_lockstep_is_deterministic_across_speedups(tmp_path):
+    """The same scenario and seed at --speedup max and --speedup 20: same outcome, touchdown within
+    one control period, miss within 1 cm (and both as the in-process closed loop)."""
+    path = SITL_SCENARIOS / "sitl_short.yaml"
+    scn = scenario.load(path)
+    runs = {}
+    for speed in ("max", "20"):
+        d = tmp_path / speed
+        d.mkdir()
+        with RoostUp(d, path, "--speedup", speed) as up:
+            rc, out, err = up.wait()
+            assert rc in (0, 1), err
+            runs[speed] = up.summary
+    fast, paced = runs["max"], runs["20"]
+    assert fast["outcome"] == paced["outcome"] == "landed"
+    assert abs(fast["touchdown_time"] - paced["touchdown_time"]) <= 1.0 / scn.sim.control_rate_hz
+    assert abs(fast["miss_distance"] - paced["miss_distance"]) <= 0.01
+    # paced means paced: 20 × wall time, within scheduling slack
+    assert paced["realtime_factor"] == pytest.approx(20.0, rel=0.15)
+    _same_as_closed_loop(fast, scn, miss_tol=0.05)
+
+
+def test_killing_the_launcher_leaves_no_process_and_frees_the_ports(tmp_path):
+    """SIGKILL `roost up` mid-flight (no handler can run): the children notice their lifeline and go."""
+    env = free_env()
+    with RoostUp(tmp_path, SCENARIOS / "scenario1.yaml", "--speedup", "5", env=env) as up:
+        deadline = time.monotonic() + 60
+        while len(pids_with(up.run)) < 3 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert len(pids_with(up.run)) >= 3, "the processes did not start"
+        time.sleep(1.0)   # mid-flight
+        os.kill(up.proc.pid, signal.SIGKILL)
+        up.proc.wait()
+        deadline = time.monotonic() + 10
+        while pids_with(up.run) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert pids_with(up.run) == []
+    for name in ("ROOST_DRONE_UDP", "ROOST_GUIDANCE_UDP"):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(udp.parse_endpoint(env[name]))   # raises if a process still holds it
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["no/such/scenario.yaml"], "cannot read"),
+    ([str(SCENARIOS / "scenario1.yaml"), "--link-faults", "loss=0.1"], "--link-faults"),
+])
+def test_bad_input_is_one_line_and_exit_2(args, needle, tmp_path):
+    res = subprocess.run(roost_cmd() + ["up", *args, "--run-dir", str(tmp_path / "r")], capture_output=True,
+                         text=True, timeout=60, env=free_env())
+    assert res.returncode == 2
+    assert len(res.stderr.strip().splitlines()) == 1 and needle in res.stderr
+
+
+def test_a_bad_endpoint_in_the_environment_is_exit_2_naming_it(tmp_path):
+    env = free_env()
+    env["ROOST_GCS_UDP"] = "nowhere"
+    res = subprocess.run(roost_cmd() + ["up", str(SCENARIOS / "scenario1.yaml"), "--run-dir", str(tmp_path / "r")],
+                         capture_output=True, text=True, timeout=60, env=env)
+    assert res.returncode == 2 and "--gcs-udp" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert pids_with(env["ROOST_RUN"]) == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["scenario2", "scenario3"])
+def test_scenarios_2_and_3_land_as_in_process(name, tmp_path):
+    scn = scenario.load(SCENARIOS / f"{name}.yaml")
+    with RoostUp(tmp_path, SCENARIOS / f"{name}.yaml") as up:
+        rc, out, err = up.wait()
+    assert rc == 0, (out, err)
+    _same_as_closed_loop(up.summary, scn, miss_tol=0.05)
