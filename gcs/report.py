@@ -17,6 +17,7 @@ import numpy as np
 from guidance_service import error_analysis as ea
 from guidance_service import estimation, guidance, kalman
 from roost import circle, montecarlo, scenario, tracking
+from roost.errors import InputError
 from roost.pointmass import PointMass
 from sitl import history
 
@@ -498,6 +499,10 @@ def build(out: Path, runs: int) -> str:
 
 def cmd_report(args) -> int:
     out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out: {out} exists and is not a directory")
+    if int(args.runs) < 2:
+        raise InputError(f"--runs: must be >= 2 for Monte Carlo statistics, got {args.runs}")
     text = build(out, int(args.runs))
     (out / "report.md").write_text(text, encoding="utf-8")
     print(f"wrote {out / 'report.md'}")
