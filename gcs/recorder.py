@@ -1,0 +1,83 @@
+"""The Zenoh telemetry of a run as JSON Lines: one record per sample, ``{"key", "wall", "payload"}``.
+
+``key`` is the full key expression (``roost/<run>/<name>``), ``wall`` the Unix time the recorder
+received it, ``payload`` the sample's JSON object. Each line is flushed as it is written, so a
+killed run keeps everything recorded up to the kill; :func:`read` skips a last line cut in half.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections import defaultdict
+from pathlib import Path
+
+from roost import bus
+from roost.errors import InputError
+
+TELEMETRY = "telemetry.jsonl"
+
+
+class Recorder:
+    """Subscribes to ``roost/<run>/**`` on ``session`` and appends every sample to ``path``."""
+
+    def __init__(self, session, run: str, path: str | Path):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._f = open(self.path, "a", encoding="utf-8", buffering=1)   # line-buffered: flushed per record
+        self._lock = threading.Lock()
+        self.records = 0
+        self.dropped = 0       # samples whose payload is not a JSON object
+        self._sub = session.declare_subscriber(bus.key(run, "**"), self._on)
+
+    def _on(self, sample) -> None:
+        obj = bus.decode(sample.payload.to_bytes())
+        if obj is None:
+            self.dropped += 1
+            return
+        line = json.dumps({"key": str(sample.key_expr), "wall": time.time(), "payload": obj},
+                          separators=(",", ":"))
+        with self._lock:
+            if not self._f.closed:
+                self._f.write(line + "\n")
+                self.records += 1
+
+    def close(self) -> None:
+        try:
+            self._sub.undeclare()
+        except Exception:
+            pass
+        with self._lock:
+            self._f.close()
+
+
+def split_key(key: str) -> tuple[str, str] | None:
+    """``roost/<run>/<name...>`` → (run, name), or None for a key outside the roost tree."""
+    parts = key.split("/", 2)
+    if len(parts) < 3 or parts[0] != "roost" or not parts[1] or not parts[2]:
+        return None
+    return parts[1], parts[2]
+
+
+def read(path: str | Path) -> dict[str, list[dict]]:
+    """Payloads by name (``truth/drone``, ``events``, ...) in recorded order, each with its ``wall``
+    time added as ``_wall``; InputError if the file is missing."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read the telemetry: {exc.strerror or exc}") from None
+    out: dict[str, list[dict]] = defaultdict(list)
+    for line in text.splitlines():
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            continue          # a line cut short when the recorder was killed
+        if not isinstance(rec, dict) or not isinstance(rec.get("payload"), dict):
+            continue
+        parts = split_key(str(rec.get("key", "")))
+        if parts is None:
+            continue
+        payload = dict(rec["payload"], _wall=rec.get("wall"))
+        out[parts[1]].append(payload)
+    return dict(out)

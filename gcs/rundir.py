@@ -1,0 +1,124 @@
+"""A recorded run directory, read back as arrays (seed frame, sim seconds).
+
+What `roost up` leaves in a run directory:
+
+| file              | what                                                                       |
+|-------------------|----------------------------------------------------------------------------|
+| scenario.yaml     | the scenario file used                                                     |
+| summary.json      | the SPEC §5 summary, with per-link counters                                |
+| telemetry.jsonl   | every Zenoh sample of the run (gcs.recorder)                               |
+| <process>.tlog    | every MAVLink packet the process sent or received (roost.tlog)              |
+| <process>.log     | the process's stdout/stderr                                                |
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gcs import recorder
+from roost import tlog, wire
+from roost.errors import InputError
+from roost.frames import local_frame
+from roost.scenario import Scenario, load
+
+SCENARIO, SUMMARY = "scenario.yaml", "summary.json"
+
+
+@dataclass(frozen=True)
+class Series:
+    """Samples of one key: times and the named fields stacked as arrays (NaN where missing)."""
+
+    t: np.ndarray
+    fields: dict
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.fields[name]
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+@dataclass(frozen=True)
+class Run:
+    path: Path
+    scenario: Scenario
+    summary: dict                  # {} when the run was killed before writing it
+    telemetry: dict                # name → list of payloads
+    history_t: np.ndarray          # the aircraft samples the guidance service received
+    history_y: np.ndarray          # [x, y, z, ψ] rows
+
+    def series(self, name: str, fields: dict) -> Series:
+        """``fields``: output name → (payload key, width); rows sorted by t, duplicates of t dropped."""
+        rows = [p for p in self.telemetry.get(name, []) if isinstance(p.get("t"), (int, float))]
+        rows.sort(key=lambda p: p["t"])
+        keep, seen = [], set()
+        for p in rows:
+            k = round(float(p["t"]), 6)
+            if k not in seen:
+                seen.add(k)
+                keep.append(p)
+        t = np.array([float(p["t"]) for p in keep])
+        return Series(t, {out: _column(keep, key, width) for out, (key, width) in fields.items()})
+
+    def events(self) -> list[dict]:
+        return sorted(self.telemetry.get("events", []), key=lambda p: p.get("t") or 0.0)
+
+    def final_estimate(self) -> dict | None:
+        est = [p for p in self.telemetry.get("guidance/estimate", []) if isinstance(p.get("q"), dict)]
+        return est[-1] if est else (self.summary.get("estimate") or None)
+
+
+def _column(rows: list[dict], key: str, width: int) -> np.ndarray:
+    out = np.full((len(rows), width) if width > 1 else len(rows), np.nan)
+    for i, p in enumerate(rows):
+        v = p.get(key)
+        try:
+            out[i] = np.asarray(v, float).reshape(out[i].shape) if v is not None else np.nan
+        except (TypeError, ValueError):
+            pass
+    return out
+
+
+def received_history(path: Path, scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """The aircraft's GLOBAL_POSITION_INT samples as the guidance service received them (its tlog),
+    decoded by the same wire functions, duplicates of a sample time dropped."""
+    frame = local_frame(scn.origin)
+    samples: dict[int, np.ndarray] = {}
+    log = path / "guidance.tlog"
+    if log.exists():
+        for _wall, msg in tlog.read(log):
+            if msg.get_type() != "GLOBAL_POSITION_INT":
+                continue
+            try:
+                t, y = wire.decode_aircraft_sample(frame, msg)
+            except wire.Reject:
+                continue
+            samples.setdefault(int(round(t * 1000)), y)
+    keys = sorted(samples)
+    return np.array(keys, float) / 1000.0, np.array([samples[k] for k in keys]).reshape(-1, 4)
+
+
+def load_run(path: str | Path) -> Run:
+    """The run in directory ``path``; InputError naming what is missing."""
+    path = Path(path)
+    if not path.is_dir():
+        raise InputError(f"{path}: not a run directory (no such directory)")
+    for name in (SCENARIO, recorder.TELEMETRY):
+        if not (path / name).is_file():
+            raise InputError(f"{path}: not a run directory of roost up (no {name})")
+    scn = load(path / SCENARIO)
+    summary: dict = {}
+    if (path / SUMMARY).is_file():
+        try:
+            summary = json.loads((path / SUMMARY).read_text())
+        except ValueError as exc:
+            raise InputError(f"{path / SUMMARY}: not valid JSON: {exc}") from None
+    telemetry = recorder.read(path / recorder.TELEMETRY)
+    if not telemetry.get("truth/drone"):
+        raise InputError(f"{path / recorder.TELEMETRY}: no truth/drone samples: nothing to plot")
+    ht, hy = received_history(path, scn)
+    return Run(path, scn, summary if isinstance(summary, dict) else {}, telemetry, ht, hy)
