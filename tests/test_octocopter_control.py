@@ -86,3 +86,4 @@ def test_wind_is_estimated_and_fed_forward():
     # Without feed-forward the wind adds its acceleration w/m to the command.
     drift = runs[False].velocity - pm
     assert np.allclose(drift[:2], wind[:2] / DEFAULTS.mass * (1 - math.exp(-cd * 4.0)) / cd, rtol=0.1)
+

@@ -40,6 +40,33 @@ def q1_allocation() -> dict:
     return {"A": A.tolist(), "rank": int(np.linalg.matrix_rank(A))}
 
 
+def dynamics_checks() -> dict:
+    """Torque-free tumbling (intermediate axis) and the RK4 order, as the tests check them."""
+    from sitl.octocopter import rigidbody, so3
+
+    J = (0.02, 0.03, 0.045)
+    zero = (0.0, (0.0, 0.0, 0.0))
+
+    def free(s, h, n):
+        for _ in range(n):
+            s = rigidbody.rk4_step(s, h, lambda k: zero, (0.0, 0.0, 0.0), 1.0, J, 0.0)
+        return s
+
+    s0 = rigidbody.initial_state(w=(0.1, 4.0, 0.2))
+    s = free(s0, 1e-3, 10_000)
+    L0, L = rigidbody.angular_momentum_world(s0, J), rigidbody.angular_momentum_world(s, J)
+    E0, E = rigidbody.rotational_energy(s0, J), rigidbody.rotational_energy(s, J)
+    R = so3.as_matrix(so3.quat_to_rot(s[6:10]))
+    s1 = rigidbody.initial_state(w=(1.0, 2.0, 0.5))
+    ref = np.array(free(s1, 1e-4, 10_000))
+    e1, e2 = (np.abs(np.array(free(s1, h, int(round(1 / h)))) - ref).max() for h in (0.02, 0.01))
+    res = {"momentum_drift": float(np.linalg.norm(L - L0) / np.linalg.norm(L0)), "energy_drift": float(abs(E - E0) / E0),
+           "orthonormality": float(np.abs(R.T @ R - np.eye(3)).max()), "rk4_halving_ratio": float(e1 / e2)}
+    print(f"DYN torque-free 10 s at 1 kHz: |ΔL|/|L| {res['momentum_drift']:.1e}, |ΔE|/E {res['energy_drift']:.1e}, "
+          f"max|RᵀR − I| {res['orthonormality']:.1e}; RK4 error ratio when halving h: {res['rk4_halving_ratio']:.1f}")
+    return res
+
+
 def q5(out: Path) -> dict:
     r = sim.run(DEFAULTS, trajectories.climb_and_yaw(4.0, math.pi / 2, 20.0), 30.0, record_every=10)
     hold, whole = sim.summary(r, after=20.0), sim.summary(r)
@@ -173,6 +200,10 @@ def q4(out: Path, quick: bool) -> dict:
         ns = f"{row['noise_std_fx']:12.4f}" if "noise_std_fx" in row else f"{'—':>12s}"
         print(f"    {r:4d} {c0:6g} {row['t2_fx']:8.3f} {row['t2_tz']:8.3f} {row['peak_fx_ratio']:11.3f} "
               f"({f[0]:.4f}, {f[1]:.4f}, {f[2]:.4f}) {e['torque'][2]:7.4f} {e['mass']:7.4f} {ns}")
+    e5 = demo.experiment(1, 10.0, duration=5.0)
+    print(f"    r = 1, c0 = 10 after 5 s: force ({e5['force'][0]:.6f}, {e5['force'][1]:.6f}, {e5['force'][2]:.6f}) N, "
+          f"τz {e5['torque'][2]:.6f} N·m, mass {e5['mass']:.6f} kg")
+    table["r1_c010_at_5s"] = e5
     print(f"    noisy column: velocity σ = {noise[0]} m/s, gyro σ = {noise[1]} rad/s at 1 kHz, std of f̂x over 8–10 s")
     plt = _plt()
     for fname, keys, title in (("q4_c0.png", [(1, c) for c in (1.0, 10.0, 50.0, 100.0)], "r = 1, c0 varied"),
@@ -231,7 +262,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    res = {"q1": q1_allocation(), "q3": q3(out), "q5": q5(out), "q2": q2(out, a.quick), "q4": q4(out, a.quick)}
+    res = {"q1": q1_allocation(), "dynamics": dynamics_checks(), "q3": q3(out), "q5": q5(out), "q2": q2(out, a.quick), "q4": q4(out, a.quick)}
     (out / "results.json").write_text(json.dumps(res, indent=1, default=float))
     print(f"figures and results.json in {out}/")
     return 0

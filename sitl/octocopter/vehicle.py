@@ -57,7 +57,7 @@ class Octocopter:
         nJ = tuple(params.inertia if nominal_inertia is None else nominal_inertia)
         self.controller = base.make(params, mass=nm, inertia=nJ, drag=self.drag, law=controller)
         self.observer = WrenchObserver(nm, nJ, self.drag, params.estimator_order, params.estimator_c0, self.dt)
-        self.filter = SetpointFilter(params.setpoint_filter, self.dt)
+        self.filter = SetpointFilter(params.setpoint_filter, self.dt, params.yaw_bandwidth)
         self.feedforward = bool(feedforward)
         self._rng = rng
         self._noise = (float(sensor_noise[0]), float(sensor_noise[1]))
