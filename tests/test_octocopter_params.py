@@ -50,3 +50,17 @@ def test_bad_values_name_the_key(raw, msg):
         params.parse(copy.deepcopy(raw), "s.yaml")
     assert str(e.value).startswith(msg)
     assert "\n" not in str(e.value)
+
+
+def test_vehicle_from_scenario_uses_its_drag_and_block(scenario1):
+    from dataclasses import replace
+
+    from sitl.octocopter.vehicle import from_scenario
+
+    scn = replace(scenario1, drone=replace(scenario1.drone, model="octocopter", octocopter={"mass": 1.8}))
+    v = from_scenario(scn)
+    assert v.params.mass == 1.8 and v.drag == scn.drone.drag
+    assert v.position == pytest.approx(scn.drone.position)
+    bad = replace(scn, drone=replace(scn.drone, octocopter={"mass": 0}))
+    with pytest.raises(scenario.ScenarioError, match="drone.octocopter.mass: must be > 0"):
+        from_scenario(bad)

@@ -75,16 +75,19 @@ class Octocopter:
         self.omega = [min(max(w, self.params.omega_min), self.params.omega_max)] * 8
         self.filter.reset(_ZERO, yaw)
         self.last_command = (0.0, _ZERO)
+        self._omega_wrench = None
         self._observe(reset=True)
 
     def step(self, accel_cmd_seed, yaw_cmd: float, dt_outer: float, wind_force_seed=None, surface_height=None):
-        """Run the inner loop for ``dt_outer`` s holding the guidance's acceleration setpoint (seed
+        """Run the inner loop for ``dt_outer`` s (a multiple of 1/rate_hz) holding the guidance's acceleration setpoint (seed
         frame, m/s²) and yaw (rad). ``wind_force_seed`` (N, seed frame) acts on the body;
         ``surface_height`` (seed z of the landing surface under the drone, or None) gives ground effect."""
         a = tuple(float(x) for x in seed_to_ned(accel_cmd_seed))
         fext = _ZERO if wind_force_seed is None else tuple(float(x) for x in seed_to_ned(wind_force_seed))
         surf = None if surface_height is None else -float(surface_height)
-        n = max(1, int(round(dt_outer / self.dt)))
+        n = int(round(dt_outer / self.dt))
+        if n < 1 or abs(n * self.dt - dt_outer) > 1e-9:
+            raise ValueError(f"dt_outer must be a multiple of the {self.dt:g} s inner period, got {dt_outer}")
         for _ in range(n):
             self.step_accel_ned(a, float(yaw_cmd), fext, _ZERO, surf)
 
@@ -164,18 +167,19 @@ class Octocopter:
         stages, wrenches = [], []
         for e in self._decay:
             w = [c + (a - c) * e for a, c in zip(w0, wc)]
-            f = tx = ty = tz = 0.0
+            ft = tx = ty = tz = 0.0
             for i in range(8):
                 sq = w[i] * w[i]
                 T = ct * sq * ge[i]
-                f += T
+                ft += T
                 tx += ax[i] * T
                 ty += ay[i] * T
                 tz += az[i] * sq
             stages.append(w)
-            wrenches.append((f, (tx + tb[0], ty + tb[1], tz + tb[2])))
+            wrenches.append((ft, (tx + tb[0], ty + tb[1], tz + tb[2])))
         self.s = rigidbody.rk4_step(self.s, self.dt, wrenches.__getitem__, fext, p.mass, p.inertia, self.drag)
         self.omega = stages[2]
+        # Without ground effect or external torque the last stage's wrench is what the observer measures.
         self._omega_wrench = wrenches[2] if ge is aero.NO_EFFECT and tb is _ZERO else None
         self.t += self.dt
         self._observe()
@@ -191,8 +195,8 @@ class Octocopter:
             v = [v[i] + nv * e[i] for i in range(3)]
             W = [W[i] + nw * e[3 + i] for i in range(3)]
         R = quat_to_rot(s[6:10])
-        known = getattr(self, "_omega_wrench", None)
-        if known is not None and not reset:  # the last stage's wrench is the measured one already
+        known = self._omega_wrench
+        if known is not None and not reset:
             f, tau = known
         else:
             ct, ax, ay, az = self._ct, self._arm_x, self._arm_y, self._yaw
@@ -205,3 +209,13 @@ class Octocopter:
             self.observer.reset(v, W, R, f, tau)
         else:
             self.observer.update(v, W, R, f, tau)
+
+
+def from_scenario(scn, feedforward: bool = False) -> Octocopter:
+    """The scenario's octocopter (``drone.octocopter`` validated, ``drone.drag``), reset to its
+    nominal start ``drone.position``/``drone.velocity`` (the SITL resets it to the drawn truth)."""
+    from sitl.octocopter.params import parse
+
+    v = Octocopter(parse(scn.drone.octocopter, scn.source), drag=scn.drone.drag, feedforward=feedforward)
+    v.reset(scn.drone.position, scn.drone.velocity)
+    return v
