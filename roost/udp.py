@@ -21,6 +21,15 @@ from roost.errors import InputError
 Address = tuple[str, int]
 MAX_DATAGRAM = 65535
 
+# The process's flight log (a roost.tlog.TlogWriter), shared by all its sockets; set at start-up by
+# roost.proc from --tlog. Every packet sent and every well-formed packet received is logged.
+_tlog = None
+
+
+def log_to(writer) -> None:
+    global _tlog
+    _tlog = writer
+
 
 def parse_endpoint(text: str, what: str = "endpoint") -> Address:
     """'host:port' → (host, port); a bad one is an InputError naming ``what``."""
@@ -68,6 +77,7 @@ class MavSocket:
                 raise InputError(f"cannot listen on UDP {format_endpoint(bind)}: {exc.strerror or exc}") from None
         self.peer = peer                     # the link name received datagrams are counted under
         self.links: dict[str, LinkStats] = {}
+        self._ips: dict[str, str] = {}
 
     def link(self, name: str) -> LinkStats:
         s = self.links.get(name)
@@ -98,14 +108,24 @@ class MavSocket:
         if frames:
             self._out(b"".join(frames), len(frames), addr, peer or self.peer)
 
+    def _resolve(self, addr: Address) -> Address:
+        # Once per host, not per datagram (getaddrinfo costs more than the send); failures are not
+        # cached, so a compose service whose name is not yet in DNS is found when it appears.
+        ip = self._ips.get(addr[0])
+        if ip is None:
+            ip = self._ips[addr[0]] = socket.gethostbyname(addr[0])
+        return ip, addr[1]
+
     def _out(self, data: bytes, count: int, addr: Address, peer: str) -> None:
         try:
-            self.sock.sendto(data, addr)
+            self.sock.sendto(data, self._resolve(addr))
         except OSError:
             # Nobody listening (ICMP refused), or an unresolvable ground station: the run goes on.
             self.link(peer).rejected["send_error"] += count
             return
         self.link(peer).sent += count
+        if _tlog is not None:
+            _tlog.write_frames(data)
 
     # --- in ----------------------------------------------------------------------------------------
 
@@ -143,6 +163,9 @@ class MavSocket:
         for kind in rejects:
             stats.rejected[kind] += 1
         stats.received += len(msgs)
+        if _tlog is not None:
+            for m in msgs:
+                _tlog.write(m.get_msgbuf())
         return [(m, addr) for m in msgs]
 
     def stats(self) -> dict:

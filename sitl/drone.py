@@ -150,10 +150,10 @@ class Drone:
         except wire.Reject as r:
             self.sock.reject(r.kind)
             return None
-        self.guidance = addr
         if want_ms is None or msg.time_boot_ms != want_ms:
             self.sock.reject("stale")
             return None
+        self.guidance = addr   # only an answer to our own tick moves the address (unsigned links can be forged)
         return u
 
     def _wait_setpoint(self, t: float) -> np.ndarray | None:
