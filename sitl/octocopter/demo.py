@@ -43,6 +43,9 @@ def experiment(order: int = 1, c0: float = 10.0, duration: float = DURATION, rec
         raise InputError(f"--order: must be >= 1, got {order}")
     if not c0 > 0:
         raise InputError(f"--c0: must be > 0, got {c0}")
+    rate = vehicle_params().rate_hz
+    if c0 >= 2 * rate:  # every pole of the discrete chain sits at z = 1 − c0·Ts
+        raise InputError(f"--c0: must be < {2 * rate} (2/Ts: the {rate} Hz observer is unstable beyond), got {c0}")
     from roost import rng
     v = Octocopter(vehicle_params(order, c0), drag=0.0, nominal_mass=NOMINAL_MASS, nominal_inertia=INERTIA,
                    rng=rng.stream(seed, "octocopter.sensors"), sensor_noise=sensor_noise)
@@ -57,8 +60,7 @@ def experiment(order: int = 1, c0: float = 10.0, duration: float = DURATION, rec
             rows.append([v.t, *v.estimated_wrench])
     w = v.estimated_wrench
     if not np.all(np.isfinite(w)):
-        raise InputError(f"the estimator diverged with --order {order} --c0 {c0} "
-                         f"(its forward-Euler chain needs r·c0·Ts well below 1)")
+        raise InputError(f"the estimator diverged with --order {order} --c0 {c0}")
     out = {"force": [float(x) for x in w[:3]], "torque": [float(x) for x in w[3:]],
            "mass": float(NOMINAL_MASS + w[2] / GRAVITY), "t": round(v.t, 9)}
     if record_every:
