@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import queue
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -396,12 +397,19 @@ def _open(endpoint: str, deadline: float):
             time.sleep(0.5)
 
 
+def _terminate(signum, frame):
+    raise SystemExit(128 + signum)
+
+
 def cmd_monitor(args) -> int:
     duration = args.duration
     if duration is not None and not (duration > 0 and math.isfinite(duration)):
         raise InputError(f"--duration: must be > 0 seconds, got {duration}")
     if not args.run or "/" in args.run:
         raise InputError(f"--run: must be a run name or '*', got {args.run!r}")
+    from roost.proc import start_lifeline
+    start_lifeline(getattr(args, "lifeline", None))
+    signal.signal(signal.SIGTERM, _terminate)     # so the finally below restores the terminal
     out = sys.stdout
     tty = out.isatty() and not args.plain
     start = time.monotonic()
@@ -423,7 +431,8 @@ def cmd_monitor(args) -> int:
     period = SCREEN_PERIOD if tty else LINE_PERIOD
     if tty:
         out.write("\x1b[?25l")
-    next_draw = time.monotonic()
+    # The first status line after one period: by then a live run has filled in every field.
+    next_draw = time.monotonic() + (0.0 if tty else period)
     try:
         while True:
             now = time.monotonic()
@@ -443,7 +452,8 @@ def cmd_monitor(args) -> int:
                 if tty:
                     out.write("\x1b[H\x1b[2J" + screen(view, args.zenoh) + "\n")
                 else:
-                    out.write(status_line(view) + "\n")
+                    # the wall time lets a log reader line the status up with other records
+                    out.write(f"wall={time.time():.3f} " + status_line(view) + "\n")
                 out.flush()
                 next_draw += period
                 if next_draw < time.monotonic():

@@ -96,6 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run", default="*", help="run name to attach to (default: any)")
     p.add_argument("--plain", action="store_true", help="plain text even on a terminal")
     p.add_argument("--duration", type=float, help="stop after this many wall seconds")
+    p.add_argument("--lifeline", type=int, help=argparse.SUPPRESS)   # set by `roost up --monitor`
 
     p = sub.add_parser("plot", help="figures from a recorded run directory")
     p.add_argument("run_dir")

@@ -6,7 +6,8 @@ They are stopped by signalling that group; if this process dies without cleaning
 each child sees the write end of a "lifeline" pipe close and exits by itself, so no orphan survives.
 
 The run directory (default runs/<scenario>-<UTC timestamp>/) gets scenario.yaml (a copy of the file),
-summary.json, and one log per process. ``--free-ports`` gives every link a port the OS says is free,
+summary.json, one log per process, one .tlog per process (its MAVLink traffic, see roost.tlog) and
+telemetry.jsonl (every Zenoh sample of the run, recorded here by gcs.recorder). ``--free-ports`` gives every link a port the OS says is free,
 so that runs (and tests) can coexist; otherwise the endpoints are ROOST_* or the SPEC §4 defaults.
 """
 
@@ -26,6 +27,7 @@ from dataclasses import asdict, dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
+from gcs.recorder import TELEMETRY, Recorder
 from roost import proc, scenario
 from roost.bus import Bus, open_router
 from roost.errors import InputError
@@ -80,12 +82,14 @@ class Group:
         self.pgid: int | None = None
         self._read, self._write = os.pipe()
 
-    def start(self, name: str, argv: list[str], env: dict | None = None) -> subprocess.Popen:
-        log = open(self.log_dir / f"{name}.log", "wb")
+    def start(self, name: str, argv: list[str], env: dict | None = None, console: bool = False) -> subprocess.Popen:
+        """``console``: the child writes to our terminal (the monitor) instead of RUN_DIR/<name>.log."""
+        log = None if console else open(self.log_dir / f"{name}.log", "wb")
         p = subprocess.Popen(argv + ["--lifeline", str(self._read)], stdin=subprocess.DEVNULL, stdout=log,
-                             stderr=subprocess.STDOUT, pass_fds=(self._read,), env=env,
+                             stderr=None if console else subprocess.STDOUT, pass_fds=(self._read,), env=env,
                              process_group=0 if self.pgid is None else self.pgid)
-        log.close()
+        if log is not None:
+            log.close()
         if self.pgid is None:
             self.pgid = p.pid
         self.procs[name] = p
@@ -244,6 +248,7 @@ def cmd_up(args) -> int:
         raise InputError(f"--zenoh {ep.zenoh}: cannot listen: {exc}") from None
     bus = Bus(router, run)
     collector = Collector(bus)
+    recorder = Recorder(router, run, run_dir / TELEMETRY)
     group = Group(run_dir)
     atexit.register(group.stop)
     previous = signal.signal(signal.SIGTERM, _exit_on_signal)
@@ -253,9 +258,11 @@ def cmd_up(args) -> int:
         speed = "max" if args.speedup == float("inf") else repr(args.speedup)
         for name, (exe, module) in PROCESSES.items():
             extra = ["--speedup", speed] if name == "drone" else []
+            extra += ["--tlog", str(run_dir / f"{name}.tlog")]
             group.start(name, script(exe, module) + common + extra)
         if getattr(args, "monitor", False):
-            group.start("monitor", script("roost", "roost.cli") + ["monitor", "--zenoh", ep.zenoh, "--run", run])
+            group.start("monitor", script("roost", "roost.cli") + ["monitor", "--zenoh", ep.zenoh, "--run", run],
+                        console=True)
         failure = _wait_verdict(collector, group, scn, args.speedup)
         deadline = time.monotonic() + STATS_WAIT
         while time.monotonic() < deadline and not {"drone", "guidance", "aircraft"} <= set(collector.stats):
@@ -265,6 +272,7 @@ def cmd_up(args) -> int:
         group.stop()
         atexit.unregister(group.stop)
         signal.signal(signal.SIGTERM, previous)
+        recorder.close()
         bus.close()
     s = summary(scn, seed, run, collector.verdict, dict(collector.stats), time.perf_counter() - start, args.speedup)
     s["run_dir"] = str(run_dir)

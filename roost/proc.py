@@ -12,6 +12,7 @@ command line, else from the environment (docker-compose sets these), else from t
 | --guidance-udp    | ROOST_GUIDANCE_UDP   | 127.0.0.1:14560     | the guidance service listens here for the aircraft |
 | --drone-udp       | ROOST_DRONE_UDP      | 127.0.0.1:14540     | the drone SITL listens here for the guidance service |
 | --gcs-udp         | ROOST_GCS_UDP        | 127.0.0.1:14550     | both vehicles send ground-station traffic here   |
+| --tlog            | ROOST_TLOG           | none                | flight log of every MAVLink packet in and out    |
 
 A listener binds to the address its host name resolves to (so in docker-compose the service name
 ``guidance`` works for both the guidance service and the aircraft that sends to it).
@@ -27,13 +28,13 @@ import threading
 import time
 from typing import Callable
 
-from roost import wire
+from roost import tlog, udp, wire
 from roost.errors import InputError
 from roost.udp import Address, format_endpoint, parse_endpoint
 
 ENV = {"scenario": "ROOST_SCENARIO", "seed": "ROOST_SEED", "run": "ROOST_RUN", "zenoh": "ROOST_ZENOH",
        "guidance_udp": "ROOST_GUIDANCE_UDP", "drone_udp": "ROOST_DRONE_UDP", "gcs_udp": "ROOST_GCS_UDP",
-       "speedup": "ROOST_SPEEDUP"}
+       "speedup": "ROOST_SPEEDUP", "tlog": "ROOST_TLOG"}
 DEFAULTS = {"zenoh": wire.ZENOH_ROUTER, "guidance_udp": format_endpoint(wire.AIRCRAFT_TO_GUIDANCE),
             "drone_udp": format_endpoint(wire.GUIDANCE_TO_DRONE), "gcs_udp": format_endpoint(wire.GROUND_STATION)}
 
@@ -58,6 +59,8 @@ def parser(prog: str, description: str, *, scenario: bool = True) -> argparse.Ar
         flag = "--" + name.replace("_", "-")
         p.add_argument(flag, default=env_or(name, DEFAULTS[name]), metavar="HOST:PORT",
                        help=f"where {what} (env {ENV[name]}, default {DEFAULTS[name]})")
+    p.add_argument("--tlog", default=env_or("tlog"), metavar="FILE",
+                   help=f"append every MAVLink packet sent and received to this .tlog (env {ENV['tlog']})")
     p.add_argument("--lifeline", type=int, help=argparse.SUPPRESS)   # fd whose EOF means "the launcher died"
     return p
 
@@ -91,14 +94,20 @@ def _watch_lifeline(fd: int) -> None:
     os._exit(1)
 
 
+def start_lifeline(fd: int | None) -> None:
+    """Exit (SIGTERM, then hard after 3 s) when the launcher holding the other end of ``fd`` dies."""
+    if fd is not None:
+        threading.Thread(target=_watch_lifeline, args=(fd,), daemon=True).start()
+
+
 def main(prog: str, build: Callable[[], argparse.ArgumentParser], body: Callable[[argparse.Namespace], int],
          argv: list[str] | None = None) -> int:
     """Parse, install the shut-down handlers, run ``body``; InputError → one stderr line, exit 2."""
     args = build().parse_args(argv)
     signal.signal(signal.SIGTERM, _terminate)
-    if args.lifeline is not None:
-        threading.Thread(target=_watch_lifeline, args=(args.lifeline,), daemon=True).start()
+    start_lifeline(args.lifeline)
     try:
+        udp.log_to(tlog.open_writer(getattr(args, "tlog", None)))
         return int(body(args) or 0)
     except InputError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)

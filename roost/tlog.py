@@ -38,6 +38,17 @@ class TlogWriter:
         self._f.write(_STAMP.pack(stamp) + bytes(packet))
         self.records += 1
 
+    def write_frames(self, data: bytes, t: float | None = None) -> None:
+        """Several MAVLink packets back to back (one datagram) as one record each."""
+        t = self._clock() if t is None else t
+        i = 0
+        while i < len(data):
+            n = packet_length(data[i:i + 3])
+            if n is None or i + n > len(data):
+                return   # not ours to log: only well-formed packets go in a tlog
+            self.write(data[i:i + n], t)
+            i += n
+
     def close(self) -> None:
         self._f.close()
 
