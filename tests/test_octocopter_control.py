@@ -87,3 +87,17 @@ def test_wind_is_estimated_and_fed_forward():
     drift = runs[False].velocity - pm
     assert np.allclose(drift[:2], wind[:2] / DEFAULTS.mass * (1 - math.exp(-cd * 4.0)) / cd, rtol=0.1)
 
+
+
+def test_a_free_fall_command_keeps_a_thrust_direction():
+    # accel_limit ≥ g would let the guidance ask for free fall (F = 0, no b3_d): the controller keeps
+    # 10 % of the weight as upward thrust, so the vehicle falls at 0.9 g, level and controlled.
+    v = Octocopter(DEFAULTS, drag=0.0)
+    v.reset([0.0, 0.0, 100.0], [0.0, 0.0, 0.0])
+    for _ in range(25):
+        v.step(np.array([0.0, 0.0, -12.0]), 0.0, 0.02)
+    v_half = v.velocity[2]
+    for _ in range(25):
+        v.step(np.array([0.0, 0.0, -12.0]), 0.0, 0.02)
+    assert (v.velocity[2] - v_half) / 0.5 == pytest.approx(-0.9 * 9.81, rel=1e-3)
+    assert np.allclose(v.attitude, np.eye(3), atol=1e-6)

@@ -20,9 +20,21 @@ from sitl.octocopter.rigidbody import GRAVITY
 from sitl.octocopter.so3 import add, cross, dot, from_columns, scale, sub, unit_derivatives
 
 
+MIN_LIFT = 0.1  # × m g: the least upward thrust asked for, so b3_d = −F/|F| always exists
+
+
+def _keep_lift(m, F, dF, ddF):
+    """Hold the upward (−z) component of F at ≥ MIN_LIFT·m g. A command at or beyond free fall
+    (possible only if a scenario's accel_limit ≥ g) would otherwise leave no thrust direction."""
+    floor = -MIN_LIFT * m * GRAVITY
+    if F[2] <= floor:
+        return F, dF, ddF
+    return (F[0], F[1], floor), (dF[0], dF[1], 0.0), (ddF[0], ddF[1], 0.0)
+
+
 def thrust_accel(m, a, da, dda, fhat=(0.0, 0.0, 0.0)):
     F = (m * a[0] - fhat[0], m * a[1] - fhat[1], m * (a[2] - GRAVITY) - fhat[2])
-    return F, scale(m, da), scale(m, dda)
+    return _keep_lift(m, F, scale(m, da), scale(m, dda))
 
 
 def thrust_position(m, cd, kp, kv, p, v, R, W, ref):
@@ -40,7 +52,7 @@ def thrust_position(m, cd, kp, kv, p, v, R, W, ref):
     df = -dot(dF, b3) - dot(F, db3)
     jerk = tuple(-(df * b3[i] + f * db3[i]) / m - cd * acc[i] for i in range(3))
     ddF = tuple(m * (sd[i] - kp[i] * eacc[i] - kv[i] * (jerk[i] - jd[i]) + cd * jerk[i]) for i in range(3))
-    return F, dF, ddF
+    return _keep_lift(m, F, dF, ddF)
 
 
 def desired_attitude(F, dF, ddF, psi, dpsi, ddpsi):
