@@ -87,7 +87,7 @@ def test_unsigned_exceptions_are_explicit():
     assert wire.parse_datagram(inp, _frame(plain)) == ([], ["unsigned"])
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(st.data())
 def test_any_change_to_a_signed_frame_is_refused(data):
     out, inp = _pair()
