@@ -140,7 +140,8 @@ class _Run:
 
     def __init__(self, name: str, events: list | None = None, restarts: int = 0):
         self.name = name
-        self.t: float | None = None
+        self.t: float | None = None          # latest sim time of any source
+        self.t_clock: float | None = None    # latest of the clock alone
         self.fields: dict = {}
         self.seen: dict[str, float] = {}     # source → wall time of its last sample
         self.rejected: dict[str, dict] = {}
@@ -164,12 +165,16 @@ class MonitorState:
             run = self._runs[name] = _Run(name)
         t = _num(payload, "t")
         lines: list[str] = []
-        if source == "clock" and t is not None and run.t is not None and t < run.t - RESTART_JUMP:
-            note = (t, "monitor", "restart", f"sim clock went back from {run.t:.1f} s to {t:.1f} s")
+        # Only the clock against itself: Zenoh may deliver another process's samples ahead of a
+        # batch of clock samples, but one publisher's samples arrive in order.
+        if source == "clock" and t is not None and run.t_clock is not None and t < run.t_clock - RESTART_JUMP:
+            note = (t, "monitor", "restart", f"sim clock went back from {run.t_clock:.1f} s to {t:.1f} s")
             run = self._runs[name] = _Run(name, run.events + [note], run.restarts + 1)
             lines.append(_event_line(name, note))
         if t is not None and (run.t is None or t > run.t):
             run.t = t
+        if source == "clock" and t is not None:
+            run.t_clock = t
         run.seen[source] = wall
         run.last_wall = max(run.last_wall, wall)
         f = run.fields

@@ -111,9 +111,11 @@ def test_a_restarted_clock_starts_a_fresh_view_but_keeps_the_events():
     v = state.view(0)
     assert v.t == 0.0 and v.distance_to_pad is None and v.restarts == 1
     assert [e[2] for e in v.events] == ["x", "restart"]
-    _feed(state, "clock", {"t": 49.5, "tick": 2475})        # small jitter backwards is not a restart
-    _feed(state, "clock", {"t": 49.0, "tick": 2450})
-    assert state.view(0).restarts == 1
+    _feed(state, "clock", {"t": 49.5, "tick": 2475})
+    _feed(state, "guidance/nav", {"t": 53.0, "x": [0] * 6})  # another process's samples may run ahead
+    _feed(state, "clock", {"t": 49.6, "tick": 2480})         # of a delayed batch of clock samples
+    _feed(state, "clock", {"t": 49.1, "tick": 2455})         # and a small step back is no restart
+    assert state.view(0).restarts == 1 and state.view(0).t == 53.0
 
 
 def test_hostile_payloads_leave_fields_unknown():
