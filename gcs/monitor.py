@@ -237,7 +237,9 @@ class MonitorState:
             truth = aircraft.at(t_pad)
             if truth is not None:
                 pad_error = math.hypot(pad[0] - truth[0], pad[1] - truth[1])
-        stale = tuple(s for s in SOURCES if s in run.seen and wall - run.seen[s] > STALE_AFTER)
+        # After the verdict the processes exit: silence is then the end of the run, not a fault.
+        stale = () if f.get("verdict") else tuple(
+            s for s in SOURCES if s in run.seen and wall - run.seen[s] > STALE_AFTER)
         return View(run=run.name, t=run.t, phase=f.get("phase"), aircraft=aircraft,
                     aircraft_psi=f.get("aircraft_psi"), drone=drone, battery=f.get("battery"),
                     failsafe=f.get("failsafe"), nav=nav, nav_sigma=f.get("nav_sigma"), nav_error=nav_error,

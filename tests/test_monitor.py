@@ -85,6 +85,7 @@ def test_events_verdict_counters_and_comms_loss_from_events_alone():
     lines = _feed(state, "events", {"t": 133.02, "source": "guidance", "name": "comms_loss", "text": "silent 3 s"})
     assert lines == ["event run=s1 t=133.02 source=guidance name=comms_loss text=silent 3 s"]
     assert state.view(0).comms == "lost@133.0"
+    assert state.view(103.0).stale == ("clock",)
     _feed(state, "events", {"t": 168.75, "source": "drone", "name": "verdict", "text": "LANDED", "outcome": "landed",
                             "miss_distance": 1.21, "relative_speed": 0.25})
     _feed(state, "stats/drone", {"t": 168.75, "links": {"guidance": {"sent": 5, "received": 4,
@@ -93,6 +94,7 @@ def test_events_verdict_counters_and_comms_loss_from_events_alone():
     _feed(state, "stats/guidance", {"links": {"drone": {"rejected": {"bad_crc": 4}}}})
     v = state.view(0)
     assert v.verdict["outcome"] == "landed" and v.verdict["miss_distance"] == 1.21
+    assert state.view(1e9).stale == ()      # after the verdict, silence is the end of the run
     assert v.rejected == {"drone": {"bad_crc": 2, "stale": 1}, "guidance": {"bad_crc": 4}}
     assert monitor.rejected_total(v) == 7
     assert _tokens(status_line(v))["verdict"] == "landed"
