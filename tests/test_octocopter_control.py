@@ -101,3 +101,17 @@ def test_a_free_fall_command_keeps_a_thrust_direction():
         v.step(np.array([0.0, 0.0, -12.0]), 0.0, 0.02)
     assert (v.velocity[2] - v_half) / 0.5 == pytest.approx(-0.9 * 9.81, rel=1e-3)
     assert np.allclose(v.attitude, np.eye(3), atol=1e-6)
+
+
+def test_gyro_noise_near_pitch_90_shakes_the_passivity_law_only():
+    from roost import rng
+
+    s = {}
+    for law in ("geometric", "passivity"):
+        with np.errstate(all="ignore"):
+            r = sim.run(DEFAULTS, trajectories.pitch_sweep(math.radians(89)), 3.5, mode="attitude", controller=law,
+                        record_every=1, rng=rng.stream(1, "test.gyro"), gyro_noise=0.01)
+        s[law] = sim.summary(r)
+    assert s["geometric"]["att_err_max"] < 0.015
+    # Q⁻ᵀ multiplies the noisy rate error by 1/cos θ ≈ 57 at 89°.
+    assert s["passivity"]["tau_rms"] > 100 * s["geometric"]["tau_rms"]

@@ -13,11 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
+from roost import rng
 from sitl.octocopter import aero, allocation, demo, sim, trajectories
 from sitl.octocopter.params import DEFAULTS
 from sitl.octocopter.rigidbody import GRAVITY
 
 LAWS = ("geometric", "hierarchical", "passivity")
+GYRO_NOISE = 0.01  # rad/s per sample, for the noisy singularity cases
 
 
 def _plt():
@@ -112,28 +114,37 @@ def q2(out: Path, quick: bool) -> dict:
     }
     for deg in (60, 85, 89, 89.9, 120):
         cases[f"pitch_sweep_{deg}deg"] = ("attitude", trajectories.pitch_sweep(math.radians(deg)), 3.5)
+    for deg in (60, 85, 89):
+        cases[f"pitch_sweep_{deg}deg+gyro"] = ("attitude", trajectories.pitch_sweep(math.radians(deg)), 3.5)
     table, records = {}, {}
     print("Q2  comparison (same reference, same gains ω = 14/14/5 rad/s, ζ = 0.8):")
     print(f"    {'case':22s} {'law':13s} {'max|e_p| mm':>11s} {'max e_R mrad':>12s} {'rms e_R':>9s} "
-          f"{'max|τ_cmd| N·m':>15s}")
+          f"{'max|τ_cmd| N·m':>15s} {'rms|τ_cmd|':>11s}")
     for name, (mode, ref, T) in cases.items():
         for law in LAWS:
+            noisy = name.endswith("+gyro")
+            kw = {"rng": rng.stream(1, "report.gyro"), "gyro_noise": GYRO_NOISE} if noisy else {}
             with np.errstate(all="ignore"):
-                r = sim.run(DEFAULTS, ref, T, mode=mode, controller=law, record_every=1 if mode == "attitude" else 10)
+                r = sim.run(DEFAULTS, ref, T, mode=mode, controller=law, record_every=1 if mode == "attitude" else 10, **kw)
             s = sim.summary(r, after=3.0 if name.startswith("circle") else 0.0)
             table[f"{name}/{law}"] = s
             records[(name, law)] = r
             pe = f"{s['pos_err_max'] * 1e3:11.3f}" if mode == "track" else f"{'—':>11s}"
             print(f"    {name:22s} {law:13s} {pe} {s['att_err_max'] * 1e3:12.3f} {s['att_err_rms'] * 1e3:9.3f} "
-                  f"{s['tau_max']:15.4g}")
+                  f"{s['tau_max']:15.4g} {s['tau_rms']:11.4g}")
+    print(f"    +gyro: white gyro noise σ = {GYRO_NOISE} rad/s per 1 kHz sample on the controller's body rate (seeded)")
     plt = _plt()
-    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), sharex=True)
-    for col, deg in enumerate((85, 89.9, 120)):
+    panels = [("pitch_sweep_85deg", "pitch sweep to 85° (roll 10°)"),
+              ("pitch_sweep_89.9deg", "pitch sweep to 89.9°"),
+              ("pitch_sweep_120deg", "pitch sweep to 120° (through 90°)"),
+              ("pitch_sweep_89deg+gyro", f"to 89°, gyro noise {GYRO_NOISE} rad/s")]
+    fig, axes = plt.subplots(2, 4, figsize=(16, 6.5), sharex=True)
+    for col, (key, title) in enumerate(panels):
         for law in LAWS:
-            r = records[(f"pitch_sweep_{deg}deg", law)]
-            axes[0, col].plot(r["t"], np.degrees(r["att_err"]), label=law, lw=1)
+            r = records[(key, law)]
+            axes[0, col].semilogy(r["t"], np.maximum(np.degrees(r["att_err"]), 1e-3), label=law, lw=1)
             axes[1, col].semilogy(r["t"], np.maximum(np.linalg.norm(r["tau"], axis=1), 1e-4), label=law, lw=1)
-        axes[0, col].set_title(f"pitch sweep to {deg}° (roll 10°)", fontsize=10)
+        axes[0, col].set_title(title, fontsize=10)
         axes[0, col].set_ylabel("attitude error [deg]")
         axes[1, col].set_ylabel("|τ commanded| [N·m]")
         axes[1, col].set_xlabel("t [s]")

@@ -76,6 +76,7 @@ def summary(r: dict, after: float = 0.0) -> dict:
             "att_err_rms": float(np.sqrt(np.mean(r["att_err"][m] ** 2))),
             "att_err_final": float(r["att_err"][-1]),
             "tau_max": float(np.max(np.abs(r["tau"][m]))),
+            "tau_rms": float(np.sqrt(np.mean(np.sum(r["tau"][m] ** 2, axis=1)))),
             "omega_sat_fraction": float(np.mean(np.any((r["omega"][m] >= r["vehicle"].params.omega_max - 1e-6)
                                                        | (r["omega"][m] <= r["vehicle"].params.omega_min + 1e-6),
                                                        axis=1)))}

@@ -33,12 +33,13 @@ class Octocopter:
 
     ``feedforward``: subtract the observer's force estimate from the thrust vector in acceleration
     mode, so wind and mass error stop biasing the achieved acceleration. ``rng`` and
-    ``sensor_noise`` = (velocity σ m/s, gyro σ rad/s) corrupt what the observer measures.
+    ``sensor_noise`` = (velocity σ m/s, gyro σ rad/s) corrupt what the observer measures;
+    ``gyro_noise`` (σ, rad/s, white per sample) corrupts the body rate the controller sees.
     """
 
     def __init__(self, params, drag: float = 0.0, rng: np.random.Generator | None = None, *,
                  nominal_mass: float | None = None, nominal_inertia=None, controller: str | None = None,
-                 feedforward: bool = False, sensor_noise=(0.0, 0.0)):
+                 feedforward: bool = False, sensor_noise=(0.0, 0.0), gyro_noise: float = 0.0):
         self.params = params
         self.drag = float(drag)
         self.dt = 1.0 / params.rate_hz
@@ -61,8 +62,9 @@ class Octocopter:
         self.feedforward = bool(feedforward)
         self._rng = rng
         self._noise = (float(sensor_noise[0]), float(sensor_noise[1]))
-        if any(self._noise) and rng is None:
-            raise ValueError("sensor_noise needs an rng")
+        self._gyro = float(gyro_noise)
+        if (any(self._noise) or self._gyro) and rng is None:
+            raise ValueError("sensor_noise and gyro_noise need an rng")
         self.reset([0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
 
     # ---- seed-frame API (the drone SITL) ------------------------------------------------------------
@@ -135,7 +137,7 @@ class Octocopter:
             y, dy, ddy = (*a, yaw), (*da, dpsi), (*dda, ddpsi)
         R = quat_to_rot(self.s[6:10])
         fhat = self.observer.force if self.feedforward else _ZERO
-        out = self.controller.accel(R, self.s[10:13], y, dy, ddy, y[3], dy[3], ddy[3], fhat)
+        out = self.controller.accel(R, self._rates(), y, dy, ddy, y[3], dy[3], ddy[3], fhat)
         self._advance(R, out[0], out[1], fext, text, surface_down)
         return out
 
@@ -143,16 +145,24 @@ class Octocopter:
         """One period tracking ref = (p_d, v_d, a_d, j_d, s_d) with yaw = (ψ, ψ̇, ψ̈), all NED."""
         s = self.s
         R = quat_to_rot(s[6:10])
-        out = self.controller.track(s[0:3], s[3:6], R, s[10:13], ref, *yaw)
+        out = self.controller.track(s[0:3], s[3:6], R, self._rates(), ref, *yaw)
         self._advance(R, out[0], out[1], fext, text, surface_down)
         return out
 
     def step_attitude_ned(self, Rd, Wd, dWd, thrust, fext=_ZERO, text=_ZERO):
         """One period tracking an attitude reference at a fixed thrust (for the attitude-law comparison)."""
         R = quat_to_rot(self.s[6:10])
-        out = self.controller.attitude(R, self.s[10:13], Rd, Wd, dWd, thrust)
+        out = self.controller.attitude(R, self._rates(), Rd, Wd, dWd, thrust)
         self._advance(R, out[0], out[1], fext, text, None)
         return out
+
+    def _rates(self):
+        """The body rate as the controller's gyro reports it."""
+        W = self.s[10:13]
+        if not self._gyro:
+            return W
+        e = self._rng.standard_normal(3)
+        return [W[0] + self._gyro * e[0], W[1] + self._gyro * e[1], W[2] + self._gyro * e[2]]
 
     def _advance(self, R, f, tau, fext, text, surface_down):
         p = self.params
