@@ -1,8 +1,9 @@
 """The ground station against a real `roost up` of scenario 1, as a flight procedure:
 
-start MAVProxy headless on the ground-station port, start scenario 1 at 25× real time, wait until the
-drone has flown 40 s of sim time, attach `roost monitor --plain` for a few seconds, wait for the
-verdict. Then: the monitor showed live values of the run, each process's .tlog opens in mavlogdump.py
+start MAVProxy headless on the ground-station port, start scenario 1 at 25× real time with
+`--monitor` (a monitor attached before anything runs), wait until the drone has flown 40 s of sim
+time, attach a second `roost monitor --plain` for a few seconds, wait for the verdict. Then: both
+monitors showed the live values and the events of the run, each process's .tlog opens in mavlogdump.py
 with exactly the message counts of the summary, MAVProxy saw both vehicles and the drone's status
 texts, and `roost plot` draws the recorded run.
 """
@@ -82,7 +83,7 @@ def flight(tmp_path_factory):
             time.sleep(0.1)
     monitor_out: list = []
     try:
-        with RoostUp(tmp, SCENARIOS / "scenario1.yaml", "--speedup", str(SPEEDUP), env=env) as up:
+        with RoostUp(tmp, SCENARIOS / "scenario1.yaml", "--speedup", str(SPEEDUP), "--monitor", env=env) as up:
             telemetry = up.run_dir / recorder.TELEMETRY
             deadline = time.monotonic() + 60
             while _telemetry_time(telemetry) < ATTACH_AT and time.monotonic() < deadline and up.proc.poll() is None:
@@ -106,7 +107,7 @@ def flight(tmp_path_factory):
                 mavproxy.wait()
             mp_thread.join(5)
     assert code == 0, (out, err)
-    return {"summary": summary, "run_dir": run_dir, "monitor": monitor_out, "monitor_err": mon_err,
+    return {"summary": summary, "run_dir": run_dir, "monitor": monitor_out, "monitor_err": mon_err, "up_out": out,
             "mavproxy": mp_out if cmd is not None else None, "mavproxy_dir": mp_dir, "tmp": tmp}
 
 
@@ -142,6 +143,19 @@ def test_monitor_attached_mid_run_shows_the_live_values_of_the_run(flight):
     # Sim time moves on from line to line (how fast depends on the machine's load, not on the monitor).
     ts = [float(s["t"]) for s in status if s["t"] != "-"]
     assert np.all(np.diff(ts) > 0)
+
+
+def test_monitor_started_before_the_run_by_roost_up_shows_it_from_the_start_with_every_event(flight):
+    tel = recorder.read(flight["run_dir"] / recorder.TELEMETRY)
+    lines = flight["up_out"].splitlines()
+    status = [_tokens(line) for line in lines if line.startswith("wall=")]
+    live = [s for s in status if s["t"] != "-"]
+    assert live and float(live[0]["t"]) < ATTACH_AT, lines[:5]
+    assert all(s["run"] == flight["summary"]["run"] for s in live)
+    heads = [_tokens(line.split(" text=", 1)[0]) for line in lines if line.startswith("event ")]
+    shown = [(float(h["t"]), h["name"]) for h in heads]
+    recorded = [(round(e["t"], 2), e["name"]) for e in tel["events"]]
+    assert shown == recorded and ("verdict" in dict((n, t) for t, n in shown))
 
 
 def test_each_process_tlog_opens_in_mavlogdump_with_the_summary_counts(flight):
