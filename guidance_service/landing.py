@@ -7,19 +7,17 @@ drone SITL reports contact), and ``done``.
 
 The rendezvous is planned in the pad-relative error δ = X − X_h(t), X_h the hover point moving with
 the predicted pad. Because u0(t) = r̈_h + C_d ṙ_h cancels the pad's motion, δ̇ = Aδ + B w with
-w = u − u0, and the plan is the minimum-energy transfer of δ to its target in time T,
-
-    w(τ) = Bᵀ e^{Aᵀ(T−τ)} W(T)⁻¹ (δ_T − e^{AT} δ0),  W(T) = ∫₀ᵀ e^{As} B Bᵀ e^{Aᵀs} ds,
-
-with T the shortest horizon (searched) for which |u0 + w| stays below ``plan_margin`` × accel_limit,
-leaving the rest to the feedback. Every matrix is kron(2×2 per axis, I₃), so the exponentials and
-Gramians are closed forms. The command at every tick is the law of guidance.py,
-u = sat(u_ref + F (X̂ − X_ref)).
+w = u − u0. The plan holds w constant on K segments and, among all such transfers of δ to its target
+in time T, takes the one with the smallest peak |u0 + w| (a Chebyshev problem, solved by Lawson's
+re-weighted least norm; its first iterate is the minimum-energy transfer). T is the shortest horizon
+(searched) whose peak stays below ``plan_margin`` × accel_limit, leaving the rest to the feedback.
+The result is close to bang-bang, about a third shorter than the minimum-energy transfer under the
+same bound. Every matrix is kron(2×2 per axis, I₃), so exponentials are closed forms. The command at
+every tick is the law of guidance.py, u = sat(u_ref + F (X̂ − X_ref)).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,29 +43,23 @@ class LandingConfig:
 # --- per-axis closed forms for a = [[0, 1], [0, −c]], b = [0, 1] -----------------------------------
 
 
-def _phi2(c: float, tau: np.ndarray) -> np.ndarray:
+def _phi2(c: float, tau) -> np.ndarray:
     """e^{aτ}, shape (len(τ), 2, 2)."""
-    tau = np.atleast_1d(tau)
-    e = np.exp(-c * tau)
-    g = tau if c == 0 else -np.expm1(-c * tau) / c
+    tau = np.atleast_1d(np.asarray(tau, float))
     out = np.zeros((tau.size, 2, 2))
     out[:, 0, 0] = 1.0
-    out[:, 0, 1] = g
-    out[:, 1, 1] = e
+    out[:, 0, 1] = tau if c == 0 else -np.expm1(-c * tau) / c
+    out[:, 1, 1] = np.exp(-c * tau)
     return out
 
 
-def _gram2(c: float, tau: float) -> np.ndarray:
-    """W(τ) = ∫₀^τ e^{as} b bᵀ e^{aᵀs} ds (2×2)."""
-    if c * tau < 1e-6:
-        w11, w12, w22 = tau ** 3 / 3, tau ** 2 / 2, tau
-    else:
-        e1 = -math.expm1(-c * tau)        # 1 − e^{−cτ}
-        e2 = -math.expm1(-2 * c * tau)    # 1 − e^{−2cτ}
-        w22 = e2 / (2 * c)
-        w12 = (e1 / c - e2 / (2 * c)) / c
-        w11 = (tau - 2 * e1 / c + e2 / (2 * c)) / c ** 2
-    return np.array([[w11, w12], [w12, w22]])
+def _gamma2(c: float, tau) -> np.ndarray:
+    """∫₀^τ e^{as} b ds: the response to a unit step of w held for τ, shape (len(τ), 2)."""
+    tau = np.atleast_1d(np.asarray(tau, float))
+    if c == 0:
+        return np.stack([tau ** 2 / 2, tau], axis=1)
+    g = -np.expm1(-c * tau) / c
+    return np.stack([(tau - g) / c, g], axis=1)
 
 
 def _axes(x6: np.ndarray) -> np.ndarray:
@@ -77,49 +69,99 @@ def _axes(x6: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Plan:
+    """A transfer of the pad-relative error δ over ``horizon`` s: w held constant on each of K
+    segments (ZOH), so the reference state is exact at every τ."""
+
     t0: float
     horizon: float
-    delta0: np.ndarray     # (3, 2) per-axis initial error
-    target: np.ndarray     # (3, 2) per-axis final error
-    coef: np.ndarray       # (3, 2) W(T)⁻¹ (δ_T − e^{AT} δ0), per axis
+    w: np.ndarray          # (K, 3) w on each segment
+    nodes: np.ndarray      # (K + 1, 3, 2) δ at the segment boundaries, per axis (position, velocity)
     drag: float
 
     @property
     def t_end(self) -> float:
         return self.t0 + self.horizon
 
+    @property
+    def delta0(self) -> np.ndarray:
+        return self.nodes[0]
+
+    @property
+    def target(self) -> np.ndarray:
+        return self.nodes[-1]
+
+    def _segment(self, tau) -> tuple[np.ndarray, np.ndarray]:
+        K = len(self.w)
+        h = self.horizon / K
+        tau = np.clip(np.atleast_1d(np.asarray(tau, float)), 0.0, self.horizon)
+        k = np.minimum((tau / h).astype(int), K - 1)
+        return k, tau - k * h
+
     def control(self, tau) -> np.ndarray:
         """w(τ), shape (len(τ), 3)."""
-        tau = np.atleast_1d(tau)
-        phiT = _phi2(self.drag, self.horizon - tau)           # e^{a(T−τ)}
-        # bᵀ e^{aᵀ(T−τ)} = second column of e^{a(T−τ)}, transposed: [φ01, φ11].
-        row = np.stack([phiT[:, 0, 1], phiT[:, 1, 1]], axis=1)  # (n, 2)
-        return row @ self.coef.T                                # (n, 3)
+        k, _ = self._segment(tau)
+        return self.w[k]
 
     def state(self, tau: float) -> np.ndarray:
         """δ_ref(τ) as [r; v] (6,)."""
-        tau = float(np.clip(tau, 0.0, self.horizon))
-        phi = _phi2(self.drag, tau)[0]
-        W = _gram2(self.drag, tau)
-        phiT = _phi2(self.drag, self.horizon - tau)[0]
-        per_axis = self.delta0 @ phi.T + self.coef @ (W @ phiT.T).T
+        (k,), (s,) = self._segment(tau)
+        per_axis = self.nodes[k] @ _phi2(self.drag, s)[0].T + np.outer(self.w[k], _gamma2(self.drag, s)[0])
         return np.concatenate([per_axis[:, 0], per_axis[:, 1]])
 
 
-def plan_transfer(t0: float, delta0: np.ndarray, target: np.ndarray, horizon: float, drag: float) -> Plan:
+def plan_transfer(t0: float, delta0: np.ndarray, target: np.ndarray, horizon: float, drag: float,
+                  u0: np.ndarray | None = None, segments: int = 80, iterations: int = 60) -> Plan:
+    """The transfer of δ from ``delta0`` to ``target`` in ``horizon`` s with the smallest peak
+    |u0 + w| (u0: the feed-forward at each segment's midpoint, (K, 3); None for zero).
+
+    Minimising the peak is a Chebyshev problem; Lawson's iteration solves it as a sequence of
+    weighted least-norm problems (each closed-form: two end conditions per axis), re-weighting each
+    segment by its own |u|. The first iterate is the minimum-energy transfer.
+    """
     d0, dT = _axes(np.asarray(delta0, float)), _axes(np.asarray(target, float))
-    phi = _phi2(drag, horizon)[0]
-    Winv = np.linalg.inv(_gram2(drag, horizon))
-    coef = (dT - d0 @ phi.T) @ Winv.T
-    return Plan(t0=float(t0), horizon=float(horizon), delta0=d0, target=dT, coef=coef, drag=float(drag))
+    K = segments
+    h = horizon / K
+    minimax = u0 is not None
+    u0 = np.zeros((K, 3)) if u0 is None else np.asarray(u0, float)
+    phi = _phi2(drag, h)[0]
+    gam = _gamma2(drag, h)[0]
+    # M[k] = Φ^{K−1−k} Γ: how w on segment k moves the final state (the same for every axis).
+    M = np.empty((K, 2))
+    m = gam.copy()
+    for k in range(K - 1, -1, -1):
+        M[k] = m
+        m = phi @ m
+    phiK = np.linalg.matrix_power(phi, K)
+    # With z = u0 + w (the total command): Mᵀ z = (δ_T − Φ^K δ0) + Mᵀ u0 =: E, per axis.
+    E = (dT - d0 @ phiK.T).T + M.T @ u0                    # (2, 3)
+    rho = np.full(K, 1.0 / K)
+    z = np.zeros((K, 3))
+    for _ in range(iterations if minimax else 1):
+        Minv = M / rho[:, None]                              # R⁻¹ M
+        z = Minv @ np.linalg.solve(M.T @ Minv, E)            # argmin Σ ρ_k |z_k|² s.t. Mᵀ z = E
+        mag = np.linalg.norm(z, axis=1)
+        rho = rho * np.maximum(mag, 1e-12)
+        rho /= rho.sum()
+    w = z - u0
+    nodes = np.empty((K + 1, 3, 2))
+    nodes[0] = d0
+    for k in range(K):
+        nodes[k + 1] = nodes[k] @ phi.T + np.outer(w[k], gam)
+    return Plan(t0=float(t0), horizon=float(horizon), w=w, nodes=nodes, drag=float(drag))
 
 
-def peak_command(plan: Plan, q: np.ndarray, samples: int = 81) -> float:
+def peak_command(plan: Plan, q: np.ndarray, samples: int = 161) -> float:
     """max |u0 + w| over the plan's horizon: the acceleration the plan needs, before feedback."""
     taus = np.linspace(0.0, plan.horizon, samples)
     _, vel, acc = circle.kinematics(q, plan.t0 + taus)
     u0 = guidance.feedforward(vel, acc, plan.drag)
     return float(np.max(np.linalg.norm(u0 + plan.control(taus), axis=1)))
+
+
+def feedforward_samples(q: np.ndarray, t0: float, horizon: float, drag: float, segments: int = 80):
+    taus = (np.arange(segments) + 0.5) * horizon / segments
+    _, vel, acc = circle.kinematics(q, t0 + taus)
+    return guidance.feedforward(vel, acc, drag)
 
 
 class Lander:
@@ -155,8 +197,11 @@ class Lander:
         target = np.array([0, 0, 0, 0, 0, -cfg.descent_rate], float)
         limit = cfg.plan_margin * cfg.accel_limit
 
+        def make(T: float) -> Plan:
+            return plan_transfer(t, delta0, target, T, cfg.drag, feedforward_samples(self.q, t, T, cfg.drag))
+
         def peak(T: float) -> float:
-            return peak_command(plan_transfer(t, delta0, target, T, cfg.drag), self.q)
+            return peak_command(make(T), self.q)
 
         T, feasible = cfg.min_horizon, False
         while T <= cfg.max_horizon:
@@ -166,11 +211,11 @@ class Lander:
             T *= 1.1
         if feasible and T > cfg.min_horizon:
             lo, hi = T / 1.1, T
-            for _ in range(12):
+            for _ in range(10):
                 mid = 0.5 * (lo + hi)
                 lo, hi = (lo, mid) if peak(mid) <= limit else (mid, hi)
             T = hi
-        self.plan = plan_transfer(t, delta0, target, T, cfg.drag)
+        self.plan = make(T)
         self.phase = RENDEZVOUS
         return self.plan
 

@@ -22,18 +22,28 @@ def test_transfer_reaches_its_target_exactly(drag):
     model = PointMass(drag, 0.0)
     d0 = np.array([-480.0, 30.0, 6.0, -20.0, 12.0, 0.0])
     dT = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -0.5])
-    p = landing.plan_transfer(10.0, d0, dT, 25.0, drag)
-    # Integrate δ̇ = Aδ + Bw with the plan's own w (fine exact ZOH steps).
-    x, dt = d0.copy(), 0.001
-    for k in range(25000):
-        x = model.step(x, p.control((k + 0.5) * dt)[0], dt)
-    assert np.allclose(x, dT, atol=2e-3)
-    assert np.allclose(p.state(0.0), d0, atol=1e-9) and np.allclose(p.state(25.0), dT, atol=1e-9)
-    # state() is the solution at intermediate times too.
-    x, mid = d0.copy(), 12000
-    for k in range(mid):
-        x = model.step(x, p.control((k + 0.5) * dt)[0], dt)
-    assert np.allclose(x, p.state(mid * dt), atol=2e-3)
+    u0 = np.tile([1.0, -2.0, 0.5], (80, 1))
+    for p in (landing.plan_transfer(10.0, d0, dT, 25.0, drag),                 # minimum energy
+              landing.plan_transfer(10.0, d0, dT, 25.0, drag, u0=u0)):       # minimum peak |u0 + w|
+        # Integrate δ̇ = Aδ + Bw with the plan's own w (exact ZOH steps, 50 per segment).
+        x, dt = d0.copy(), 25.0 / 80 / 50
+        for k in range(4000):
+            x = model.step(x, p.control((k + 0.5) * dt)[0], dt)
+            if k == 1733:
+                assert np.allclose(x, p.state((k + 1) * dt), atol=1e-8)   # state() is the solution
+        assert np.allclose(x, dT, atol=1e-8)
+        assert np.allclose(p.state(0.0), d0, atol=1e-9) and np.allclose(p.state(25.0), dT, atol=1e-8)
+
+
+def test_minimum_peak_plan_flattens_the_command():
+    drag = 0.1
+    d0 = np.array([-480.0, 30.0, 6.0, -20.0, 12.0, 0.0])
+    energy = landing.plan_transfer(0.0, d0, np.zeros(6), 25.0, drag)
+    peak = landing.plan_transfer(0.0, d0, np.zeros(6), 25.0, drag, u0=np.zeros((80, 3)))
+    m_energy = np.linalg.norm(energy.w, axis=1)
+    m_peak = np.linalg.norm(peak.w, axis=1)
+    assert m_peak.max() < 0.75 * m_energy.max()            # Chebyshev beats least squares on the peak
+    assert m_peak.min() > 0.9 * m_peak.max() or np.mean(m_peak > 0.95 * m_peak.max()) > 0.8  # near bang-bang
 
 
 def test_plan_is_feasible_and_nearly_shortest(setup):
@@ -46,12 +56,13 @@ def test_plan_is_feasible_and_nearly_shortest(setup):
     dT = np.concatenate([plan.target[:, 0], plan.target[:, 1]])
 
     def peak(T):   # on a finer grid than the planner's own
-        return landing.peak_command(landing.plan_transfer(140.0, d0, dT, T, cfg.drag), s.aircraft.q, 400)
+        u0 = landing.feedforward_samples(s.aircraft.q, 140.0, T, cfg.drag)
+        return landing.peak_command(landing.plan_transfer(140.0, d0, dT, T, cfg.drag, u0), s.aircraft.q, 400)
 
     limit = cfg.plan_margin * cfg.accel_limit
     assert peak(plan.horizon) <= limit * 1.01
     assert peak(0.97 * plan.horizon) > limit
-    assert 10.0 < plan.horizon < 35.0
+    assert 10.0 < plan.horizon < 25.0
 
 
 def test_noise_free_landing_touches_down_on_the_pad_slowly(setup):
