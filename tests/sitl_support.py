@@ -175,3 +175,59 @@ def send_while(running, endpoint: str, datagrams: list[bytes], period: float = 0
     th = threading.Thread(target=loop, daemon=True)
     th.start()
     return th
+
+
+def script(name: str) -> str:
+    import sys
+    exe = Path(sys.executable).with_name(name)
+    return str(exe) if exe.exists() else name
+
+
+class Processes:
+    """Router and SITL processes started by hand (as docker-compose would), killed on exit."""
+
+    def __init__(self, env: dict):
+        self.env = env
+        self.procs: dict[str, subprocess.Popen] = {}
+
+    def start(self, name: str, *args: str) -> subprocess.Popen:
+        p = subprocess.Popen([script(name), *args], env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             start_new_session=True)
+        self.procs[name] = p
+        return p
+
+    def output(self, name: str) -> str:
+        p = self.procs[name]
+        if p.poll() is None:
+            p.kill()
+        return p.communicate()[0].decode(errors="replace")[-3000:]
+
+    def __enter__(self) -> "Processes":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.kill()
+            p.wait()
+        kill_all(self.env["ROOST_RUN"])
+
+
+def zenoh_watch(endpoint: str, run: str, names: tuple[str, ...]):
+    """A client session recording the payloads of ``names`` (a dict name → list), retrying until the
+    router is up."""
+    from roost import bus
+    deadline = time.monotonic() + 30
+    while True:
+        try:
+            session = bus.open_client(endpoint)
+            break
+        except Exception:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.2)
+    b = bus.Bus(session, run)
+    seen: dict[str, list] = {n: [] for n in names}
+    for n in names:
+        b.subscribe(n, lambda _k, p, n=n: seen[n].append(p))
+    return b, seen

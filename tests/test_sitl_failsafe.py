@@ -1,0 +1,44 @@
+"""A guidance service that dies mid-flight must not hang the world: the drone SITL stops waiting
+after its wall-clock command timeout, the failsafe (hold, then brake to hover) flies, and the run
+still ends with a verdict."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from tests.sitl_support import SITL_SCENARIOS, Processes, free_env, zenoh_watch
+
+pytestmark = pytest.mark.timeout(120)
+
+
+def test_killing_the_guidance_service_mid_flight_brakes_to_hover_and_still_ends_the_run():
+    env = free_env()
+    scn = str(SITL_SCENARIOS / "sitl_failsafe.yaml")   # ends at 50 s of sim time
+    with Processes(env) as ps:
+        ps.start("roost-router")
+        watch, seen = zenoh_watch(env["ROOST_ZENOH"], env["ROOST_RUN"], ("clock", "events", "truth/drone"))
+        try:
+            ps.start("roost-guidance", scn)
+            ps.start("roost-aircraft", scn)
+            # paced, so the kill lands mid-flight; a short wall timeout once the guidance service is gone
+            drone = ps.start("roost-drone", scn, "--speedup", "25", "--command-timeout", "0.3")
+            deadline = time.monotonic() + 60
+            while not any(c["t"] >= 38.0 for c in seen["clock"]) and time.monotonic() < deadline:
+                time.sleep(0.02)
+            assert seen["clock"], ps.output("roost-drone")
+            ps.procs["roost-guidance"].kill()
+            t_kill = max(c["t"] for c in seen["clock"])
+            assert drone.wait(timeout=60) == 0, ps.output("roost-drone")
+            time.sleep(0.3)
+        finally:
+            watch.close()
+    names = [e["name"] for e in seen["events"] if e.get("source") == "drone"]
+    assert "guidance_timeout" in names and "failsafe" in names and names[-1] == "verdict", names
+    verdict = seen["events"][-1]
+    assert verdict["outcome"] == "timeout"      # hovering, nobody flies the landing any more
+    # braking to hover: long after the kill the drone's speed has decayed (BRAKE_GAIN 1/s)
+    late = [d for d in seen["truth/drone"] if d["t"] > t_kill + 8.0]
+    assert late and all(d["failsafe"] for d in late)
+    assert max(sum(v * v for v in d["velocity"]) ** 0.5 for d in late) < 0.5
