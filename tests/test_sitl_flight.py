@@ -57,7 +57,9 @@ def test_scenario1_lands_within_35_s_of_battery_low_while_under_attack(tmp_path)
     # the hostile datagrams were counted, by kind, and changed nothing above
     drone_rejects = s["links"]["drone"]["guidance"]["rejected"]
     guidance_rejects = s["links"]["guidance"]["aircraft"]["rejected"]
-    assert {k for _, k in hostile["drone"]} <= set(drone_rejects), drone_rejects
+    # the drone link is signed (roost.signing): an unsigned frame stops there, before its content is read
+    framing = {"unparsable", "bad_crc", "unknown_id", "truncated"}
+    assert {k if k in framing else "unsigned" for _, k in hostile["drone"]} <= set(drone_rejects), drone_rejects
     assert {k for _, k in hostile["aircraft"]} <= set(guidance_rejects), guidance_rejects
     # ... and no honest message was lost: every tick got its setpoint
     assert s["links"]["guidance"]["drone"]["sent"] >= s["processes"]["drone"]["ticks"]
@@ -94,8 +96,10 @@ def test_lockstep_is_deterministic_across_speedups(tmp_path):
     _same_as_closed_loop(fast, scn, miss_tol=0.05)
 
 
-def test_killing_the_launcher_leaves_no_process_and_frees_the_ports(tmp_path):
-    """SIGKILL `roost up` mid-flight (no handler can run): the children notice their lifeline and go."""
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT])
+def test_killing_the_launcher_leaves_no_process_and_frees_the_ports(sig, tmp_path):
+    """Kill `roost up` mid-flight: SIGTERM/SIGINT run its handlers, which stop the process group;
+    after SIGKILL no handler can run, and the children notice their lifeline and go."""
     env = free_env()
     with RoostUp(tmp_path, SCENARIOS / "scenario1.yaml", "--speedup", "5", env=env) as up:
         deadline = time.monotonic() + 60
@@ -103,7 +107,7 @@ def test_killing_the_launcher_leaves_no_process_and_frees_the_ports(tmp_path):
             time.sleep(0.1)
         assert len(pids_with(up.run)) >= 3, "the processes did not start"
         time.sleep(1.0)   # mid-flight
-        os.kill(up.proc.pid, signal.SIGKILL)
+        os.kill(up.proc.pid, sig)
         up.proc.wait()
         deadline = time.monotonic() + 10
         while pids_with(up.run) and time.monotonic() < deadline:
