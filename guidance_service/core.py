@@ -11,6 +11,13 @@ same decoded messages in the same order at each control tick:
 It knows only what the drone may know: the aircraft's broadcast noise, its own model and sensors,
 the pad's geometry. It is never told the aircraft's circle or t_comms_loss: comms loss is detected
 by silence (``comms_timeout`` of sim time without any message from the aircraft).
+
+Flying on a prediction (GPS dropout, or a restart from the journal): the filter predicts through
+missing fixes and its position σ (√trace P_rr) grows. The rule: the landing does not start while σ
+exceeds ``sigma_max`` (half the pad radius); during the descent, once σ exceeds ``sigma_max`` the
+drone stops sinking and climbs back to the approach height above the predicted pad (it keeps
+tracking the pad horizontally on the predicted state), and sinks again once σ is back below
+``resume_fraction`` × ``sigma_max``. The rendezvous itself goes on: it ends at the approach height.
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ from roost.pointmass import PointMass
 from roost.scenario import Scenario
 
 COMMS_TIMEOUT = 3.0   # s: three missed 1 Hz heartbeats, as ground stations judge a link lost
+SIGMA_PAD_FRACTION = 0.5   # sigma_max = this × pad_radius: beyond it the drone does not go down
 
 
 @dataclass(frozen=True)
@@ -43,6 +51,8 @@ class GuidanceConfig:
     pv0: np.ndarray              # diag P_v(0)
     landing: landing.LandingConfig
     comms_timeout: float = COMMS_TIMEOUT
+    sigma_max: float = math.inf      # m, filter position σ above which the landing waits (see above)
+    resume_fraction: float = 0.8
 
     @classmethod
     def from_scenario(cls, scn: Scenario) -> "GuidanceConfig":
@@ -55,6 +65,7 @@ class GuidanceConfig:
             landing=landing.LandingConfig(pad_offset=scn.aircraft.pad_offset, drag=d.drag,
                                           accel_limit=d.accel_limit,
                                           descent_rate=0.5 * scn.mission.max_touchdown_speed),
+            sigma_max=SIGMA_PAD_FRACTION * scn.aircraft.pad_radius,
         )
 
 
@@ -84,6 +95,8 @@ class GuidanceCore:
         self.events: list[Event] = []
         self.rejected_samples = 0
         self.last_nis: float | None = None
+        self.waiting = False                          # the σ rule above holds the descent
+        self.resumed_from: float | None = None        # set by guidance_service.journal.restore
 
     # --- inputs --------------------------------------------------------------------------------------
 
@@ -126,7 +139,8 @@ class GuidanceCore:
                                          f"with {len(self.samples)} samples")
         if self.t_comms_lost is not None and len(self.samples) != self._fit_count:
             self._estimate(t)
-        if self.t_battery_low is not None and self.lander.phase == landing.HOLD:
+        self._sigma_rule(t)
+        if self.t_battery_low is not None and self.lander.phase == landing.HOLD and not self.waiting:
             if self.fit is None and len(self.samples) != self._fit_count:
                 self._estimate(t)
             if self.fit is not None:
@@ -141,6 +155,21 @@ class GuidanceCore:
         return self.u
 
     # --- internals -----------------------------------------------------------------------------------
+
+    def _sigma_rule(self, t: float) -> None:
+        sigma = self.kf.position_sigma
+        if not self.waiting and sigma > self.cfg.sigma_max:
+            self.waiting = True
+            self._event(t, "nav_wait", f"position sigma {sigma:.2f} m > {self.cfg.sigma_max:.2f} m: "
+                                       "not going down until fixes bring it back")
+        elif self.waiting and sigma < self.cfg.resume_fraction * self.cfg.sigma_max:
+            self.waiting = False
+            self._event(t, "nav_resume", f"position sigma {sigma:.2f} m: landing resumes")
+        self.lander.waiting = self.waiting
+
+    def refit(self, t: float) -> None:
+        """Estimate the circle from the history as it stands (used when resuming from the journal)."""
+        self._estimate(t)
 
     def _heard(self, t: float) -> None:
         self.t_last_aircraft = t if self.t_last_aircraft is None else max(self.t_last_aircraft, t)

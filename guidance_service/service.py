@@ -18,12 +18,14 @@ the core's answers on the wire and on Zenoh.
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
 
+from guidance_service import journal
 from guidance_service.core import GuidanceConfig, GuidanceCore
-from roost import proc, wire
+from roost import proc, signing, wire
 from roost.bus import Bus, open_client
 from roost.frames import local_frame
 from roost.udp import MavSocket
@@ -35,7 +37,11 @@ M = wire.mavlink
 
 
 def build_parser():
-    return proc.parser(PROG, "the guidance service: history, comms-loss detection, estimate, filter, landing")
+    p = proc.parser(PROG, "the guidance service: history, comms-loss detection, estimate, filter, landing")
+    p.add_argument("--journal", metavar="FILE", default=os.environ.get("ROOST_GUIDANCE_JOURNAL") or None,
+                   help="append history and state here (fsync'd) and resume from it after a crash "
+                        "(env ROOST_GUIDANCE_JOURNAL; see guidance_service.journal)")
+    return p
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -47,9 +53,23 @@ class Service:
         self.scn, _seed, run_name = proc.load_scenario(args)
         self.frame = local_frame(self.scn.origin)
         self.core = GuidanceCore(GuidanceConfig.from_scenario(self.scn))
+        resumed = journal.read(args.journal) if args.journal else None
+        if resumed is not None and journal.restore(self.core, resumed):
+            print(f"{PROG}: resumed from {args.journal}: {len(resumed['samples'])} samples, "
+                  f"state at t={self.core.resumed_from}", file=sys.stderr, flush=True)
+        last_stamp = ((resumed or {}).get("state") or {}).get("signing_timestamp") or 0
         self.aircraft = MavSocket(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID, peer="aircraft",
                                   bind=proc.endpoint(args, "guidance_udp"))
         self.drone = MavSocket(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID, peer="drone")
+        # Past anything the killed process may have signed after its last journal record.
+        self.signer = signing.enable(self.drone.mav, signing.key_from(None, self.scn.link.signing_key_file), 0,
+                                     start_timestamp=last_stamp + journal.SIGNING_MARGIN if last_stamp else 0)
+        self.journal = journal.JournalWriter(args.journal, resumed) if args.journal else None
+        if self.signer is None:
+            print(f"{PROG}: warning: no signing key ({signing.ENV_KEY_FILE}, {signing.ENV_KEY} or "
+                  "link.signing_key_file): the drone link is unsigned", file=sys.stderr, flush=True)
+        self.setpoint = None          # the answer to the last tick, repeated if the drone asks again
+        self.repeats = 0
         self.drone_addr = proc.endpoint(args, "drone_udp")
         self.gcs = proc.endpoint(args, "gcs_udp")
         self.bus = Bus(open_client(args.zenoh), run_name)
@@ -79,6 +99,10 @@ class Service:
         try:
             if kind == "SYSTEM_TIME":
                 t = wire.decode_tick(msg)
+                if t == self.t and self.setpoint is not None:
+                    self.repeats += 1   # our answer (or its marker) was lost: the same answer again
+                    self.drone.send(self.setpoint, self.drone_addr)
+                    return
                 if t <= self.t:
                     raise wire.Reject("stale")
                 self._tick(t)
@@ -115,7 +139,10 @@ class Service:
             self.core.on_gps(*self.fix)
             self.fix = None
         u = self.core.tick(t)
-        self.drone.send(wire.setpoint(t, u), self.drone_addr)
+        self.setpoint = wire.setpoint(t, u)
+        self.drone.send(self.setpoint, self.drone_addr)
+        if self.journal is not None:
+            self.journal.sync(self.core, t, self.signer.timestamp if self.signer else None)
         self._publish(t)
         self.busy.ticks += 1
         self.busy.busy += time.perf_counter() - w0
@@ -164,7 +191,8 @@ class Service:
                 "t_comms_loss_detected": c.t_comms_lost, "t_battery_low": c.t_battery_low,
                 "predicted_miss_sigma": c.predicted_sigma,
                 "estimate": c.fit.as_dict() if c.fit is not None else None,
-                "rejected_samples": c.rejected_samples, **self.busy.as_dict()}
+                "rejected_samples": c.rejected_samples, "setpoint_repeats": self.repeats,
+                "signed": self.signer is not None, **self.busy.as_dict()}
 
     def close(self) -> None:
         self.bus.put("stats/guidance", self.stats())

@@ -28,9 +28,11 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from gcs.recorder import TELEMETRY, Recorder
-from roost import proc, scenario
+from guidance_service.journal import JOURNAL_NAME
+from roost import proc, scenario, signing
 from roost.bus import Bus, open_router
 from roost.errors import InputError
+from roost.relay import FaultSpec, UdpRelay
 from roost.udp import free_port, parse_endpoint
 
 # name -> (console script, module), in start order: the drone last, it waits for the others.
@@ -39,6 +41,7 @@ PROCESSES = {"guidance": ("roost-guidance", "guidance_service.service"),
              "drone": ("roost-drone", "sitl.drone")}
 STATS_WAIT = 5.0     # wall s to wait for every process's stats after the verdict
 STOP_WAIT = 3.0      # wall s between SIGTERM and SIGKILL
+MAX_RESTARTS = 5     # times the guidance service is restarted (from its journal) if it dies mid-run
 
 
 @dataclass(frozen=True)
@@ -83,8 +86,9 @@ class Group:
         self._read, self._write = os.pipe()
 
     def start(self, name: str, argv: list[str], env: dict | None = None, console: bool = False) -> subprocess.Popen:
-        """``console``: the child writes to our terminal (the monitor) instead of RUN_DIR/<name>.log."""
-        log = None if console else open(self.log_dir / f"{name}.log", "wb")
+        """``console``: the child writes to our terminal (the monitor) instead of RUN_DIR/<name>.log
+        (appended to: a restarted process keeps its predecessor's log)."""
+        log = None if console else open(self.log_dir / f"{name}.log", "ab")
         p = subprocess.Popen(argv + ["--lifeline", str(self._read)], stdin=subprocess.DEVNULL, stdout=log,
                              stderr=None if console else subprocess.STDOUT, pass_fds=(self._read,), env=env,
                              process_group=0 if self.pgid is None else self.pgid)
@@ -230,8 +234,7 @@ def _run_name(text: str) -> str:
 
 def cmd_up(args) -> int:
     scn = scenario.load(args.scenario)
-    if getattr(args, "link_faults", None):
-        raise InputError("--link-faults: link fault injection is not available yet")
+    faults = FaultSpec.parse(args.link_faults) if getattr(args, "link_faults", None) else None
     seed = scn.seed if args.seed is None else int(args.seed)
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     run = _run_name(os.environ.get("ROOST_RUN") or f"{scn.name}-{stamp}-{os.getpid()}")
@@ -242,6 +245,10 @@ def cmd_up(args) -> int:
     except OSError as exc:
         raise InputError(f"--run-dir {run_dir}: cannot create: {exc.strerror or exc}") from None
     shutil.copyfile(scenario.resolve(args.scenario), run_dir / "scenario.yaml")
+    (run_dir / JOURNAL_NAME).unlink(missing_ok=True)   # a reused run directory must not resume an old run
+    env = dict(os.environ)
+    if signing.key_from(env, scn.link.signing_key_file) is None:
+        env[signing.ENV_KEY_FILE] = str(signing.write_new_key(run_dir).resolve())   # a fresh key per run
     try:
         router = open_router(ep.zenoh)
     except Exception as exc:   # zenoh's own error type: a taken or malformed endpoint
@@ -250,20 +257,37 @@ def cmd_up(args) -> int:
     collector = Collector(bus)
     recorder = Recorder(router, run, run_dir / TELEMETRY)
     group = Group(run_dir)
+    relays = _relays(ep, faults, seed) if faults is not None else {}
     atexit.register(group.stop)
     previous = signal.signal(signal.SIGTERM, _exit_on_signal)
     start = time.perf_counter()
+    restarts: list[float] = []   # wall s into the run at which the guidance service was restarted
     try:
         common = [str(scenario.resolve(args.scenario)), "--seed", str(seed), "--run", run, *ep.argv()]
         speed = "max" if args.speedup == float("inf") else repr(args.speedup)
+        argvs = {}
         for name, (exe, module) in PROCESSES.items():
             extra = ["--speedup", speed] if name == "drone" else []
             extra += ["--tlog", str(run_dir / f"{name}.tlog")]
-            group.start(name, script(exe, module) + common + extra)
+            if name == "guidance":
+                extra += ["--journal", str(run_dir / JOURNAL_NAME)]
+            if name in relays:   # argparse keeps the last value: the sender of a faulty link talks to its relay
+                extra += [_RELAYED[name][0], relays[name].address_text]
+            argvs[name] = script(exe, module) + common + extra
+            group.start(name, argvs[name], env)
         if getattr(args, "monitor", False):
             group.start("monitor", script("roost", "roost.cli") + ["monitor", "--zenoh", ep.zenoh, "--run", run],
                         console=True)
-        failure = _wait_verdict(collector, group, scn, args.speedup)
+        def restart(name: str) -> bool:
+            # Supervision: a guidance service that dies mid-run comes back from its journal; the
+            # drone's failsafe holds the vehicle meanwhile. Anything else dying ends the run.
+            if name != "guidance" or len(restarts) >= MAX_RESTARTS:
+                return False
+            restarts.append(time.perf_counter() - start)
+            group.start(name, argvs[name], env)
+            return True
+
+        failure = _wait_verdict(collector, group, scn, args.speedup, restart)
         deadline = time.monotonic() + STATS_WAIT
         while time.monotonic() < deadline and not {"drone", "guidance", "aircraft"} <= set(collector.stats):
             time.sleep(0.02)
@@ -272,11 +296,16 @@ def cmd_up(args) -> int:
         group.stop()
         atexit.unregister(group.stop)
         signal.signal(signal.SIGTERM, previous)
+        for relay in relays.values():
+            relay.close()
         recorder.close()
         bus.close()
     s = summary(scn, seed, run, collector.verdict, dict(collector.stats), time.perf_counter() - start, args.speedup)
     s["run_dir"] = str(run_dir)
     s["endpoints"] = asdict(ep)
+    s["guidance_restarts"] = restarts
+    if relays:
+        s["link_faults"] = {"spec": faults.as_text(), **{name: r.stats() for name, r in relays.items()}}
     if failure:
         s["error"] = failure
     text = json.dumps(s, indent=2, allow_nan=False, default=str)
@@ -289,13 +318,31 @@ def cmd_up(args) -> int:
     return 0 if s["outcome"] == "landed" else 1
 
 
-def _wait_verdict(collector: Collector, group: Group, scn, speedup: float) -> str | None:
-    """None once the verdict is in; else why there will be none (a process died, or far too slow)."""
+# sender -> (its option naming the listener, the Endpoints field of that listener)
+_RELAYED = {"aircraft": ("--guidance-udp", "guidance_udp"), "guidance": ("--drone-udp", "drone_udp")}
+
+
+def _relays(ep: Endpoints, faults: FaultSpec, seed: int) -> dict:
+    """One fault-injecting relay in front of each listener of a MAVLink link, keyed by the sender."""
+    out = {}
+    for sender, (_flag, listener) in _RELAYED.items():
+        r = UdpRelay(("127.0.0.1", free_port()), parse_endpoint(getattr(ep, listener)), faults, seed,
+                     name=sender).start()
+        r.address_text = f"{r.address[0]}:{r.address[1]}"
+        out[sender] = r
+    return out
+
+
+def _wait_verdict(collector: Collector, group: Group, scn, speedup: float, restart=None) -> str | None:
+    """None once the verdict is in; else why there will be none (a process died, or far too slow).
+    ``restart(name)`` may bring a dead process back (True) instead of ending the run."""
     limit = scn.sim.duration / min(speedup, 10.0) + 120.0
     deadline = time.monotonic() + limit
     while not collector.done.wait(0.1):
-        for name, p in group.procs.items():
+        for name, p in list(group.procs.items()):
             if p.poll() is not None and name != "monitor" and not collector.done.is_set():
+                if p.returncode != 0 and restart is not None and restart(name):
+                    continue
                 collector.done.wait(1.0)   # a verdict may still be in flight from a process that just ended
                 if not collector.done.is_set():
                     return f"{name} exited with status {p.returncode} before a verdict: {group.log_tail(name)}"

@@ -38,7 +38,7 @@ import time
 
 import numpy as np
 
-from roost import proc, wire
+from roost import proc, signing, wire
 from roost.bus import Bus, open_client
 from roost.frames import local_frame
 from roost.udp import MavSocket
@@ -50,6 +50,7 @@ PROG = "roost-drone"
 TELEMETRY_PERIOD = 0.1   # s of sim time: position telemetry and truth/drone
 STATUS_PERIOD = 1.0      # s of sim time: heartbeat, SYS_STATUS, BATTERY_STATUS
 ACK_RETRY = 0.05         # s of wall time between clock republications while waiting for the aircraft
+MARKER_RETRY = 0.02      # s of wall time between repeats of the tick marker while waiting for its setpoint
 M = wire.mavlink
 
 
@@ -69,8 +70,11 @@ def build_parser():
     p = proc.parser(PROG, "the drone SITL: sim clock, dynamics, GPS, battery, failsafe, judge")
     p.add_argument("--speedup", type=_speedup, default=_speedup(proc.env_or("speedup", "max")), metavar="N|max",
                    help=f"sim seconds per wall second, or max (env {proc.ENV['speedup']})")
-    p.add_argument("--command-timeout", type=float, default=2.0, metavar="S",
+    p.add_argument("--command-timeout", type=float, default=0.5, metavar="S",
                    help="wall seconds to wait for a tick's setpoint before flying on without it")
+    p.add_argument("--lost-wait", type=float, default=0.005, metavar="S",
+                   help="wall seconds to wait per tick while the guidance service is silent (0.005: 4x real "
+                        "time at 50 Hz), so a restarting service finds the world seconds on, not minutes")
     p.add_argument("--startup-timeout", type=float, default=60.0, metavar="S",
                    help="wall seconds to wait for the guidance service and the aircraft at start")
     return p
@@ -116,6 +120,12 @@ class Drone:
         self.schedule = AircraftSim(self.scn, seed)
         self.gcs = proc.endpoint(args, "gcs_udp")
         self.sock = MavSocket(wire.DRONE_SYSID, wire.DRONE_COMPID, peer="guidance", bind=proc.endpoint(args, "drone_udp"))
+        # Only signed setpoints fly (roost.signing); without a key the link is open, and we say so.
+        self.signer = signing.enable(self.sock.mav, signing.key_from(None, self.scn.link.signing_key_file), 1)
+        if self.signer is None:
+            print(f"{PROG}: warning: no signing key ({signing.ENV_KEY_FILE}, {signing.ENV_KEY} or "
+                  "link.signing_key_file): accepting unsigned setpoints", file=sys.stderr, flush=True)
+        self.setpoints_accepted = 0
         self.bus = Bus(open_client(args.zenoh), run_name)
         self.acks = AckWaiter()
         self.bus.subscribe("aircraft/ack", self.acks.on_ack)
@@ -158,13 +168,21 @@ class Drone:
 
     def _wait_setpoint(self, t: float) -> np.ndarray | None:
         want = wire.time_ms(t)
-        timeout = 0.0 if self.guidance_lost else self.args.command_timeout
-        deadline = time.perf_counter() + timeout
+        timeout = min(self.args.lost_wait, self.args.command_timeout) if self.guidance_lost else self.args.command_timeout
+        now = time.perf_counter()
+        deadline, retry = now + timeout, now + MARKER_RETRY
         while True:
-            left = deadline - time.perf_counter()
-            for msg, addr in self.sock.recv(max(0.0, left)):
+            now = time.perf_counter()
+            left = deadline - now
+            if now >= retry:
+                # A lost marker or setpoint costs one retry, not the timeout: the guidance service
+                # answers a repeated marker with the setpoint it already computed for that tick.
+                self.sock.send(wire.tick_marker(t), self.guidance, "guidance")
+                retry = now + MARKER_RETRY
+            for msg, addr in self.sock.recv(max(0.0, min(left, retry - now))):
                 u = self._handle(msg, addr, want)
                 if u is not None:
+                    self.setpoints_accepted += 1
                     if self.guidance_lost:
                         self.guidance_lost = False
                         self._event(t, "guidance_restored", "guidance service heard again")
@@ -175,6 +193,7 @@ class Drone:
         for msg, addr in self.sock.drain():
             u = self._handle(msg, addr, want)
             if u is not None:
+                self.setpoints_accepted += 1
                 return u
         if not self.guidance_lost:
             self.guidance_lost = True
@@ -202,7 +221,10 @@ class Drone:
     def _telemetry(self, t: float, publish: bool, gcs: list) -> None:
         w = self.world
         if self.status.due(t):
-            self.sock.send(self.hb, self.guidance, "guidance")
+            # The battery state goes to the guidance service every second, not only at the event:
+            # on a lossy link one lost datagram must not cost the landing.
+            self.sock.send_all([self.hb, wire.battery_status(w.battery(), self.t_battery_low is not None)],
+                               self.guidance, "guidance")
             pct = w.battery()
             gcs += [self.hb, wire.sys_status(pct), wire.battery_status(pct, self.t_battery_low is not None)]
         if publish:
@@ -291,6 +313,7 @@ class Drone:
         self._event(verdict.t, "verdict", text, severity, **{k: v[k] for k in
                                                              ("outcome", "miss_distance", "relative_speed", "reason")})
         self.bus.put("stats/drone", {"t": verdict.t, "links": self.sock.stats(), "t_battery_low": self.t_battery_low,
+                                     "setpoints_accepted": self.setpoints_accepted, "signed": self.signer is not None,
                                      "verdict": v, "sim_time": self.world.t, "run_wall_time": wall,
                                      **self.busy.as_dict()})
 

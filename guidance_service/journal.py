@@ -1,0 +1,117 @@
+"""The guidance service's journal: what it must not forget if it is killed, and how it resumes.
+
+A JSON Lines file (``<run dir>/guidance.journal.jsonl`` under `roost up`), appended and fsync'd
+record by record, so everything written before a ``kill -9`` is there afterwards (a torn last line
+is skipped). Records, each with ``k`` (kind) and ``t`` (sim s):
+
+- ``sample``: one aircraft history sample, once (``ms``: its time key, ``y``: [x, y, z, ψ]);
+- ``state``: the core's own state at a change (comms loss, battery low, a new phase) and every
+  ``STATE_PERIOD`` of sim time: t_last_aircraft, t_comms_lost, t_battery_low, phase, the filter's
+  x̂ and P at t, and the signing timestamp of the drone link.
+
+Resuming (:func:`restore`) rebuilds the history exactly, so the circle estimate — a deterministic
+function of the samples — is the one the killed process had. The filter restarts from the last
+journaled x̂ with P inflated by ``INFLATE_POSITION`` and ``INFLATE_VELOCITY`` (the drone flew the
+failsafe, not our last command, while we were down) and converges again on the next GPS fixes. The
+landing is not resumed mid-plan: the core goes back to ``hold`` *where the filter says it is*, and the
+next battery-low status from the drone (it repeats it every second) plans a fresh rendezvous from
+there, once the filter's position σ is back under the core's threshold (guidance_service.core).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+JOURNAL_NAME = "guidance.journal.jsonl"
+STATE_PERIOD = 1.0          # s of sim time between state records without a change
+INFLATE_POSITION = 25.0     # m² added to each position variance on resume (σ 5 m)
+INFLATE_VELOCITY = 25.0     # (m/s)² added to each velocity variance on resume (σ 5 m/s)
+SIGNING_MARGIN = 1_000_000  # signing timestamp units (10 µs): a restart signs past what it may have sent unjournaled
+
+
+def _finite_or_none(x):
+    return x if x is None or math.isfinite(x) else None
+
+
+class JournalWriter:
+    """Appends what changed in a GuidanceCore since the last call; every record is fsync'd."""
+
+    def __init__(self, path: str | Path, already: dict | None = None):
+        self.path = Path(path)
+        self._f = open(self.path, "a", encoding="utf-8")
+        self._samples: set[int] = set(already.get("samples", {})) if already else set()
+        self._last_key = None
+        self._t_state = -math.inf
+        self.records = 0
+
+    def _write(self, record: dict) -> None:
+        self._f.write(json.dumps(record, separators=(",", ":"), allow_nan=False) + "\n")
+        self._f.flush()
+        os.fsync(self._f.fileno())
+        self.records += 1
+
+    def sync(self, core, t: float, signing_timestamp: int | None = None) -> None:
+        for ms in sorted(set(core.samples) - self._samples):
+            self._write({"k": "sample", "t": t, "ms": int(ms), "y": [float(v) for v in core.samples[ms]]})
+            self._samples.add(ms)
+        key = (core.t_comms_lost, core.t_battery_low, core.lander.phase)
+        if key != self._last_key or t - self._t_state >= STATE_PERIOD - 1e-9:
+            self._write(state_record(core, t, signing_timestamp))
+            self._last_key, self._t_state = key, t
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def state_record(core, t: float, signing_timestamp: int | None = None) -> dict:
+    return {"k": "state", "t": t, "t_last_aircraft": core.t_last_aircraft, "t_comms_lost": core.t_comms_lost,
+            "t_battery_low": core.t_battery_low, "phase": core.lander.phase, "t_kf": core.t_kf,
+            "x": core.kf.x.tolist(), "P": core.kf.P.tolist(), "signing_timestamp": signing_timestamp}
+
+
+def read(path: str | Path) -> dict:
+    """{"samples": {ms: y}, "state": last state record or None, "records": n, "torn": bool}."""
+    out = {"samples": {}, "state": None, "records": 0, "torn": False}
+    try:
+        lines = Path(path).read_text(encoding="utf-8").splitlines()
+    except FileNotFoundError:
+        return out
+    for line in lines:
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            out["torn"] = True   # only a write cut short by the kill can leave this, at the end
+            continue
+        out["records"] += 1
+        if rec.get("k") == "sample":
+            out["samples"].setdefault(int(rec["ms"]), np.array(rec["y"], float))
+        elif rec.get("k") == "state":
+            out["state"] = rec
+    return out
+
+
+def restore(core, journal: dict) -> bool:
+    """Put a fresh GuidanceCore back where the journal left it; False when there is nothing to resume."""
+    state = journal.get("state")
+    if not journal.get("samples") and state is None:
+        return False
+    core.samples.update(journal["samples"])
+    if state is None:
+        return True
+    core.t_last_aircraft = _finite_or_none(state.get("t_last_aircraft"))
+    core.t_comms_lost = _finite_or_none(state.get("t_comms_lost"))
+    x, P = np.array(state["x"], float), np.array(state["P"], float)
+    if x.shape == (6,) and P.shape == (6, 6) and np.all(np.isfinite(x)) and np.all(np.isfinite(P)):
+        core.kf.x = x
+        core.kf.P = P + np.diag([INFLATE_POSITION] * 3 + [INFLATE_VELOCITY] * 3)
+        core.t_kf = float(state["t_kf"])
+        core.lander.hold_point = x[:3].copy()   # hold where we are, not back at the start point
+    if core.t_comms_lost is not None and core.samples:
+        core.refit(core.t_kf)
+    core.resumed_from = float(state["t"])
+    return True
