@@ -121,18 +121,19 @@ def test_monitor_attached_mid_run_shows_the_live_values_of_the_run(flight):
     assert len(status) >= 3, (flight["monitor"], flight["monitor_err"])
     # Its very first line (one second after it started) already shows the running scenario.
     assert status[0]["t"] != "-" and float(status[0]["t"]) >= ATTACH_AT
-    clock_wall = {round(p["t"], 3): p["_wall"] for p in tel["clock"]}
+    clock_times = {round(p["t"], 3) for p in tel["clock"]}
+    clock_by_wall = sorted((p["_wall"], p["t"]) for p in tel["clock"])
     plans = sorted(tel["guidance/plan"], key=lambda p: p["t"])
     checked = 0
     for s in status:
         if s["t"] == "-":
             continue
         t, wall = float(s["t"]), float(s["wall"])
-        # The sim time shown is one the drone SITL really published, and it was current: the recorder
-        # had it at most one second before the monitor printed it.
-        assert round(t, 3) in clock_wall or any(abs(p["t"] - t) < 1e-6 for p in plans), s
-        if round(t, 3) in clock_wall:
-            assert wall - clock_wall[round(t, 3)] <= 1.0, s
+        # The sim time shown is one the SITL really published, and it is live: it is no older than
+        # any clock sample the recorder already had one second before the monitor printed it.
+        assert round(t, 3) in clock_times or any(abs(p["t"] - t) < 1e-6 for p in plans), s
+        known = [tc for w, tc in clock_by_wall if w <= wall - 1.0]
+        assert not known or t >= known[-1], (s, known[-1])
         # Phase and distance to the predicted pad are those of a plan published within 0.5 s of sim time before.
         near = [p for p in plans if t - 0.5 <= p["t"] <= t + 1e-9]
         assert any(s["phase"] == p["phase"] and s["d_pad"] == ("-" if p.get("distance_to_pad") is None
