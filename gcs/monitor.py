@@ -393,14 +393,22 @@ def _vehicle_row(label: str, v: Vehicle) -> str:
 
 
 def _open(endpoint: str, deadline: float):
-    """A client session, retrying until the router is up (the monitor may start first)."""
+    """A client session, retrying until the router is up (the monitor may start first); a malformed
+    endpoint is an InputError at once."""
     from roost.bus import open_client
+    told = False
     while True:
         try:
             return open_client(endpoint)
-        except Exception:
+        except Exception as exc:   # zenoh's own error type
+            text = str(exc)
+            if "Unable to connect" not in text:
+                raise InputError(f"--zenoh {endpoint}: {text.split(' at /')[0][:200]}") from None
             if time.monotonic() >= deadline:
                 return None
+            if not told:
+                print(f"roost monitor: waiting for the Zenoh router at {endpoint} ...", file=sys.stderr, flush=True)
+                told = True
             time.sleep(0.5)
 
 

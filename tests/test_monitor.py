@@ -147,3 +147,23 @@ def test_the_most_recently_heard_run_is_shown():
     assert v.run == "b" and v.t == 7.0 and v.runs == ("a", "b")
     assert "runs seen: a, b" in screen(v)
     assert "waiting" in screen(MonitorState().view(0.0), "tcp/x:1")
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--zenoh", "foo"], "--zenoh foo"),
+    (["--duration", "0"], "--duration"),
+    (["--duration", "nan"], "--duration"),
+    (["--run", "a/b"], "--run"),
+])
+def test_bad_monitor_options_are_one_line_and_exit_2(argv, needle, capsys):
+    from roost import cli
+    assert cli.main(["monitor", "--plain", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0] and err[0].startswith("roost monitor: error:")
+
+
+def test_no_router_within_the_duration_is_exit_1(capsys):
+    from roost import cli, udp
+    port = udp.free_port(kind=1)
+    assert cli.main(["monitor", "--plain", "--zenoh", f"tcp/127.0.0.1:{port}", "--duration", "0.6"]) == 1
+    assert "no Zenoh router" in capsys.readouterr().err
