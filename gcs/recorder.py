@@ -25,7 +25,8 @@ class Recorder:
     def __init__(self, session, run: str, path: str | Path):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = open(self.path, "a", encoding="utf-8", buffering=1)   # line-buffered: flushed per record
+        # One recorder per run: a reused run directory starts a fresh file. Line-buffered: flushed per record.
+        self._f = open(self.path, "w", encoding="utf-8", buffering=1)
         self._lock = threading.Lock()
         self.records = 0
         self.dropped = 0       # samples whose payload is not a JSON object
