@@ -246,6 +246,8 @@ def cmd_up(args) -> int:
         raise InputError(f"--run-dir {run_dir}: cannot create: {exc.strerror or exc}") from None
     shutil.copyfile(scenario.resolve(args.scenario), run_dir / "scenario.yaml")
     (run_dir / JOURNAL_NAME).unlink(missing_ok=True)   # a reused run directory must not resume an old run
+    for name in PROCESSES:   # nor append to an old run's flight logs (a restarted process appends to its own)
+        (run_dir / f"{name}.tlog").unlink(missing_ok=True)
     env = dict(os.environ)
     if signing.key_from(env, scn.link.signing_key_file) is None:
         env[signing.ENV_KEY_FILE] = str(signing.write_new_key(run_dir).resolve())   # a fresh key per run

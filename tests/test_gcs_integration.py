@@ -82,6 +82,12 @@ def flight(tmp_path_factory):
         while not any("Waiting for heartbeat" in line for line in mp_out) and time.monotonic() < deadline:
             time.sleep(0.1)
     monitor_out: list = []
+    # A reused run directory: what an earlier run left must not end up in this run's logs.
+    stale = tmp / "run"
+    stale.mkdir()
+    for name in ("aircraft", "guidance", "drone"):
+        (stale / f"{name}.tlog").write_bytes(b"\0" * 8 + wire.attitude(0.0, 0.0).pack(wire.new_mav(9, 9)))
+    (stale / recorder.TELEMETRY).write_text('{"key": "roost/old/events", "payload": {"t": 1.0, "name": "old"}}\n')
     try:
         with RoostUp(tmp, SCENARIOS / "scenario1.yaml", "--speedup", str(SPEEDUP), "--monitor", env=env) as up:
             telemetry = up.run_dir / recorder.TELEMETRY
