@@ -118,15 +118,17 @@ def test_killing_the_launcher_leaves_no_process_and_frees_the_ports(sig, tmp_pat
             s.bind(udp.parse_endpoint(env[name]))   # raises if a process still holds it
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["no/such/scenario.yaml"], "cannot read"),
-    ([str(SCENARIOS / "scenario1.yaml"), "--link-faults", "loss=0.1"], "--link-faults"),
-])
-def test_bad_input_is_one_line_and_exit_2(args, needle, tmp_path):
-    res = subprocess.run(roost_cmd() + ["up", *args, "--run-dir", str(tmp_path / "r")], capture_output=True,
-                         text=True, timeout=60, env=free_env())
+@pytest.mark.parametrize("case, needle", [("missing", "cannot read"), ("negative speed", "aircraft.speed")])
+def test_bad_input_is_one_line_and_exit_2(case, needle, tmp_path):
+    path = tmp_path / "bad.yaml"
+    if case == "negative speed":
+        path.write_text((SCENARIOS / "scenario1.yaml").read_text().replace("speed: 24.0", "speed: -3.0"))
+    env = free_env()
+    res = subprocess.run(roost_cmd() + ["up", str(path), "--run-dir", str(tmp_path / "r")], capture_output=True,
+                         text=True, timeout=60, env=env)
     assert res.returncode == 2
     assert len(res.stderr.strip().splitlines()) == 1 and needle in res.stderr
+    assert pids_with(env["ROOST_RUN"]) == []
 
 
 def test_a_bad_endpoint_in_the_environment_is_exit_2_naming_it(tmp_path):
