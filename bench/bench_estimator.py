@@ -1,9 +1,12 @@
 """Per-fit time and accuracy of our estimator against scipy.optimize.least_squares(method="lm").
 
-Both sides read the same history CSV files and start from the same initial guess
-(estimation.initial_guess); scipy gets the same whitened, heading-wrapped residuals and the analytic
-Jacobian from roost.circle (its strongest configuration), parametrised by q at t = 0 as the problem is
-stated. Timings are the best of a few repeats over the same files, measured in this run.
+Both sides read the same history CSV files with the same reader (roost.historyio.read) and start
+from the same initial guess (ours computes it inside estimation.fit; scipy's side calls
+estimation.initial_guess, the same computation); scipy gets the same whitened, heading-wrapped
+residuals and the analytic Jacobian from roost.circle (its strongest configuration), parametrised by q
+at t = 0 as the problem is stated, with its default tolerances. Ours also returns the covariance,
+per-channel residuals and χ²; scipy's side only the estimate. Timings are wall-clock, the best of a
+few repeats over the same files, the two sides interleaved, measured in this run.
 
     .venv/bin/python bench/bench_estimator.py [--histories 200] [--repeats 3]
 """
@@ -95,7 +98,10 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
     base = scenario.load(ROOT / "scenarios" / "scenario1.yaml")
-    print("Whole fit per history file (read CSV, initial guess, solve):")
+    print("Whole fit per history file, CSV parsing included on both sides:")
+    print("  ours:  historyio.read -> estimation.fit (initial guess, Gauss-Newton/LM, covariance)")
+    print("  scipy: historyio.read -> estimation.initial_guess -> least_squares(method='lm', "
+          "jac=circle.jacobian, default tolerances)")
     print(f"{'N':>4} {'ours ms':>9} {'scipy ms':>9} {'speed-up':>9} {'rms err/σ ours':>15} "
           f"{'rms err/σ scipy':>16} {'max|Δq|/σ':>10} {'χ² ours≤scipy':>14}")
     breakdown = {}

@@ -93,16 +93,15 @@ def _check_history(t, Y) -> tuple[np.ndarray, np.ndarray]:
         raise EstimationError(f"need at least 4 samples, got {t.size}")
     if not np.isfinite(t).all():
         raise EstimationError(f"sample time {int(np.flatnonzero(~np.isfinite(t))[0])} is not finite")
-    bad = ~np.isfinite(Y)
-    if bad.any():
-        i, c = np.argwhere(bad)[0]
+    if not np.isfinite(Y).all():
+        i, c = np.argwhere(~np.isfinite(Y))[0]
         raise EstimationError(f"measurement {i} ({circle.CHANNELS[c]}) is not finite")
-    span = t.max() - t.min()
-    if not span > 1e-9 * max(1.0, np.abs(t).max()):
-        raise EstimationError(f"the sample times span zero time (all at t = {t[0]:g} s)")
-    if np.any(np.diff(t) < 0):
+    if (t[1:] < t[:-1]).any():
         order = np.argsort(t, kind="stable")
         t, Y = t[order], Y[order]
+    span = float(t[-1] - t[0])
+    if not span > 1e-9 * max(1.0, abs(float(t[0])), abs(float(t[-1]))):
+        raise EstimationError(f"the sample times span zero time (all at t = {t[0]:g} s)")
     return t, Y
 
 
@@ -111,12 +110,14 @@ def effective_sigma(sigma) -> np.ndarray:
     s = np.asarray(sigma, dtype=float)
     if s.shape != (4,):
         raise EstimationError(f"noise std must have 4 entries (x, y, z, psi), got shape {s.shape}")
-    if not np.isfinite(s).all() or (s < 0).any():
-        bad = next(i for i in range(4) if not (math.isfinite(s[i]) and s[i] >= 0))
-        raise EstimationError(f"noise std of {circle.CHANNELS[bad]} must be finite and >= 0, got {s[bad]}")
-    if (s == 0).any():
-        pos = s[s > 0]
-        s = np.where(s > 0, s, SIGMA_FLOOR * pos.min() if pos.size else 1.0)
+    v = s.tolist()
+    for i in range(4):
+        if not (math.isfinite(v[i]) and v[i] >= 0):
+            raise EstimationError(f"noise std of {circle.CHANNELS[i]} must be finite and >= 0, got {s[i]}")
+    if 0.0 in v:
+        pos = [a for a in v if a > 0]
+        floor = SIGMA_FLOOR * min(pos) if pos else 1.0
+        return np.array([a if a > 0 else floor for a in v])
     return s
 
 
@@ -137,16 +138,22 @@ def hyper_circle(x, y) -> tuple[np.ndarray, float]:
     monotonically from η = 0.
     """
     n = x.size
-    mx, my = x.sum() / n, y.sum() / n
-    xc, yc = x - mx, y - my
-    z = xc * xc + yc * yc
-    s2 = z.sum() / n
+    mx, my = float(x.sum()) / n, float(y.sum()) / n
+    P = np.empty((3, n))                          # centred x, y and z = x² + y²
+    xc, yc, z = P
+    np.subtract(x, mx, out=xc)
+    np.subtract(y, my, out=yc)
+    np.multiply(xc, xc, out=z)
+    z += yc * yc
+    # All second moments in one product (a copy: numpy's P @ P.T goes to the slower syrk).
+    (sxx, sxy, sxz), (_, syy, syz), (_, _, szz) = (P @ P.copy().T).tolist()
+    s2 = (sxx + syy) / n
     if not s2 > 0:
         raise EstimationError("all positions are the same point: no circle can be fitted")
     n = n * s2
     # Moments of the centred data scaled by s = √s2 (so that mean z = 1).
-    mxx, myy, mxy = (xc @ xc) / n, (yc @ yc) / n, (xc @ yc) / n
-    mxz, myz, mzz = (xc @ z) / (n * s2 ** 0.5), (yc @ z) / (n * s2 ** 0.5), (z @ z) / (n * s2)
+    mxx, myy, mxy = sxx / n, syy / n, sxy / n
+    mxz, myz, mzz = sxz / (n * s2 ** 0.5), syz / (n * s2 ** 0.5), szz / (n * s2)
     var_z = mzz - 1.0
     eta = 0.0
     for _ in range(100):
@@ -179,17 +186,31 @@ def _heading_line(tau, psi, sigma_psi) -> tuple[float, float, float, np.ndarray]
 
     The standard error uses the smaller of σψ and the regression's own scatter: this early check
     only keeps Gauss–Newton off straight lines; the fit's covariance has the last word."""
-    psi_u = np.unwrap(psi)
+    psi_u = _unwrap(psi)
     n = tau.size
-    tm = tau.sum() / n
+    tm = float(tau.sum()) / n
     dt = tau - tm
-    stt = dt @ dt
-    pm = psi_u.sum() / n
-    omega = (dt @ psi_u) / stt
+    stt = float(dt @ dt)
+    pm = float(psi_u.sum()) / n
+    omega = float(dt @ psi_u) / stt
     psi_ref = pm - omega * tm
-    e = psi_u - (psi_ref + omega * tau)
-    scatter = math.sqrt((e @ e) / (n - 2))
+    e = psi_u - omega * tau
+    e -= psi_ref
+    scatter = math.sqrt(float(e @ e) / (n - 2))
     return psi_ref, omega, min(sigma_psi, scatter) / math.sqrt(stt), psi_u
+
+
+def _unwrap(psi: np.ndarray) -> np.ndarray:
+    """Headings made continuous: each step from one sample to the next taken to (−π, π] by whole
+    turns (np.unwrap's rule, in fewer passes)."""
+    turns = np.diff(psi)
+    turns *= 1.0 / (2 * math.pi)
+    np.round(turns, out=turns)
+    if not turns.any():
+        return psi.copy()
+    out = psi.copy()
+    out[1:] -= (2 * math.pi) * np.cumsum(turns)
+    return out
 
 
 def _check_turn(omega: float, se_omega: float, span: float) -> None:
@@ -206,22 +227,23 @@ def _guess_at(tau, Y, sigma_psi) -> tuple[np.ndarray, np.ndarray]:
     _check_turn(omega, se, tau[-1] - tau[0])
     centre, R = hyper_circle(Y[:, 0], Y[:, 1])
     rho = math.copysign(R, omega)
-    q = np.array([centre[0] + rho * math.sin(psi_ref), centre[1] - rho * math.cos(psi_ref),
-                  Y[:, 2].sum() / Y.shape[0], psi_ref, abs(omega) * R, rho])
+    cx, cy = centre.tolist()
+    q = np.array([cx + rho * math.sin(psi_ref), cy - rho * math.cos(psi_ref),
+                  float(Y[:, 2].sum()) / Y.shape[0], psi_ref, abs(omega) * R, rho])
     return q, psi_u
 
 
 def _shift(q_ref: np.ndarray, dt: float) -> np.ndarray:
     """The circle's state dt seconds after the state q_ref (exact: the model is a flow)."""
     out = q_ref.copy()
-    out[:4] = circle.measure(q_ref, dt)[0]
+    out[:4] = circle.measure_at(q_ref, dt)
     return out
 
 
 def _shift_jacobian(q_ref: np.ndarray, dt: float) -> np.ndarray:
     """∂ _shift(q_ref, dt) / ∂ q_ref."""
     M = np.eye(6)
-    M[:4] = circle.jacobian(q_ref, dt)[0]
+    M[:4] = circle.jacobian_at(q_ref, dt)
     return M
 
 
@@ -247,70 +269,82 @@ def initial_guess(t, Y, sigma_psi: float = 0.0) -> np.ndarray:
 class _Problem:
     """Whitened residuals and Jacobian of one history in the reference-time parametrisation.
 
+    One buffer [J | r] (7, 4, N), whitened (each channel's rows × 1/σ), filled in place by
+    :class:`roost.circle.Evaluator` (h and ∂h/∂q in one pass; row 6 then turned into the residual):
+    a single product gives JᵀR⁻¹J, JᵀR⁻¹r and the cost.
+
     The headings are put on one branch, that of the model (ψ_i + 2πk_i nearest h_ψ(q, t_i)), so the
     iterations need no wrapping; :func:`fit` re-anchors them if the estimate ends off that branch.
     """
 
     def __init__(self, tau, Y, sigma):
         self.tau = tau
-        self.Y = Y.copy()
         self.sigma = sigma
-        self.w = (1.0 / sigma)[None, :, None]
-        # One buffer [J | r] (N, 4, 7): a single product gives JᵀWJ, JᵀWr and the cost.
-        self.aug = np.empty((tau.size, 4, 7))
-        self.at = None                  # the q of the last evaluation
-        self._r, self._r_at = None, None
+        self.k = 1.0 / sigma
+        self.ev = circle.Evaluator(tau, self.k)
+        self.buf = self.ev.buf
+        self.flat = self.buf.reshape(7, -1)
+        self.Yk = np.empty((4, tau.size))            # whitened measurements, channel-major
+        np.multiply(Y.T, self.k[:, None], out=self.Yk)
+        self.at = None                               # the q whose residual is in buf[6]
+
+    def set_headings(self, psi) -> None:
+        np.multiply(psi, self.k[3], out=self.Yk[3])
+        self.at = None
 
     def residual(self, q) -> np.ndarray:
-        """Unweighted residuals (N, 4) at q."""
-        if self.at is q:
-            return self.aug[:, :, 6] * self.sigma
-        if self._r_at is not q:
-            self._r, self._r_at = self.Y - circle.measure(q, self.tau), q
-        return self._r
+        """Whitened residuals (4, N) at q (a view, overwritten by the next evaluation)."""
+        r = self.buf[6]
+        if self.at is not q:
+            self.ev.measure(q)
+            np.subtract(self.Yk, r, out=r)
+            self.at = q
+        return r
 
     def anchor(self, q) -> bool:
         """Move the headings more than π from q's onto its branch; True if any moved."""
-        d = self.residual(q)[:, 3]
-        off = np.abs(d) > math.pi
+        r = self.residual(q)[3]
+        off = np.abs(r) > math.pi * self.k[3]
         if off.any():
-            self.Y[off, 3] -= d[off] - circle.wrap_angle(d[off])
-            self.at = self._r_at = None
+            d = r[off] * self.sigma[3]
+            psi = self.Yk[3] * self.sigma[3]
+            psi[off] -= d - circle.wrap_angle(d)
+            self.set_headings(psi)
             return True
         return False
 
     def evaluate(self, q) -> tuple[np.ndarray, np.ndarray, float]:
-        aug = self.aug
-        aug[:, :, :6] = circle.jacobian(q, self.tau)
-        np.subtract(self.Y, circle.measure(q, self.tau), out=aug[:, :, 6])
-        aug *= self.w
+        self.ev(q)
+        r = self.buf[6]
+        np.subtract(self.Yk, r, out=r)
         self.at = q
-        a = aug.reshape(-1, 7)
-        G = a.T @ a
+        a = self.flat
+        G = a @ a.copy().T        # (a copy: numpy sends a @ a.T to syrk, three times slower at this size)
         return G[:6, :6], G[:6, 6], float(G[6, 6])
 
 
 def _solve(A, g, lam):
-    """Solve (A + λ diag A) Δ = g with Jacobi scaling and Cholesky; None if not positive definite."""
-    d = 1.0 / np.sqrt(np.diag(A))
-    As = A * d[:, None] * d[None, :]
+    """Solve (A + λ diag A) Δ = g by Cholesky (one LAPACK posv); None if not positive definite.
+
+    Marquardt's diagonal damping is Jacobi scaling plus λ I; no explicit scaling is needed for the
+    solve itself, as Cholesky's computed solution and its breakdown test are insensitive to diagonal
+    scaling (van der Sluis; Demmel 1989)."""
     if lam:
-        As[np.diag_indices(6)] += lam
-    c, info = lapack.dpotrf(As, lower=0, clean=1)
-    if info != 0:
-        return None
-    x, _ = lapack.dpotrs(c, g * d, lower=0)
-    return x * d
+        A = A + lam * np.diag(np.diag(A))
+    _, x, info = lapack.dposv(A, g, lower=0)
+    return x if info == 0 else None
 
 
 def _inverse(A) -> np.ndarray:
     d = 1.0 / np.sqrt(np.diag(A))
-    c, info = lapack.dpotrf(A * d[:, None] * d[None, :], lower=0, clean=1)
-    if info != 0 or not np.isfinite(d).all():
+    if not np.isfinite(d).all():
         raise EstimationError("the information matrix is singular: the history does not determine the circle")
-    # potrs against I rather than potri: OpenBLAS threads potri, which stalls on a busy machine.
-    inv, _ = lapack.dpotrs(c, _EYE6, lower=0)
-    return inv * d[:, None] * d[None, :]
+    dd = np.outer(d, d)
+    # posv against I rather than potri: OpenBLAS threads potri, which stalls on a busy machine.
+    _, inv, info = lapack.dposv(A * dd, _EYE6, lower=0)
+    if info != 0:
+        raise EstimationError("the information matrix is singular: the history does not determine the circle")
+    return inv * dd
 
 
 _EYE6 = np.eye(6)
@@ -334,7 +368,8 @@ def _gauss_newton(prob: _Problem, q: np.ndarray, max_iter: int):
         if step is None:                               # not positive definite: damp harder
             lam = max(1e-3, 10 * lam)
             continue
-        m = math.sqrt(max(step @ A @ step, 0.0))
+        # Mahalanobis length √(Δᵀ A Δ); undamped, A Δ = g.
+        m = math.sqrt(max(float(step @ g) if lam == 0.0 else float(step @ A @ step), 0.0))
         to_go = m * min(1.0, m / m_prev) if m_prev < math.inf else m
         # For σ near 0 the σ-scaled test can sit below double precision; stop at round-off as well.
         if not (np.abs(step) > ROUNDOFF * np.maximum(np.abs(q), 1.0)).any():
@@ -377,7 +412,8 @@ def fit(t, Y, sigma, q0=None, *, t_ref: float | None = None, max_iter: int = MAX
     tau = t - t_ref
     prob = _Problem(tau, Y, sigma)
     if q0 is None:
-        q, prob.Y[:, 3] = _guess_at(tau, Y, sigma[3])
+        q, psi_u = _guess_at(tau, Y, float(sigma[3]))
+        prob.set_headings(psi_u)
     else:
         q0 = np.asarray(q0, dtype=float)
         if q0.shape != (6,) or not np.isfinite(q0).all() or q0[4] <= 0 or q0[5] == 0:
@@ -394,19 +430,20 @@ def fit(t, Y, sigma, q0=None, *, t_ref: float | None = None, max_iter: int = MAX
         raise EstimationError(f"the fit did not converge in {iterations} iterations")
 
     cov_ref = _inverse(A)
-    omega, span = q[4] / q[5], tau[-1] - tau[0]
-    grad_w = np.array([1 / q[5], -omega / q[5]])
-    se_omega = math.sqrt(max(grad_w @ cov_ref[4:, 4:] @ grad_w, 0.0))
+    v, rho = q[4:].tolist()
+    omega, span = v / rho, float(tau[-1] - tau[0])
+    (c_vv, c_vr), (_, c_rr) = cov_ref[4:, 4:].tolist()     # var ω = g C gᵀ, g = (1, −ω) / ρ
+    se_omega = math.sqrt(max((c_vv - 2 * omega * c_vr + omega * omega * c_rr) / (rho * rho), 0.0))
     _check_turn(omega, se_omega, span)
 
     M = _shift_jacobian(q, -t_ref)
     q_out = _shift(q, -t_ref)
     q_out[3] = circle.wrap_angle(q_out[3])
     cov = M @ cov_ref @ M.T
-    raw = prob.residual(q)
-    sq = raw * raw
+    r = prob.residual(q)                                   # whitened
+    chi2_c = (r * r).sum(axis=1)
     return CircleFit(q=q_out, cov=0.5 * (cov + cov.T), iterations=iterations, converged=converged,
-                     residual_rms=np.sqrt(sq.sum(axis=0) / t.size), chi2=float(sq.sum(axis=0) @ sigma ** -2),
+                     residual_rms=np.sqrt(chi2_c / t.size) * sigma, chi2=float(chi2_c.sum()),
                      dof=4 * t.size - 6)
 
 

@@ -48,6 +48,10 @@ def read(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def parse(text: str, source: str = "<history>") -> tuple[np.ndarray, np.ndarray]:
+    fast = _parse_fast(text)
+    if fast is not None:
+        return fast
+    # Line by line: slower, and finds the first bad line and says what is wrong with it.
     lines = text.splitlines()
     if not lines or not lines[0].strip():
         raise HistoryFileError(f"{source}: line 1: missing header {','.join(COLUMNS)}")
@@ -55,26 +59,38 @@ def parse(text: str, source: str = "<history>") -> tuple[np.ndarray, np.ndarray]
     if sorted(header) != sorted(COLUMNS):
         raise HistoryFileError(f"{source}: line 1: header must name the columns {','.join(COLUMNS)}, "
                                f"got {lines[0].strip()!r}")
-    body = [ln for ln in lines[1:] if ln.strip()]
-    # Fast path: the whole body as one array; anything odd falls through to the row-by-row
-    # check, which finds the first bad line and says what is wrong with it.
-    data = None
-    if len(body) == len(lines) - 1:
-        cells = ",".join(body).split(",")
-        if len(cells) == 5 * len(body):
-            try:
-                data = np.array(cells, dtype=float).reshape(-1, 5)
-            except ValueError:
-                data = None
-            if data is not None and not np.isfinite(data).all():
-                data = None
-    if data is None:
-        data = _parse_rows(lines, header, source)
+    data = _parse_rows(lines, header, source)
     if data.shape[0] == 0:
         raise HistoryFileError(f"{source}: no samples after the header")
+    return _columns(data, header)
+
+
+def _columns(data: np.ndarray, header: list[str]) -> tuple[np.ndarray, np.ndarray]:
     if header != list(COLUMNS):
         data = data[:, [header.index(c) for c in COLUMNS]]
     return data[:, 0].copy(), data[:, 1:].copy()
+
+
+def _parse_fast(text: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """The whole body by numpy's C parser in one call, or None for anything it does not take (then
+    the line-by-line parser decides). np.loadtxt is stricter than float() (no underscores, no
+    ragged rows, no blank-but-not-empty lines) and gives the same, correctly rounded, values."""
+    head, _, body = text.partition("\n")
+    if not head.isascii() or not head.isprintable():
+        return None
+    header = [h.strip() for h in head.split(",")]
+    if sorted(header) != sorted(COLUMNS):
+        return None
+    body = body.rstrip()
+    if not body:
+        return None
+    try:
+        data = np.loadtxt(body.split("\n"), delimiter=",", comments=None, ndmin=2, dtype=float)
+    except ValueError:
+        return None
+    if data.shape[1] != 5 or not np.isfinite(data).all():
+        return None
+    return _columns(data, header)
 
 
 def _parse_rows(lines: list[str], header: list[str], source: str) -> np.ndarray:

@@ -68,3 +68,42 @@ def test_scalar_fast_path_matches_vectorised(q):
         pos, vel, acc = circle.kinematics(q, [t])
         p, v, a = circle.state_at(q, t)
         assert np.allclose(p, pos[0], atol=1e-12) and np.allclose(v, vel[0]) and np.allclose(a, acc[0])
+
+
+@pytest.mark.parametrize("q", CASES)
+def test_fused_measure_and_jacobian_match_finite_differences(q):
+    t = np.array([0.0, 3.0, 47.5, 130.0, 610.0, -80.0])
+    h, J = circle.measure_and_jacobian(q, t)
+    assert np.allclose(h, circle.measure(q, t), rtol=1e-14, atol=1e-10)
+    for j in range(6):
+        step = 1e-6 * max(1.0, abs(q[j]))
+        dq = np.zeros(6); dq[j] = step
+        fd = (circle.measure_and_jacobian(q + dq, t)[0] - circle.measure_and_jacobian(q - dq, t)[0]) / (2 * step)
+        assert np.allclose(J[:, :, j], fd, rtol=1e-6, atol=1e-6), circle.PARAMS[j]
+    assert np.allclose(J, circle.jacobian(q, t), rtol=1e-13, atol=1e-10)
+
+
+@pytest.mark.parametrize("q", CASES)
+def test_evaluator_scales_rows_and_reuses_its_arrays(q):
+    t = np.linspace(-40.0, 300.0, 23)
+    scale = np.array([0.5, 2.0, 3.0, 40.0])
+    ev = circle.Evaluator(t, scale)
+    for qq in (q, q * np.array([1.01, 0.99, 1.0, 1.05, 0.97, 1.03]), q):   # revisits q after another q
+        h, J = ev(qq)
+        assert np.allclose(h, circle.measure(qq, t) * scale, rtol=1e-14, atol=1e-10)
+        assert np.allclose(J, circle.jacobian(qq, t) * scale[None, :, None], rtol=1e-13, atol=1e-9)
+        assert np.allclose(ev.measure(qq), circle.measure(qq, t) * scale, rtol=1e-14, atol=1e-10)
+    assert np.shares_memory(h, ev.buf) and np.shares_memory(J, ev.buf)
+
+
+@pytest.mark.parametrize("q", CASES)
+def test_scalar_measure_and_jacobian_match_vectorised(q):
+    for t in (0.0, -17.3, 400.0):
+        assert np.allclose(circle.measure_at(q, t), circle.measure(q, [t])[0], rtol=1e-15, atol=1e-12)
+        assert np.allclose(circle.jacobian_at(q, t), circle.jacobian(q, [t])[0], rtol=1e-15, atol=1e-12)
+
+
+def test_scalar_wrap_angle_is_the_array_rule():
+    a = np.concatenate([np.linspace(-40, 40, 2001), [math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 0.0, -0.0]])
+    assert [circle.wrap_angle(float(x)) for x in a] == circle.wrap_angle(a).tolist()
+    assert [circle.wrap_angle(x) for x in a] == circle.wrap_angle(a).tolist()       # numpy scalars

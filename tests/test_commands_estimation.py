@@ -72,6 +72,22 @@ def test_history_file_is_exact_to_12_digits_and_columns_may_be_reordered(tmp_pat
     assert np.array_equal(t3, t2) and np.array_equal(Y3, Y2)
 
 
+def test_fast_history_parser_agrees_with_the_line_by_line_one():
+    t, Y = history.measurements(scenario.load(SCENARIOS / "scenario2.yaml"))
+    text = "t,x,y,z,psi\n" + "".join(f"{a:.12g},{b:.17g},{c:.5g},{d:.12e},{e:.12g}\n" for a, (b, c, d, e) in zip(t, Y))
+    lines = text.splitlines()
+    rows = historyio._parse_rows(lines, lines[0].split(","), "x")
+    fast = historyio._parse_fast(text)
+    assert fast is not None
+    assert np.array_equal(fast[0], rows[:, 0]) and np.array_equal(fast[1], rows[:, 1:])
+    # What the fast path does not take, the line-by-line one reads the same way float() does.
+    for odd in (text.replace("\n", "\r\n"), text.replace("\n", "\n\n"), text.replace(",1", ",1_0", 3)):
+        a = historyio.parse(odd)
+        lines = odd.splitlines()
+        rows = historyio._parse_rows(lines, lines[0].split(","), "x")
+        assert np.array_equal(a[0], rows[:, 0]) and np.array_equal(a[1], rows[:, 1:])
+
+
 BAD_FILES = [
     ("", "line 1: missing header"),
     ("t,x,y,z\n1,2,3,4\n", "line 1: header must name the columns t,x,y,z,psi"),
@@ -79,6 +95,8 @@ BAD_FILES = [
     ("t,x,y,z,psi\n0,1,2,3,0.1\n1,1,2,3\n", "line 3: expected 5 columns, got 4"),
     ("t,x,y,z,psi\n0,1,2,3,0.1\n1,1,2,3,0.1\n2,1,abc,3,0.1\n", "line 4: y: not a number: 'abc'"),
     ("t,x,y,z,psi\n0,1,2,3,nan\n", "line 2: psi: must be finite, got nan"),
+    ("t,x,y,z,psi\n0,1,2,3\n1,1,2,3,0.1,7\n", "line 2: expected 5 columns, got 4"),   # 10 cells in all
+    ("t,x,y,z,psi\n0,1,2,3,0.1\n \n1,1,2,3,0.1,7\n", "line 4: expected 5 columns, got 6"),
 ]
 
 
