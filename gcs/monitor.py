@@ -200,8 +200,9 @@ class MonitorState:
             f["pad"] = (t, _vec(payload, "pad"))
         elif source == "guidance/estimate":
             f["estimate"] = _estimate(payload, t)
-        elif source.startswith("stats/"):
-            run.rejected[source[len("stats/"):]] = _rejected(payload)
+        elif source.startswith(("stats/", "counters/")):
+            # counters/ during the run, stats/ (the final ones) at its end
+            run.rejected[source.split("/", 1)[1]] = _rejected(payload)
         elif source == "events":
             ev = (t, _text(payload, "source", 20) or "?", _text(payload, "name", 40) or "?",
                   _text(payload, "text") or "")

@@ -151,6 +151,7 @@ class Service:
         if self.heartbeat.due(t):
             self.drone.send(self.hb, self.drone_addr)
             self.drone.send(self.hb, self.gcs, "gcs")
+            self.bus.put("counters/guidance", {"t": t, "links": {**self.drone.stats(), **self.aircraft.stats()}})
         core = self.core
         for ev in core.events[self.n_events:]:
             self.n_events += 1

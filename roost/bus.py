@@ -13,6 +13,7 @@ Keys live under ``roost/<run>/``; payloads are JSON objects with a ``t`` field (
 | guidance/plan        | guidance service  | phase, predicted_miss_sigma, touchdown_time, pad, pad_velocity, distance_to_pad, t_last_aircraft, t_comms_lost, samples |
 | events               | any               | source, name, text (and for the verdict: outcome, miss_distance, relative_speed) |
 | stats/<process>      | each process      | counters (sent, received, rejected by kind) at the end of a run |
+| counters/<process>   | each process      | links: the same counters so far, every COUNTERS_PERIOD of sim time (for the monitor) |
 
 ``truth/**`` is for the judge and the ground station only; the guidance service never subscribes
 to it (a test checks its subscriptions).
@@ -29,7 +30,8 @@ import zenoh
 from roost.wire import ZENOH_ROUTER
 
 KEYS = ("clock", "aircraft/ack", "truth/aircraft", "truth/drone", "guidance/estimate", "guidance/nav",
-        "guidance/plan", "events", "stats")
+        "guidance/plan", "events", "stats", "counters")
+COUNTERS_PERIOD = 1.0   # s of sim time between counters/<process>
 
 
 def key(run: str, name: str) -> str:

@@ -23,7 +23,7 @@ import threading
 import time
 
 from roost import proc, wire
-from roost.bus import Bus, open_client
+from roost.bus import COUNTERS_PERIOD, Bus, open_client
 from roost.frames import local_frame
 from roost.udp import MavSocket
 from sitl.aircraft_sim import AircraftSim, Heartbeat
@@ -60,6 +60,7 @@ def run(args) -> int:
     bus.subscribe("events", lambda _k, p: stop.set() if p.get("name") == "verdict" else None)
     hb = wire.heartbeat(wire.mavlink.MAV_TYPE_FIXED_WING, wire.mavlink.MAV_AUTOPILOT_GENERIC)
     truth_every = proc.Every(TRUTH_PERIOD)
+    counters_every = proc.Every(COUNTERS_PERIOD)
     busy = proc.BusyClock()
     last_tick, t = -1, 0.0
     try:
@@ -87,6 +88,8 @@ def run(args) -> int:
             if truth_every.due(t):
                 pos, vel, psi = sim.truth(t)
                 bus.put("truth/aircraft", {"t": t, "position": pos, "velocity": vel, "psi": psi})
+            if counters_every.due(t):
+                bus.put("counters/aircraft", {"t": t, "links": sock.stats()})
             busy.ticks += 1
             busy.busy += time.perf_counter() - w0
     finally:

@@ -50,7 +50,7 @@ PROG = "roost-drone"
 TELEMETRY_PERIOD = 0.1   # s of sim time: position telemetry and truth/drone
 STATUS_PERIOD = 1.0      # s of sim time: heartbeat, SYS_STATUS, BATTERY_STATUS
 ACK_RETRY = 0.05         # s of wall time between clock republications while waiting for the aircraft
-MARKER_RETRY = 0.02      # s of wall time between repeats of the tick marker while waiting for its setpoint
+MARKER_RETRY = 0.004     # s of wall time between repeats of the tick marker while waiting for its setpoint
 M = wire.mavlink
 
 
@@ -227,6 +227,7 @@ class Drone:
                                self.guidance, "guidance")
             pct = w.battery()
             gcs += [self.hb, wire.sys_status(pct), wire.battery_status(pct, self.t_battery_low is not None)]
+            self.bus.put("counters/drone", {"t": t, "links": self.sock.stats()})   # 1 Hz, with the heartbeat
         if publish:
             x = w.x
             psi = math.atan2(x[4], x[3]) if math.hypot(x[3], x[4]) > 0.1 else 0.0

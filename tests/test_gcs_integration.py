@@ -167,6 +167,11 @@ def test_monitor_started_before_the_run_by_roost_up_shows_it_from_the_start_with
 
 def test_each_process_tlog_opens_in_mavlogdump_with_the_summary_counts(flight):
     summary = flight["summary"]
+    # During the run each process published its counters every second; they only grow, up to the final ones.
+    tel = recorder.read(flight["run_dir"] / recorder.TELEMETRY)
+    for name, links in summary["links"].items():
+        sent = [sum(c["sent"] for c in p["links"].values()) for p in tel[f"counters/{name}"]]
+        assert len(sent) > 100 and sent == sorted(sent) and sent[-1] <= sum(c["sent"] for c in links.values())
     for name, links in summary["links"].items():
         log = flight["run_dir"] / f"{name}.tlog"
         out = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", str(log)],

@@ -91,6 +91,8 @@ def test_events_verdict_counters_and_comms_loss_from_events_alone():
     _feed(state, "stats/drone", {"t": 168.75, "links": {"guidance": {"sent": 5, "received": 4,
                                                                      "rejected": {"bad_crc": 2, "stale": 1}},
                                                         "gcs": {"sent": 9, "received": 0, "rejected": {}}}})
+    _feed(state, "counters/guidance", {"t": 160.0, "links": {"drone": {"rejected": {"bad_crc": 3}}}})
+    assert state.view(0).rejected["guidance"] == {"bad_crc": 3}
     _feed(state, "stats/guidance", {"links": {"drone": {"rejected": {"bad_crc": 4}}}})
     v = state.view(0)
     assert v.verdict["outcome"] == "landed" and v.verdict["miss_distance"] == 1.21
