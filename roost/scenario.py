@@ -127,6 +127,17 @@ class Link:
 
 
 @dataclass(frozen=True)
+class Wind:
+    # Optional (issue 7): the air's velocity, seed frame, m/s = mean + gust. The gust is a first-order
+    # Gauss–Markov process per axis (stationary std ``gust_std``, correlation time ``gust_tau``), drawn
+    # from the run's "wind" stream. The drone feels it through its drag, C_d (v_wind − v): the
+    # acceleration C_d v_wind on the point mass, the force m C_d v_wind on the octocopter (sitl.wind).
+    mean: np.ndarray                   # m/s
+    gust_std: np.ndarray               # m/s per axis (0 allowed: constant wind)
+    gust_tau: float                    # s
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     seed: int
@@ -138,6 +149,7 @@ class Scenario:
     sim: Sim
     source: str = "<memory>"  # where it was loaded from, for messages
     link: Link = Link()
+    wind: Wind | None = None           # None: still air
 
     def with_seed(self, seed: int) -> "Scenario":
         return replace(self, seed=int(seed))
@@ -188,6 +200,11 @@ class _Reader:
             if problem:
                 self.fail(key, f"{problem}, got {raw}")
         return int(raw)
+
+    def boolean(self, raw: Any, key: str) -> bool:
+        if not isinstance(raw, bool):
+            self.fail(key, f"must be true or false, got {_show(raw)}")
+        return raw
 
     def string(self, raw: Any, key: str, choices: tuple[str, ...] | None = None) -> str:
         if not isinstance(raw, str) or not raw:
@@ -241,7 +258,7 @@ _TOP = {"name", "seed", "origin", "aircraft", "history", "drone", "mission", "si
 def parse(raw: Any, source: str = "<memory>") -> Scenario:
     """Validate a raw YAML tree and build the :class:`Scenario`."""
     r = _Reader(source)
-    top = r.mapping(raw, "", _TOP, {"link"})
+    top = r.mapping(raw, "", _TOP, {"link", "wind"})
 
     name = r.string(top["name"], "name")
     seed = r.integer(top["seed"], "seed", lambda v: None if 0 <= v < 2**63 else "must be in [0, 2**63)")
@@ -331,7 +348,19 @@ def parse(raw: Any, source: str = "<memory>") -> Scenario:
         r.fail("sim.duration", f"must be > mission.t_battery_low ({mission.t_battery_low}), got {sim.duration}")
 
     return Scenario(name=name, seed=seed, origin=origin, aircraft=aircraft, history=history, drone=drone,
-                    mission=mission, sim=sim, source=source, link=_link(r, top.get("link", {}), source))
+                    mission=mission, sim=sim, source=source, link=_link(r, top.get("link", {}), source),
+                    wind=_wind(r, top["wind"]) if "wind" in top else None)
+
+
+def _wind(r: _Reader, raw: Any) -> Wind:
+    w = r.mapping(raw, "wind", {"mean"}, {"gust_std", "gust_tau"})
+    speed_ok = lambda v: None if abs(v) <= 40.0 else "must be within ±40 m/s"  # noqa: E731
+    gust_std = r.vector(w.get("gust_std", [0.0, 0.0, 0.0]), "wind.gust_std", 3,
+                        lambda v: None if 0.0 <= v <= 20.0 else "must be in [0, 20] m/s")
+    if "gust_tau" not in w and gust_std.any():
+        r.fail("wind.gust_tau", "missing (needed when wind.gust_std is non-zero)")
+    return Wind(mean=r.vector(w["mean"], "wind.mean", 3, speed_ok), gust_std=gust_std,
+                gust_tau=r.number(w.get("gust_tau", 1.0), "wind.gust_tau", _positive))
 
 
 def _link(r: _Reader, raw: Any, source: str) -> Link:
@@ -432,4 +461,7 @@ def to_dict(scn: Scenario) -> dict:
         out["drone"]["octocopter"] = d.octocopter
     if scn.link.signing_key_file:
         out["link"] = {"signing_key_file": scn.link.signing_key_file}
+    if scn.wind is not None:
+        out["wind"] = {"mean": scn.wind.mean.tolist(), "gust_std": scn.wind.gust_std.tolist(),
+                       "gust_tau": scn.wind.gust_tau}
     return out

@@ -6,6 +6,16 @@ in-process closed loop drive the very same object (the noise streams live here, 
     fix = world.gps_fix()            # None unless a fix is due at world.t
     world.command(u, t_received)     # an accepted setpoint (the process checks who sent it)
     verdict = world.advance()        # physics over one control period; a Verdict ends the run
+
+The true drone is the scenario's ``drone.model``. ``point_mass``: the exact discrete step of
+roost.pointmass with its white process noise. ``octocopter``: sitl.octocopter's rigid body with
+rotors, geometric controller and wrench observer, stepped physics step by physics step (its 1 kHz
+inner loop runs inside) holding the guidance's acceleration setpoint and heading 0; the judge
+reads its [r; v] after every physics step, as for the point mass. For the octocopter the point
+mass's process noise w (density ``accel_noise_density``) becomes a random force m·w, white, held
+over each physics step (variance q²/h per axis); the ground effect acts over the true landing
+surface while the drone is within the aircraft's footprint. An optional ``wind`` (sitl.wind) acts
+on both models through their drag.
 """
 
 from __future__ import annotations
@@ -14,7 +24,8 @@ import numpy as np
 
 from roost import rng
 from roost.pointmass import PointMass
-from roost.scenario import Scenario
+from roost.scenario import Scenario, ScenarioError
+from sitl import wind
 from sitl.judge import TIMEOUT, Judge, Verdict
 
 COMMAND_HOLD = 0.5      # s of sim time a silent link keeps the last setpoint
@@ -38,6 +49,17 @@ class DroneWorld:
         self.substeps = scn.sim.physics_rate_hz // scn.sim.control_rate_hz
         self.physics_dt = self.control_dt / self.substeps
         self._process = rng.stream(seed, "drone.process")
+        self.wind = None if scn.wind is None else wind.WindField(scn.wind, rng.stream(seed, "wind"))
+        self.vehicle = None
+        if d.model == "octocopter":
+            from sitl.octocopter.vehicle import from_scenario
+            self.vehicle = from_scenario(scn)
+            inner = self.vehicle.dt
+            if abs(round(self.physics_dt / inner) * inner - self.physics_dt) > 1e-9:
+                raise ScenarioError(f"{scn.source}: sim.physics_rate_hz: must divide drone.octocopter.rate_hz "
+                                    f"({self.vehicle.params.rate_hz}) with model octocopter, "
+                                    f"got {scn.sim.physics_rate_hz}")
+            self.vehicle.reset(r0, v0)
         self._gps = rng.stream(seed, "drone.gps")
         self._gps_chol = np.linalg.cholesky(d.gps.noise_cov)
         self._gps_period = 1.0 / d.gps.rate_hz
@@ -105,7 +127,7 @@ class DroneWorld:
         u = self.effective_command()
         for _ in range(self.substeps):
             t0, x0 = self.t, self.x
-            self.x = self.model.step(x0, u, self.physics_dt, self._process.standard_normal(6))
+            self.x = self._physics_step(t0, x0, u)
             self.tick += 1
             self.t = self.tick * self.physics_dt   # from an integer count: no rounding drift
             v = self.judge.check(t0, x0, self.t, self.x)
@@ -115,3 +137,22 @@ class DroneWorld:
         if self.t >= self.scn.sim.duration - 1e-9:
             self.verdict = Verdict(TIMEOUT, self.t, reason="no verdict by sim.duration")
         return self.verdict
+
+    def _physics_step(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The true state one physics step after (t, x), the command u held."""
+        h = self.physics_dt
+        gust = None
+        if self.wind is not None:
+            gust = wind.drag_acceleration(self.model.drag, self.wind.velocity)
+            self.wind.advance(h)
+        if self.vehicle is None:
+            return self.model.step(x, u if gust is None else u + gust, h, self._process.standard_normal(6))
+        v = self.vehicle
+        m = v.params.mass
+        accel = self.model.accel_noise_density / np.sqrt(h) * self._process.standard_normal(3)
+        if gust is not None:
+            accel = accel + gust
+        rel, _ = self.judge.relative(t, x)
+        near = np.hypot(rel[0], rel[1]) <= self.judge.footprint_radius
+        v.step(u, 0.0, h, wind_force_seed=m * accel, surface_height=x[2] - rel[2] if near else None)
+        return np.concatenate([v.position, v.velocity])

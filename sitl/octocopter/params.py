@@ -33,6 +33,9 @@ setpoint_filter               40 rad/s         critically damped filter on the g
 estimator_order               1                r of (c0/(s + c0))^r
 estimator_c0                  10 rad/s
 rate_hz                       1000             the onboard loop (source 001: 1 ms)
+wrench_feedforward            false            subtract the observer's force estimate from the
+                                               thrust vector (wind, mass error); the landing
+                                               mission's windy scenarios compare both
 ============================  ===============  ==================================================
 
 Thrust margin: hover needs 1.5 × 9.81 = 14.7 N; the point-mass scenario's 8 m/s² horizontal command
@@ -77,6 +80,7 @@ class OctocopterParams:
     estimator_order: int = 1
     estimator_c0: float = 10.0
     rate_hz: int = 1000
+    wrench_feedforward: bool = False
 
     @property
     def max_thrust(self) -> float:
@@ -129,6 +133,8 @@ def parse(raw: dict, source: str = "<memory>") -> OctocopterParams:
         out["estimator_order"] = r.integer(raw["estimator_order"], key("estimator_order"), _range(1, 200))
     if "rate_hz" in raw:
         out["rate_hz"] = r.integer(raw["rate_hz"], key("rate_hz"), _range(100, 10000))
+    if "wrench_feedforward" in raw:
+        out["wrench_feedforward"] = r.boolean(raw["wrench_feedforward"], key("wrench_feedforward"))
     p = OctocopterParams(**out)
 
     if p.omega_min >= p.omega_max:

@@ -221,11 +221,14 @@ class Octocopter:
             self.observer.update(v, W, R, f, tau)
 
 
-def from_scenario(scn, feedforward: bool = False) -> Octocopter:
+def from_scenario(scn, feedforward: bool | None = None) -> Octocopter:
     """The scenario's octocopter (``drone.octocopter`` validated, ``drone.drag``), reset to its
-    nominal start ``drone.position``/``drone.velocity`` (the SITL resets it to the drawn truth)."""
+    nominal start ``drone.position``/``drone.velocity`` (the SITL resets it to the drawn truth).
+    ``feedforward`` None takes ``drone.octocopter.wrench_feedforward``."""
     from sitl.octocopter.params import parse
 
-    v = Octocopter(parse(scn.drone.octocopter, scn.source), drag=scn.drone.drag, feedforward=feedforward)
+    p = parse(scn.drone.octocopter, scn.source)
+    ff = p.wrench_feedforward if feedforward is None else feedforward
+    v = Octocopter(p, drag=scn.drone.drag, feedforward=ff)
     v.reset(scn.drone.position, scn.drone.velocity)
     return v

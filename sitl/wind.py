@@ -1,0 +1,50 @@
+"""The wind the true drone flies in (scenario section ``wind``, issue 7): pure, seeded, no I/O.
+
+The air's velocity (seed frame, m/s) is a constant mean plus a gust, per axis a first-order
+Gauss–Markov process of stationary standard deviation σ and correlation time τ,
+
+    ġ = −g/τ + √(2/τ) σ η,   E[g(t) g(t+s)] = σ² e^{−|s|/τ},
+
+sampled exactly on the physics step h: g_{k+1} = φ g_k + σ √(1 − φ²) n_k with φ = e^{−h/τ}, n_k
+standard normal from the run's ``wind`` stream, g_0 drawn from the stationary law (no start-up
+transient). The wind is held over each physics step.
+
+The drone feels the wind through the very drag of the point-mass model, which is a drag relative
+to the air: v̇ = u − C_d (v − v_wind) + w. The disturbance is therefore the acceleration C_d v_wind
+on the point mass and the force m C_d v_wind on the octocopter (whose body already has −m C_d v).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def gust_step(g: np.ndarray, h: float, std: np.ndarray, tau: float, n: np.ndarray) -> np.ndarray:
+    """One exact step of length h of the Gauss–Markov gust g, with the standard-normal draw n."""
+    phi = math.exp(-h / tau)
+    return phi * g + std * math.sqrt(1.0 - phi * phi) * n
+
+
+class WindField:
+    """The wind of one run: ``velocity`` now, ``advance(h)`` moves it one physics step on."""
+
+    def __init__(self, wind, rng: np.random.Generator):
+        self.mean = np.asarray(wind.mean, float)
+        self.std = np.asarray(wind.gust_std, float)
+        self.tau = float(wind.gust_tau)
+        self._rng = rng
+        self.gust = self.std * rng.standard_normal(3)
+
+    @property
+    def velocity(self) -> np.ndarray:
+        return self.mean + self.gust
+
+    def advance(self, h: float) -> None:
+        self.gust = gust_step(self.gust, h, self.std, self.tau, self._rng.standard_normal(3))
+
+
+def drag_acceleration(drag: float, wind_velocity: np.ndarray) -> np.ndarray:
+    """The wind's share of the drag −C_d (v − v_wind): the acceleration C_d v_wind, m/s²."""
+    return drag * np.asarray(wind_velocity, float)
