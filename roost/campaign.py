@@ -54,6 +54,8 @@ def statistics(summaries: list[dict], t_battery_low: float, wall_time: float) ->
         "touchdown_after_tw": {"median": float(np.median(after)) if after.size else None,
                                "max": float(np.max(after)) if after.size else None},
         "touchdown_speed_max": max((s["touchdown_relative_speed"] for s in contact), default=None),
+        "touchdown_speed_rms": (float(np.sqrt(np.mean([s["touchdown_relative_speed"] ** 2 for s in contact])))
+                                if contact else None),
         "sim_seconds_per_wall_second": sim / wall_time if wall_time > 0 else math.inf,
     }
 

@@ -96,6 +96,7 @@ def cmd_campaign(args) -> int:
     print(f"  miss rms {fmt(stats['miss_rms'], '.3f')} m, predicted sigma rms "
           f"{fmt(stats['predicted_sigma_rms'], '.3f')} m, ratio {fmt(stats['miss_ratio'], '.3f')}")
     print(f"  touchdown after t_w: median {fmt(td['median'], '.2f')} s, max {fmt(td['max'], '.2f')} s; "
-          f"max touchdown speed {fmt(stats['touchdown_speed_max'], '.3f')} m/s")
+          f"touchdown speed rms {fmt(stats['touchdown_speed_rms'], '.3f')}, "
+          f"max {fmt(stats['touchdown_speed_max'], '.3f')} m/s")
     print(f"  {stats['sim_seconds_per_wall_second']:.0f} sim s per wall s")
     return 0
