@@ -93,7 +93,6 @@ def test_lockstep_is_deterministic_across_speedups(tmp_path):
     assert abs(fast["miss_distance"] - paced["miss_distance"]) <= 0.01
     # paced means paced: never faster than 20 × wall time (slower only if a loaded machine cannot keep up)
     assert 5.0 < paced["realtime_factor"] <= 20.0 * 1.02
-    assert fast["realtime_factor"] > paced["realtime_factor"] or fast["realtime_factor"] < 21.0
     _same_as_closed_loop(fast, scn, miss_tol=0.05)
 
 
