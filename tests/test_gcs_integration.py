@@ -240,3 +240,21 @@ def test_roost_plot_draws_the_recorded_run_from_its_own_history(flight):
     assert refit.q == pytest.approx([flown["q"][k] for k in circle.PARAMS], rel=1e-9, abs=1e-9)
     assert run.summary["outcome"] == "landed"
     assert any(e.get("name") == "verdict" for e in run.events())
+
+
+def test_a_run_killed_before_comms_loss_still_plots(flight, tmp_path):
+    """What a kill leaves: telemetry cut mid-line before any estimate, logs cut mid-record, no summary."""
+    from gcs.plots import plot_run
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    shutil.copy(flight["run_dir"] / "scenario.yaml", cut)
+    lines = (flight["run_dir"] / recorder.TELEMETRY).read_text().splitlines(keepends=True)
+    first_estimate = next(i for i, line in enumerate(lines) if "/guidance/estimate" in line)
+    (cut / recorder.TELEMETRY).write_text("".join(lines[:first_estimate // 2]) + lines[first_estimate // 2][:17])
+    raw = (flight["run_dir"] / "guidance.tlog").read_bytes()
+    (cut / "guidance.tlog").write_bytes(raw[:len(raw) // 3 + 5])
+    run = load_run(cut)
+    assert run.summary == {} and run.final_estimate() is None
+    assert 0 < len(run.history_t) < run.scenario.history.samples
+    written = plot_run(cut, tmp_path / "plots")
+    assert sorted(p.name for p in written) == ["altitude.png", "errors.png", "estimate.png", "paths.png"]
