@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from gcs import monitor
-from gcs.monitor import MonitorState, screen, status_line
+from gcs.monitor import event_line, screen, status_line
+from gcs.monitor_state import MonitorState
 from guidance_service.core import GuidanceConfig, GuidanceCore
 from roost import bus, circle
 from sitl.history import measurements
@@ -83,7 +84,7 @@ def test_events_verdict_counters_and_comms_loss_from_events_alone():
     state = MonitorState()
     _feed(state, "clock", {"t": 133.0, "tick": 6650})
     lines = _feed(state, "events", {"t": 133.02, "source": "guidance", "name": "comms_loss", "text": "silent 3 s"})
-    assert lines == ["event run=s1 t=133.02 source=guidance name=comms_loss text=silent 3 s"]
+    assert [event_line(*e) for e in lines] == ["event run=s1 t=133.02 source=guidance name=comms_loss text=silent 3 s"]
     assert state.view(0).comms == "lost@133.0"
     assert state.view(103.0).stale == ("clock",)
     _feed(state, "events", {"t": 168.75, "source": "drone", "name": "verdict", "text": "LANDED", "outcome": "landed",
@@ -111,7 +112,7 @@ def test_a_restarted_clock_starts_a_fresh_view_but_keeps_the_events():
     _feed(state, "guidance/plan", {"t": 50.0, "phase": "hold", "distance_to_pad": 400.0})
     _feed(state, "events", {"t": 50.0, "source": "drone", "name": "x", "text": "before"})
     lines = _feed(state, "clock", {"t": 0.0, "tick": 0})
-    assert len(lines) == 1 and "restart" in lines[0]
+    assert len(lines) == 1 and lines[0][1][2] == "restart" and "from 50.0 s to 0.0 s" in lines[0][1][3]
     v = state.view(0)
     assert v.t == 0.0 and v.distance_to_pad is None and v.restarts == 1
     assert [e[2] for e in v.events] == ["x", "restart"]

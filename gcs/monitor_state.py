@@ -1,0 +1,272 @@
+"""The monitor's view model: Zenoh samples (key, payload, wall time) folded into a :class:`View`.
+
+Pure and I/O-free, so it is tested without Zenoh. Payloads may be partial or hostile (the monitor
+reads whatever is on the bus): a malformed field leaves what it would have filled unknown (None).
+Payload shapes: roost/bus.py.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from gcs.recorder import split_key
+from roost import circle
+
+STALE_AFTER = 2.0        # wall s without a sample before a source is shown as stale
+RESTART_JUMP = 1.0       # sim s the clock must go back by to count as a restart of the drone SITL
+EVENTS_KEPT = 8
+
+
+# --- payload readers: anything malformed is None ---------------------------------------------------------
+
+
+def _num(p: dict, k: str) -> float | None:
+    v = p.get(k)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        return None
+    return float(v)
+
+
+def _vec(p: dict, k: str, n: int = 3) -> tuple[float, ...] | None:
+    v = p.get(k)
+    if not isinstance(v, (list, tuple)) or len(v) != n:
+        return None
+    out = []
+    for x in v:
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+            return None
+        out.append(float(x))
+    return tuple(out)
+
+
+def _norm(v) -> float | None:
+    return None if v is None else math.sqrt(sum(x * x for x in v))
+
+
+def _text(p: dict, k: str, limit: int = 200) -> str | None:
+    v = p.get(k)
+    return None if not isinstance(v, str) else v[:limit].replace("\n", " ").replace("\x1b", "")
+
+
+# --- the view model ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    t: float | None = None
+    position: tuple | None = None
+    velocity: tuple | None = None
+
+    @property
+    def speed(self) -> float | None:
+        return _norm(self.velocity)
+
+    def at(self, t: float) -> tuple | None:
+        """Position extrapolated to sim time t along its velocity (samples come at 10-50 Hz)."""
+        if self.position is None or self.t is None:
+            return None
+        if self.velocity is None:
+            return self.position
+        return tuple(p + v * (t - self.t) for p, v in zip(self.position, self.velocity))
+
+
+@dataclass(frozen=True)
+class Estimate:
+    t: float | None
+    q: tuple                 # (x0, y0, z0, psi0, v, rho)
+    sigma: tuple | None      # √diag(cov)
+    residual_rms: tuple | None
+    samples: int | None
+    iterations: int | None
+    converged: bool | None
+
+
+@dataclass(frozen=True)
+class View:
+    run: str | None = None
+    t: float | None = None
+    phase: str | None = None
+    aircraft: Vehicle = Vehicle()
+    aircraft_psi: float | None = None
+    drone: Vehicle = Vehicle()
+    battery: float | None = None
+    failsafe: bool | None = None
+    nav: Vehicle = Vehicle()
+    nav_sigma: float | None = None
+    nav_error: float | None = None           # |r̂ − r| against the truth at the estimate's time
+    t_last_aircraft: float | None = None     # last broadcast the guidance service heard
+    t_comms_lost: float | None = None
+    estimate: Estimate | None = None
+    distance_to_pad: float | None = None
+    predicted_miss_sigma: float | None = None
+    touchdown_time: float | None = None
+    pad_error: float | None = None           # horizontal, predicted pad − true aircraft position
+    rejected: dict = field(default_factory=dict)   # process → {kind: n}
+    verdict: dict | None = None
+    events: tuple = ()                       # (t, source, name, text), newest last
+    stale: tuple = ()                        # sources without a sample for STALE_AFTER wall s
+    restarts: int = 0
+    runs: tuple = ()                         # every run name seen
+
+    @property
+    def comms(self) -> str:
+        if self.t_comms_lost is not None:
+            return f"lost@{self.t_comms_lost:.1f}"
+        if self.t_last_aircraft is not None and self.t is not None:
+            return f"ok:{max(0.0, self.t - self.t_last_aircraft):.1f}s"
+        return "-"
+
+
+SOURCES = ("clock", "truth/aircraft", "truth/drone", "guidance/nav", "guidance/plan")
+
+
+class _Run:
+    """What is known of one run; replaced wholesale (but for its events) when its clock restarts."""
+
+    def __init__(self, name: str, events: list | None = None, restarts: int = 0):
+        self.name = name
+        self.t: float | None = None          # latest sim time of any source
+        self.t_clock: float | None = None    # latest of the clock alone
+        self.fields: dict = {}
+        self.seen: dict[str, float] = {}     # source → wall time of its last sample
+        self.rejected: dict[str, dict] = {}
+        self.events: list = events if events is not None else []
+        self.restarts = restarts
+        self.last_wall = -math.inf
+
+
+class MonitorState:
+    def __init__(self):
+        self._runs: dict[str, _Run] = {}
+
+    def update(self, key: str, payload: dict, wall: float) -> list[tuple[str, tuple]]:
+        """Fold one sample in; returns the events it produced, as (run, (t, source, name, text))."""
+        parts = split_key(key)
+        if parts is None or not isinstance(payload, dict):
+            return []
+        name, source = parts
+        run = self._runs.get(name)
+        if run is None:
+            run = self._runs[name] = _Run(name)
+        t = _num(payload, "t")
+        lines: list[tuple[str, tuple]] = []
+        # Only the clock against itself: Zenoh may deliver another process's samples ahead of a
+        # batch of clock samples, but one publisher's samples arrive in order.
+        if source == "clock" and t is not None and run.t_clock is not None and t < run.t_clock - RESTART_JUMP:
+            note = (t, "monitor", "restart", f"sim clock went back from {run.t_clock:.1f} s to {t:.1f} s")
+            run = self._runs[name] = _Run(name, run.events + [note], run.restarts + 1)
+            lines.append((name, note))
+        if t is not None and (run.t is None or t > run.t):
+            run.t = t
+        if source == "clock" and t is not None:
+            run.t_clock = t
+        run.seen[source] = wall
+        run.last_wall = max(run.last_wall, wall)
+        f = run.fields
+        if source == "truth/aircraft":
+            f["aircraft"] = Vehicle(t, _vec(payload, "position"), _vec(payload, "velocity"))
+            f["aircraft_psi"] = _num(payload, "psi")
+        elif source == "truth/drone":
+            f["drone"] = Vehicle(t, _vec(payload, "position"), _vec(payload, "velocity"))
+            f["battery"] = _num(payload, "battery")
+            fs = payload.get("failsafe")
+            f["failsafe"] = fs if isinstance(fs, bool) else None
+        elif source == "guidance/nav":
+            x = _vec(payload, "x", 6)
+            f["nav"] = Vehicle(t, x[:3], x[3:]) if x else Vehicle(t)
+            f["nav_sigma"] = _num(payload, "position_sigma")
+        elif source == "guidance/plan":
+            phase = _text(payload, "phase", 20)
+            f["phase"] = phase
+            for k in ("distance_to_pad", "predicted_miss_sigma", "touchdown_time", "t_last_aircraft"):
+                f[k] = _num(payload, k)
+            if "t_comms_lost" in payload:
+                f["t_comms_lost"] = _num(payload, "t_comms_lost")
+            f["pad"] = (t, _vec(payload, "pad"))
+        elif source == "guidance/estimate":
+            f["estimate"] = _estimate(payload, t)
+        elif source.startswith(("stats/", "counters/")):
+            # counters/ during the run, stats/ (the final ones) at its end
+            run.rejected[source.split("/", 1)[1]] = _rejected(payload)
+        elif source == "events":
+            ev = (t, _text(payload, "source", 20) or "?", _text(payload, "name", 40) or "?",
+                  _text(payload, "text") or "")
+            run.events.append(ev)
+            del run.events[:-EVENTS_KEPT]
+            lines.append((name, ev))
+            if ev[2] == "comms_loss" and f.get("t_comms_lost") is None:
+                f["t_comms_lost"] = t
+            elif ev[2] == "comms_restored":
+                f["t_comms_lost"] = None
+            elif ev[2] == "verdict":
+                f["verdict"] = {"outcome": _text(payload, "outcome", 20), "t": t,
+                                "miss_distance": _num(payload, "miss_distance"),
+                                "relative_speed": _num(payload, "relative_speed")}
+        return lines
+
+    def view(self, wall: float) -> View:
+        """The run heard from most recently, as of wall time ``wall``."""
+        if not self._runs:
+            return View()
+        run = max(self._runs.values(), key=lambda r: r.last_wall)
+        f = run.fields
+        drone, nav = f.get("drone", Vehicle()), f.get("nav", Vehicle())
+        nav_error = None
+        if nav.position is not None and nav.t is not None:
+            truth = drone.at(nav.t)
+            if truth is not None:
+                nav_error = _norm([a - b for a, b in zip(nav.position, truth)])
+        pad_error = None
+        t_pad, pad = f.get("pad", (None, None))
+        aircraft = f.get("aircraft", Vehicle())
+        if pad is not None and t_pad is not None:
+            truth = aircraft.at(t_pad)
+            if truth is not None:
+                pad_error = math.hypot(pad[0] - truth[0], pad[1] - truth[1])
+        # After the verdict the processes exit: silence is then the end of the run, not a fault.
+        stale = () if f.get("verdict") else tuple(
+            s for s in SOURCES if s in run.seen and wall - run.seen[s] > STALE_AFTER)
+        return View(run=run.name, t=run.t, phase=f.get("phase"), aircraft=aircraft,
+                    aircraft_psi=f.get("aircraft_psi"), drone=drone, battery=f.get("battery"),
+                    failsafe=f.get("failsafe"), nav=nav, nav_sigma=f.get("nav_sigma"), nav_error=nav_error,
+                    t_last_aircraft=f.get("t_last_aircraft"), t_comms_lost=f.get("t_comms_lost"),
+                    estimate=f.get("estimate"), distance_to_pad=f.get("distance_to_pad"),
+                    predicted_miss_sigma=f.get("predicted_miss_sigma"), touchdown_time=f.get("touchdown_time"),
+                    pad_error=pad_error, rejected=dict(run.rejected), verdict=f.get("verdict"),
+                    events=tuple(run.events), stale=stale, restarts=run.restarts,
+                    runs=tuple(sorted(self._runs)))
+
+
+def _estimate(p: dict, t: float | None) -> Estimate | None:
+    q = p.get("q")
+    if not isinstance(q, dict):
+        return None
+    values = _vec({"q": [q.get(k) for k in circle.PARAMS]}, "q", 6)
+    if values is None:
+        return None
+    sigma = None
+    cov = p.get("cov")
+    if isinstance(cov, list) and len(cov) == 6 and all(isinstance(r, list) and len(r) == 6 for r in cov):
+        diag = _vec({"d": [cov[i][i] for i in range(6)]}, "d", 6)
+        if diag is not None and min(diag) >= 0:
+            sigma = tuple(math.sqrt(d) for d in diag)
+    n, it = p.get("samples"), p.get("iterations")
+    conv = p.get("converged")
+    return Estimate(t, values, sigma, _vec(p, "residual_rms", 4),
+                    n if isinstance(n, int) else None, it if isinstance(it, int) else None,
+                    conv if isinstance(conv, bool) else None)
+
+
+def _rejected(p: dict) -> dict:
+    """Rejections by kind summed over a process's links (payload: links → {rejected: {kind: n}})."""
+    out: dict[str, int] = {}
+    links = p.get("links")
+    if isinstance(links, dict):
+        for link in links.values():
+            rej = link.get("rejected") if isinstance(link, dict) else None
+            if isinstance(rej, dict):
+                for kind, n in rej.items():
+                    if isinstance(n, int) and not isinstance(n, bool):
+                        out[str(kind)[:40]] = out.get(str(kind)[:40], 0) + n
+    return out
