@@ -1,0 +1,168 @@
+"""The SITL's lockstep over faulty links, in-process: the closed loop of roost.closedloop with every
+MAVLink datagram the processes exchange passed through roost.relay.FaultQueue, on a virtual wall
+clock, so that loss, duplication, reordering and delay act as they do between the real processes.
+
+What it models, datagram by datagram, is the processes' protocol (sitl/drone.py,
+guidance_service/service.py), not a simplification of it:
+
+- aircraft → guidance: each broadcast due at the tick (the drone has the aircraft's ack before it
+  goes on, so these leave first); the guidance service reads them when a tick marker arrives;
+- drone → guidance: [GPS fix +] tick marker in one datagram; the battery state every second of sim
+  time (and at the event); the marker again every ``MARKER_RETRY`` of wall time until the setpoint
+  for the tick arrives or ``command_timeout`` passes (then the world's failsafe flies);
+- guidance → drone: the setpoint answering a tick; a repeated marker for the tick it has already
+  handled gets the same answer again, an older one nothing; the drone takes only the setpoint for
+  its current tick (duplicates and stale answers are ignored).
+
+The virtual wall clock advances only by link delays and the drone's waits (computation is free), so
+``Result.wall_waited`` is what the faults cost in wall time, and the outcome is a pure function of
+(scenario, seed, fault spec). With no faults it flies exactly roost.closedloop.run.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from guidance_service.core import GuidanceConfig, GuidanceCore
+from roost import rng, wire
+from roost.frames import local_frame
+from roost.relay import FaultQueue, FaultSpec
+from roost.scenario import Scenario
+from sitl.aircraft_sim import AircraftSim, Heartbeat
+from sitl.judge import Verdict
+from sitl.world import DroneWorld
+
+from sitl.drone import MARKER_RETRY, STATUS_PERIOD, build_parser as _drone_parser
+
+
+def drone_timeouts() -> tuple[float, float]:
+    """The drone SITL's defaults of --command-timeout and --lost-wait (wall s)."""
+    p = _drone_parser()
+    return p.get_default("command_timeout"), p.get_default("lost_wait")
+
+
+@dataclass
+class Result:
+    scenario: str
+    seed: int
+    verdict: Verdict
+    core: GuidanceCore
+    wall_waited: float          # virtual wall s the drone spent waiting for setpoints
+    ticks: int
+    ticks_without_setpoint: int
+    links: dict                 # FaultQueue counters per link
+    samples_delivered: list     # aircraft sample times as delivered to the core (duplicates included)
+    wall_time: float            # real s this run took in-process
+
+
+class _Guidance:
+    """The service's side of the protocol around a GuidanceCore (what service.py does with sockets)."""
+
+    def __init__(self, core: GuidanceCore, frame):
+        self.core, self.frame = core, frame
+        self.t = -1.0
+        self.answer: np.ndarray | None = None
+        self.aircraft: list = []
+        self.battery_low = False
+        self.fix = None
+        self.samples_delivered: list[float] = []   # every aircraft sample time handed to the core, copies too
+
+    def on_datagram(self, item) -> tuple[float, np.ndarray] | None:
+        kind = item[0]
+        if kind == "battery":
+            self.battery_low = self.battery_low or item[1]
+            return None
+        _, t, fix = item
+        if fix is not None:
+            self.fix = (t, wire.quantize_position(self.frame, fix))
+        if t == self.t and self.answer is not None:
+            return t, self.answer
+        if t < self.t:
+            return None
+        self.t = t
+        c = self.core
+        for m in self.aircraft:
+            if isinstance(m, Heartbeat):
+                c.on_aircraft_heartbeat(t)
+            else:
+                self.samples_delivered.append(m.t)
+                c.on_aircraft_sample(t, *wire.quantize_aircraft_sample(self.frame, m.t, m.y))
+        self.aircraft.clear()
+        if self.battery_low:
+            c.on_battery_low(t)
+            self.battery_low = False
+        if self.fix is not None:
+            c.on_gps(*self.fix)
+            self.fix = None
+        self.answer = wire.quantize_accel(c.tick(t))
+        return t, self.answer
+
+
+def run(scn: Scenario, faults: FaultSpec, seed: int | None = None, *, command_timeout: float | None = None,
+        lost_wait: float | None = None) -> Result:
+    seed = scn.seed if seed is None else int(seed)
+    default_timeout, default_lost = drone_timeouts()
+    command_timeout = default_timeout if command_timeout is None else command_timeout
+    lost_wait = default_lost if lost_wait is None else lost_wait
+    frame = local_frame(scn.origin)
+    world = DroneWorld(scn, seed)
+    aircraft = AircraftSim(scn, seed)
+    core = GuidanceCore(GuidanceConfig.from_scenario(scn))
+    guidance = _Guidance(core, frame)
+    air, up, down = (FaultQueue(faults, rng.stream(seed, f"faults.{name}"))
+                     for name in ("aircraft", "drone_to_guidance", "guidance_to_drone"))
+    w = 0.0
+    next_status = 0.0
+    low = False
+    lost = False
+    missing = ticks = 0
+    start = time.perf_counter()
+    while True:
+        t = world.t
+        for m in aircraft.due(t):
+            air.push(w, m)
+        if world.battery_low_due():
+            low = True
+            up.push(w, ("battery", True))
+        up.push(w, ("tick", t, world.gps_fix()))
+        if t + 1e-9 >= next_status:
+            up.push(w, ("battery", low))
+            while next_status <= t + 1e-9:
+                next_status += STATUS_PERIOD
+        deadline = w + (min(lost_wait, command_timeout) if lost else command_timeout)
+        retry = w + MARKER_RETRY
+        u = None
+        while u is None:
+            for m in air.pop_due(w):
+                guidance.aircraft.append(m)
+            for item in up.pop_due(w):
+                answer = guidance.on_datagram(item)
+                if answer is not None:
+                    down.push(w, answer)
+            for t_cmd, u_cmd in down.pop_due(w):
+                if t_cmd == t and u is None:
+                    u = u_cmd
+            if u is not None or w >= deadline:
+                break
+            if w >= retry:
+                up.push(w, ("tick", t, None))
+                retry = w + MARKER_RETRY
+            due = [d for d in (air.next_due(), up.next_due(), down.next_due()) if d is not None and d > w]
+            w = min([retry, deadline] + due)
+        ticks += 1
+        if u is not None:
+            world.command(u, t)
+            lost = False
+        else:
+            missing += 1
+            lost = True
+        verdict = world.advance()
+        if verdict is not None:
+            core.on_landed(verdict.t)
+            break
+    links = {"aircraft": dict(air.counts), "drone_to_guidance": dict(up.counts), "guidance_to_drone": dict(down.counts)}
+    return Result(scn.name, seed, verdict, core, w, ticks, missing, links, guidance.samples_delivered,
+                  time.perf_counter() - start)

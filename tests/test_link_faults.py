@@ -1,0 +1,77 @@
+"""Lossy, duplicating, reordering links: the mission still lands, and the history keeps each sample once.
+
+In-process (roost.faultloop: the processes' protocol on a virtual wall clock through the relay's
+FaultQueue) for the seed sweep, and one real `roost up --link-faults` run through the UDP relays."""
+
+from __future__ import annotations
+
+import pytest
+
+from roost import closedloop, faultloop, scenario
+from roost.relay import FaultSpec
+from tests.conftest import SCENARIOS
+from tests.sitl_support import SITL_SCENARIOS, RoostUp
+
+DONE_WHEN = FaultSpec.parse("loss=0.2,dup=0.05,reorder=0.1,delay=0.01,jitter=0.005")
+
+
+def test_without_faults_the_protocol_flies_exactly_the_closed_loop():
+    scn = scenario.load(SITL_SCENARIOS / "sitl_short.yaml")
+    ref = closedloop.run(scn)
+    r = faultloop.run(scn, FaultSpec())
+    assert r.verdict.outcome == ref.verdict.outcome
+    assert r.verdict.t == ref.verdict.t and r.verdict.miss_distance == ref.verdict.miss_distance
+    assert r.ticks_without_setpoint == 0 and r.wall_waited == 0.0
+
+
+def _check_landed_with_history_once(r, scn):
+    assert r.verdict.outcome == "landed", (r.seed, r.verdict)
+    delivered = r.samples_delivered
+    # copies arrived and were dropped; every distinct sample that arrived is in the history once
+    assert len(r.core.samples) == len({round(t * 1000) for t in delivered}) <= scn.history.samples
+    assert r.links["aircraft"]["lost"] > 0 and r.links["drone_to_guidance"]["duplicated"] > 0
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_scenario3_lands_through_20_percent_loss_duplication_and_reordering(seed):
+    scn = scenario.load(SCENARIOS / "scenario3.yaml")
+    r = faultloop.run(scn, DONE_WHEN, seed)
+    _check_landed_with_history_once(r, scn)
+    assert r.links["guidance_to_drone"]["lost"] > 0.15 * r.links["guidance_to_drone"]["in"]
+    # a lost answer costs marker retries, not the command timeout: no tick went unanswered
+    assert r.ticks_without_setpoint == 0
+
+
+@pytest.mark.slow
+def test_scenario3_lands_in_at_least_19_of_20_seeds_through_faulty_links():
+    scn = scenario.load(SCENARIOS / "scenario3.yaml")
+    landed = 0
+    for seed in range(3, 23):
+        r = faultloop.run(scn, DONE_WHEN, seed)
+        landed += r.verdict.outcome == "landed"
+    print(f"scenario3 with {DONE_WHEN.as_text()} on every link (in-process protocol): {landed}/20 landed")
+    assert landed >= 19
+
+
+@pytest.mark.timeout(150)
+def test_roost_up_through_real_faulty_relays_lands(tmp_path):
+    """Start the short scenario with seeded relays losing 20 %, duplicating and reordering on the
+    aircraft and drone links; expect LANDED, the relays' counters showing the faults, the signed link
+    refusing the duplicated frames as replays, and the journal holding each sample once."""
+    import json
+
+    spec = "loss=0.2,dup=0.05,reorder=0.1"
+    with RoostUp(tmp_path, SITL_SCENARIOS / "sitl_short.yaml", "--link-faults", spec) as up:
+        rc, out, err = up.wait(timeout=140)
+        s = up.summary
+    assert rc == 0 and s["outcome"] == "landed", (out, err)
+    lf = s["link_faults"]
+    assert lf["spec"].startswith(spec)
+    for link in ("aircraft", "guidance"):
+        fwd = lf[link]["forward"]
+        assert fwd["lost"] > 0.1 * fwd["in"] and fwd["duplicated"] > 0 and fwd["reordered"] > 0
+    assert s["links"]["drone"]["guidance"]["rejected"].get("replayed", 0) > 0
+    times = [json.loads(line)["ms"] for line in (up.run_dir / "guidance.journal.jsonl").read_text().splitlines()
+             if '"k":"sample"' in line]
+    n = scenario.load(SITL_SCENARIOS / "sitl_short.yaml").history.samples
+    assert len(times) == len(set(times)) and 0.6 * n <= len(times) < n
