@@ -33,3 +33,27 @@ def test_scenario_errors_and_empty_telemetry_are_named(tmp_path, capsys):
 def _scenario1():
     from tests.conftest import SCENARIOS
     return SCENARIOS / "scenario1.yaml"
+
+
+def test_band_ellipses_are_the_k_sigma_contours_of_the_prediction_covariance():
+    import math
+
+    import numpy as np
+
+    from gcs.plots import band
+    from guidance_service.error_analysis import prediction_covariance
+
+    q = np.array([500.0, 0.0, 100.0, math.pi / 2, 24.0, 500.0])
+    A = np.random.default_rng(5).standard_normal((6, 6)) * [1.0, 1.0, 0.3, 0.002, 0.02, 0.5]
+    P = A @ A.T
+    t = np.array([130.0, 150.0, 170.0])
+    covs = prediction_covariance(q, P, t)
+    for (c, w, h, ang), C in zip(band(q, P, t, k=3.0), covs):
+        H = C[np.ix_([1, 0], [1, 0])]                 # (east, north), the plot's axes
+        a = math.radians(ang)
+        major = c + 0.5 * w * np.array([math.cos(a), math.sin(a)])
+        minor = c + 0.5 * h * np.array([-math.sin(a), math.cos(a)])
+        for p in (major, minor):
+            d = p - c
+            assert math.sqrt(d @ np.linalg.solve(H, d)) == pytest.approx(3.0, rel=1e-9)
+        assert w >= h > 0
