@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -53,6 +54,7 @@ def statistics(summaries: list[dict], t_battery_low: float, wall_time: float) ->
         "miss_ratio": miss_rms / pred_rms if miss_rms is not None and pred_rms else None,
         "touchdown_after_tw": {"median": float(np.median(after)) if after.size else None,
                                "max": float(np.max(after)) if after.size else None},
+        "miss_reasons": dict(Counter(s["reason"] for s in summaries if s["outcome"] == "missed")),
         "touchdown_speed_max": max((s["touchdown_relative_speed"] for s in contact), default=None),
         "touchdown_speed_rms": (float(np.sqrt(np.mean([s["touchdown_relative_speed"] ** 2 for s in contact])))
                                 if contact else None),
