@@ -1,0 +1,68 @@
+"""Crash and restart: the guidance service is SIGKILLed after comms loss, `roost up` restarts it, it
+resumes from its journal, and the drone still lands — with the estimate of an uninterrupted run."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from guidance_service import journal
+from guidance_service.core import GuidanceConfig, GuidanceCore
+from roost import closedloop, scenario, wire
+from roost.frames import local_frame
+from sitl import history
+from tests.reliability_support import journal_samples, kill_guidance_at
+from tests.sitl_support import SITL_SCENARIOS, RoostUp
+
+SHORT = SITL_SCENARIOS / "sitl_short.yaml"
+
+
+def test_journal_survives_a_torn_line_and_restores_history_and_state(tmp_path):
+    scn = scenario.load(SHORT)
+    ref = closedloop.run(scn)
+    path = tmp_path / journal.JOURNAL_NAME
+    w = journal.JournalWriter(path)
+    w.sync(ref.core, 40.0, signing_timestamp=1234)
+    w.close()
+    with open(path, "a") as f:
+        f.write('{"k":"sample","t":41.0,"ms":99')   # the kill cut this write short
+    j = journal.read(path)
+    assert j["torn"] and len(j["samples"]) == scn.history.samples and j["state"]["signing_timestamp"] == 1234
+    core = GuidanceCore(GuidanceConfig.from_scenario(scn))
+    assert journal.restore(core, j)
+    assert set(core.samples) == set(ref.core.samples)
+    assert core.t_comms_lost == ref.core.t_comms_lost and core.fit is not None
+    np.testing.assert_array_equal(core.fit.q, ref.core.fit.q)   # same history → the same estimate, bit for bit
+    np.testing.assert_array_equal(core.kf.x, ref.core.kf.x)
+    assert np.all(np.diag(core.kf.P - ref.core.kf.P) == pytest.approx(
+        [journal.INFLATE_POSITION] * 3 + [journal.INFLATE_VELOCITY] * 3))
+    assert core.t_battery_low is None and core.lander.phase == "hold"   # the landing is re-planned
+
+
+@pytest.mark.timeout(200)
+@pytest.mark.parametrize("trial", [0])
+def test_sigkill_after_comms_loss_restarts_resumes_and_lands(tmp_path, trial):
+    """Start the short scenario; after comms loss (at a seeded random sim time between comms loss and
+    touchdown) SIGKILL the guidance service; expect the launcher to restart it, the drone's failsafe
+    to hold meanwhile, LANDED, the journal holding the whole history once, and the estimate equal to
+    the uninterrupted in-process run's."""
+    scn = scenario.load(SHORT)
+    ref = closedloop.run(scn)
+    lo, hi = scn.history.t_comms_loss + 3.5, ref.verdict.t - 3.0
+    t_kill = float(np.random.default_rng([2026, trial]).uniform(lo, hi))
+    with RoostUp(tmp_path, SHORT) as up:
+        killed = kill_guidance_at(up.run, up.run_dir, t_kill, lambda: up.proc.poll() is None)
+        rc, out, err = up.wait(timeout=150)
+        s = up.summary
+    assert killed is not None, "the run ended before the kill"
+    assert s["guidance_restarts"] and len(s["guidance_restarts"]) == 1, s.get("error")
+    assert rc == 0 and s["outcome"] == "landed", (t_kill, s.get("error"), out, err)
+    times = journal_samples(up.run_dir)
+    expected = [wire.time_ms(t) for t in history.sample_times(scn)]
+    assert sorted(times) == expected                               # intact, each sample once
+    est = s["estimate"]["q"]
+    np.testing.assert_allclose([est[k] for k in ("x0", "y0", "z0", "psi0", "v", "rho")], ref.core.fit.q,
+                               rtol=0, atol=1e-9)
+    log = (up.run_dir / "guidance.log").read_text()
+    assert "resumed from" in log
+    print(f"killed at t={killed:.2f} s, landed at t={s['touchdown_time']:.2f} s, miss {s['miss_distance']:.3f} m")
