@@ -85,6 +85,9 @@ def run(args) -> int:
                 sock.send_all(msgs, gcs, "gcs")
             if due:
                 bus.put("aircraft/ack", {"t": t, "tick": tick})
+            # Nobody should talk to us: whatever arrives on our socket is counted (and ignored).
+            for _msg, _addr in sock.drain():
+                sock.reject("unexpected")
             if truth_every.due(t):
                 pos, vel, psi = sim.truth(t)
                 bus.put("truth/aircraft", {"t": t, "position": pos, "velocity": vel, "psi": psi})
