@@ -5,8 +5,9 @@ from the same initial guess (ours computes it inside estimation.fit; scipy's sid
 estimation.initial_guess, the same computation); scipy gets the same whitened, heading-wrapped
 residuals and the analytic Jacobian from roost.circle (its strongest configuration), parametrised by q
 at t = 0 as the problem is stated, with its default tolerances. Ours also returns the covariance,
-per-channel residuals and χ²; scipy's side only the estimate. Timings are wall-clock, the best of a
-few repeats over the same files, the two sides interleaved, measured in this run.
+per-channel residuals and χ²; scipy's side only the estimate. Timings are wall-clock, for each file the best of a
+few repeats (each repeat runs each side over all the files, the sides alternating), averaged over the
+files, measured in this run.
 
     .venv/bin/python bench/bench_estimator.py [--histories 200] [--repeats 3]
 """
@@ -65,37 +66,47 @@ def parts(paths, sigma, repeats):
     guesses = [estimation.initial_guess(t, Y, sigma[3]) for t, Y in data]
     problems = [_lm_problem(t, Y, sigma) for t, Y in data]
     steps = {
-        "read": lambda: [historyio.read(p) for p in paths],
-        "guess": lambda: [estimation.initial_guess(t, Y, sigma[3]) for t, Y in data],
-        "ours_solve": lambda: [estimation.fit(t, Y, sigma, q0=q0) for (t, Y), q0 in zip(data, guesses)],
-        "scipy_solve": lambda: [least_squares(f, q0, jac=j, method="lm") for (f, j), q0 in zip(problems, guesses)],
+        "read": lambda j: historyio.read(paths[j]),
+        "guess": lambda j: estimation.initial_guess(*data[j], sigma[3]),
+        "ours_solve": lambda j: estimation.fit(*data[j], sigma, q0=guesses[j]),
+        "scipy_solve": lambda j: least_squares(*problems[j][:1], guesses[j], jac=problems[j][1], method="lm"),
     }
-    best = dict.fromkeys(steps, np.inf)
-    for _ in range(repeats):
-        for k, fn in steps.items():
-            start = time.perf_counter()
-            fn()
-            best[k] = min(best[k], time.perf_counter() - start)
-    return {k: 1e3 * v / len(paths) for k, v in best.items()}
+    best, _ = _best_per_item(list(steps.values()), len(paths), repeats)
+    return {k: 1e3 * b for k, b in zip(steps, best)}
 
 
 def timed(fns, paths, sigma, repeats):
-    """Best time per fit of each of ``fns`` over ``paths``, the repeats interleaved so that both see
-    the same machine load; and each one's results."""
-    best = [np.inf] * len(fns)
-    out = [None] * len(fns)
-    for _ in range(repeats):
-        for i, fn in enumerate(fns):
-            start = time.perf_counter()
-            out[i] = [fn(p, sigma) for p in paths]
-            best[i] = min(best[i], time.perf_counter() - start)
-    return [b / len(paths) for b in best], out
+    """Time per fit of each of ``fns`` over ``paths`` (see :func:`_best_per_item`), and each one's
+    results."""
+    return _best_per_item([lambda j, fn=fn: fn(paths[j], sigma) for fn in fns], len(paths), repeats)
+
+
+def _best_per_item(fns, n, repeats):
+    """Mean over items 0..n−1 of each function's best of ``repeats`` wall-clock runs on that item,
+    and each function's results. Each repeat runs each function over all the items in turn (as a
+    batch of fits runs); the functions alternate within every repeat, their order reversed from one
+    repeat to the next, so that all see the same machine load; taking each item's best separately
+    keeps a moment of load on a shared machine from spoiling a whole repeat."""
+    best = np.full((len(fns), n), np.inf)
+    out = [[None] * n for _ in fns]
+    clock = time.perf_counter
+    for r in range(repeats):
+        order = list(enumerate(fns)) if r % 2 == 0 else list(enumerate(fns))[::-1]
+        for i, fn in order:
+            row, res = best[i], out[i]
+            for j in range(n):
+                start = clock()
+                res[j] = fn(j)
+                elapsed = clock() - start
+                if elapsed < row[j]:
+                    row[j] = elapsed
+    return best.mean(axis=1).tolist(), out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--histories", type=int, default=200)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=7)
     args = ap.parse_args()
     base = scenario.load(ROOT / "scenarios" / "scenario1.yaml")
     print("Whole fit per history file, CSV parsing included on both sides:")

@@ -28,6 +28,7 @@ answer). The covariance is then that of the floored σ.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -137,16 +138,25 @@ def hyper_circle(x, y) -> tuple[np.ndarray, float]:
     the solution is the smallest non-negative root of det K(η), which Newton's method reaches
     monotonically from η = 0.
     """
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     n = x.size
     mx, my = float(x.sum()) / n, float(y.sum()) / n
-    P = np.empty((3, n))                          # centred x, y and z = x² + y²
-    xc, yc, z = P
-    np.subtract(x, mx, out=xc)
-    np.subtract(y, my, out=yc)
-    np.multiply(xc, xc, out=z)
-    z += yc * yc
-    # All second moments in one product (a copy: numpy's P @ P.T goes to the slower syrk).
+    P = np.empty((3, n))
+    _circle_rows(np.stack([x, y]), mx, my, P)
     (sxx, sxy, sxz), (_, syy, syz), (_, _, szz) = (P @ P.copy().T).tolist()
+    centre, radius = _hyper_from_moments(n, mx, my, sxx, sxy, sxz, syy, syz, szz)
+    return np.array(centre), radius
+
+
+def _circle_rows(xy: np.ndarray, mx: float, my: float, P: np.ndarray) -> None:
+    """P[:3] = centred x, centred y, z = x² + y² of the centred points, from xy (2, N)."""
+    np.subtract(xy, np.array([[mx], [my]]), out=P[:2])
+    np.multiply(P[0], P[0], out=P[2])
+    P[2] += P[1] * P[1]
+
+
+def _hyper_from_moments(n, mx, my, sxx, sxy, sxz, syy, syz, szz) -> tuple[np.ndarray, float]:
+    """:func:`hyper_circle` from the means and the second moments (sums) of centred x, y and z."""
     s2 = (sxx + syy) / n
     if not s2 > 0:
         raise EstimationError("all positions are the same point: no circle can be fitted")
@@ -178,38 +188,20 @@ def hyper_circle(x, y) -> tuple[np.ndarray, float]:
     if not (r2 > 0 and r2 < 1e16):
         raise EstimationError("the positions lie on a straight line: the turn radius is not identifiable")
     s = math.sqrt(s2)
-    return np.array([mx - 0.5 * b * s, my - 0.5 * c * s]), math.sqrt(r2) * s
+    return (mx - 0.5 * b * s, my - 0.5 * c * s), math.sqrt(r2) * s
 
 
-def _heading_line(tau, psi, sigma_psi) -> tuple[float, float, float, np.ndarray]:
-    """Unwrapped heading regressed on time τ: (ψ at τ = 0, ω, standard error of ω, unwrapped ψ).
-
-    The standard error uses the smaller of σψ and the regression's own scatter: this early check
-    only keeps Gauss–Newton off straight lines; the fit's covariance has the last word."""
-    psi_u = _unwrap(psi)
-    n = tau.size
-    tm = float(tau.sum()) / n
-    dt = tau - tm
-    stt = float(dt @ dt)
-    pm = float(psi_u.sum()) / n
-    omega = float(dt @ psi_u) / stt
-    psi_ref = pm - omega * tm
-    e = psi_u - omega * tau
-    e -= psi_ref
-    scatter = math.sqrt(float(e @ e) / (n - 2))
-    return psi_ref, omega, min(sigma_psi, scatter) / math.sqrt(stt), psi_u
-
-
-def _unwrap(psi: np.ndarray) -> np.ndarray:
-    """Headings made continuous: each step from one sample to the next taken to (−π, π] by whole
-    turns (np.unwrap's rule, in fewer passes)."""
-    turns = np.diff(psi)
+def _unwrap(psi: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Headings made continuous, into ``out``: each step from one sample to the next taken to
+    (−π, π] by whole turns (np.unwrap's rule, in fewer passes)."""
+    turns = np.subtract(psi[1:], psi[:-1])
     turns *= 1.0 / (2 * math.pi)
-    np.round(turns, out=turns)
-    if not turns.any():
-        return psi.copy()
-    out = psi.copy()
-    out[1:] -= (2 * math.pi) * np.cumsum(turns)
+    np.rint(turns, out=turns)                          # to nearest, ties to even: np.round's rule
+    out[...] = psi
+    if turns.any():
+        np.cumsum(turns, out=turns)
+        turns *= 2 * math.pi
+        out[1:] -= turns
     return out
 
 
@@ -222,15 +214,36 @@ def _check_turn(omega: float, se_omega: float, span: float) -> None:
 
 
 def _guess_at(tau, Y, sigma_psi) -> tuple[np.ndarray, np.ndarray]:
-    """Initial guess of the state at τ = 0 (the reference time), and the unwrapped headings."""
-    psi_ref, omega, se, psi_u = _heading_line(tau, Y[:, 3], sigma_psi)
-    _check_turn(omega, se, tau[-1] - tau[0])
-    centre, R = hyper_circle(Y[:, 0], Y[:, 1])
+    """Initial guess of the state at τ = 0 (the reference time), and the unwrapped headings.
+
+    Heading: unwrapped ψ regressed on τ gives ψ(0) and ω; the straight-line check uses the smaller of
+    σψ and the regression's own scatter for its standard error (this early check only keeps
+    Gauss–Newton off straight lines; the fit's covariance has the last word). Position: the Hyper
+    circle fit. The moments of both come from one product."""
+    n = tau.size
+    P = np.empty((5, n))       # centred x, y; z = x² + y²; centred τ; unwrapped ψ
+    sx, sy, sz, _ = Y.sum(axis=0).tolist()
+    mx, my = sx / n, sy / n
+    _circle_rows(Y.T[:2], mx, my, P)
+    tm = float(tau.sum()) / n
+    np.subtract(tau, tm, out=P[3])
+    psi_u = _unwrap(Y[:, 3], P[4])
+    G = (P @ P.copy().T).tolist()
+    (sxx, sxy, sxz), (syy, syz), szz = G[0][:3], G[1][1:3], G[2][2]
+    stt, stp = G[3][3], G[3][4]
+    pm = float(psi_u.sum()) / n
+    omega = stp / stt
+    psi_ref = pm - omega * tm
+    e = np.multiply(tau, omega)
+    np.subtract(psi_u, e, out=e)
+    e -= psi_ref
+    scatter = math.sqrt(float(e @ e) / (n - 2))
+    _check_turn(omega, min(sigma_psi, scatter) / math.sqrt(stt), float(tau[-1] - tau[0]))
+    (cx, cy), R = _hyper_from_moments(n, mx, my, sxx, sxy, sxz, syy, syz, szz)
     rho = math.copysign(R, omega)
-    cx, cy = centre.tolist()
-    q = np.array([cx + rho * math.sin(psi_ref), cy - rho * math.cos(psi_ref),
-                  float(Y[:, 2].sum()) / Y.shape[0], psi_ref, abs(omega) * R, rho])
-    return q, psi_u
+    q = np.array([cx + rho * math.sin(psi_ref), cy - rho * math.cos(psi_ref), sz / n, psi_ref,
+                  abs(omega) * R, rho])
+    return q, psi_u.copy()
 
 
 def _shift(q_ref: np.ndarray, dt: float) -> np.ndarray:
@@ -281,7 +294,7 @@ class _Problem:
         self.tau = tau
         self.sigma = sigma
         self.k = 1.0 / sigma
-        self.ev = circle.Evaluator(tau, self.k)
+        self.ev = _evaluator(tau, self.k)
         self.buf = self.ev.buf
         self.flat = self.buf.reshape(7, -1)
         self.Yk = np.empty((4, tau.size))            # whitened measurements, channel-major
@@ -323,6 +336,20 @@ class _Problem:
         return G[:6, :6], G[:6, 6], float(G[6, 6])
 
 
+_LOCAL = threading.local()
+
+
+def _evaluator(tau, k) -> circle.Evaluator:
+    """This thread's evaluator for the last history size, re-targeted (its arrays outlive a fit, as
+    nothing a fit returns refers to them; one per thread, so concurrent fits do not share it)."""
+    ev = getattr(_LOCAL, "ev", None)
+    if ev is None or ev.t.size != tau.size:
+        ev = _LOCAL.ev = circle.Evaluator(tau, k)
+    else:
+        ev.reset(tau, k)
+    return ev
+
+
 def _solve(A, g, lam):
     """Solve (A + λ diag A) Δ = g by Cholesky (one LAPACK posv); None if not positive definite.
 
@@ -336,15 +363,12 @@ def _solve(A, g, lam):
 
 
 def _inverse(A) -> np.ndarray:
-    d = 1.0 / np.sqrt(np.diag(A))
-    if not np.isfinite(d).all():
-        raise EstimationError("the information matrix is singular: the history does not determine the circle")
-    dd = np.outer(d, d)
+    """A⁻¹ by Cholesky (unscaled, as in :func:`_solve`); EstimationError if A is not positive definite."""
     # posv against I rather than potri: OpenBLAS threads potri, which stalls on a busy machine.
-    _, inv, info = lapack.dposv(A * dd, _EYE6, lower=0)
-    if info != 0:
+    _, inv, info = lapack.dposv(A, _EYE6, lower=0)
+    if info != 0 or not np.isfinite(inv).all():
         raise EstimationError("the information matrix is singular: the history does not determine the circle")
-    return inv * dd
+    return inv
 
 
 _EYE6 = np.eye(6)

@@ -93,16 +93,8 @@ class Evaluator:
     """
 
     def __init__(self, t, scale=None):
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        if t.ndim != 1:
-            raise ValueError(f"sample times must be 1-D, got shape {t.shape}")
-        k = [1.0] * 4 if scale is None else [float(a) for a in np.asarray(scale, dtype=float).reshape(4)]
-        n = t.size
-        self.t, self.scale = t, np.array(k)
-        self._kx, self._ky, self._kz, self._kpsi = k
+        n = np.size(t)
         b = self.buf = np.zeros((7, 4, n))
-        for c in range(4):
-            b[c, c] = k[c]
         self.h = b[6].T
         self.J = b[:6].transpose(2, 1, 0)
         # Scratch rows, and every view the evaluation writes through, made once (a view costs as
@@ -113,13 +105,30 @@ class Evaluator:
         self._u = self._sc[::-1]                   # cos φ, sin φ
         self._d = np.empty((2, n))                 # sin φ − sin ψ0, cos φ − cos ψ0
         self._d_rev = self._d[::-1]
-        self._col = np.empty((2, 4))               # per-call (x, y) coefficients, as columns
-        self._c_sc0, self._c_kr_sign, self._c_kxy0, self._c_kr = (self._col[:, j:j + 1] for j in range(4))
-        self._ksign = np.array([[k[0]], [-k[1]]])
-        self._kt = np.array([[k[0]], [k[1]]]) * t  # scale_c · t for x, y
+        self._col = np.empty((2, 6))               # (x, y) coefficients, as columns
+        self._c_sc0, self._c_kr_sign, self._c_kxy0, self._c_kr, self._ksign, self._k2 = (
+            self._col[:, j:j + 1] for j in range(6))
+        self._kt = np.empty((2, n))                # scale_c · t for x, y
         self._h_xy, self._h_z, self._h_psi = b[6, :2], b[6, 2], b[6, 3]
         self._dpsi0_xy, self._dv_xy, self._drho_xy = b[3, :2], b[4, :2], b[5, :2]
         self._dv_psi, self._drho_psi = b[4, 3], b[5, 3]
+        self._diag = [b[c, c] for c in range(4)]   # ∂h_c/∂q_c, the constant entries
+        self.reset(t, scale)
+
+    def reset(self, t, scale=None) -> None:
+        """Re-target at other sample times (as many as before) and scale, reusing the arrays."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if t.shape != self._phi.shape:
+            raise ValueError(f"sample times must have shape {self._phi.shape}, got {t.shape}")
+        k = [1.0] * 4 if scale is None else np.asarray(scale, dtype=float).reshape(4).tolist()
+        self.t, self.scale = t, np.array(k)
+        self._kx, self._ky, self._kz, self._kpsi = k
+        for row, kc in zip(self._diag, k):
+            row.fill(kc)
+        col = self._col
+        col[0, 4], col[1, 4] = k[0], -k[1]
+        col[0, 5], col[1, 5] = k[0], k[1]
+        np.multiply(self._k2, t, out=self._kt)
 
     def _position(self, x0, y0, z0, psi0, v, rho) -> float:
         """φ, sin φ, cos φ, and the scaled h; returns ω."""
@@ -167,14 +176,14 @@ class Evaluator:
 
 def measure_at(q, t: float) -> tuple[float, float, float, float]:
     """h(q, t) at one time, (x, y, z, ψ): the scalar fast path of :func:`measure`."""
-    x0, y0, z0, psi0, v, rho = (float(a) for a in q)
+    x0, y0, z0, psi0, v, rho = q.tolist() if isinstance(q, np.ndarray) else map(float, q)
     phi = psi0 + (v / rho) * t
     return (x0 + rho * (math.sin(phi) - math.sin(psi0)), y0 + rho * (math.cos(psi0) - math.cos(phi)), z0, phi)
 
 
 def jacobian_at(q, t: float) -> np.ndarray:
     """∂h/∂q at one time, (4, 6): the scalar fast path of :func:`jacobian`."""
-    _, _, _, psi0, v, rho = (float(a) for a in q)
+    _, _, _, psi0, v, rho = q.tolist() if isinstance(q, np.ndarray) else map(float, q)
     w = v / rho
     phi = psi0 + w * t
     s, c = math.sin(phi), math.cos(phi)
