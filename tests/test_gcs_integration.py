@@ -148,8 +148,8 @@ def test_monitor_attached_mid_run_shows_the_live_values_of_the_run(flight):
         checked += 1
     assert checked >= 3
     # Sim time moves on from line to line (how fast depends on the machine's load, not on the monitor).
-    ts = [float(s["t"]) for s in status if s["t"] != "-"]
-    assert np.all(np.diff(ts) > 0)
+    ts = [float(s["t"]) for s in status if s["t"] != "-" and "verdict" not in s]   # the run may end first
+    assert len(ts) >= 2 and np.all(np.diff(ts) > 0)
 
 
 def test_monitor_started_before_the_run_by_roost_up_shows_it_from_the_start_with_every_event(flight):
