@@ -50,6 +50,7 @@ PROG = "roost-drone"
 TELEMETRY_PERIOD = 0.1   # s of sim time: position telemetry and truth/drone
 STATUS_PERIOD = 1.0      # s of sim time: heartbeat, SYS_STATUS, BATTERY_STATUS
 ACK_RETRY = 0.05         # s of wall time between clock republications while waiting for the aircraft
+LOST_ACK_WAIT = 0.01     # s of wall time per due tick once the aircraft has not acked (an ack takes ~1 ms)
 MARKER_RETRY = 0.004     # s of wall time between repeats of the tick marker while waiting for its setpoint
 M = wire.mavlink
 
@@ -252,11 +253,14 @@ class Drone:
         if aircraft_due:
             timeout = self.args.startup_timeout if k == 0 else self.args.command_timeout
             if self.aircraft_lost:
-                timeout = 0.0
+                timeout = min(LOST_ACK_WAIT, timeout)   # a short look each time, so a returning aircraft is found
             w0 = time.perf_counter()
             acked = self.acks.wait(k, timeout, lambda: self.bus.put("clock", {"t": t, "tick": k}))
             self._waited += time.perf_counter() - w0
-            if not acked:
+            if acked and self.aircraft_lost:
+                self.aircraft_lost = False
+                self._event(t, "aircraft_restored", "aircraft simulator acking again: lockstep restored")
+            elif not acked:
                 if not self.aircraft_lost:
                     self.aircraft_lost = True
                     self._event(t, "aircraft_timeout", "no ack from the aircraft simulator: going on without it")

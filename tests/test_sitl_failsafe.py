@@ -42,3 +42,30 @@ def test_killing_the_guidance_service_mid_flight_brakes_to_hover_and_still_ends_
     late = [d for d in seen["truth/drone"] if d["t"] > t_kill + 8.0]
     assert late and all(d["failsafe"] for d in late)
     assert max(sum(v * v for v in d["velocity"]) ** 0.5 for d in late) < 0.5
+
+
+def test_killing_the_aircraft_early_is_detected_as_comms_loss_and_the_world_goes_on():
+    """The aircraft simulator dies at ~10 s, long before t_comms_loss (30 s): the drone SITL stops
+    waiting for its acks, and the guidance service, which is never told, detects the silence."""
+    env = free_env()
+    scn = str(SITL_SCENARIOS / "sitl_failsafe.yaml")
+    with Processes(env) as ps:
+        ps.start("roost-router")
+        watch, seen = zenoh_watch(env["ROOST_ZENOH"], env["ROOST_RUN"], ("clock", "events"))
+        try:
+            ps.start("roost-guidance", scn)
+            aircraft = ps.start("roost-aircraft", scn)
+            drone = ps.start("roost-drone", scn, "--speedup", "25", "--command-timeout", "0.3")
+            deadline = time.monotonic() + 60
+            while not any(c["t"] >= 10.0 for c in seen["clock"]) and time.monotonic() < deadline:
+                time.sleep(0.02)
+            aircraft.kill()
+            t_kill = max(c["t"] for c in seen["clock"])
+            assert drone.wait(timeout=60) == 0, ps.output("roost-drone")
+            time.sleep(0.3)
+        finally:
+            watch.close()
+    events = {(e.get("source"), e["name"]): e for e in reversed(seen["events"])}   # first of each
+    assert ("drone", "aircraft_timeout") in events and ("drone", "verdict") in events
+    lost = events[("guidance", "comms_loss")]["t"]
+    assert t_kill < lost <= t_kill + 3.0 + 1.1   # the 3 s silence rule, after the last 1 Hz heartbeat
