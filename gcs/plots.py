@@ -7,8 +7,8 @@
 - altitude.png  altitude through touchdown, height above the true pad and vertical closing speed;
 - estimate.png  the estimate's convergence: q̂ refitted on the first k received samples, ±1σ/3σ.
 
-The arithmetic (pad tracks, errors, refits) is in the ``*_data`` functions; the figure functions only
-draw. PNG metadata is fixed so that a rerun writes the same bytes.
+The arithmetic (pad tracks: :func:`tracks`, the 3σ ellipses: :func:`band`, the refits:
+:func:`convergence`) is apart from the ``fig_*`` functions, which only draw. PNG metadata is fixed so that a rerun writes the same bytes.
 """
 
 from __future__ import annotations

@@ -240,6 +240,16 @@ def test_roost_plot_draws_the_recorded_run_from_its_own_history(flight):
     assert refit.q == pytest.approx([flown["q"][k] for k in circle.PARAMS], rel=1e-9, abs=1e-9)
     assert run.summary["outcome"] == "landed"
     assert any(e.get("name") == "verdict" for e in run.events())
+    # The predicted pad the plots reconstruct is the one the guidance service flew to (its plan).
+    from gcs.plots import tracks
+    tr = tracks(run)
+    at = {round(t, 6): i for i, t in enumerate(tr.t)}
+    plans = [p for p in run.telemetry["guidance/plan"] if p.get("pad") and round(p["t"], 6) in at]
+    assert len(plans) > 50
+    for p in plans:
+        i = at[round(p["t"], 6)]
+        assert tr.pad_pred[i, :3] == pytest.approx(p["pad"], abs=1e-6)
+        assert tr.pad_pred[i, 3:] == pytest.approx(p["pad_velocity"], abs=1e-6)
 
 
 def test_a_run_killed_before_comms_loss_still_plots(flight, tmp_path):
