@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.linalg import solve_continuous_are
-from scipy.signal import place_poles
 
 from roost.pointmass import PointMass
 
@@ -37,6 +36,7 @@ def lqr_gain(model: PointMass, position_weight: float = 1.0, velocity_weight: fl
 
 def pole_gain(model: PointMass, poles=SEED_POLES) -> np.ndarray:
     """F (3×6) placing the eigenvalues of A + BF at ``poles`` (6 of them)."""
+    from scipy.signal import place_poles   # imported here: scipy.signal costs seconds at service start-up
     return -place_poles(model.A, model.B, np.asarray(poles, dtype=float)).gain_matrix
 
 
