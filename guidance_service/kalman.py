@@ -22,7 +22,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 from scipy.linalg import solve_continuous_are
 
 from roost.pointmass import PointMass
@@ -46,6 +45,7 @@ def steady_state(model: PointMass, R_c: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 def riccati(model: PointMass, R_c: np.ndarray, P0: np.ndarray, t: np.ndarray) -> np.ndarray:
     """P(t) of the continuous filter from P(0) = P0, at the times ``t`` (shape (len(t), 6, 6))."""
+    from scipy.integrate import solve_ivp   # design-time only: keep it out of the services' start-up
     A, C, Qc = model.A, model.C, model.Qc
     Rinv = np.linalg.inv(R_c)
 
