@@ -190,6 +190,7 @@ def summary(scn, seed: int, run: str, verdict: dict | None, stats: dict, total_w
         "total_wall_time": total_wall,           # including start-up and shut-down
         "speedup": "max" if speedup == float("inf") else speedup,
         "links": {name: s.get("links", {}) for name, s in stats.items()},
+        "setpoints_accepted": drone.get("setpoints_accepted"),
         "processes": {name: {k: s.get(k) for k in ("ticks", "busy_us_per_tick", "cpu_us_per_tick")}
                       for name, s in stats.items()},
     }
