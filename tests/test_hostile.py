@@ -119,3 +119,124 @@ def test_forged_setpoints_are_refused_and_the_landing_is_unchanged(tmp_path):
     assert s["touchdown_time"] == pytest.approx(ref.verdict.t, abs=1e-9)
     assert s["miss_distance"] == pytest.approx(ref.verdict.miss_distance, abs=1e-9)
     assert s["setpoints_accepted"] == s["processes"]["drone"]["ticks"]
+
+
+# --- a flood of hostile datagrams at every port --------------------------------------------------------
+
+
+def _hostile_pools(seed: int = 6) -> dict[str, list[bytes]]:
+    """Per kind of port, datagrams no process may act on: garbage, broken frames, and well-formed
+    frames (some signed with the run's key, as an insider would) carrying wrong or absurd content."""
+    g = np.random.default_rng(seed)
+    insider = wire.new_mav(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID)
+    signing.enable(insider, KEY, 9)                       # its own signing stream: cannot shadow the real one
+    drone_insider = wire.new_mav(wire.DRONE_SYSID, wire.DRONE_COMPID)
+    signing.enable(drone_insider, KEY, 9)
+    outsider = wire.new_mav(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID)
+    signing.enable(outsider, WRONG, 0)
+    plain_aircraft = wire.new_mav(wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID)
+    stranger = wire.new_mav(5, 1)
+
+    def sp(**kw):
+        m = wire.setpoint(1.0, [0.0, 0.0, 0.0])
+        for k, v in kw.items():
+            setattr(m, k, v)
+        return m
+
+    def broken(frame: bytes) -> list[bytes]:
+        bad_crc = bytearray(frame)
+        bad_crc[-14 if frame[2] & 1 else -1] ^= 0x5A
+        unknown = bytearray(frame)
+        unknown[7:10] = (0xEE, 0xEE, 0x00)
+        return [frame[: len(frame) // 2], bytes(bad_crc), bytes(unknown), frame[:3]]
+
+    garbage = [g.bytes(int(n)) for n in g.integers(1, 300, 40)]
+    garbage += [bytes([0xFD]) + g.bytes(int(n)) for n in g.integers(1, 60, 20)]   # start marker, then noise
+    nan, inf = float("nan"), float("inf")
+    setpoints = [sp(afx=nan), sp(afy=inf), sp(afz=-inf), sp(afx=1e6), sp(afy=-3e38), sp(target_system=9),
+                 sp(target_component=0), sp(coordinate_frame=M.MAV_FRAME_BODY_NED), sp(coordinate_frame=200),
+                 sp(type_mask=0), sp(type_mask=0xFFFF)]
+    drone = garbage + [_pack(insider, m) for m in setpoints for _ in range(3)]
+    drone += [_pack(outsider, wire.setpoint(1.0, [1, 1, 1])), _pack(wire.new_mav(1, 191), wire.setpoint(1.0, [1, 1, 1]))]
+    drone += broken(_pack(insider, sp(afx=nan))) + broken(_pack(outsider, sp()))
+    gpi = M.MAVLink_global_position_int_message
+    aircraft = garbage + [
+        _pack(plain_aircraft, gpi(1000, 0, 0, 0, 0, 0, 0, 0, 40000)),                 # hdg out of range
+        _pack(plain_aircraft, gpi(1000, 2_000_000_000, 0, 0, 0, 0, 0, 0, 100)),      # lat out of range
+        _pack(plain_aircraft, gpi(1000, 422936000, -837166000, 2_000_000_000, 0, 0, 0, 0, 100)),   # 2000 km up
+        _pack(stranger, gpi(1000, 422936000, -837166000, 350000, 0, 0, 0, 0, 100)),  # wrong sender
+        _pack(stranger, wire.heartbeat(M.MAV_TYPE_FIXED_WING, M.MAV_AUTOPILOT_GENERIC)),
+    ] + broken(_pack(plain_aircraft, gpi(1000, 0, 0, 0, 0, 0, 0, 0, 40000)))
+    gps = M.MAVLink_gps_raw_int_message
+    guidance_link = garbage + [
+        _pack(drone_insider, gps(1, 0, 422936000, -837166000, 350000, 0xFFFF, 0xFFFF, 0xFFFF, 0xFFFF, 255)),  # no fix
+        _pack(drone_insider, gps(1, 3, 2_000_000_000, 0, 0, 0xFFFF, 0xFFFF, 0xFFFF, 0xFFFF, 255)),
+        _pack(wire.new_mav(1, 1), wire.tick_marker(1.0)),                                                 # unsigned
+        _pack(insider, wire.tick_marker(1.0)),                                                            # not the drone
+    ] + broken(_pack(drone_insider, wire.tick_marker(1.0)))
+    return {"drone": drone, "aircraft_port": aircraft, "guidance_link": guidance_link, "aircraft_socket": garbage}
+
+
+def _flood(targets: list[tuple[tuple[str, int], list[bytes]]], total: int, stop, sent) -> None:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    k = 0
+    while not stop.is_set() and sent.value < total:
+        for addr, pool in targets:
+            try:
+                sock.sendto(pool[k % len(pool)], addr)
+                sent.value += 1
+            except OSError:
+                pass
+        k += 1
+        if k % 4 == 0:
+            time.sleep(0.0015)
+
+
+def test_100000_hostile_datagrams_at_every_port_change_nothing(tmp_path):
+    """Start the short scenario (paced at 4x so the flood lasts); find every UDP port of the drone,
+    guidance and aircraft processes; send ≥ 100 000 hostile datagrams across them; expect LANDED,
+    every process alive to the end, and the datagrams counted as rejects."""
+    scn = scenario.load(SHORT)
+    ref = closedloop.run(scn)
+    env = free_env()
+    env[signing.ENV_KEY] = KEY.hex()
+    ctx = mp.get_context("fork")
+    stop, sent = ctx.Event(), ctx.Value("l", 0)
+    pools = _hostile_pools()
+    with RoostUp(tmp_path, SHORT, "--speedup", "4", env=env) as up:
+        ports: dict[str, list[int]] = {}
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and up.proc.poll() is None:
+            for name, script, module in (("guidance", "roost-guidance", "guidance_service.service"),
+                                         ("aircraft", "roost-aircraft", "sitl.aircraft"),
+                                         ("drone", "roost-drone", "sitl.drone")):
+                pid = pid_of(up.run, script, module)
+                ports[name] = udp_ports(pid) if pid else []
+            if len(ports["guidance"]) >= 2 and ports["aircraft"] and ports["drone"]:
+                break
+            time.sleep(0.05)
+        drone_port = udp.parse_endpoint(env["ROOST_DRONE_UDP"])[1]
+        aircraft_port = udp.parse_endpoint(env["ROOST_GUIDANCE_UDP"])[1]
+        assert drone_port in ports["drone"] and aircraft_port in ports["guidance"], ports
+        targets = [(("127.0.0.1", p), pools["drone"]) for p in ports["drone"]]
+        targets += [(("127.0.0.1", p), pools["aircraft_port"] if p == aircraft_port else pools["guidance_link"])
+                    for p in ports["guidance"]]
+        targets += [(("127.0.0.1", p), pools["aircraft_socket"]) for p in ports["aircraft"]]
+        flood = ctx.Process(target=_flood, args=(targets, 110_000, stop, sent), daemon=True)
+        flood.start()
+        try:
+            rc, out, err = up.wait(timeout=150)
+        finally:
+            stop.set()
+            flood.join(5)
+        s = up.summary
+    counted = {proc: sum(sum(link["rejected"].values()) for link in links.values())
+               for proc, links in s["links"].items()}
+    print(f"hostile datagrams sent {sent.value} to ports {ports}; rejects counted {counted}; "
+          f"outcome {s['outcome']}, miss {s['miss_distance']:.3f} m (in-process {ref.verdict.miss_distance:.3f} m)")
+    assert rc == 0 and s["outcome"] == "landed", (out, err)
+    assert sent.value >= 100_000
+    assert set(s["processes"]) == {"drone", "guidance", "aircraft"}   # all three lived to report
+    assert sum(counted.values()) >= 90_000
+    assert all(counted[p] > 0 for p in ("drone", "guidance", "aircraft"))
+    assert s["miss_distance"] <= scn.aircraft.pad_radius
