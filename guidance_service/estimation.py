@@ -395,13 +395,14 @@ def _gauss_newton(prob: _Problem, q: np.ndarray, max_iter: int):
         # Mahalanobis length √(Δᵀ A Δ); undamped, A Δ = g.
         m = math.sqrt(max(float(step @ g) if lam == 0.0 else float(step @ A @ step), 0.0))
         to_go = m * min(1.0, m / m_prev) if m_prev < math.inf else m
+        if lam == 0.0 and m_prev < math.inf and m <= FINAL_STEP and to_go <= STEP_TOL:
+            return q + step, A, it, True
         # For σ near 0 the σ-scaled test can sit below double precision; stop at round-off as well.
         if not (np.abs(step) > ROUNDOFF * np.maximum(np.abs(q), 1.0)).any():
             return q + step, A, it, True
-        if lam == 0.0 and m_prev < math.inf and m <= FINAL_STEP and to_go <= STEP_TOL:
-            return q + step, A, it, True
         q_new = q + step
-        if q_new[4] > 0 and q_new[5] * q[5] > 0:
+        v_new, rho_new = q_new[4:].tolist()
+        if v_new > 0 and rho_new * float(q[5]) > 0:
             A_new, g_new, cost_new = prob.evaluate(q_new)
         else:                                          # left the domain (v ≤ 0, or ρ through ∞)
             cost_new = math.inf

@@ -107,3 +107,16 @@ def test_scalar_wrap_angle_is_the_array_rule():
     a = np.concatenate([np.linspace(-40, 40, 2001), [math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 0.0, -0.0]])
     assert [circle.wrap_angle(float(x)) for x in a] == circle.wrap_angle(a).tolist()
     assert [circle.wrap_angle(x) for x in a] == circle.wrap_angle(a).tolist()       # numpy scalars
+
+
+def test_evaluator_reset_is_a_fresh_evaluator():
+    q = CASES[1]
+    ev = circle.Evaluator(np.linspace(0.0, 50.0, 9), [1.0, 2.0, 3.0, 4.0])
+    ev(CASES[0])
+    t2, s2 = np.linspace(-300.0, 10.0, 9), np.array([0.1, 0.2, 0.3, 0.4])
+    ev.reset(t2, s2)
+    h, J = ev(q)
+    h_new, J_new = circle.Evaluator(t2, s2)(q)
+    assert np.array_equal(h, h_new) and np.array_equal(J, J_new)
+    with pytest.raises(ValueError):
+        ev.reset(np.zeros(4))

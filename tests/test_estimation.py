@@ -82,6 +82,21 @@ def test_wrapping_order_and_reference_time_do_not_change_the_estimate():
         assert np.abs((f.cov - base.cov) / np.outer(d, d)).max() < 1e-4
 
 
+def test_concurrent_fits_match_sequential_ones():
+    # Each thread has its own evaluator buffers; histories of two sizes make them re-target and regrow.
+    from concurrent.futures import ThreadPoolExecutor
+    cases = []
+    for name in ("scenario1", "scenario3"):
+        scn = _load(name)
+        cases += [(*history.measurements(scn, seed=k), scn.history.noise_std.vector) for k in range(6)]
+    expected = [estimation.fit(t, Y, s) for t, Y, s in cases]
+    with ThreadPoolExecutor(4) as pool:
+        got = list(pool.map(lambda c: estimation.fit(*c), cases * 3))
+    for f, e in zip(got, expected * 3):
+        assert np.allclose(f.q, e.q, rtol=1e-12, atol=0) and np.allclose(f.cov, e.cov, rtol=1e-9, atol=0)
+        assert f.chi2 == pytest.approx(e.chi2, rel=1e-12)
+
+
 def test_covariance_is_the_crlb_at_the_estimate():
     scn = _load("scenario1")
     sigma = scn.history.noise_std.vector
