@@ -207,8 +207,10 @@ def test_mavproxy_sees_both_vehicles_their_positions_and_the_drone_status_texts(
     assert beats[(1, 191)] == M.MAV_TYPE_ONBOARD_CONTROLLER
     scn = scenario.load(SCENARIOS / "scenario1.yaml")
     frame = local_frame(scn.origin)
-    # The aircraft's positions and headings are its noisy broadcasts of the true circle.
-    assert len(pos[2]) == scn.history.samples
+    # The aircraft's positions and headings are its noisy broadcasts of the true circle. UDP to a
+    # ground station is best effort: at this speed-up on a loaded machine MAVProxy may drop a few
+    # (seen: 49 of 50 in CI), which the guidance link, in lockstep, never does.
+    assert 0.9 * scn.history.samples <= len(pos[2]) <= scn.history.samples
     for m in pos[2]:
         t, y = wire.decode_aircraft_sample(frame, m)
         truth = circle.measure(scn.aircraft.q, [t])[0]
