@@ -15,9 +15,11 @@ by silence (``comms_timeout`` of sim time without any message from the aircraft)
 Flying on a prediction (GPS dropout, or a restart from the journal): the filter predicts through
 missing fixes and its position σ (√trace P_rr) grows. The rule: the landing does not start while σ
 exceeds ``sigma_max`` (half the pad radius); during the descent, once σ exceeds ``sigma_max`` the
-drone stops sinking and climbs back to the approach height above the predicted pad (it keeps
-tracking the pad horizontally on the predicted state), and sinks again once σ is back below
-``resume_fraction`` × ``sigma_max``. The rendezvous itself goes on: it ends at the approach height.
+drone stops sinking and climbs (at twice the descent rate) to the approach height + ``wait_margin``
+× σ above the predicted pad — clear of the pad whatever the error — while it keeps tracking the pad
+horizontally on the predicted state, and sinks again once σ is back below ``resume_fraction`` ×
+``sigma_max``. The rendezvous itself goes on, its reference raised by whatever wait_margin × σ
+exceeds the approach height (0 while navigation is good).
 """
 
 from __future__ import annotations
@@ -52,7 +54,8 @@ class GuidanceConfig:
     landing: landing.LandingConfig
     comms_timeout: float = COMMS_TIMEOUT
     sigma_max: float = math.inf      # m, filter position σ above which the landing waits (see above)
-    resume_fraction: float = 0.8
+    resume_fraction: float = 0.4
+    wait_margin: float = 3.0
 
     @classmethod
     def from_scenario(cls, scn: Scenario) -> "GuidanceConfig":
@@ -166,6 +169,8 @@ class GuidanceCore:
             self.waiting = False
             self._event(t, "nav_resume", f"position sigma {sigma:.2f} m: landing resumes")
         self.lander.waiting = self.waiting
+        self.lander.wait_height = self.cfg.landing.approach_height + self.cfg.wait_margin * sigma
+        self.lander.clearance = max(0.0, self.cfg.wait_margin * sigma - self.cfg.landing.approach_height)
 
     def refit(self, t: float) -> None:
         """Estimate the circle from the history as it stands (used when resuming from the journal)."""

@@ -176,6 +176,10 @@ class Lander:
         self.q: np.ndarray | None = None
         self.t_descent: float | None = None
         self.h_descent = cfg.approach_height
+        self.waiting = False      # set by the core when navigation is too uncertain to go down,
+        self.wait_height = cfg.approach_height   # with the height above the pad to climb back to,
+        self.clearance = 0.0      # and how much higher than planned the rendezvous must arrive (m)
+        self._held = False
 
     # --- the hover point riding on the predicted pad -------------------------------------------
 
@@ -244,10 +248,22 @@ class Lander:
             tau = t - self.plan.t0
             xh, u0 = self.hover_reference(self.q, t, cfg.approach_height)
             x_ref = xh + self.plan.state(tau)
+            x_ref[2] += self.clearance
             u_ref = u0 + self.plan.control(tau)[0]
         else:
             height = self.h_descent - cfg.descent_rate * (t - self.t_descent)
-            x_ref, u_ref = self.hover_reference(self.q, t, height, sink=cfg.descent_rate)
+            sink = cfg.descent_rate
+            if self.waiting or self._held:
+                if not self._held:   # hold from the height reached: climb back from there
+                    self._held, self.h_descent, self.t_descent = True, height, t
+                top = max(self.h_descent, self.wait_height)
+                height = min(self.h_descent + 2 * cfg.descent_rate * (t - self.t_descent), top)
+                sink = -2 * cfg.descent_rate if height < top else 0.0
+                if height >= top:   # re-anchor, so a growing wait_height is climbed from here
+                    self.h_descent, self.t_descent = height, t
+                if not self.waiting:   # navigation is good again: sink from where the hold left us
+                    self._held, self.h_descent, self.t_descent, sink = False, height, t, cfg.descent_rate
+            x_ref, u_ref = self.hover_reference(self.q, t, height, sink=sink)
         return guidance.command(xhat, x_ref, u_ref, self.F, cfg.accel_limit)
 
     def finish(self) -> None:
