@@ -93,6 +93,8 @@ def cmd_campaign(args) -> int:
     print(f"{scn.name}: {stats['runs']} runs (seeds {scn.seed}..{scn.seed + stats['runs'] - 1})")
     print(f"  landed {o['landed']}, missed {o['missed']}, timeout {o['timeout']}  "
           f"(landed fraction {stats['landed_fraction']:.3f})")
+    if stats.get("miss_reasons"):
+        print("  missed: " + ", ".join(f"{k} {n}" for k, n in sorted(stats["miss_reasons"].items())))
     print(f"  miss rms {fmt(stats['miss_rms'], '.3f')} m, predicted sigma rms "
           f"{fmt(stats['predicted_sigma_rms'], '.3f')} m, ratio {fmt(stats['miss_ratio'], '.3f')}")
     print(f"  touchdown after t_w: median {fmt(td['median'], '.2f')} s, max {fmt(td['max'], '.2f')} s; "
