@@ -30,6 +30,9 @@ from sitl.judge import TIMEOUT, Judge, Verdict
 
 COMMAND_HOLD = 0.5      # s of sim time a silent link keeps the last setpoint
 BRAKE_GAIN = 1.0        # 1/s: failsafe deceleration towards hover, u = −k v (bounded by accel_limit)
+FAILSAFE_CLIMB = 1.0    # m/s: the failsafe first climbs at this rate...
+FAILSAFE_CLIMB_TIME = 3.0   # s: ...for this long, so a command loss in the last metres of a descent
+                            # never sets the drone down on an aircraft it is braking away from
 BATTERY_LOW_LEVEL = 20  # % remaining at the low-battery event
 
 
@@ -108,11 +111,14 @@ class DroneWorld:
         self.failsafe = False
 
     def effective_command(self) -> np.ndarray:
-        """The acceleration the vehicle flies: the last setpoint, or the brake-to-hover failsafe."""
+        """The acceleration the vehicle flies: the last setpoint, or the failsafe (climb clear, then brake to hover)."""
         limit = self.scn.drone.accel_limit
         if self.t_command is None or self.t - self.t_command > COMMAND_HOLD:
             self.failsafe = self.t_command is not None
-            u = -BRAKE_GAIN * self.x[3:] + self.model.drag * self.x[3:]
+            v_target = np.zeros(3)
+            if self.failsafe and self.t - self.t_command - COMMAND_HOLD < FAILSAFE_CLIMB_TIME:
+                v_target[2] = FAILSAFE_CLIMB
+            u = -BRAKE_GAIN * (self.x[3:] - v_target) + self.model.drag * self.x[3:]
         else:
             u = self.u_last
         n = float(np.linalg.norm(u))
