@@ -17,9 +17,12 @@ sim time t at a time:
    world.command(u, t) and world.advance().
 
 The guidance service is whoever sends valid setpoints/heartbeats as 1/191 to our port: we answer that
-address (PX4's offboard convention). A wall-clock timeout on step 6 keeps a dead guidance service from
-hanging the world: the drone then stops waiting (until it hears a setpoint again) and the world's
-failsafe flies (hold the last setpoint 0.5 s of sim time, then brake to hover). ``--speedup N`` paces
+address (PX4's offboard convention). While waiting in step 6 the drone repeats the tick marker every
+MARKER_RETRY of wall time (a lost marker or setpoint costs a retry; the guidance service answers a
+repeat with the same setpoint). A wall-clock timeout (--command-timeout) keeps a dead guidance service
+from hanging the world: the drone then waits only --lost-wait per tick (until it hears a setpoint
+again) and the world's failsafe flies (hold the last setpoint 0.5 s of sim time, climb clear, brake
+to hover). Only setpoints signed with the link key are taken (roost.signing). ``--speedup N`` paces
 the same lockstep at N × wall time; ``max`` runs it as fast as the processes allow.
 
 Ground stations (--gcs-udp) get HEARTBEAT, SYS_STATUS, BATTERY_STATUS at 1 Hz, GLOBAL_POSITION_INT,
