@@ -75,3 +75,14 @@ def test_roost_up_through_real_faulty_relays_lands(tmp_path):
              if '"k":"sample"' in line]
     n = scenario.load(SITL_SCENARIOS / "sitl_short.yaml").history.samples
     assert len(times) == len(set(times)) and 0.6 * n <= len(times) < n
+
+
+@pytest.mark.parametrize("spec, needle", [("loss=2", "loss: must be a probability in [0, 1], got 2"),
+                                          ("lag=1", "'lag=1': expected NAME=VALUE")])
+def test_a_bad_link_faults_spec_is_one_line_and_exit_2(spec, needle, tmp_path):
+    import subprocess
+
+    from tests.conftest import roost_cmd
+    p = subprocess.run(roost_cmd() + ["up", str(SITL_SCENARIOS / "sitl_short.yaml"), "--link-faults", spec,
+                                      "--run-dir", str(tmp_path / "r")], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and needle in p.stderr and p.stderr.count("\n") == 1, p.stderr
