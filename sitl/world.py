@@ -14,8 +14,9 @@ inner loop runs inside) holding the guidance's acceleration setpoint and heading
 reads its [r; v] after every physics step, as for the point mass. For the octocopter the point
 mass's process noise w (density ``accel_noise_density``) becomes a random force m·w, white, held
 over each physics step (variance q²/h per axis); the ground effect acts over the true landing
-surface while the drone is within the aircraft's footprint. An optional ``wind`` (sitl.wind) acts
-on both models through their drag.
+surface while the drone is within the aircraft's footprint, its rotors ``gear_height`` above the
+point that touches down (the judged [r; v]). An optional ``wind`` (sitl.wind) acts on both models
+through their drag.
 """
 
 from __future__ import annotations
@@ -31,8 +32,7 @@ from sitl.judge import TIMEOUT, Judge, Verdict
 COMMAND_HOLD = 0.5      # s of sim time a silent link keeps the last setpoint
 BRAKE_GAIN = 1.0        # 1/s: failsafe deceleration towards hover, u = −k v (bounded by accel_limit)
 FAILSAFE_CLIMB = 1.0    # m/s: the failsafe first climbs at this rate...
-FAILSAFE_CLIMB_TIME = 3.0   # s: ...for this long, so a command loss in the last metres of a descent
-                            # never sets the drone down on an aircraft it is braking away from
+FAILSAFE_CLIMB_TIME = 3.0   # s: ...for this long, holding its horizontal velocity, before it brakes
 BATTERY_LOW_LEVEL = 20  # % remaining at the low-battery event
 
 
@@ -115,10 +115,12 @@ class DroneWorld:
         limit = self.scn.drone.accel_limit
         if self.t_command is None or self.t - self.t_command > COMMAND_HOLD:
             self.failsafe = self.t_command is not None
-            v_target = np.zeros(3)
+            u = -BRAKE_GAIN * self.x[3:] + self.model.drag * self.x[3:]
             if self.failsafe and self.t - self.t_command - COMMAND_HOLD < FAILSAFE_CLIMB_TIME:
-                v_target[2] = FAILSAFE_CLIMB
-            u = -BRAKE_GAIN * (self.x[3:] - v_target) + self.model.drag * self.x[3:]
+                # Climb clear first, keeping the horizontal velocity: braking right above the pad of a
+                # 24 m/s aircraft would slam the drone into it sideways before a sink is stopped.
+                u[:2] = self.model.drag * self.x[3:5]
+                u[2] = -BRAKE_GAIN * (self.x[5] - FAILSAFE_CLIMB) + self.model.drag * self.x[5]
         else:
             u = self.u_last
         n = float(np.linalg.norm(u))
@@ -160,5 +162,6 @@ class DroneWorld:
             accel = accel + gust
         rel, _ = self.judge.relative(t, x)
         near = np.hypot(rel[0], rel[1]) <= self.judge.footprint_radius
-        v.step(u, 0.0, h, wind_force_seed=m * accel, surface_height=x[2] - rel[2] if near else None)
+        surface = x[2] - rel[2] - v.params.gear_height      # the pad, seen from the rotor plane
+        v.step(u, 0.0, h, wind_force_seed=m * accel, surface_height=surface if near else None)
         return np.concatenate([v.position, v.velocity])

@@ -18,6 +18,9 @@ torque_coefficient c_Q        6.0e-8 N·m·s²    c_Q / c_T = 16 mm, typical of 
 omega_min / omega_max         100 / 1000 rad/s idle and full speed (≈ 950 and 9500 rpm)
 motor_time_constant           0.02 s           first-order ESC + motor lag of a 7-inch drive
 ground_clip                   0.5              z/R below which the ground-effect ratio is held
+gear_height                   0.1 m            rotor plane above the landing gear's feet (the
+                                               point the judge sees touch down): z/R = 1.1 at
+                                               contact, a 5 % ground-effect cushion
 ceiling_k1 / ceiling_k2       16, 0 m          make the ceiling ratio the image-method mirror of
                                                Cheeseman–Bennett's; source 001 leaves them to tune
 controller                    geometric        geometric | hierarchical | passivity
@@ -68,6 +71,7 @@ class OctocopterParams:
     omega_max: float = 1000.0
     motor_time_constant: float = 0.02
     ground_clip: float = 0.5
+    gear_height: float = 0.1
     ceiling_k1: float = 16.0
     ceiling_k2: float = 0.0
     controller: str = "geometric"
@@ -117,6 +121,8 @@ def parse(raw: dict, source: str = "<memory>") -> OctocopterParams:
             out[k] = r.number(raw[k], key(k), _pos)
     if "omega_min" in raw:
         out["omega_min"] = r.number(raw["omega_min"], key("omega_min"), lambda v: None if v >= 0 else "must be >= 0")
+    if "gear_height" in raw:
+        out["gear_height"] = r.number(raw["gear_height"], key("gear_height"), _range(0.0, 2.0))
     if "ceiling_k2" in raw:
         out["ceiling_k2"] = r.number(raw["ceiling_k2"], key("ceiling_k2"), lambda v: None if v >= 0 else "must be >= 0")
     if "ground_clip" in raw:
