@@ -188,3 +188,21 @@ def test_feedforward_cuts_the_tracking_error_in_constant_wind():
     # With it only the observer's lag 1/c0 = 0.1 s of that acceleration is felt: 0.62 m, 0.13 m/s.
     assert with_ff < 0.12 * without and v_with < 0.05 * v_without, (with_ff, v_with)
     assert with_ff - lag < 0.5, (with_ff, lag)
+
+
+def test_gear_height_is_validated_and_lifts_the_rotors_over_the_pad():
+    raw = _raw()
+    raw["drone"]["octocopter"] = {"gear_height": -0.1}
+    with pytest.raises(ScenarioError, match=r"drone.octocopter.gear_height: must be in \[0.0, 2.0\], got -0.1"):
+        DroneWorld(scenario.parse(raw, "test.yaml"))
+    # A drone hovering 0.05 m above the true pad, rotors 0.1 m higher: the surface the vehicle is
+    # given is 0.1 m below the pad, so the rotors are 0.15 m = 1.67 R above it.
+    w = DroneWorld(scenario.load(SCENARIOS / "octocopter1.yaml"))
+    seen = []
+    w.vehicle.step = lambda *a, surface_height=None, **k: seen.append(surface_height)
+    pad, _ = w.judge.relative(0.0, np.zeros(6))
+    x = np.concatenate([-pad + [0.0, 0.0, 0.05], np.zeros(3)])
+    w._physics_step(0.0, x, np.zeros(3))
+    assert seen[-1] == pytest.approx(x[2] - 0.05 - 0.1)
+    w._physics_step(0.0, x + [20.0, 0, 0, 0, 0, 0], np.zeros(3))   # outside the 15 m footprint
+    assert seen[-1] is None
