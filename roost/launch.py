@@ -275,7 +275,7 @@ def cmd_up(args) -> int:
             if name == "guidance":
                 extra += ["--journal", str(run_dir / JOURNAL_NAME)]
             if name in relays:   # argparse keeps the last value: the sender of a faulty link talks to its relay
-                extra += [_RELAYED[name][0], relays[name].address_text]
+                extra += [_RELAYED[name][0], relays[name].endpoint]
             argvs[name] = script(exe, module) + common + extra
             group.start(name, argvs[name], env)
         if getattr(args, "monitor", False):
@@ -329,10 +329,8 @@ def _relays(ep: Endpoints, faults: FaultSpec, seed: int) -> dict:
     """One fault-injecting relay in front of each listener of a MAVLink link, keyed by the sender."""
     out = {}
     for sender, (_flag, listener) in _RELAYED.items():
-        r = UdpRelay(("127.0.0.1", free_port()), parse_endpoint(getattr(ep, listener)), faults, seed,
-                     name=sender).start()
-        r.address_text = f"{r.address[0]}:{r.address[1]}"
-        out[sender] = r
+        out[sender] = UdpRelay(("127.0.0.1", 0), parse_endpoint(getattr(ep, listener)), faults, seed,
+                               name=sender).start()
     return out
 
 

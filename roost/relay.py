@@ -159,6 +159,12 @@ class UdpRelay:
     def address(self) -> tuple[str, int]:
         return self.front.getsockname()
 
+    @property
+    def endpoint(self) -> str:
+        """``host:port`` where the link's sender must send (the relay's front)."""
+        host, port = self.address
+        return f"{host}:{port}"
+
     def start(self) -> "UdpRelay":
         self._thread.start()
         return self
