@@ -66,3 +66,52 @@ def test_sigkill_after_comms_loss_restarts_resumes_and_lands(tmp_path, trial):
     log = (up.run_dir / "guidance.log").read_text()
     assert "resumed from" in log
     print(f"killed at t={killed:.2f} s, landed at t={s['touchdown_time']:.2f} s, miss {s['miss_distance']:.3f} m")
+
+
+def _fly_with_a_crash(scn, t_kill: float, gap: float):
+    """The closed loop, except that the guidance core dies at t_kill and a new one, restored from the
+    journal's records, takes over ``gap`` s later; meanwhile nobody commands the drone (failsafe)."""
+    from sitl.aircraft_sim import AircraftSim, Heartbeat
+    from sitl.world import DroneWorld
+
+    frame = local_frame(scn.origin)
+    world, aircraft = DroneWorld(scn), AircraftSim(scn)
+    core = GuidanceCore(GuidanceConfig.from_scenario(scn))
+    saved, low, next_status, t_back = None, False, 0.0, None
+    while True:
+        t = world.t
+        due = aircraft.due(t)
+        low = low or world.battery_low_due()
+        status = t + 1e-9 >= next_status          # the drone repeats its battery state every second
+        next_status += 1.0 if status else 0.0
+        fix = world.gps_fix()
+        if core is None and t >= t_back:
+            core = GuidanceCore(GuidanceConfig.from_scenario(scn))
+            journal.restore(core, saved)
+        if core is not None:
+            for m in due:
+                if isinstance(m, Heartbeat):
+                    core.on_aircraft_heartbeat(t)
+                else:
+                    core.on_aircraft_sample(t, *wire.quantize_aircraft_sample(frame, m.t, m.y))
+            if low and status:
+                core.on_battery_low(t)
+            if fix is not None:
+                core.on_gps(t, wire.quantize_position(frame, fix))
+            world.command(wire.quantize_accel(core.tick(t)), t)
+            if saved is None and t >= t_kill:
+                saved = {"samples": dict(core.samples), "state": journal.state_record(core, t)}
+                core, t_back = None, t + gap
+        verdict = world.advance()
+        if verdict is not None:
+            return verdict
+
+
+@pytest.mark.parametrize("t_kill", [45.0, 55.0, 55.7, 56.1])
+def test_a_crash_in_the_last_metres_of_the_descent_is_survived(t_kill):
+    """In-process: the guidance core dies during the rendezvous or the final descent (55.7 s: 0.3 m
+    above the pad) and comes back from its journal 4 s later; the failsafe climbs clear (it must not
+    brake into the aircraft), the restored core re-plans, and the drone lands."""
+    scn = scenario.load(SHORT)
+    v = _fly_with_a_crash(scn, t_kill, gap=4.0)
+    assert v.outcome == "landed", v
