@@ -19,7 +19,9 @@ drone stops sinking and climbs (at twice the descent rate) to the approach heigh
 × σ above the predicted pad — clear of the pad whatever the error — while it keeps tracking the pad
 horizontally on the predicted state, and sinks again once σ is back below ``resume_fraction`` ×
 ``sigma_max``. The rendezvous itself goes on, its reference raised by whatever wait_margin × σ
-exceeds the approach height (0 while navigation is good).
+exceeds the approach height (0 while navigation is good). In the descent, being off the predicted pad
+(horizontal distance, or speed error × ``OFF_PAD_TIME``) by more than ``sigma_max`` holds it the same
+way: after a restart or a failsafe the drone may be far behind the pad.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from roost.scenario import Scenario
 
 COMMS_TIMEOUT = 3.0   # s: three missed 1 Hz heartbeats, as ground stations judge a link lost
 SIGMA_PAD_FRACTION = 0.5   # sigma_max = this × pad_radius: beyond it the drone does not go down
+OFF_PAD_TIME = 1.0         # s: a horizontal speed error counts as the offset it makes in this time
 
 
 @dataclass(frozen=True)
@@ -161,11 +164,19 @@ class GuidanceCore:
 
     def _sigma_rule(self, t: float) -> None:
         sigma = self.kf.position_sigma
-        if not self.waiting and sigma > self.cfg.sigma_max:
+        # In the descent, being off the predicted pad counts like uncertainty (after a restart or a
+        # failsafe the drone may be far behind it): going down is for over the pad, at its speed.
+        off = 0.0
+        if self.lander.phase == landing.DESCENT and self.lander.q is not None:
+            pad, vel, _ = circle.state_at(self.lander.q, t)
+            off = max(float(np.linalg.norm(self.kf.x[:2] - pad[:2])),
+                      float(np.linalg.norm(self.kf.x[3:5] - vel[:2])) * OFF_PAD_TIME)
+        worst = max(sigma, off)
+        if not self.waiting and worst > self.cfg.sigma_max:
             self.waiting = True
-            self._event(t, "nav_wait", f"position sigma {sigma:.2f} m > {self.cfg.sigma_max:.2f} m: "
-                                       "not going down until fixes bring it back")
-        elif self.waiting and sigma < self.cfg.resume_fraction * self.cfg.sigma_max:
+            self._event(t, "nav_wait", f"position sigma {sigma:.2f} m, off the pad by {off:.2f} m "
+                                       f"(limit {self.cfg.sigma_max:.2f} m): not going down")
+        elif self.waiting and worst < self.cfg.resume_fraction * self.cfg.sigma_max:
             self.waiting = False
             self._event(t, "nav_resume", f"position sigma {sigma:.2f} m: landing resumes")
         self.lander.waiting = self.waiting

@@ -13,9 +13,12 @@ Resuming (:func:`restore`) rebuilds the history exactly, so the circle estimate 
 function of the samples — is the one the killed process had. The filter restarts from the last
 journaled x̂ with P inflated by ``INFLATE_POSITION`` and ``INFLATE_VELOCITY`` (the drone flew the
 failsafe, not our last command, while we were down) and converges again on the next GPS fixes. The
-landing is not resumed mid-plan: the core goes back to ``hold`` *where the filter says it is*, and the
-next battery-low status from the drone (it repeats it every second) plans a fresh rendezvous from
-there, once the filter's position σ is back under the core's threshold (guidance_service.core).
+landing is not resumed mid-plan. If the drone was landing and within ``NEAR_PAD`` of the predicted
+pad, the core resumes in the descent, riding on the predicted pad: the inflated σ makes it climb to
+approach height + 3σ and wait there (the core's σ rule) until the fixes bring σ down, then it
+descends — braking to a fixed point there would throw it into the aircraft. Otherwise the core goes
+back to ``hold`` where the filter says it is, and the next battery-low status from the drone (it
+repeats it every second) plans a fresh rendezvous once σ is back under the core's threshold.
 """
 
 from __future__ import annotations
@@ -27,10 +30,14 @@ from pathlib import Path
 
 import numpy as np
 
+from guidance_service import landing
+from roost import circle
+
 JOURNAL_NAME = "guidance.journal.jsonl"
 STATE_PERIOD = 1.0          # s of sim time between state records without a change
 INFLATE_POSITION = 25.0     # m² added to each position variance on resume (σ 5 m)
 INFLATE_VELOCITY = 25.0     # (m/s)² added to each velocity variance on resume (σ 5 m/s)
+NEAR_PAD = 30.0             # m, horizontal: closer than this to the predicted pad, resume riding on it
 SIGNING_MARGIN = 1_000_000  # signing timestamp units (10 µs): a restart signs past what it may have sent unjournaled
 
 
@@ -114,4 +121,13 @@ def restore(core, journal: dict) -> bool:
     if core.t_comms_lost is not None and core.samples:
         core.refit(core.t_kf)
     core.resumed_from = float(state["t"])
+    if state.get("phase") in (landing.RENDEZVOUS, landing.DESCENT) and core.fit is not None:
+        t = core.resumed_from
+        pad, _, _ = circle.state_at(core.fit.q, t)
+        if float(np.linalg.norm(core.kf.x[:2] - pad[:2])) < NEAR_PAD:
+            lander = core.lander
+            lander.q, lander.phase, lander.t_descent = core.fit.q, landing.DESCENT, t
+            lander.h_descent = float(core.kf.x[2] - pad[2] - lander.cfg.pad_offset)
+            lander._held = True   # from that height, up: never the descent it would have flown meanwhile
+            core.t_battery_low = _finite_or_none(state.get("t_battery_low"))
     return True
