@@ -107,11 +107,12 @@ def _fly_with_a_crash(scn, t_kill: float, gap: float):
             return verdict
 
 
-@pytest.mark.parametrize("t_kill", [45.0, 55.0, 55.7, 56.1])
-def test_a_crash_in_the_last_metres_of_the_descent_is_survived(t_kill):
+@pytest.mark.parametrize("t_kill, gap", [(45.0, 4.0), (55.0, 0.5), (55.7, 4.0), (53.5, 10.0), (56.1, 4.0)])
+def test_a_crash_in_the_last_metres_of_the_descent_is_survived(t_kill, gap):
     """In-process: the guidance core dies during the rendezvous or the final descent (55.7 s: 0.3 m
-    above the pad) and comes back from its journal 4 s later; the failsafe climbs clear (it must not
-    brake into the aircraft), the restored core re-plans, and the drone lands."""
+    above the pad) and comes back from its journal ``gap`` s later; the failsafe climbs clear (it must
+    not brake into the aircraft), the restored core holds above the predicted pad (it must not brake
+    to a fixed point either) or re-plans, and the drone lands."""
     scn = scenario.load(SHORT)
-    v = _fly_with_a_crash(scn, t_kill, gap=4.0)
+    v = _fly_with_a_crash(scn, t_kill, gap)
     assert v.outcome == "landed", v
