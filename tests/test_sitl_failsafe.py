@@ -1,5 +1,5 @@
 """A guidance service that dies mid-flight must not hang the world: the drone SITL stops waiting
-after its wall-clock command timeout, the failsafe (hold, then brake to hover) flies, and the run
+after its wall-clock command timeout, the failsafe (hold, climb clear, then brake to hover) flies, and the run
 still ends with a verdict."""
 
 from __future__ import annotations
@@ -8,6 +8,7 @@ import time
 
 import pytest
 
+from sitl.world import FAILSAFE_CLIMB_TIME
 from tests.sitl_support import SITL_SCENARIOS, Processes, free_env, zenoh_watch
 
 pytestmark = pytest.mark.timeout(120)
@@ -38,8 +39,8 @@ def test_killing_the_guidance_service_mid_flight_brakes_to_hover_and_still_ends_
     assert "guidance_timeout" in names and "failsafe" in names and names[-1] == "verdict", names
     verdict = seen["events"][-1]
     assert verdict["outcome"] == "timeout"      # hovering, nobody flies the landing any more
-    # braking to hover: long after the kill the drone's speed has decayed (BRAKE_GAIN 1/s)
-    late = [d for d in seen["truth/drone"] if d["t"] > t_kill + 8.0]
+    # braking to hover: long after the kill (and the failsafe's climb clear) the speed has decayed (BRAKE_GAIN 1/s)
+    late = [d for d in seen["truth/drone"] if d["t"] > t_kill + FAILSAFE_CLIMB_TIME + 8.0]
     assert late and all(d["failsafe"] for d in late)
     assert max(sum(v * v for v in d["velocity"]) ** 0.5 for d in late) < 0.5
 
