@@ -5,7 +5,6 @@ landing is the one the in-process closed loop flies."""
 from __future__ import annotations
 
 import multiprocessing as mp
-import os
 import socket
 import time
 from pathlib import Path
