@@ -290,7 +290,10 @@ def cmd_up(args) -> int:
             group.start(name, argvs[name], env)
             return True
 
-        failure = _wait_verdict(collector, group, scn, args.speedup, restart)
+        # every tick pays a faulty link's delay (twice: marker and answer) in wall time
+        slack = 0.0 if faults is None else 4.0 * scn.sim.duration * scn.sim.control_rate_hz * (
+            faults.delay + faults.jitter + faults.reorder * faults.hold)
+        failure = _wait_verdict(collector, group, scn, args.speedup, restart, slack)
         deadline = time.monotonic() + STATS_WAIT
         while time.monotonic() < deadline and not {"drone", "guidance", "aircraft"} <= set(collector.stats):
             time.sleep(0.02)
@@ -334,10 +337,12 @@ def _relays(ep: Endpoints, faults: FaultSpec, seed: int) -> dict:
     return out
 
 
-def _wait_verdict(collector: Collector, group: Group, scn, speedup: float, restart=None) -> str | None:
+def _wait_verdict(collector: Collector, group: Group, scn, speedup: float, restart=None,
+                  slack: float = 0.0) -> str | None:
     """None once the verdict is in; else why there will be none (a process died, or far too slow).
-    ``restart(name)`` may bring a dead process back (True) instead of ending the run."""
-    limit = scn.sim.duration / min(speedup, 10.0) + 120.0
+    ``restart(name)`` may bring a dead process back (True) instead of ending the run; ``slack``
+    wall seconds are added to the limit (injected link delays)."""
+    limit = scn.sim.duration / min(speedup, 10.0) + 120.0 + slack
     deadline = time.monotonic() + limit
     while not collector.done.wait(0.1):
         for name, p in list(group.procs.items()):
