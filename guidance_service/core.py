@@ -39,6 +39,12 @@ from roost.pointmass import PointMass
 from roost.scenario import Scenario
 
 COMMS_TIMEOUT = 3.0   # s: three missed 1 Hz heartbeats, as ground stations judge a link lost
+# The octocopter realises the setpoint through its attitude loop and motors (≈ 0.14 s of lag, and an
+# altitude dip while the thrust swings): the point-mass brain ends its rendezvous lower and with more
+# velocity error than it believes. It knows its own airframe, so it starts the descent higher and
+# sinks slower. Measured in-process on octocopter1, seeds 1-8: 8/8 landed, touchdown speed 0.28 m/s
+# mean (0.45 max) against 12/20 "too fast"-limited landings with the point-mass values.
+DESCENT = {"point_mass": (1.5, 0.5), "octocopter": (3.0, 0.3)}   # (approach height m, × max touchdown speed)
 SIGMA_PAD_FRACTION = 0.5   # sigma_max = this × pad_radius: beyond it the drone does not go down
 OFF_PAD_TIME = 1.0         # s: a horizontal speed error counts as the offset it makes in this time
 
@@ -64,13 +70,15 @@ class GuidanceConfig:
     def from_scenario(cls, scn: Scenario) -> "GuidanceConfig":
         """Only the drone's side of the scenario: never ``aircraft.*`` but the pad's geometry."""
         d = scn.drone
+        approach, sink = DESCENT[d.model]
         return cls(
             noise_std=scn.history.noise_std.vector, drag=d.drag, accel_noise_density=d.accel_noise_density,
             accel_limit=d.accel_limit, gps_cov=d.gps.noise_cov, r0=d.position, v0=d.velocity,
             pr0=d.initial_cov.position, pv0=d.initial_cov.velocity,
             landing=landing.LandingConfig(pad_offset=scn.aircraft.pad_offset, drag=d.drag,
                                           accel_limit=d.accel_limit,
-                                          descent_rate=0.5 * scn.mission.max_touchdown_speed),
+                                          approach_height=approach,
+                                          descent_rate=sink * scn.mission.max_touchdown_speed),
             sigma_max=SIGMA_PAD_FRACTION * scn.aircraft.pad_radius,
         )
 

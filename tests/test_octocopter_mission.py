@@ -33,8 +33,11 @@ def _scn(raw, **wind_section):
 
 
 def _short(scn):
+    # 40 s of history at scenario 1's noise predicts a 5 m miss; quieter broadcasts (as in
+    # bench/octocopter_mission.py) bring it to the pad's scale, so the test is about the vehicle.
+    quiet = scenario.NoiseStd(x=1.0, y=1.0, z=0.5, psi=0.01)
     return dataclasses.replace(
-        scn, history=dataclasses.replace(scn.history, t_comms_loss=40.0),
+        scn, history=dataclasses.replace(scn.history, t_comms_loss=40.0, noise_std=quiet),
         mission=dataclasses.replace(scn.mission, t_battery_low=45.0),
         sim=dataclasses.replace(scn.sim, duration=120.0))
 
