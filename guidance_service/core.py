@@ -233,7 +233,8 @@ class GuidanceCore:
         return out
 
     def nav_message(self, t: float) -> dict:
-        return {"t": t, "x": self.kf.x.tolist(), "P": self.kf.P.tolist(), "position_sigma": self.kf.position_sigma}
+        return {"t": t, "x": self.kf.x.tolist(), "P": self.kf.P.tolist(), "position_sigma": self.kf.position_sigma,
+                "nis": self.last_nis}   # of the last GPS fix: χ²₃ when the filter is consistent
 
     def plan_message(self, t: float) -> dict:
         out = {"t": t, "phase": self.lander.phase, "predicted_miss_sigma": self.predicted_sigma,

@@ -151,9 +151,6 @@ class Scenario:
     link: Link = Link()
     wind: Wind | None = None           # None: still air
 
-    def with_seed(self, seed: int) -> "Scenario":
-        return replace(self, seed=int(seed))
-
 
 # --------------------------------------------------------------------------------------------------
 # Validation helpers: each takes the raw value and the dotted key, returns the clean value

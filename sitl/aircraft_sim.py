@@ -50,10 +50,6 @@ class AircraftSim:
         out.sort(key=lambda m: m.t)
         return out
 
-    @property
-    def silent(self) -> bool:
-        return self._i >= len(self._samples) and self._next_hb > self.t_loss
-
     def truth(self, t: float) -> tuple[np.ndarray, np.ndarray, float]:
         """(position, velocity, heading) of the true aircraft at t."""
         pos, vel, _ = circle.kinematics(self.q, [t])
