@@ -112,9 +112,9 @@ def _record(trace: Trace, t: float, world: DroneWorld, core: GuidanceCore, u: np
     trace.xhat.append(core.kf.x.copy())
     trace.pos_sigma.append(core.kf.position_sigma)
     trace.u.append(np.asarray(u, float).copy())
-    pos, vel, _ = circle.kinematics(world.judge.q, [t])
+    pad, pad_vel = world.judge.aircraft.pad_at(t, world.judge.pad_offset)
     off = np.array([0.0, 0.0, world.judge.pad_offset])
-    trace.pad.append(np.concatenate([pos[0] + off, vel[0]]))
+    trace.pad.append(np.concatenate([pad, pad_vel]))
     if core.fit is not None:
         p, v, _ = circle.kinematics(core.fit.q, [t])
         trace.pad_pred.append(np.concatenate([p[0] + off, v[0]]))

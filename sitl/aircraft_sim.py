@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from roost import circle
 from roost.scenario import Scenario
+from sitl import aircraft_path
 from sitl.history import measurements
 
 HEARTBEAT_PERIOD = 1.0
@@ -31,7 +31,7 @@ class Heartbeat:
 
 class AircraftSim:
     def __init__(self, scn: Scenario, seed: int | None = None):
-        self.q = scn.aircraft.q
+        self.path = aircraft_path.from_scenario(scn)
         self.t_loss = scn.history.t_comms_loss
         t, Y = measurements(scn, seed)
         self._samples = [Sample(float(ti), yi) for ti, yi in zip(t, Y)]
@@ -51,6 +51,6 @@ class AircraftSim:
         return out
 
     def truth(self, t: float) -> tuple[np.ndarray, np.ndarray, float]:
-        """(position, velocity, heading) of the true aircraft at t."""
-        pos, vel, _ = circle.kinematics(self.q, [t])
-        return pos[0], vel[0], float(circle.measure(self.q, [t])[0, 3])
+        """(position, velocity, heading) of the true aircraft at t (heading unwrapped)."""
+        pos, vel, _ = self.path.state_at(t)
+        return pos, vel, float(self.path.attitude([t])[0, 2])

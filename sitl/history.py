@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from roost import circle, rng
+from sitl import aircraft_path
 from roost.scenario import Scenario
 
 
@@ -28,7 +29,10 @@ def measurements(scn: Scenario, seed: int | None = None) -> tuple[np.ndarray, np
     """(t, Y): sample times and noisy [x, y, z, ψ] rows, ψ wrapped to (−π, π] as a receiver sees it."""
     seed = scn.seed if seed is None else seed
     t = sample_times(scn, rng.stream(seed, "history.times"))
-    Y = circle.measure(scn.aircraft.q, t)
+    path = aircraft_path.from_scenario(scn)
+    Y = np.empty((t.size, 4))
+    Y[:, :3] = path.kinematics(t)[0]
+    Y[:, 3] = path.attitude(t)[:, 2]
     Y += rng.stream(seed, "history.noise").standard_normal(Y.shape) * scn.history.noise_std.vector
     Y[:, 3] = circle.wrap_angle(Y[:, 3])
     return t, Y

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from roost import circle
+from sitl.aircraft_path import AircraftPath, from_scenario
 
 LANDED, MISSED, TIMEOUT = "landed", "missed", "timeout"
 BELOW_LIMIT = 10.0  # m under the surface, inside the footprint
@@ -35,7 +35,7 @@ class Verdict:
 
 @dataclass(frozen=True)
 class Judge:
-    q: np.ndarray                 # true circle
+    aircraft: AircraftPath        # the true aircraft
     pad_offset: float
     pad_radius: float
     footprint_radius: float
@@ -44,13 +44,12 @@ class Judge:
     @classmethod
     def from_scenario(cls, scn) -> "Judge":
         a = scn.aircraft
-        return cls(q=a.q, pad_offset=a.pad_offset, pad_radius=a.pad_radius,
+        return cls(aircraft=from_scenario(scn), pad_offset=a.pad_offset, pad_radius=a.pad_radius,
                    footprint_radius=a.footprint_radius, max_touchdown_speed=scn.mission.max_touchdown_speed)
 
     def relative(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Drone position and velocity relative to the true pad at time t."""
-        pos, vel, _ = circle.state_at(self.q, t)
-        pos[2] += self.pad_offset
+        pos, vel = self.aircraft.pad_at(t, self.pad_offset)
         return x[:3] - pos, x[3:] - vel
 
     def check(self, t0: float, x0: np.ndarray, t1: float, x1: np.ndarray) -> Verdict | None:
