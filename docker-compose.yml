@@ -1,4 +1,4 @@
-# Roost in containers (SPEC §1): the upstream Zenoh router and our four services, one image.
+# Roost in containers (docs/protocol.md, "Processes"): the upstream Zenoh router and our four services, one image.
 #
 #   docker-compose up --build --exit-code-from drone          # scenario 1 in real time
 #   ROOST_SCENARIO=scenarios/scenario2.yaml ROOST_SPEEDUP=max docker-compose up --exit-code-from drone

@@ -5,7 +5,7 @@ What `roost up` leaves in a run directory:
 | file              | what                                                                       |
 |-------------------|----------------------------------------------------------------------------|
 | scenario.yaml     | the scenario file used                                                     |
-| summary.json      | the SPEC §5 summary, with per-link counters                                |
+| summary.json      | the run's summary (docs/protocol.md), per link                              |
 | telemetry.jsonl   | every Zenoh sample of the run (gcs.recorder)                               |
 | <process>.tlog    | every MAVLink packet the process sent or received (roost.tlog)              |
 | <process>.log     | the process's stdout/stderr                                                |

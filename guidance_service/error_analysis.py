@@ -1,4 +1,4 @@
-"""Error analysis of the guidance loop (seed 000, Problems 4b, 5b, 5d). Pure: arrays in, arrays out.
+"""Error analysis of the guidance loop (docs/problem.md, Problems 4b, 5b, 5d). Pure: arrays in, arrays out.
 
 Definitions (the signs used throughout Roost): estimation error X̃ = X − X̂, guidance error
 δX = X − X_l, landing-point state X_l = [r_l; ṙ_l]. With the truth Ẋ = AX + Bu + w, the filter
@@ -229,7 +229,7 @@ def prediction_covariance(q, P_q, t) -> np.ndarray:
 
 
 def predicted_miss_sigma(q, P_q, t):
-    """√trace of the horizontal 2×2 block of G(t) P_q G(t)ᵀ (SPEC §5): the RMS horizontal miss that
+    """√trace of the horizontal 2×2 block of G(t) P_q G(t)ᵀ (the run summary): the RMS horizontal miss that
     the estimate's uncertainty alone predicts. A float for scalar ``t``, else an array."""
     P = prediction_covariance(q, P_q, t)
     s = np.sqrt(np.maximum(P[:, 0, 0] + P[:, 1, 1], 0.0))

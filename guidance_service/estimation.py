@@ -1,4 +1,4 @@
-"""The aircraft's circle from its broadcast history (seed 000, Problems 1b, 1c): initialisation,
+"""The aircraft's circle from its broadcast history (docs/problem.md, Problems 1b, 1c): initialisation,
 maximum likelihood, covariance.
 
 Measurements y_i = h(q, t_i) + ξ_i, ξ_i ~ N(0, diag(σx², σy², σz², σψ²)), h from :mod:`roost.circle`.
@@ -71,7 +71,7 @@ class CircleFit:
         return np.sqrt(np.diag(self.cov))
 
     def as_dict(self) -> dict:
-        """The JSON shape of SPEC §5 (`roost estimate --json`)."""
+        """The JSON shape of `roost estimate --json` (README)."""
         return {"q": dict(zip(circle.PARAMS, map(float, self.q))), "cov": self.cov.tolist(),
                 "iterations": int(self.iterations), "converged": bool(self.converged)}
 

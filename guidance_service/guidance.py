@@ -1,4 +1,4 @@
-"""The guidance law (seed 000, Problem 4): feed-forward plus state feedback.
+"""The guidance law (docs/problem.md, Problem 4): feed-forward plus state feedback.
 
     u = u0(t) + F (X̂ − X_l(t)),   u0 = r̈_l + C_d ṙ_l,   |u| ≤ accel_limit
 

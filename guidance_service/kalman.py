@@ -1,4 +1,4 @@
-"""The drone's Kalman filter (seed 000, Problem 3): continuous design, sampled-data implementation.
+"""The drone's Kalman filter (docs/problem.md, Problem 3): continuous design, sampled-data implementation.
 
 Continuous design. With X = [r; v], Ẋ = AX + Bu + w, Y = CX + ε (roost.pointmass), E[w wᵀ] = Q_c δ,
 E[ε εᵀ] = R_c δ, the covariance obeys the Riccati equation

@@ -1,4 +1,4 @@
-"""`roost-guidance`: the guidance service process (SPEC §1, §4). A shell around guidance_service.core.
+"""`roost-guidance`: the guidance service process (docs/protocol.md). A shell around guidance_service.core.
 
 No maths here: it decodes MAVLink, feeds GuidanceCore in the order of roost.closedloop.run, and puts
 the core's answers on the wire and on Zenoh.

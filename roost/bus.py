@@ -1,4 +1,4 @@
-"""Zenoh: keys, payloads and session set-up (SPEC §4), in one place.
+"""Zenoh: keys, payloads and session set-up (docs/protocol.md), in one place.
 
 Keys live under ``roost/<run>/``; payloads are JSON objects with a ``t`` field (sim seconds):
 

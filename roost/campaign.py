@@ -1,4 +1,4 @@
-"""`roost campaign`: the in-process landing mission over many seeds, and its statistics (SPEC §5).
+"""`roost campaign`: the in-process landing mission over many seeds, and its statistics (README, "Campaigns").
 
 Run k uses seed ``scenario.seed + k``. The miss statistics are over runs that made contact with the
 aircraft (landed, or missed at contact); ``miss_ratio`` = RMS miss ÷ RMS predicted σ checks that the

@@ -1,4 +1,4 @@
-"""The aircraft's loiter circle (seed 000, Problem 1a; SPEC §2).
+"""The aircraft's loiter circle (docs/problem.md, Problem 1a; "Frames and models").
 
 q = (x0, y0, z0, ψ0, v, ρ) is the aircraft's state at t = 0 (also when a history starts later):
 

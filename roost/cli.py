@@ -1,4 +1,4 @@
-"""`roost ...`: parse, call, print (SPEC §5).
+"""`roost ...`: parse, call, print (README, docs/protocol.md).
 
 Each subcommand's arguments are declared here; its work lives in the module named in ``_HANDLERS``
 and is imported only when that command runs, so `roost history` never pays for Zenoh or matplotlib.
@@ -61,7 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run-dir", metavar="DIR", help="run directory (default runs/<scenario>-<timestamp>/)")
     p.add_argument("--seed", type=int, help="override the scenario's seed")
     p.add_argument("--monitor", action="store_true", help="open the live monitor too")
-    p.add_argument("--link-faults", metavar="SPEC", help="inject loss/duplication/reordering/delay on links")
+    p.add_argument("--link-faults", metavar="FAULTS", help="inject loss/duplication/reordering/delay on links")
     p.add_argument("--zenoh", metavar="ENDPOINT", default="tcp/127.0.0.1:7447", help="router endpoint")
     p.add_argument("--free-ports", action="store_true",
                    help="give every link a free port (runs and tests that coexist); else ROOST_* or the defaults")
@@ -102,7 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir")
     p.add_argument("--out", metavar="DIR", help="where to write the figures (default: RUN_DIR/plots)")
 
-    p = sub.add_parser("wrench-demo", help="source 001's momentum-based wrench estimator experiment")
+    p = sub.add_parser("wrench-demo", help="the octocopter's momentum-based wrench estimator experiment")
     p.add_argument("--order", type=_positive_int, default=1, help="estimator order r")
     p.add_argument("--c0", type=float, default=10.0, help="pole c0 of (c0/(s+c0))^r")
     p.add_argument("--json", action="store_true")

@@ -1,6 +1,6 @@
-"""The landing mission in-process: aircraft + drone world + guidance core, no sockets (SPEC §1).
+"""The landing mission in-process: aircraft + drone world + guidance core, no sockets (docs/protocol.md).
 
-The loop below is the lockstep schedule of the SITL (SPEC §4), tick for tick: at each control tick
+The loop below is the lockstep schedule of the SITL (docs/protocol.md), tick for tick: at each control tick
 the aircraft's due broadcasts, then the drone's battery event and GPS fix, then the guidance tick,
 then one control period of physics. Every value crosses the same wire encodings (roost.wire) as in
 the processes, so `roost campaign` measures exactly what `roost up` flies.
@@ -50,7 +50,7 @@ class Result:
     trace: Trace | None
 
     def summary(self) -> dict:
-        """The outcome fields of SPEC §5's summary."""
+        """The outcome fields of the run summary (docs/protocol.md)."""
         v, c = self.verdict, self.core
         contact = v.miss_distance is not None
         return {

@@ -1,4 +1,4 @@
-"""The work behind `roost history`, `roost estimate`, `roost montecarlo` (SPEC §5): load, call the
+"""The work behind `roost history`, `roost estimate`, `roost montecarlo` (README): load, call the
 maths, print. One function per command; each takes the argparse namespace and returns an exit status.
 """
 

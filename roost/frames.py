@@ -1,4 +1,4 @@
-"""Frames, in one place: seed frame ↔ NED ↔ WGS-84 geodetic (SPEC §2).
+"""Frames, in one place: seed frame ↔ NED ↔ WGS-84 geodetic (docs/problem.md, "Frames and models").
 
 Seed frame: x north, y east, z up. NED: north, east, down. So x, y (and the heading ψ, from north
 towards east) are the same in both; only z flips: z_NED = −z_seed.

@@ -8,7 +8,7 @@ each child sees the write end of a "lifeline" pipe close and exits by itself, so
 The run directory (default runs/<scenario>-<UTC timestamp>/) gets scenario.yaml (a copy of the file),
 summary.json, one log per process, one .tlog per process (its MAVLink traffic, see roost.tlog) and
 telemetry.jsonl (every Zenoh sample of the run, recorded here by gcs.recorder). ``--free-ports`` gives every link a port the OS says is free,
-so that runs (and tests) can coexist; otherwise the endpoints are ROOST_* or the SPEC §4 defaults.
+so that runs (and tests) can coexist; otherwise the endpoints are ROOST_* or the defaults of docs/protocol.md.
 """
 
 from __future__ import annotations
@@ -166,7 +166,7 @@ class Collector:
 
 
 def summary(scn, seed: int, run: str, verdict: dict | None, stats: dict, total_wall: float, speedup: float) -> dict:
-    """The SPEC §5 summary from the verdict and the processes' final stats."""
+    """The run summary (docs/protocol.md) from the verdict and the processes' final stats."""
     drone, guidance = stats.get("drone", {}), stats.get("guidance", {})
     v = verdict or {}
     contact = v.get("miss_distance") is not None

@@ -1,4 +1,4 @@
-"""The estimator's Monte Carlo against the Cramér–Rao bound (`roost montecarlo`, SPEC §5).
+"""The estimator's Monte Carlo against the Cramér–Rao bound (`roost montecarlo`, README).
 
 Run k of scenario seed s draws its history with seed ``s * 1_000_003 + k`` (so `roost history --seed`
 reproduces any single run), fits it, and records the error q̂ − q (ψ0 wrapped) and the fit's own

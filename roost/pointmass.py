@@ -1,4 +1,4 @@
-"""The drone's point-mass model (seed 000, eq. 3–4; SPEC §2), shared by the simulator and the filter.
+"""The drone's point-mass model (docs/problem.md), shared by the simulator and the filter.
 
     ṙ = v,  v̇ = u − C_d v + w,   Y = r + ε
 

@@ -1,7 +1,7 @@
 """What the process shells share: their command line and ROOST_* environment, start-up and shut-down.
 
 Each process (roost-aircraft, roost-drone, roost-guidance, roost-router) takes its endpoints from its
-command line, else from the environment (docker-compose sets these), else from the SPEC §4 defaults:
+command line, else from the environment (docker-compose sets these), else from the defaults of docs/protocol.md:
 
 | option            | environment          | default             | meaning                                          |
 |-------------------|----------------------|---------------------|--------------------------------------------------|

@@ -1,4 +1,4 @@
-"""The scenario file (SPEC §3): schema, loading, and its error messages.
+"""The scenario file (docs/scenario.md): schema, loading, and its error messages.
 
 Every run is one YAML file. Anything wrong with it — an unknown key, a missing key, a wrong type, a
 value out of range — raises :class:`ScenarioError` whose text names the file and the dotted key, e.g.
@@ -51,7 +51,7 @@ class Aircraft:
 
     @property
     def q(self) -> np.ndarray:
-        """True parameter vector q = (x0, y0, z0, ψ0, v, ρ) (SPEC §2)."""
+        """True parameter vector q = (x0, y0, z0, ψ0, v, ρ) (docs/problem.md)."""
         return np.array([self.x0, self.y0, self.z0, self.psi0, self.speed, self.radius])
 
 
@@ -74,7 +74,7 @@ class History:
     samples: int
     noise_std: NoiseStd
     # Optional, not in the seed: each sample time moved by U(-jitter, +jitter) × the nominal spacing,
-    # for testing the estimator on uneven sampling. 0 gives the evenly spaced history of SPEC §3.
+    # for testing the estimator on uneven sampling. 0 gives the evenly spaced history.
     jitter: float = 0.0
 
 
@@ -128,7 +128,7 @@ class Link:
 
 @dataclass(frozen=True)
 class Wind:
-    # Optional (issue 7): the air's velocity, seed frame, m/s = mean + gust. The gust is a first-order
+    # Optional: the air's velocity, seed frame, m/s = mean + gust. The gust is a first-order
     # Gauss–Markov process per axis (stationary std ``gust_std``, correlation time ``gust_tau``), drawn
     # from the run's "wind" stream. The drone feels it through its drag, C_d (v_wind − v): the
     # acceleration C_d v_wind on the point mass, the force m C_d v_wind on the octocopter (sitl.wind).

@@ -1,4 +1,4 @@
-"""The wire contract (SPEC §4): MAVLink ids, type masks, endpoints, and the field encodings.
+"""The wire contract (docs/protocol.md): MAVLink ids, type masks, endpoints, and the field encodings.
 
 The encodings here are the single definition of what a value becomes on the wire (lat/lon in 1e-7°,
 altitude in mm, heading in centidegrees, time in ms, accelerations as float32). The SITL processes

@@ -1,6 +1,6 @@
-# Issue 7 item 7: scenario 3 flown by the octocopter (SPEC §7) instead of the point mass.
+# Scenario 3 flown by the octocopter (docs/octocopter.md) instead of the point mass.
 # Seed 000, Problem 2, scenario 3: σ = (2.7, 2.7, 1.2, 0.02), N = 150.
-# The seed's data files are lost; the true circle below is this project's choice (SPEC §3).
+# The true circle below is this project's choice (docs/problem.md, Problem 2).
 name: octocopter3
 seed: 3                        # every random draw of the run derives from it
 origin: {lat: 42.2936, lon: -83.7166, alt: 250.0}

@@ -1,5 +1,5 @@
 # Seed 000, Problem 2, scenario 2: σ = (3.0, 3.0, 2.0, 0.05), N = 50.
-# The seed's data files are lost; the true circle below is this project's choice (SPEC §3).
+# The true circle below is this project's choice (docs/problem.md, Problem 2).
 name: scenario2
 seed: 2                        # every random draw of the run derives from it
 origin: {lat: 42.2936, lon: -83.7166, alt: 250.0}

@@ -1,4 +1,4 @@
-"""`roost-aircraft`: the aircraft simulator process (SPEC §1, §4). A shell around sitl.aircraft_sim.
+"""`roost-aircraft`: the aircraft simulator process (docs/protocol.md). A shell around sitl.aircraft_sim.
 
 On each `clock` tick it puts on the wire every broadcast that is due (AircraftSim.due), to the
 guidance service and to the ground-station port, then publishes `aircraft/ack` so the drone SITL,

@@ -1,4 +1,4 @@
-"""`roost-drone`: the drone SITL process (SPEC §1, §4, §6). A shell around sitl.world.DroneWorld.
+"""`roost-drone`: the drone SITL process (docs/protocol.md). A shell around sitl.world.DroneWorld.
 
 It owns the sim clock and runs the lockstep schedule of roost.closedloop.run, one control tick k at
 sim time t at a time:

@@ -1,4 +1,4 @@
-"""The aircraft's measurement history: what it broadcasts before comms loss (SPEC §3).
+"""The aircraft's measurement history: what it broadcasts before comms loss (docs/scenario.md, `history`).
 
 One function makes it for everyone — the aircraft simulator process, `roost history`, the Monte Carlo
 and the in-process closed loop — so for a given seed they all see the very same samples.

@@ -1,4 +1,6 @@
-"""The landing verdict (SPEC §6). Only the drone SITL, which knows the truth, calls it.
+"""The landing verdict (docs/problem.md, "Judging a landing").
+
+Only the drone SITL, which knows the truth, calls it.
 
 Contact is the first time the drone's z comes down through the true landing surface z_a + z_l while
 it is within ``footprint_radius`` (horizontally) of the true pad centre. At contact the run is

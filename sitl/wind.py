@@ -1,4 +1,4 @@
-"""The wind the true drone flies in (scenario section ``wind``, issue 7): pure, seeded, no I/O.
+"""The wind the true drone flies in (scenario section ``wind``, docs/scenario.md): pure, seeded, no I/O.
 
 The air's velocity (seed frame, m/s) is a constant mean plus a gust, per axis a first-order
 Gauss–Markov process of stationary standard deviation σ and correlation time τ,

@@ -1,4 +1,4 @@
-"""`roost history`, `roost estimate`, `roost montecarlo` (SPEC §5): the history → CSV → estimate round
+"""`roost history`, `roost estimate`, `roost montecarlo` (README): the history → CSV → estimate round
 trip, the JSON shapes, and one-line errors with exit status 2 for bad files and bad options."""
 
 import json

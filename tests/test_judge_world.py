@@ -1,4 +1,4 @@
-"""The drone's world and the judge (SPEC §6): sensors, failsafe, and verdicts by construction."""
+"""The drone's world and the judge (docs/problem.md): sensors, failsafe, and verdicts by construction."""
 
 import numpy as np
 import pytest

@@ -12,7 +12,7 @@ from guidance_service import kalman
 from roost import rng
 from roost.pointmass import PointMass
 
-R_EPS = np.diag([1.0, 1.0, 0.8])     # seed 000, eq. 5
+R_EPS = np.diag([1.0, 1.0, 0.8])     # R_ε of the standard scenarios
 PR0 = np.array([0.9, 0.8, 0.5])
 PV0 = np.array([0.2, 0.2, 0.2])
 RATE = 10.0

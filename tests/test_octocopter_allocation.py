@@ -1,4 +1,4 @@
-"""Allocation matrix against source 001's τ expressions, and the saturation-aware inverse."""
+"""Allocation matrix against the octocopter problem's τ expressions, and the saturation-aware inverse."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""Issue 7 item 7: the landing mission flown by the octocopter, and the wind (sitl.wind).
+"""The landing mission flown by the octocopter, and the wind (sitl.wind).
 
 Kept short (the octocopter's 1 kHz loop runs ~10–20× real time): the in-process landing uses a
 shortened scenario 1 (comms loss at 40 s, landing at 45 s); the rest flies seconds, not minutes.

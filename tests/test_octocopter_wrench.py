@@ -1,4 +1,4 @@
-"""The momentum-based wrench observer: its transfer function, its noise, and source 001's experiment."""
+"""The momentum-based wrench observer: its transfer function, its noise, and the problem's experiment."""
 
 import json
 import math

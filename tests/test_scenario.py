@@ -1,4 +1,4 @@
-"""Scenario loading: the standard files load; every kind of bad input names its key (SPEC §3)."""
+"""Scenario loading: the standard files load; every kind of bad input names its key (docs/scenario.md)."""
 
 import copy
 import subprocess

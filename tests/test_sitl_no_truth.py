@@ -1,4 +1,4 @@
-"""The guidance service is the drone's brain: it must never listen to the truth (SPEC §4)."""
+"""The guidance service is the drone's brain: it must never listen to the truth (docs/protocol.md)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The octocopter (seed 001, SPEC §7): a six-degree-of-freedom rigid body with eight rotors.
+"""The octocopter (docs/problem.md; docs/octocopter.md): a six-degree-of-freedom rigid body with eight rotors.
 
 Frames. The seed frame (x north, y east, z up) is left-handed, and a rigid body's cross products and
 rotation matrices are only right in a right-handed frame, so everything in this package works in

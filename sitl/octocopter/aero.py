@@ -1,4 +1,4 @@
-"""Ground and ceiling effect on one rotor (seed 001, Q3), by the method of images.
+"""Ground and ceiling effect on one rotor (docs/problem.md, octocopter Q3), by the method of images.
 
 Ground (Cheeseman & Bennett, 1955), rotor of radius R at height z above a plane:
 

@@ -1,4 +1,4 @@
-"""Rotor geometry, the allocation matrix and its saturation-aware inverse (seed 001, Q1).
+"""Rotor geometry, the allocation matrix and its saturation-aware inverse (docs/problem.md, octocopter Q1).
 
 Body frame FRD (x forward along arm 1, y right, z down). Rotor i sits on the arm at angle α_i from
 body x towards body y, at distance l_i, and pushes with T_i = c_T ω_i² along −z_body. Its moment
@@ -10,7 +10,7 @@ z_body, with s_i = ±1 its spin sign. Source 001's default: α_i = (i − 1)·45
     τz = −Q1 + Q2 − Q3 + Q4 − Q5 + Q6 − Q7 + Q8
 
 so that (u_T, τx, τy, τz)ᵀ = A ω², A = [c_T ··· c_T; −l c_T sin α_i; l c_T cos α_i; s_i c_Q] (the first
-row is c_T for every rotor; the printed matrix of source 001 is garbled there).
+row is c_T for every rotor; the problem's printed matrix is garbled there).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Source 001's wrench-estimator experiment (Q4), re-created in simulation: `roost wrench-demo`.
 
-The vehicle of source 001: nominal (believed) mass 1.5 kg, true mass 1.25 kg, inertia
+The octocopter problem's vehicle (docs/problem.md): nominal (believed) mass 1.5 kg, true mass 1.25 kg, inertia
 diag(1.2416, 1.2416, 2.4832) kg·m² (both), a constant external force of 0.5 N along world x and y
 and 0.2 N·m about the yaw axis, holding a hover with the geometric controller. The observer, which
 uses the nominal mass, sees the mass deficit as a vertical force −(1.5 − 1.25)·g = −2.45 N (NED:

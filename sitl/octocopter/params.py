@@ -1,4 +1,4 @@
-"""The ``drone.octocopter`` block of a scenario: schema, defaults, validation (SPEC §3, §7).
+"""The ``drone.octocopter`` block of a scenario: schema, defaults, validation (docs/scenario.md).
 
 Every key is optional, so ``model: octocopter`` alone is a valid scenario. The defaults describe a
 1.5 kg, 0.5 m-span octocopter with 7-inch propellers:
@@ -6,10 +6,10 @@ Every key is optional, so ``model: octocopter`` alone is a valid scenario. The d
 ============================  ===============  ==================================================
 key                           default          why
 ============================  ===============  ==================================================
-mass                          1.5 kg           source 001's nominal mass
+mass                          1.5 kg           the problem's nominal mass
 inertia                       [0.021, 0.021,   eight 50 g motors on 0.25 m arms (Σ m r² = 0.025
                               0.037] kg·m²     about z, half that about x, y) plus a 0.9 kg core
-frame                         plus             arm 1 along body x (source 001); ``x`` turns every
+frame                         plus             arm 1 along body x (the problem's); ``x`` turns every
                                                arm by 22.5° so body x bisects arms 1 and 8
 arm_length                    0.25 m           adjacent rotor hubs 0.19 m apart > 2 × rotor_radius
 rotor_radius                  0.09 m           7-inch propeller (ground-effect scale R)
@@ -22,7 +22,7 @@ gear_height                   0.1 m            rotor plane above the landing gea
                                                point the judge sees touch down): z/R = 1.1 at
                                                contact, a 5 % ground-effect cushion
 ceiling_k1 / ceiling_k2       16, 0 m          make the ceiling ratio the image-method mirror of
-                                               Cheeseman–Bennett's; source 001 leaves them to tune
+                                               Cheeseman–Bennett's; the problem leaves them to tune
 controller                    geometric        geometric | hierarchical | passivity
 attitude_bandwidth            14 rad/s         natural frequency of the attitude loop, below the
                                                50 rad/s motor bandwidth
@@ -35,7 +35,7 @@ setpoint_filter               40 rad/s         critically damped filter on the g
                                                snap that the desired body rates need
 estimator_order               1                r of (c0/(s + c0))^r
 estimator_c0                  10 rad/s
-rate_hz                       1000             the onboard loop (source 001: 1 ms)
+rate_hz                       1000             the onboard loop (the problem's 1 ms)
 wrench_feedforward            false            subtract the observer's force estimate from the
                                                thrust vector (wind, mass error); the landing
                                                mission's windy scenarios compare both

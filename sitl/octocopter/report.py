@@ -184,7 +184,7 @@ def q4(out: Path, quick: bool) -> dict:
     if not quick:
         runs += [(100, 10.0), (120, 10.0)]
     noise = (0.01, 0.001)  # velocity m/s, gyro rad/s: for the smoothing column only
-    print("Q4  wrench observer, source 001's experiment (true wrench f = (0.5, 0.5, -2.4525) N, τz = 0.2 N·m):")
+    print("Q4  wrench observer, the problem's experiment (true wrench f = (0.5, 0.5, -2.4525) N, τz = 0.2 N·m):")
     print(f"    {'r':>4s} {'c0':>6s} {'t_2% fx':>8s} {'t_2% τz':>8s} {'peak fx/0.5':>11s} {'f̂ at 10 s':>26s} "
           f"{'τ̂z':>7s} {'m̂ kg':>7s} {'σ(f̂x) noisy':>12s}")
     table, series = {}, {}

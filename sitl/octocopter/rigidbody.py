@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-GRAVITY = 9.81  # m/s², the value source 001's numbers use (0.25 kg × 9.81 = 2.45 N)
+GRAVITY = 9.81  # m/s², the value the problem's numbers use (0.25 kg × 9.81 = 2.45 N)
 
 
 def derivative(s, f, tau, fext, m, J, cd):

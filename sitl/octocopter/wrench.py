@@ -1,4 +1,4 @@
-"""Momentum-based external-wrench observer of order r (seed 001, Q4), discrete at the loop rate.
+"""Momentum-based external-wrench observer of order r (octocopter Q4, docs/problem.md), discrete at the loop rate.
 
 Generalised momentum: linear q_l = m v (world NED), angular q_a = J Ω (body). Their model rates are
 q̇_l = m g e3 − f R e3 − m C_d v + f_e and q̇_a = τ − Ω × JΩ + τ_e, with the nominal m and J (the
@@ -6,7 +6,7 @@ observer never knows the true mass). The estimate ŵ = (f̂_e, τ̂_e) follows t
 
     G(s) = c0^r / (s + c0)^r   per channel (unit DC gain, k0 = c0)
 
-realised as a chain of r integrators (source 001):
+realised as a chain of r integrators (as the problem states it):
 
     γ1(k+1) = γ1(k) + K1 (q(k+1) − q(k) − Ts (ŵ(k) + known(k)))
     γi(k+1) = γi(k) + Ki Ts (γ_{i−1}(k) − ŵ(k)),  i = 2..r,   ŵ = γr
@@ -40,7 +40,7 @@ class WrenchObserver:
         self.reset((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0), 0.0, (0.0, 0.0, 0.0))
 
     def reset(self, v, W, R, f, tau):
-        """Start from ŵ = 0 with q(0) the momentum now (source 001 starts the observer before take-off)."""
+        """Start from ŵ = 0 with q(0) the momentum now (the problem starts the observer before take-off)."""
         self.gamma = [[0.0] * 6 for _ in range(self.order)]
         self.q = self._momentum(v, W)
         self.known = self._known(v, W, R, f, tau)
@@ -58,7 +58,7 @@ class WrenchObserver:
     def update(self, v, W, R, f, tau):
         """One sample: v (NED), Ω (body), R now, and the rotor thrust f and torque τ now.
 
-        Forward Euler as in source 001: the interval's known rate is the previous sample's.
+        Forward Euler as the problem states it: the interval's known rate is the previous sample's.
         """
         q = self._momentum(v, W)
         g, K, dt, known = self.gamma, self.K, self.dt, self.known

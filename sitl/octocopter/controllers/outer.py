@@ -2,7 +2,7 @@
 
 F is the force the rotors should produce, world NED; the thrust acts along −b3, so b3_d = −F/|F|.
 Its first two time derivatives give the desired body rate Ω_d and angular acceleration Ω̇_d
-analytically (Lee, Leok, McClamroch 2010, §IV): nothing is differentiated numerically here.
+analytically (Lee, Leok, McClamroch 2010, section IV): nothing is differentiated numerically here.
 
 * Acceleration mode (the guidance's setpoint a, already smooth, see :mod:`.setpoint`):
   F = m (a − g e3) − f̂, Ḟ = m ȧ, F̈ = m ä. No drag compensation: the guidance law plans with the
