@@ -7,6 +7,7 @@ COPY roost ./roost
 COPY sitl ./sitl
 COPY guidance_service ./guidance_service
 COPY gcs ./gcs
+COPY harness ./harness
 COPY scenarios ./scenarios
 RUN pip install --no-cache-dir .
 CMD ["roost", "--help"]

@@ -1,9 +1,9 @@
-"""Speed of the in-process closed loop (roost.closedloop.run): sim seconds per wall second.
+"""Speed of the in-process closed loop (harness.closedloop.run): sim seconds per wall second.
 
 Baselines measured in the same run, on the same scenario and machine:
 - the drone world alone (sitl.world.DroneWorld.advance with a fixed hover command, no guidance, no
   aircraft): what the physics, sensors and judge cost by themselves;
-- the P5 tracking simulation (roost.tracking.simulate): truth + sampled filter + law, no mission logic.
+- the P5 tracking simulation (harness.tracking.simulate): truth + sampled filter + law, no mission logic.
 The closed loop's factor is printed against real time (1×) and as a ratio to each baseline.
 
     .venv/bin/python bench/bench_closedloop.py [--scenario scenarios/scenario1.yaml] [--seeds 3]
@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from roost import closedloop, scenario, tracking
+from harness import closedloop, tracking
+from roost import scenario
 from sitl.world import DroneWorld
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -75,9 +76,9 @@ def main() -> None:
     loop, world, track = sim / wall, w_sim / w_wall, t_sim / t_wall
     print(f"scenario {scn.name}, seeds {seeds[0]}..{seeds[-1]}, outcomes {outcomes}, "
           f"{sim:.1f} sim s in {wall:.2f} wall s")
-    print(f"closed loop (roost.closedloop.run):      {loop:8.1f}x real time")
+    print(f"closed loop (harness.closedloop.run):      {loop:8.1f}x real time")
     print(f"baseline, drone world alone:             {world:8.1f}x real time  -> closed loop / world    = {loop / world:.3f}")
-    print(f"baseline, P5 tracking (roost.tracking):  {track:8.1f}x real time  -> closed loop / tracking = {loop / track:.3f}")
+    print(f"baseline, P5 tracking (harness.tracking):  {track:8.1f}x real time  -> closed loop / tracking = {loop / track:.3f}")
 
 
 if __name__ == "__main__":

@@ -23,7 +23,8 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from guidance_service import estimation
-from roost import circle, historyio, montecarlo, scenario
+from harness import montecarlo
+from roost import circle, historyio, scenario
 from sitl import history
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -1,7 +1,7 @@
 """Scenario 3 through faulty links: how many seeds land, and what the faults cost, against the same
 seeds without faults measured in this run.
 
-In-process (roost.faultloop: the processes' datagram protocol through the relay's seeded FaultQueue on
+In-process (harness.faultloop: the processes' datagram protocol through the relay's seeded FaultQueue on
 a virtual wall clock) for the seed sweep; ``--real N`` also flies N seeds as `roost up --link-faults`
 through the real UDP relays (slow: every tick pays the relay's delay in wall time).
 
@@ -20,8 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from roost import closedloop, faultloop, scenario
-from roost.relay import FaultSpec
+from harness import closedloop, faultloop
+from roost import scenario
+from harness.relay import FaultSpec
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT = "loss=0.2,dup=0.05,reorder=0.1,delay=0.01,jitter=0.005"
@@ -71,7 +72,7 @@ def main() -> int:
             with tempfile.TemporaryDirectory() as d:
                 summary = Path(d) / "s.json"
                 t0 = time.perf_counter()
-                subprocess.run([sys.executable, "-m", "roost.cli", "up", args.scenario, "--seed", str(seed),
+                subprocess.run([sys.executable, "-m", "harness.cli", "up", args.scenario, "--seed", str(seed),
                                 "--link-faults", args.faults, "--summary", str(summary), "--run-dir", d,
                                 "--free-ports"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                 s = json.loads(summary.read_text()) if summary.exists() else {}

@@ -1,7 +1,7 @@
 """Speed of the SITL as processes: `roost up SCENARIO --speedup max` real-time factor, per-tick costs.
 
 Baseline measured in the same run, on the same scenario, seed and machine: the in-process closed loop
-(roost.closedloop.run), which does the same maths without sockets. The processes' factor is printed
+(harness.closedloop.run), which does the same maths without sockets. The processes' factor is printed
 against real time (1×; done-when: ≥ 20, aim 50) and as a ratio to that baseline, with each process's
 own cost per control tick (from its stats/<process>: busy = working, not waiting; cpu = process
 CPU time including Zenoh's threads).
@@ -20,14 +20,15 @@ import tempfile
 import time
 from pathlib import Path
 
-from roost import closedloop, scenario
+from harness import closedloop
+from roost import scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def roost_up(path: Path, out: Path) -> dict:
     exe = Path(sys.executable).with_name("roost")
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "roost.cli"]
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "harness.cli"]
     cmd += ["up", str(path), "--speedup", "max", "--free-ports", "--summary", str(out / "summary.json"),
             "--run-dir", str(out / "run")]
     res = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, ROOST_RUN=f"bench-{os.getpid()}"))

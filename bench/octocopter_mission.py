@@ -18,7 +18,8 @@ import dataclasses
 
 import numpy as np
 
-from roost import closedloop, scenario
+from harness import closedloop
+from roost import scenario
 from roost.pointmass import PointMass
 from sitl.octocopter import vehicle as vehicle_mod
 from sitl.world import DroneWorld

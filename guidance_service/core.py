@@ -1,6 +1,6 @@
 """The guidance service's brain, without I/O: history, comms-loss detection, estimate, filter, landing.
 
-The service process (service.py) and the in-process closed loop (roost/closedloop.py) feed it the
+The service process (service.py) and the in-process closed loop (harness/closedloop.py) feed it the
 same decoded messages in the same order at each control tick:
 
     core.on_aircraft_heartbeat(t) / core.on_aircraft_sample(t, t_sample, y)   # from sysid 2

@@ -1,6 +1,6 @@
 """`roost-guidance`: the guidance service process (docs/protocol.md). A shell around guidance_service.core.
 
-No maths here: it decodes MAVLink, feeds GuidanceCore in the order of roost.closedloop.run, and puts
+No maths here: it decodes MAVLink, feeds GuidanceCore in the order of harness.closedloop.run, and puts
 the core's answers on the wire and on Zenoh.
 
 - As 1/191 (MAV_TYPE_ONBOARD_CONTROLLER) it sends HEARTBEAT to the drone SITL (--drone-udp) until

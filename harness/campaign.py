@@ -15,7 +15,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from roost import closedloop
+from harness import closedloop
 from roost.scenario import Scenario
 
 

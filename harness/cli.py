@@ -15,12 +15,12 @@ from roost.errors import InputError
 
 # command -> "module:function"; the function takes the parsed namespace and returns an exit status.
 _HANDLERS = {
-    "up": "roost.launch:cmd_up",
-    "history": "roost.commands:cmd_history",
-    "estimate": "roost.commands:cmd_estimate",
-    "montecarlo": "roost.commands:cmd_montecarlo",
-    "campaign": "roost.commands:cmd_campaign",
-    "report": "gcs.report:cmd_report",
+    "up": "harness.launch:cmd_up",
+    "history": "harness.commands:cmd_history",
+    "estimate": "harness.commands:cmd_estimate",
+    "montecarlo": "harness.commands:cmd_montecarlo",
+    "campaign": "harness.commands:cmd_campaign",
+    "report": "harness.report:cmd_report",
     "monitor": "gcs.monitor:cmd_monitor",
     "plot": "gcs.plots:cmd_plot",
     "wrench-demo": "sitl.octocopter.demo:cmd_wrench_demo",

@@ -59,7 +59,8 @@ def cmd_estimate(args) -> int:
 
 
 def cmd_montecarlo(args) -> int:
-    from roost import montecarlo, scenario
+    from harness import montecarlo
+    from roost import scenario
 
     scn = scenario.load(args.scenario)
     summary, spent = montecarlo.run(scn, args.runs, clock=time.perf_counter)
@@ -78,7 +79,8 @@ def cmd_montecarlo(args) -> int:
 
 
 def cmd_campaign(args) -> int:
-    from roost import campaign, scenario
+    from harness import campaign
+    from roost import scenario
 
     scn = scenario.load(args.scenario)
     stats = campaign.campaign(scn, args.runs, jobs=args.jobs)

@@ -1,5 +1,5 @@
-"""The SITL's lockstep over faulty links, in-process: the closed loop of roost.closedloop with every
-MAVLink datagram the processes exchange passed through roost.relay.FaultQueue, on a virtual wall
+"""The SITL's lockstep over faulty links, in-process: the closed loop of harness.closedloop with every
+MAVLink datagram the processes exchange passed through harness.relay.FaultQueue, on a virtual wall
 clock, so that loss, duplication, reordering and delay act as they do between the real processes.
 
 What it models, datagram by datagram, is the processes' protocol (sitl/drone.py,
@@ -16,7 +16,7 @@ guidance_service/service.py), not a simplification of it:
 
 The virtual wall clock advances only by link delays and the drone's waits (computation is free), so
 ``Result.wall_waited`` is what the faults cost in wall time, and the outcome is a pure function of
-(scenario, seed, fault spec). With no faults it flies exactly roost.closedloop.run.
+(scenario, seed, fault spec). With no faults it flies exactly harness.closedloop.run.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ import numpy as np
 from guidance_service.core import GuidanceConfig, GuidanceCore
 from roost import rng, wire
 from roost.frames import local_frame
-from roost.relay import FaultQueue, FaultSpec
+from harness.relay import FaultQueue, FaultSpec
 from roost.scenario import Scenario
 from sitl.aircraft_sim import AircraftSim, Heartbeat
 from sitl.judge import Verdict

@@ -32,7 +32,7 @@ from guidance_service.journal import JOURNAL_NAME
 from roost import proc, scenario, signing
 from roost.bus import Bus, open_router
 from roost.errors import InputError
-from roost.relay import FaultSpec, UdpRelay
+from harness.relay import FaultSpec, UdpRelay
 from roost.udp import free_port, parse_endpoint
 
 # name -> (console script, module), in start order: the drone last, it waits for the others.
@@ -279,7 +279,7 @@ def cmd_up(args) -> int:
             argvs[name] = script(exe, module) + common + extra
             group.start(name, argvs[name], env)
         if getattr(args, "monitor", False):
-            group.start("monitor", script("roost", "roost.cli") + ["monitor", "--zenoh", ep.zenoh, "--run", run],
+            group.start("monitor", script("roost", "harness.cli") + ["monitor", "--zenoh", ep.zenoh, "--run", run],
                         console=True)
         def restart(name: str) -> bool:
             # Supervision: a guidance service that dies mid-run comes back from its journal; the

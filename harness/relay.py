@@ -5,7 +5,7 @@ decisions drawn from one ``numpy`` generator), so the very same model runs in tw
 
 - :class:`UdpRelay`, a thread that sits between two endpoints of a real link (``roost up
   --link-faults``, tests), in wall seconds;
-- the in-process closed loop (``roost.closedloop.run(..., faults=...)``), in sim seconds.
+- the in-process closed loop (``harness.closedloop.run(..., faults=...)``), in sim seconds.
 
 Per datagram: it is lost with probability ``loss``; otherwise it goes out after ``delay`` +
 U(−``jitter``, +``jitter``) (never negative), plus, with probability ``reorder``, an extra U(0,

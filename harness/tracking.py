@@ -6,7 +6,7 @@ physics rate), its sampled Kalman filter on GPS fixes at ``gps.rate_hz`` (guidan
 and the guidance law u = u0 + F(X̂ − X_l), |u| ≤ accel_limit (guidance_service.guidance), held over
 each control period. The guidance tracks the landing point X_l of the circle ``q_used``; the errors
 are measured against the true landing point. There is no landing logic here (that is the mission,
-roost.closedloop): this is the problem set's "approach the landing point and stay on it".
+harness.closedloop): this is the problem set's "approach the landing point and stay on it".
 
 The random streams are the drone world's (sitl.world): "drone.initial" (r(0) ~ N(r̂(0), P_r(0)), then
 v(0)), "drone.process" and "drone.gps", so a seed means the same initial state and noise everywhere.

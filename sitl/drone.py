@@ -1,6 +1,6 @@
 """`roost-drone`: the drone SITL process (docs/protocol.md). A shell around sitl.world.DroneWorld.
 
-It owns the sim clock and runs the lockstep schedule of roost.closedloop.run, one control tick k at
+It owns the sim clock and runs the lockstep schedule of harness.closedloop.run, one control tick k at
 sim time t at a time:
 
 1. publish `clock` {t, tick: k} (at the ticks where the aircraft has something due, and at 10 Hz of

@@ -16,4 +16,4 @@ def scenario1():
 def roost_cmd() -> list[str]:
     """The `roost` console script of the environment running the tests."""
     exe = Path(sys.executable).with_name("roost")
-    return [str(exe)] if exe.exists() else [sys.executable, "-m", "roost.cli"]
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "harness.cli"]

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from guidance_service.core import GuidanceConfig
-from roost import campaign, closedloop, scenario
+from harness import campaign, closedloop
+from roost import scenario
 from tests.conftest import SCENARIOS
 
 

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from guidance_service import estimation
-from roost import circle, cli, historyio, montecarlo, scenario
+from harness import cli, montecarlo
+from roost import circle, historyio, scenario
 from sitl import history
 from tests.conftest import SCENARIOS, roost_cmd
 

@@ -9,7 +9,8 @@ from scipy import linalg, stats
 from scipy.optimize import least_squares
 
 from guidance_service import estimation
-from roost import circle, montecarlo, scenario
+from harness import montecarlo
+from roost import circle, scenario
 from sitl import history
 from tests.conftest import SCENARIOS
 

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from guidance_service import core as core_module
-from roost import closedloop, scenario
+from harness import closedloop
+from roost import scenario
 from tests.conftest import SCENARIOS
 
 

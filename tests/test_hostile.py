@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from roost import closedloop, scenario, signing, tlog, udp, wire
+from harness import closedloop
+from roost import scenario, signing, tlog, udp, wire
 from tests.reliability_support import pid_of, udp_ports
 from tests.sitl_support import SITL_SCENARIOS, RoostUp, free_env
 

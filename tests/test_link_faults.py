@@ -1,6 +1,6 @@
 """Lossy, duplicating, reordering links: the mission still lands, and the history keeps each sample once.
 
-In-process (roost.faultloop: the processes' protocol on a virtual wall clock through the relay's
+In-process (harness.faultloop: the processes' protocol on a virtual wall clock through the relay's
 FaultQueue) for a few seeds, and one real `roost up --link-faults` run through the UDP relays. The
 20-seed figure of the done-when is printed by bench/bench_link_faults.py."""
 
@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import pytest
 
-from roost import closedloop, faultloop, scenario
-from roost.relay import FaultSpec
+from harness import closedloop, faultloop
+from roost import scenario
+from harness.relay import FaultSpec
 from tests.conftest import SCENARIOS
 from tests.sitl_support import SITL_SCENARIOS, RoostUp
 

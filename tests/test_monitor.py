@@ -159,14 +159,15 @@ def test_the_most_recently_heard_run_is_shown():
     (["--run", "a/b"], "--run"),
 ])
 def test_bad_monitor_options_are_one_line_and_exit_2(argv, needle, capsys):
-    from roost import cli
+    from harness import cli
     assert cli.main(["monitor", "--plain", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0] and err[0].startswith("roost monitor: error:")
 
 
 def test_no_router_within_the_duration_is_exit_1(capsys):
-    from roost import cli, udp
+    from harness import cli
+    from roost import udp
     port = udp.free_port(kind=1)
     assert cli.main(["monitor", "--plain", "--zenoh", f"tcp/127.0.0.1:{port}", "--duration", "0.6"]) == 1
     assert "no Zenoh router" in capsys.readouterr().err

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 import yaml
 
-from roost import closedloop, rng, scenario
+from harness import closedloop
+from roost import rng, scenario
 from roost.pointmass import PointMass
 from roost.scenario import ScenarioError
 from sitl import wind

@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from roost import cli, rng
+from harness import cli
+from roost import rng
 from sitl.octocopter import demo
 from sitl.octocopter.rigidbody import GRAVITY
 from sitl.octocopter.wrench import WrenchObserver, gains

@@ -2,7 +2,7 @@
 
 import pytest
 
-from roost import cli
+from harness import cli
 
 
 @pytest.mark.parametrize("setup, message", [

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from roost.errors import InputError
-from roost.relay import FaultQueue, FaultSpec, UdpRelay
+from harness.relay import FaultQueue, FaultSpec, UdpRelay
 
 
 def test_spec_parses_the_cli_syntax():

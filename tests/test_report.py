@@ -7,8 +7,7 @@ import pytest
 
 from guidance_service import error_analysis as ea
 from guidance_service import guidance, kalman
-from gcs import report
-from roost import cli
+from harness import cli, report
 from roost.pointmass import PointMass
 
 ROOT = Path(__file__).resolve().parent.parent

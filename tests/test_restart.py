@@ -8,7 +8,8 @@ import pytest
 
 from guidance_service import journal
 from guidance_service.core import GuidanceConfig, GuidanceCore
-from roost import closedloop, scenario, wire
+from harness import closedloop
+from roost import scenario, wire
 from roost.frames import local_frame
 from sitl import history
 from tests.reliability_support import journal_samples, kill_guidance_at

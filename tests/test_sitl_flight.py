@@ -13,7 +13,8 @@ import time
 
 import pytest
 
-from roost import closedloop, scenario, udp, wire
+from harness import closedloop
+from roost import scenario, udp, wire
 from tests.conftest import SCENARIOS, roost_cmd
 from tests.sitl_support import (SITL_SCENARIOS, GroundStation, RoostUp, free_env, hostile_datagrams, pids_with,
                                 send_while)

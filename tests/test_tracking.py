@@ -8,7 +8,7 @@ import pytest
 
 from guidance_service import error_analysis as ea
 from guidance_service import guidance
-from roost import tracking
+from harness import tracking
 from roost.errors import InputError
 from roost.pointmass import PointMass
 
