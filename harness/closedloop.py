@@ -71,6 +71,50 @@ class Result:
         }
 
 
+@dataclass
+class Tick:
+    """What the drone SITL hands the guidance service at one control tick."""
+
+    t: float
+    aircraft: list                 # the aircraft's broadcasts due at t (samples and heartbeats)
+    battery_low: bool              # the battery-low event fires at this tick
+    fix: np.ndarray | None         # the GPS fix of this tick, if one is due
+
+
+def fly(world: DroneWorld, aircraft: AircraftSim, step) -> Verdict:
+    """The SITL's lockstep schedule, tick by tick, until the judge's verdict.
+
+    At each control tick: the aircraft's due broadcasts, the battery event, the GPS fix (in this
+    order: the world's random streams are drawn in it), then ``step(tick)`` — the setpoint for the
+    tick, or None when none arrived (the world's failsafe flies) — then one control period of physics.
+    """
+    while True:
+        t = world.t
+        tick = Tick(t, list(aircraft.due(t)), world.battery_low_due(), world.gps_fix())
+        u = step(tick)
+        if u is not None:
+            world.command(u, t)
+        verdict = world.advance()
+        if verdict is not None:
+            return verdict
+
+
+def feed(core: GuidanceCore, frame, t: float, aircraft: list, battery_low: bool, fix) -> np.ndarray:
+    """The guidance service's side of one tick, in its order: aircraft broadcasts, battery event, GPS
+    fix ``(t_fix, position)`` already on the wire's grid, then the guidance tick. Returns the setpoint
+    as it crosses the wire."""
+    for m in aircraft:
+        if isinstance(m, Heartbeat):
+            core.on_aircraft_heartbeat(t)
+        else:
+            core.on_aircraft_sample(t, *wire.quantize_aircraft_sample(frame, m.t, m.y))
+    if battery_low:
+        core.on_battery_low(t)
+    if fix is not None:
+        core.on_gps(*fix)
+    return wire.quantize_accel(core.tick(t))
+
+
 def run(scn: Scenario, seed: int | None = None, *, record: bool = False) -> Result:
     seed = scn.seed if seed is None else int(seed)
     frame = local_frame(scn.origin)
@@ -78,31 +122,22 @@ def run(scn: Scenario, seed: int | None = None, *, record: bool = False) -> Resu
     aircraft = AircraftSim(scn, seed)
     core = GuidanceCore(GuidanceConfig.from_scenario(scn))
     trace = Trace() if record else None
-    t_battery = None
-    start = time.perf_counter()
-    while True:
-        t = world.t
-        for m in aircraft.due(t):
-            if isinstance(m, Heartbeat):
-                core.on_aircraft_heartbeat(t)
-            else:
-                ts, y = wire.quantize_aircraft_sample(frame, m.t, m.y)
-                core.on_aircraft_sample(t, ts, y)
-        if world.battery_low_due():
-            t_battery = t
-            core.on_battery_low(t)
-        fix = world.gps_fix()
-        if fix is not None:
-            core.on_gps(t, wire.quantize_position(frame, fix))
-        u = core.tick(t)
-        world.command(wire.quantize_accel(u), t)
+    t_battery = []
+
+    def step(tick: Tick) -> np.ndarray:
+        if tick.battery_low:
+            t_battery.append(tick.t)
+        fix = None if tick.fix is None else (tick.t, wire.quantize_position(frame, tick.fix))
+        u = feed(core, frame, tick.t, tick.aircraft, tick.battery_low, fix)
         if trace is not None:
-            _record(trace, t, world, core, u)
-        verdict = world.advance()
-        if verdict is not None:
-            core.on_landed(verdict.t)
-            break
-    return Result(scn.name, seed, verdict, core, t_battery, time.perf_counter() - start, trace)
+            _record(trace, tick.t, world, core, u)
+        return u
+
+    start = time.perf_counter()
+    verdict = fly(world, aircraft, step)
+    core.on_landed(verdict.t)
+    return Result(scn.name, seed, verdict, core, t_battery[0] if t_battery else None,
+                  time.perf_counter() - start, trace)
 
 
 def _record(trace: Trace, t: float, world: DroneWorld, core: GuidanceCore, u: np.ndarray) -> None:

@@ -27,15 +27,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from guidance_service.core import GuidanceConfig, GuidanceCore
+from harness import closedloop
+from harness.relay import FaultQueue, FaultSpec
 from roost import rng, wire
 from roost.frames import local_frame
-from harness.relay import FaultQueue, FaultSpec
 from roost.scenario import Scenario
 from sitl.aircraft_sim import AircraftSim, Heartbeat
+from sitl.drone import MARKER_RETRY, STATUS_PERIOD, build_parser as _drone_parser
 from sitl.judge import Verdict
 from sitl.world import DroneWorld
-
-from sitl.drone import MARKER_RETRY, STATUS_PERIOD, build_parser as _drone_parser
 
 
 def drone_timeouts() -> tuple[float, float]:
@@ -83,21 +83,9 @@ class _Guidance:
         if t < self.t:
             return None
         self.t = t
-        c = self.core
-        for m in self.aircraft:
-            if isinstance(m, Heartbeat):
-                c.on_aircraft_heartbeat(t)
-            else:
-                self.samples_delivered.append(m.t)
-                c.on_aircraft_sample(t, *wire.quantize_aircraft_sample(self.frame, m.t, m.y))
-        self.aircraft.clear()
-        if self.battery_low:
-            c.on_battery_low(t)
-            self.battery_low = False
-        if self.fix is not None:
-            c.on_gps(*self.fix)
-            self.fix = None
-        self.answer = wire.quantize_accel(c.tick(t))
+        self.samples_delivered += [m.t for m in self.aircraft if not isinstance(m, Heartbeat)]
+        self.answer = closedloop.feed(self.core, self.frame, t, self.aircraft, self.battery_low, self.fix)
+        self.aircraft, self.battery_low, self.fix = [], False, None
         return t, self.answer
 
 
@@ -119,15 +107,17 @@ def run(scn: Scenario, faults: FaultSpec, seed: int | None = None, *, command_ti
     low = False
     lost = False
     missing = ticks = 0
-    start = time.perf_counter()
-    while True:
-        t = world.t
-        for m in aircraft.due(t):
+
+    def step(tick: closedloop.Tick) -> np.ndarray | None:
+        """The drone's side of the tick over the faulty links: send, then wait for the setpoint."""
+        nonlocal w, next_status, low, lost, missing, ticks
+        t = tick.t
+        for m in tick.aircraft:
             air.push(w, m)
-        if world.battery_low_due():
+        if tick.battery_low:
             low = True
             up.push(w, ("battery", True))
-        up.push(w, ("tick", t, world.gps_fix()))
+        up.push(w, ("tick", t, tick.fix))
         if t + 1e-9 >= next_status:
             up.push(w, ("battery", low))
             while next_status <= t + 1e-9:
@@ -153,16 +143,13 @@ def run(scn: Scenario, faults: FaultSpec, seed: int | None = None, *, command_ti
             due = [d for d in (air.next_due(), up.next_due(), down.next_due()) if d is not None and d > w]
             w = min([retry, deadline] + due)
         ticks += 1
-        if u is not None:
-            world.command(u, t)
-            lost = False
-        else:
-            missing += 1
-            lost = True
-        verdict = world.advance()
-        if verdict is not None:
-            core.on_landed(verdict.t)
-            break
+        lost = u is None
+        missing += lost
+        return u
+
+    start = time.perf_counter()
+    verdict = closedloop.fly(world, aircraft, step)
+    core.on_landed(verdict.t)
     links = {"aircraft": dict(air.counts), "drone_to_guidance": dict(up.counts), "guidance_to_drone": dict(down.counts)}
     return Result(scn.name, seed, verdict, core, w, ticks, missing, links, guidance.samples_delivered,
                   time.perf_counter() - start)
