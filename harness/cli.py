@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.metadata
 import sys
 
 from roost.errors import InputError
@@ -25,6 +26,13 @@ _HANDLERS = {
     "plot": "gcs.plots:cmd_plot",
     "wrench-demo": "sitl.octocopter.demo:cmd_wrench_demo",
 }
+
+
+def _version() -> str:
+    try:
+        return importlib.metadata.version("roost")
+    except importlib.metadata.PackageNotFoundError:   # run from a checkout that was never installed
+        return "unknown"
 
 
 def _speedup(text: str) -> float:
@@ -51,6 +59,7 @@ def _positive_int(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="roost", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"roost {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("up", help="run a scenario as separate processes over MAVLink/UDP and Zenoh")
@@ -62,9 +71,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="override the scenario's seed")
     p.add_argument("--monitor", action="store_true", help="open the live monitor too")
     p.add_argument("--link-faults", metavar="FAULTS", help="inject loss/duplication/reordering/delay on links")
-    p.add_argument("--zenoh", metavar="ENDPOINT", default="tcp/127.0.0.1:7447", help="router endpoint")
+    p.add_argument("--zenoh", metavar="ENDPOINT", help="router endpoint (env ROOST_ZENOH; defaults: README)")
+    for flag, what in (("--guidance-udp", "the guidance service listens for the aircraft"),
+                       ("--drone-udp", "the drone SITL listens for the guidance service"),
+                       ("--gcs-udp", "both vehicles send ground-station traffic")):
+        env = "ROOST_" + flag[2:].replace("-", "_").upper()
+        p.add_argument(flag, metavar="HOST:PORT", help=f"where {what} (env {env}; defaults: README)")
     p.add_argument("--free-ports", action="store_true",
-                   help="give every link a free port (runs and tests that coexist); else ROOST_* or the defaults")
+                   help="give every link not named above a free port (runs and tests that coexist)")
 
     p = sub.add_parser("history", help="write the noisy history the aircraft will broadcast")
     p.add_argument("scenario")

@@ -52,16 +52,21 @@ class Endpoints:
     gcs_udp: str
 
     @classmethod
-    def choose(cls, zenoh: str, free: bool) -> "Endpoints":
-        if free:
-            udp = [f"127.0.0.1:{free_port()}" for _ in range(3)]
-            return cls(f"tcp/127.0.0.1:{free_port(kind=1)}", *udp)
-        if zenoh == proc.DEFAULTS["zenoh"]:
-            zenoh = proc.env_or("zenoh", zenoh)
+    def choose(cls, zenoh: str | None, free: bool, **given: str | None) -> "Endpoints":
+        """Each link's endpoint: the command line's (``given``: guidance_udp, drone_udp, gcs_udp), else a
+        free port with ``free``, else ROOST_*, else the default. Checked here, so a bad one fails before
+        any child starts."""
+        if zenoh is None:
+            zenoh = f"tcp/127.0.0.1:{free_port(kind=1)}" if free else proc.env_or("zenoh", proc.DEFAULTS["zenoh"])
         udp = []
         for name in ("guidance_udp", "drone_udp", "gcs_udp"):
-            value = proc.env_or(name, proc.DEFAULTS[name])
-            parse_endpoint(value, f"--{name.replace('_', '-')} (env {proc.ENV[name]})")   # fail here, not in a child
+            flag = f"--{name.replace('_', '-')}"
+            value, where = given.get(name), flag
+            if value is None and free:
+                value = f"127.0.0.1:{free_port()}"
+            elif value is None:
+                value, where = proc.env_or(name, proc.DEFAULTS[name]), f"{flag} (env {proc.ENV[name]})"
+            parse_endpoint(value, where)
             udp.append(value)
         return cls(zenoh, *udp)
 
@@ -240,7 +245,8 @@ def cmd_up(args) -> int:
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     run = _run_name(os.environ.get("ROOST_RUN") or f"{scn.name}-{stamp}-{os.getpid()}")
     run_dir = Path(args.run_dir) if args.run_dir else Path("runs") / f"{scn.name}-{stamp}"
-    ep = Endpoints.choose(args.zenoh, getattr(args, "free_ports", False))
+    ep = Endpoints.choose(args.zenoh, getattr(args, "free_ports", False),
+                          **{name: getattr(args, name, None) for name in ("guidance_udp", "drone_udp", "gcs_udp")})
     try:
         run_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
