@@ -31,10 +31,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from guidance_service import estimation, guidance, landing
+from guidance_service import estimation, guidance, landing, loiter_fit
 from guidance_service.error_analysis import predicted_miss_sigma
 from guidance_service.kalman import KalmanFilter
-from roost import circle
 from roost.pointmass import PointMass
 from roost.scenario import Scenario
 
@@ -51,7 +50,7 @@ OFF_PAD_TIME = 1.0         # s: a horizontal speed error counts as the offset it
 
 @dataclass(frozen=True)
 class GuidanceConfig:
-    noise_std: np.ndarray        # σ of the aircraft's broadcast (x, y, z, ψ)
+    noise_std: np.ndarray        # σ of the aircraft's broadcast (x, y, z, ψ[, v_x, v_y, v_z])
     drag: float
     accel_noise_density: float
     accel_limit: float
@@ -65,6 +64,7 @@ class GuidanceConfig:
     sigma_max: float = math.inf      # m, filter position σ above which the landing waits (see above)
     resume_fraction: float = 0.4
     wait_margin: float = 3.0
+    estimator: str = "auto"          # the loiter model fitted to the history (guidance_service.loiter_fit)
 
     @classmethod
     def from_scenario(cls, scn: Scenario) -> "GuidanceConfig":
@@ -80,6 +80,7 @@ class GuidanceConfig:
                                           approach_height=approach,
                                           descent_rate=sink * scn.mission.max_touchdown_speed),
             sigma_max=SIGMA_PAD_FRACTION * scn.aircraft.pad_radius,
+            estimator=scn.guidance.estimator,
         )
 
 
@@ -102,7 +103,8 @@ class GuidanceCore:
         self.samples: dict[int, np.ndarray] = {}     # key: sample time in ms (duplicates dropped)
         self.t_last_aircraft: float | None = None
         self.t_comms_lost: float | None = None
-        self.fit: estimation.CircleFit | None = None
+        self.fit: loiter_fit.LoiterFit | None = None
+        self.selection: loiter_fit.Selection | None = None   # every candidate's fit, with "auto"
         self._fit_count = 0
         self.t_battery_low: float | None = None
         self.predicted_sigma: float | None = None
@@ -119,7 +121,10 @@ class GuidanceCore:
 
     def on_aircraft_sample(self, t: float, t_sample: float, y) -> None:
         y = np.asarray(y, float)
-        if y.shape != (4,) or not np.all(np.isfinite(y)) or not math.isfinite(t_sample) or t_sample > t + 1.0:
+        n = self.cfg.noise_std.size          # the channels the estimator uses: 4, or 7 with the velocity
+        if y.ndim == 1 and y.size >= n:
+            y = y[:n]
+        if y.shape != (n,) or not np.all(np.isfinite(y)) or not math.isfinite(t_sample) or t_sample > t + 1.0:
             self.rejected_samples += 1
             return
         self._heard(t)
@@ -158,13 +163,13 @@ class GuidanceCore:
             if self.fit is None and len(self.samples) != self._fit_count:
                 self._estimate(t)
             if self.fit is not None:
-                plan = self.lander.start_landing(t, self.kf.x, self.fit.q)
+                plan = self.lander.start_landing(t, self.kf.x, self.fit)
                 td = self.lander.planned_touchdown
-                self.predicted_sigma = predicted_miss_sigma(self.fit.q, self.fit.cov, td)
+                self.predicted_sigma = predicted_miss_sigma(self.fit.q, self.fit.cov, td, self.fit.model)
                 self._event(t, "landing", f"rendezvous planned: T={plan.horizon:.1f} s, touchdown at "
                                           f"t={td:.1f} s, predicted miss sigma {self.predicted_sigma:.2f} m")
-        elif self.fit is not None and self.lander.q is not None and self.lander.q is not self.fit.q:
-            self.lander.q = self.fit.q   # a late sample refined the estimate: follow it
+        elif self.fit is not None and self.lander.path is not None and self.lander.path is not self.fit:
+            self.lander.path = self.fit   # a late sample refined the estimate: follow it
         self.u = self.lander.command(t, self.kf.x)
         return self.u
 
@@ -175,8 +180,8 @@ class GuidanceCore:
         # In the descent, being off the predicted pad counts like uncertainty (after a restart or a
         # failsafe the drone may be far behind it): going down is for over the pad, at its speed.
         off = 0.0
-        if self.lander.phase == landing.DESCENT and self.lander.q is not None:
-            pad, vel, _ = circle.state_at(self.lander.q, t)
+        if self.lander.phase == landing.DESCENT and self.lander.path is not None:
+            pad, vel, _ = self.lander.path.state_at(t)
             off = max(float(np.linalg.norm(self.kf.x[:2] - pad[:2])),
                       float(np.linalg.norm(self.kf.x[3:5] - vel[:2])) * OFF_PAD_TIME)
         worst = max(sigma, off)
@@ -212,13 +217,19 @@ class GuidanceCore:
         ts = np.array(keys, float) / 1000.0
         Y = np.array([self.samples[k] for k in keys])
         try:
-            self.fit = estimation.fit(ts, Y, self.cfg.noise_std)
+            self.fit, self.selection = loiter_fit.estimate(ts, Y, self.cfg.noise_std, self.cfg.estimator)
         except estimation.EstimationError as exc:
             self._event(t, "estimate_failed", str(exc))
             return
-        s = self.fit.std
-        self._event(t, "estimate", f"circle estimated from {len(keys)} samples: rho={self.fit.q[5]:.1f}"
-                                   f"+-{s[5]:.1f} m, v={self.fit.q[4]:.2f}+-{s[4]:.2f} m/s")
+        f, s = self.fit, self.fit.std
+        text = (f"{f.model} estimated from {len(keys)} samples: rho={f.q[5]:.1f}+-{s[5]:.1f} m, "
+                f"v={f.q[4]:.2f}+-{s[4]:.2f} m/s")
+        if f.q.size == 8:
+            text += f", wind=({f.q[6]:.2f}, {f.q[7]:.2f})+-({s[6]:.2f}, {s[7]:.2f}) m/s"
+        if self.selection is not None:
+            text += " (" + ", ".join(f"{k} chi2={v.chi2:.0f}" for k, v in self.selection.fits.items()) + \
+                f"; {loiter_fit.CRITERION} chose {f.model})"
+        self._event(t, "estimate", text)
 
     def _event(self, t: float, name: str, text: str) -> None:
         self.events.append(Event(t, name, text))
@@ -230,6 +241,8 @@ class GuidanceCore:
             return None
         out = self.fit.as_dict()
         out.update(t=t, residual_rms=self.fit.residual_rms.tolist(), samples=self._fit_count)
+        if self.selection is not None:
+            out["selection"] = self.selection.as_dict()
         return out
 
     def nav_message(self, t: float) -> dict:
@@ -242,9 +255,9 @@ class GuidanceCore:
                # comms state for the ground station, which hears the aircraft only through us
                "t_last_aircraft": self.t_last_aircraft, "t_comms_lost": self.t_comms_lost,
                "samples": len(self.samples)}
-        if self.lander.q is not None:
-            pos, vel, _ = circle.kinematics(self.lander.q, [t])
-            pad = pos[0] + [0.0, 0.0, self.cfg.landing.pad_offset]
-            out.update(pad=pad.tolist(), pad_velocity=vel[0].tolist(),
+        if self.lander.path is not None:
+            pos, vel, _ = self.lander.path.state_at(t)
+            pad = pos + [0.0, 0.0, self.cfg.landing.pad_offset]
+            out.update(pad=pad.tolist(), pad_velocity=vel.tolist(),
                        distance_to_pad=float(np.linalg.norm(self.kf.x[:3] - pad)))
         return out

@@ -42,7 +42,7 @@ import numpy as np
 from scipy.linalg import solve_continuous_lyapunov, solve_discrete_are, solve_discrete_lyapunov
 
 from guidance_service import kalman
-from roost import circle, rng
+from roost import circle, loiter, rng
 from roost.pointmass import PointMass
 
 # --------------------------------------------------------------------------------------------------
@@ -222,16 +222,18 @@ def monte_carlo_covariance(model: PointMass, F: np.ndarray, L: np.ndarray, R_m: 
 # --------------------------------------------------------------------------------------------------
 
 
-def prediction_covariance(q, P_q, t) -> np.ndarray:
-    """G(t) P_q G(t)ᵀ, shape (len(t), 3, 3): covariance of the predicted aircraft position."""
-    G = circle.position_jacobian(np.asarray(q, float), t)
+def prediction_covariance(q, P_q, t, model: str = "circle") -> np.ndarray:
+    """G(t) P_q G(t)ᵀ, shape (len(t), 3, 3): covariance of the predicted aircraft position (q of the
+    loiter ``model``, roost.loiter)."""
+    q = np.asarray(q, float)
+    G = circle.position_jacobian(q, t) if model == "circle" else loiter.get(model).position_jacobian(q, t)
     return G @ np.asarray(P_q, float) @ np.swapaxes(G, 1, 2)
 
 
-def predicted_miss_sigma(q, P_q, t):
+def predicted_miss_sigma(q, P_q, t, model: str = "circle"):
     """√trace of the horizontal 2×2 block of G(t) P_q G(t)ᵀ (the run summary): the RMS horizontal miss that
     the estimate's uncertainty alone predicts. A float for scalar ``t``, else an array."""
-    P = prediction_covariance(q, P_q, t)
+    P = prediction_covariance(q, P_q, t, model)
     s = np.sqrt(np.maximum(P[:, 0, 0] + P[:, 1, 1], 0.0))
     return float(s[0]) if np.ndim(t) == 0 else s
 

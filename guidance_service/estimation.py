@@ -326,6 +326,11 @@ class _Problem:
             return True
         return False
 
+    @staticmethod
+    def feasible(q_new, q) -> bool:
+        v_new, rho_new = q_new[4:].tolist()
+        return v_new > 0 and rho_new * float(q[5]) > 0
+
     def evaluate(self, q) -> tuple[np.ndarray, np.ndarray, float]:
         self.ev(q)
         r = self.buf[6]
@@ -365,7 +370,7 @@ def _solve(A, g, lam):
 def _inverse(A) -> np.ndarray:
     """A⁻¹ by Cholesky (unscaled, as in :func:`_solve`); EstimationError if A is not positive definite."""
     # posv against I rather than potri: OpenBLAS threads potri, which stalls on a busy machine.
-    _, inv, info = lapack.dposv(A, _EYE6, lower=0)
+    _, inv, info = lapack.dposv(A, _EYE6 if A.shape[0] == 6 else np.eye(A.shape[0]), lower=0)
     if info != 0 or not np.isfinite(inv).all():
         raise EstimationError("the information matrix is singular: the history does not determine the circle")
     return inv
@@ -401,8 +406,7 @@ def _gauss_newton(prob: _Problem, q: np.ndarray, max_iter: int):
         if not (np.abs(step) > ROUNDOFF * np.maximum(np.abs(q), 1.0)).any():
             return q + step, A, it, True
         q_new = q + step
-        v_new, rho_new = q_new[4:].tolist()
-        if v_new > 0 and rho_new * float(q[5]) > 0:
+        if prob.feasible(q_new, q):
             A_new, g_new, cost_new = prob.evaluate(q_new)
         else:                                          # left the domain (v ≤ 0, or ρ through ∞)
             cost_new = math.inf

@@ -31,7 +31,6 @@ from pathlib import Path
 import numpy as np
 
 from guidance_service import landing
-from roost import circle
 
 JOURNAL_NAME = "guidance.journal.jsonl"
 STATE_PERIOD = 1.0          # s of sim time between state records without a change
@@ -123,10 +122,10 @@ def restore(core, journal: dict) -> bool:
     core.resumed_from = float(state["t"])
     if state.get("phase") in (landing.RENDEZVOUS, landing.DESCENT) and core.fit is not None:
         t = core.resumed_from
-        pad, _, _ = circle.state_at(core.fit.q, t)
+        pad, _, _ = core.fit.state_at(t)
         if float(np.linalg.norm(core.kf.x[:2] - pad[:2])) < NEAR_PAD:
             lander = core.lander
-            lander.q, lander.phase, lander.t_descent = core.fit.q, landing.DESCENT, t
+            lander.path, lander.phase, lander.t_descent = core.fit, landing.DESCENT, t
             lander.h_descent = float(core.kf.x[2] - pad[2] - lander.cfg.pad_offset)
             lander._held = True   # from that height, up: never the descent it would have flown meanwhile
             core.t_battery_low = _finite_or_none(state.get("t_battery_low"))

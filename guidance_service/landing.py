@@ -22,7 +22,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from roost import circle
 from guidance_service import guidance
 
 HOLD, RENDEZVOUS, DESCENT, DONE = "hold", "rendezvous", "descent", "done"
@@ -150,22 +149,23 @@ def plan_transfer(t0: float, delta0: np.ndarray, target: np.ndarray, horizon: fl
     return Plan(t0=float(t0), horizon=float(horizon), w=w, nodes=nodes, drag=float(drag))
 
 
-def peak_command(plan: Plan, q: np.ndarray, samples: int = 161) -> float:
+def peak_command(plan: Plan, path, samples: int = 161) -> float:
     """max |u0 + w| over the plan's horizon: the acceleration the plan needs, before feedback."""
     taus = np.linspace(0.0, plan.horizon, samples)
-    _, vel, acc = circle.kinematics(q, plan.t0 + taus)
+    _, vel, acc = path.kinematics(plan.t0 + taus)
     u0 = guidance.feedforward(vel, acc, plan.drag)
     return float(np.max(np.linalg.norm(u0 + plan.control(taus), axis=1)))
 
 
-def feedforward_samples(q: np.ndarray, t0: float, horizon: float, drag: float, segments: int = 80):
+def feedforward_samples(path, t0: float, horizon: float, drag: float, segments: int = 80):
     taus = (np.arange(segments) + 0.5) * horizon / segments
-    _, vel, acc = circle.kinematics(q, t0 + taus)
+    _, vel, acc = path.kinematics(t0 + taus)
     return guidance.feedforward(vel, acc, drag)
 
 
 class Lander:
-    """The phase machine. Pure: it is told the time, the filter's state and the circle estimate."""
+    """The phase machine. Pure: it is told the time, the filter's state and the aircraft's predicted
+    path (any object with ``state_at(t)`` and ``kinematics(t)``: the loiter estimate)."""
 
     def __init__(self, cfg: LandingConfig, F: np.ndarray, hold_point: np.ndarray):
         self.cfg = cfg
@@ -173,7 +173,7 @@ class Lander:
         self.hold_point = np.asarray(hold_point, float)
         self.phase = HOLD
         self.plan: Plan | None = None
-        self.q: np.ndarray | None = None
+        self.path = None
         self.t_descent: float | None = None
         self.h_descent = cfg.approach_height
         self.waiting = False      # set by the core when navigation is too uncertain to go down,
@@ -183,29 +183,29 @@ class Lander:
 
     # --- the hover point riding on the predicted pad -------------------------------------------
 
-    def hover_reference(self, q, t: float, height: float, sink: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        """(X_h(t), u0(t)) of the point ``height`` above the pad of circle q, sinking at ``sink``."""
-        pos, vel, acc = circle.state_at(q, t)
+    def hover_reference(self, path, t: float, height: float, sink: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(X_h(t), u0(t)) of the point ``height`` above the predicted pad, sinking at ``sink``."""
+        pos, vel, acc = path.state_at(t)
         pos = pos + np.array([0.0, 0.0, self.cfg.pad_offset + height])
         vel = vel + np.array([0.0, 0.0, -sink])
         return np.concatenate([pos, vel]), guidance.feedforward(vel, acc, self.cfg.drag)
 
     # --- planning --------------------------------------------------------------------------------
 
-    def start_landing(self, t: float, xhat: np.ndarray, q: np.ndarray) -> Plan:
+    def start_landing(self, t: float, xhat: np.ndarray, path) -> Plan:
         """Plan the fastest feasible rendezvous from the current estimate to the hover point."""
         cfg = self.cfg
-        self.q = np.asarray(q, float)
-        xh, _ = self.hover_reference(self.q, t, cfg.approach_height)
+        self.path = path
+        xh, _ = self.hover_reference(path, t, cfg.approach_height)
         delta0 = np.asarray(xhat, float) - xh
         target = np.array([0, 0, 0, 0, 0, -cfg.descent_rate], float)
         limit = cfg.plan_margin * cfg.accel_limit
 
         def make(T: float) -> Plan:
-            return plan_transfer(t, delta0, target, T, cfg.drag, feedforward_samples(self.q, t, T, cfg.drag))
+            return plan_transfer(t, delta0, target, T, cfg.drag, feedforward_samples(path, t, T, cfg.drag))
 
         def peak(T: float) -> float:
-            return peak_command(make(T), self.q)
+            return peak_command(make(T), path)
 
         T, feasible = cfg.min_horizon, False
         while T <= cfg.max_horizon:
@@ -233,7 +233,7 @@ class Lander:
 
     def command(self, t: float, xhat: np.ndarray) -> np.ndarray:
         cfg = self.cfg
-        if self.phase == HOLD or self.q is None:
+        if self.phase == HOLD or self.path is None:
             x_ref = np.concatenate([self.hold_point, np.zeros(3)])
             return guidance.command(xhat, x_ref, np.zeros(3), self.F, cfg.accel_limit)
         if self.phase == DONE:
@@ -241,12 +241,12 @@ class Lander:
         if self.phase == RENDEZVOUS and t >= self.plan.t_end:
             # Descend from where the drone is, not from where the plan wanted it: a lag left by the
             # transfer would otherwise be caught up vertically, i.e. by sinking faster than planned.
-            xh, _ = self.hover_reference(self.q, t, 0.0)
+            xh, _ = self.hover_reference(self.path, t, 0.0)
             self.phase, self.t_descent = DESCENT, t
             self.h_descent = float(np.clip(xhat[2] - xh[2], 0.0, 2.0 * cfg.approach_height))
         if self.phase == RENDEZVOUS:
             tau = t - self.plan.t0
-            xh, u0 = self.hover_reference(self.q, t, cfg.approach_height)
+            xh, u0 = self.hover_reference(self.path, t, cfg.approach_height)
             x_ref = xh + self.plan.state(tau)
             x_ref[2] += self.clearance
             u_ref = u0 + self.plan.control(tau)[0]
@@ -263,7 +263,7 @@ class Lander:
                     self.h_descent, self.t_descent = height, t
                 if not self.waiting:   # navigation is good again: sink from where the hold left us
                     self._held, self.h_descent, self.t_descent, sink = False, height, t, cfg.descent_rate
-            x_ref, u_ref = self.hover_reference(self.q, t, height, sink=sink)
+            x_ref, u_ref = self.hover_reference(self.path, t, height, sink=sink)
         return guidance.command(xhat, x_ref, u_ref, self.F, cfg.accel_limit)
 
     def finish(self) -> None:

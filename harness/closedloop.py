@@ -141,7 +141,6 @@ def run(scn: Scenario, seed: int | None = None, *, record: bool = False) -> Resu
 
 
 def _record(trace: Trace, t: float, world: DroneWorld, core: GuidanceCore, u: np.ndarray) -> None:
-    from roost import circle
     trace.t.append(t)
     trace.x.append(world.x.copy())
     trace.xhat.append(core.kf.x.copy())
@@ -151,8 +150,8 @@ def _record(trace: Trace, t: float, world: DroneWorld, core: GuidanceCore, u: np
     off = np.array([0.0, 0.0, world.judge.pad_offset])
     trace.pad.append(np.concatenate([pad, pad_vel]))
     if core.fit is not None:
-        p, v, _ = circle.kinematics(core.fit.q, [t])
-        trace.pad_pred.append(np.concatenate([p[0] + off, v[0]]))
+        p, v, _ = core.fit.state_at(t)
+        trace.pad_pred.append(np.concatenate([p + off, v]))
     else:
         trace.pad_pred.append(np.full(6, np.nan))
     trace.phase.append(core.lander.phase)

@@ -48,6 +48,11 @@ class Aircraft:
     pad_offset: float
     pad_radius: float
     footprint_radius: float
+    # How the aircraft flies the loiter (roost.loiter): "circle" at constant ground speed (the
+    # idealised problem), "orbit" (the ground circle at constant airspeed in the mean wind, as a loiter
+    # autopilot flies it; ψ0 is then the course) or "drift" (a constant-bank turn in the air mass,
+    # whose ground track drifts with the mean wind; speed is the airspeed).
+    model: str = "circle"
 
     @property
     def q(self) -> np.ndarray:
@@ -61,10 +66,22 @@ class NoiseStd:
     y: float
     z: float
     psi: float
+    # Optional: σ of the broadcast ground velocity (GLOBAL_POSITION_INT vx, vy, vz), m/s. Absent, the
+    # broadcast carries no velocity (zeros) and the estimator uses positions and headings only.
+    vx: float | None = None
+    vy: float | None = None
+    vz: float | None = None
 
     @property
     def vector(self) -> np.ndarray:
+        """σ of the measured channels: (x, y, z, ψ), then (v_x, v_y, v_z) when the velocity is broadcast."""
+        if self.has_velocity:
+            return np.array([self.x, self.y, self.z, self.psi, self.vx, self.vy, self.vz])
         return np.array([self.x, self.y, self.z, self.psi])
+
+    @property
+    def has_velocity(self) -> bool:
+        return self.vx is not None
 
 
 @dataclass(frozen=True)
@@ -137,6 +154,16 @@ class Wind:
     gust_tau: float                    # s
 
 
+ESTIMATORS = ("auto", "circle", "drift", "orbit")
+
+
+@dataclass(frozen=True)
+class Guidance:
+    # Optional: which loiter model the guidance service fits to the history (roost.loiter);
+    # "auto" fits them all and keeps the one with the smallest BIC (guidance_service.estimation).
+    estimator: str = "auto"
+
+
 @dataclass(frozen=True)
 class Scenario:
     name: str
@@ -150,6 +177,7 @@ class Scenario:
     source: str = "<memory>"  # where it was loaded from, for messages
     link: Link = Link()
     wind: Wind | None = None           # None: still air
+    guidance: Guidance = Guidance()
 
 
 # --------------------------------------------------------------------------------------------------
@@ -249,13 +277,14 @@ def _between(lo: float, hi: float) -> Callable[[float], str | None]:
 # Loading
 # --------------------------------------------------------------------------------------------------
 
+AIRCRAFT_MODELS = ("circle", "orbit", "drift")
 _TOP = {"name", "seed", "origin", "aircraft", "history", "drone", "mission", "sim"}
 
 
 def parse(raw: Any, source: str = "<memory>") -> Scenario:
     """Validate a raw YAML tree and build the :class:`Scenario`."""
     r = _Reader(source)
-    top = r.mapping(raw, "", _TOP, {"link", "wind"})
+    top = r.mapping(raw, "", _TOP, {"link", "wind", "guidance"})
 
     name = r.string(top["name"], "name")
     seed = r.integer(top["seed"], "seed", lambda v: None if 0 <= v < 2**63 else "must be in [0, 2**63)")
@@ -268,7 +297,8 @@ def parse(raw: Any, source: str = "<memory>") -> Scenario:
     )
 
     a = r.mapping(top["aircraft"], "aircraft",
-                  {"x0", "y0", "z0", "psi0", "speed", "radius", "pad_offset", "pad_radius", "footprint_radius"})
+                  {"x0", "y0", "z0", "psi0", "speed", "radius", "pad_offset", "pad_radius", "footprint_radius"},
+                  {"model"})
     aircraft = Aircraft(
         x0=r.number(a["x0"], "aircraft.x0"),
         y0=r.number(a["y0"], "aircraft.y0"),
@@ -279,14 +309,21 @@ def parse(raw: Any, source: str = "<memory>") -> Scenario:
         pad_offset=r.number(a["pad_offset"], "aircraft.pad_offset", _non_negative),
         pad_radius=r.number(a["pad_radius"], "aircraft.pad_radius", _positive),
         footprint_radius=r.number(a["footprint_radius"], "aircraft.footprint_radius", _positive),
+        model=r.string(a.get("model", "circle"), "aircraft.model", AIRCRAFT_MODELS),
     )
     if aircraft.footprint_radius < aircraft.pad_radius:
         r.fail("aircraft.footprint_radius", f"must be >= aircraft.pad_radius ({aircraft.pad_radius}), "
                                             f"got {aircraft.footprint_radius}")
 
     h = r.mapping(top["history"], "history", {"t_start", "t_comms_loss", "samples", "noise_std"}, {"jitter"})
-    ns = r.mapping(h["noise_std"], "history.noise_std", {"x", "y", "z", "psi"})
-    noise = NoiseStd(**{k: r.number(ns[k], f"history.noise_std.{k}", _non_negative) for k in ("x", "y", "z", "psi")})
+    ns = r.mapping(h["noise_std"], "history.noise_std", {"x", "y", "z", "psi"}, {"vx", "vy", "vz"})
+    given = [k for k in ("vx", "vy", "vz") if k in ns]
+    if given and len(given) < 3:
+        missing = next(k for k in ("vx", "vy", "vz") if k not in ns)
+        r.fail(f"history.noise_std.{missing}", f"missing (the broadcast velocity needs all of vx, vy, vz; "
+                                               f"got {', '.join(given)})")
+    noise = NoiseStd(**{k: r.number(ns[k], f"history.noise_std.{k}", _non_negative)
+                        for k in ("x", "y", "z", "psi", "vx", "vy", "vz") if k in ns})
     history = History(
         t_start=r.number(h["t_start"], "history.t_start", _non_negative),
         t_comms_loss=r.number(h["t_comms_loss"], "history.t_comms_loss", _positive),
@@ -344,9 +381,17 @@ def parse(raw: Any, source: str = "<memory>") -> Scenario:
     if sim.duration <= mission.t_battery_low:
         r.fail("sim.duration", f"must be > mission.t_battery_low ({mission.t_battery_low}), got {sim.duration}")
 
+    wind = _wind(r, top["wind"]) if "wind" in top else None
+    if aircraft.model == "orbit" and wind is not None:
+        w = float(np.hypot(*wind.mean[:2]))
+        if not aircraft.speed > w:
+            r.fail("aircraft.speed", f"must be above the mean wind speed ({w:g} m/s) for model orbit "
+                                     f"(the aircraft must make headway at every course), got {aircraft.speed:g}")
+    g = r.mapping(top.get("guidance", {}), "guidance", set(), {"estimator"})
+    guidance = Guidance(estimator=r.string(g.get("estimator", "auto"), "guidance.estimator", ESTIMATORS))
     return Scenario(name=name, seed=seed, origin=origin, aircraft=aircraft, history=history, drone=drone,
                     mission=mission, sim=sim, source=source, link=_link(r, top.get("link", {}), source),
-                    wind=_wind(r, top["wind"]) if "wind" in top else None)
+                    wind=wind, guidance=guidance)
 
 
 def _wind(r: _Reader, raw: Any) -> Wind:
@@ -439,7 +484,8 @@ def to_dict(scn: Scenario) -> dict:
                      ("x0", "y0", "z0", "psi0", "speed", "radius", "pad_offset", "pad_radius", "footprint_radius")},
         "history": {"t_start": scn.history.t_start, "t_comms_loss": scn.history.t_comms_loss,
                     "samples": scn.history.samples,
-                    "noise_std": {k: getattr(scn.history.noise_std, k) for k in ("x", "y", "z", "psi")}},
+                    "noise_std": {k: getattr(scn.history.noise_std, k) for k in ("x", "y", "z", "psi", "vx", "vy", "vz")
+                                  if getattr(scn.history.noise_std, k) is not None}},
         "drone": {"model": d.model, "position": d.position.tolist(), "velocity": d.velocity.tolist(),
                   "initial_cov": {"position": d.initial_cov.position.tolist(),
                                   "velocity": d.initial_cov.velocity.tolist()},
@@ -450,6 +496,10 @@ def to_dict(scn: Scenario) -> dict:
         "sim": {"duration": scn.sim.duration, "physics_rate_hz": scn.sim.physics_rate_hz,
                 "control_rate_hz": scn.sim.control_rate_hz},
     }
+    if scn.aircraft.model != "circle":
+        out["aircraft"]["model"] = scn.aircraft.model
+    if scn.guidance != Guidance():
+        out["guidance"] = {"estimator": scn.guidance.estimator}
     if scn.history.jitter:
         out["history"]["jitter"] = scn.history.jitter
     if d.gps.dropouts:

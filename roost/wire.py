@@ -80,9 +80,20 @@ def quantize_position(frame: LocalFrame, xyz_seed) -> np.ndarray:
 
 
 def quantize_aircraft_sample(frame: LocalFrame, t: float, y) -> tuple[float, np.ndarray]:
-    """What the guidance service decodes from one GLOBAL_POSITION_INT of the aircraft."""
+    """What the guidance service decodes from one GLOBAL_POSITION_INT of the aircraft: [x, y, z, ψ,
+    v_x, v_y, v_z] (the velocity 0 when ``y`` carries none, as on the wire)."""
     pos = quantize_position(frame, y[:3])
-    return time_ms(t) / 1000.0, np.array([pos[0], pos[1], pos[2], heading_from_cdeg(heading_cdeg(y[3]))])
+    vel = quantize_velocity(y[4:7]) if len(y) >= 7 else np.zeros(3)
+    return time_ms(t) / 1000.0, np.array([pos[0], pos[1], pos[2], heading_from_cdeg(heading_cdeg(y[3])), *vel])
+
+
+def velocity_cms(vel_seed) -> tuple[int, int, int]:
+    """Seed-frame velocity, m/s → GLOBAL_POSITION_INT's NED vx, vy, vz (cm/s, int16, saturated)."""
+    return tuple(int(round(max(-32767.0, min(32767.0, c * 100.0)))) for c in seed_to_ned(vel_seed))
+
+
+def quantize_velocity(vel_seed) -> np.ndarray:
+    return ned_to_seed(np.array(velocity_cms(vel_seed), float) / 100.0)
 
 
 def quantize_accel(u_seed) -> np.ndarray:
@@ -198,7 +209,7 @@ def statustexts(severity: int, text: str, ident: int = 0) -> list:
 def global_position(frame: LocalFrame, t: float, xyz_seed, vel_seed=(0.0, 0.0, 0.0), psi: float | None = None):
     """GLOBAL_POSITION_INT: lat/lon/alt (AMSL mm), relative_alt above the origin, NED velocity cm/s, hdg cdeg."""
     lat, lon, alt = position_fields(frame, xyz_seed)
-    vn, ve, vd = (int(round(max(-32767.0, min(32767.0, c * 100.0)))) for c in seed_to_ned(vel_seed))
+    vn, ve, vd = velocity_cms(vel_seed)
     hdg = UNKNOWN_U16 if psi is None else heading_cdeg(psi)
     return mavlink.MAVLink_global_position_int_message(time_ms(t), lat, lon, alt, alt - int(round(frame.alt * 1000.0)),
                                                        vn, ve, vd, hdg)
@@ -271,12 +282,13 @@ def decode_setpoint(msg, target: tuple[int, int] = (DRONE_SYSID, DRONE_COMPID)) 
 
 
 def decode_aircraft_sample(frame: LocalFrame, msg) -> tuple[float, np.ndarray]:
-    """(sample time, [x, y, z, ψ]) of the aircraft's GLOBAL_POSITION_INT, or Reject."""
+    """(sample time, [x, y, z, ψ, v_x, v_y, v_z]) of the aircraft's GLOBAL_POSITION_INT, or Reject."""
     expect_sender(msg, AIRCRAFT_SYSID, AIRCRAFT_COMPID)
     if msg.hdg > 35999:
         raise Reject("out_of_range", "hdg")
     r = _position_or_reject(frame, msg.lat, msg.lon, msg.alt)
-    return msg.time_boot_ms / 1000.0, np.array([r[0], r[1], r[2], heading_from_cdeg(msg.hdg)])
+    v = ned_to_seed(np.array([msg.vx, msg.vy, msg.vz], float) / 100.0)
+    return msg.time_boot_ms / 1000.0, np.array([r[0], r[1], r[2], heading_from_cdeg(msg.hdg), *v])
 
 
 def decode_gps(frame: LocalFrame, msg) -> tuple[float, np.ndarray]:

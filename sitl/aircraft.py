@@ -8,8 +8,9 @@ What goes on the wire, from sysid 2 / compid 1:
 - HEARTBEAT at 1 Hz of sim time, MAV_TYPE_FIXED_WING, until t_comms_loss;
 - at each history sample time, GLOBAL_POSITION_INT whose lat/lon/alt and hdg carry the noisy
   (x, y, z, ψ) and whose time_boot_ms is the sample time, and ATTITUDE with yaw = the noisy ψ.
-  The velocity fields are 0 and roll/pitch are 0: the experiment's measurement is (x, y, z, ψ) only,
-  and broadcasting the aircraft's true speed would hand the estimator a parameter it must estimate.
+  The velocity fields carry the noisy ground velocity when the scenario gives its noise
+  (history.noise_std.vx, vy, vz), else 0: broadcasting the aircraft's true speed would hand the
+  estimator a parameter it must estimate. Roll and pitch are 0.
 After t_comms_loss it is silent on MAVLink and keeps publishing `truth/aircraft` (10 Hz of sim time).
 A repeated clock tick (the drone retries when an ack is late) is acked again and sends nothing new.
 """
@@ -80,7 +81,9 @@ def run(args) -> int:
             due = sim.due(t)
             for m in due:
                 msgs = [hb] if isinstance(m, Heartbeat) else [
-                    wire.global_position(frame, m.t, m.y[:3], psi=float(m.y[3])), wire.attitude(m.t, float(m.y[3]))]
+                    wire.global_position(frame, m.t, m.y[:3], m.y[4:7] if m.y.size >= 7 else (0.0, 0.0, 0.0),
+                                         psi=float(m.y[3])),
+                    wire.attitude(m.t, float(m.y[3]))]
                 sock.send_all(msgs, guidance, "guidance")
                 sock.send_all(msgs, gcs, "gcs")
             if due:

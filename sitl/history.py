@@ -26,13 +26,19 @@ def sample_times(scn: Scenario, gen: np.random.Generator | None = None) -> np.nd
 
 
 def measurements(scn: Scenario, seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(t, Y): sample times and noisy [x, y, z, ψ] rows, ψ wrapped to (−π, π] as a receiver sees it."""
+    """(t, Y): sample times and noisy [x, y, z, ψ] rows, ψ wrapped to (−π, π] as a receiver sees it;
+    with ``history.noise_std.vx, vy, vz`` also the noisy ground velocity [v_x, v_y, v_z] (N, 7).
+    The velocity noise has its own stream, so the position and heading draws do not depend on it."""
     seed = scn.seed if seed is None else seed
     t = sample_times(scn, rng.stream(seed, "history.times"))
     path = aircraft_path.from_scenario(scn)
-    Y = np.empty((t.size, 4))
-    Y[:, :3] = path.kinematics(t)[0]
+    noise = scn.history.noise_std
+    pos, vel, _ = path.kinematics(t)
+    Y = np.empty((t.size, 7 if noise.has_velocity else 4))
+    Y[:, :3] = pos
     Y[:, 3] = path.attitude(t)[:, 2]
-    Y += rng.stream(seed, "history.noise").standard_normal(Y.shape) * scn.history.noise_std.vector
+    Y[:, :4] += rng.stream(seed, "history.noise").standard_normal((t.size, 4)) * noise.vector[:4]
     Y[:, 3] = circle.wrap_angle(Y[:, 3])
+    if noise.has_velocity:
+        Y[:, 4:] = vel + rng.stream(seed, "history.velocity_noise").standard_normal((t.size, 3)) * noise.vector[4:]
     return t, Y

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from guidance_service import guidance, landing
-from roost import circle, scenario
+from roost import circle, loiter, scenario
 from roost.pointmass import PointMass
 from tests.conftest import SCENARIOS
 
@@ -50,14 +50,14 @@ def test_plan_is_feasible_and_nearly_shortest(setup):
     s, model, cfg = setup
     L = landing.Lander(cfg, guidance.lqr_gain(model), s.drone.position)
     x0 = np.concatenate([s.drone.position, np.zeros(3)])
-    plan = L.start_landing(140.0, x0, s.aircraft.q)
+    plan = L.start_landing(140.0, x0, loiter.path("circle", s.aircraft.q))
 
     d0 = np.concatenate([plan.delta0[:, 0], plan.delta0[:, 1]])
     dT = np.concatenate([plan.target[:, 0], plan.target[:, 1]])
 
     def peak(T):   # on a finer grid than the planner's own
-        u0 = landing.feedforward_samples(s.aircraft.q, 140.0, T, cfg.drag)
-        return landing.peak_command(landing.plan_transfer(140.0, d0, dT, T, cfg.drag, u0), s.aircraft.q, 400)
+        u0 = landing.feedforward_samples(loiter.path("circle", s.aircraft.q), 140.0, T, cfg.drag)
+        return landing.peak_command(landing.plan_transfer(140.0, d0, dT, T, cfg.drag, u0), loiter.path("circle", s.aircraft.q), 400)
 
     limit = cfg.plan_margin * cfg.accel_limit
     assert peak(plan.horizon) <= limit * 1.01
@@ -75,7 +75,7 @@ def test_noise_free_landing_touches_down_on_the_pad_slowly(setup):
         x = model.step(x, L.command(t, x), dt)
         t += dt
     assert np.linalg.norm(x[:3] - s.drone.position) < 1e-6 and L.phase == landing.HOLD
-    L.start_landing(t, x, q)
+    L.start_landing(t, x, loiter.path("circle", q))
     umax = 0.0
     while t < 200.0:
         u = L.command(t, x)

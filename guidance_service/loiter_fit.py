@@ -1,0 +1,326 @@
+"""Any loiter model from the broadcast history, and the choice among them.
+
+:func:`fit` is the maximum-likelihood estimate of one model of :mod:`roost.loiter` — ``circle``
+(six parameters), ``drift`` or ``orbit`` (eight: the circle's, the airspeed instead of the ground
+speed, and the wind's horizontal components) — with its covariance (JᵀR⁻¹J)⁻¹ at the estimate (the
+Cramér–Rao bound there, :func:`crlb` at the truth). The measured channels are the broadcast's
+[x, y, z, ψ] and, when the history carries the aircraft's noisy ground velocity (σ given for it),
+[v_x, v_y, v_z] too. The circle on positions and headings alone is exactly
+:func:`guidance_service.estimation.fit` (the problem set's estimator, its numbers unchanged).
+
+As there, the fit is done for the state at a reference time inside the history (its mean time) and
+mapped exactly to t = 0 (every model is a flow: :meth:`roost.loiter.LoiterModel.shift`), by the same
+Gauss–Newton / Levenberg–Marquardt iteration and convergence test in standard deviations.
+
+Initialisation, from the circle's (heading regression + Hyper circle fit), no hand-picked numbers:
+
+- drift: with the yaw φ(τ) from the heading regression, x = c_x + ρ sin φ + w_x τ and
+  y = c_y − ρ cos φ + w_y τ are linear in (c_x, c_y, ρ, w_x, w_y): one least-squares solve;
+- orbit: the ground track is the circle the Hyper fit finds, and to first order in w/v the time to
+  reach the course χ is τ = τ0 + (ρ/v) χ − (ρ/v²)(w_x sin χ − w_y cos χ): a linear regression of the
+  sample times on the courses read off the circle gives v and w.
+
+Each wind model is also started from the circle with no wind, and the better converged fit kept.
+
+:func:`select` fits every model and keeps the one with the smallest Bayesian information criterion,
+BIC = χ² + k ln n (k parameters, n scalar measurements). The models are nested (no wind: the
+circle), so in calm air a wind model lowers χ² by about a χ²₂ variable: with n = 200 the penalty of
+its two extra parameters, 2 ln n = 10.6, is exceeded with probability e^{−5.3} ≈ 0.5 %, while a
+wind of a few m/s lowers χ² by thousands. AIC's penalty (4) would pick a wind model in 13.5 % of
+calm histories.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from guidance_service import estimation
+from guidance_service.estimation import EstimationError, _check_turn, _gauss_newton, _inverse
+from roost import circle, loiter
+
+CRITERION = "BIC"
+
+
+@dataclass(frozen=True)
+class LoiterFit:
+    """The estimate of one loiter model: q at t = 0 (ψ0 wrapped), its covariance, and the fit's
+    statistics (``residual_rms`` per measured channel, unweighted; ``chi2`` with ``dof``)."""
+
+    model: str
+    q: np.ndarray
+    cov: np.ndarray
+    iterations: int
+    converged: bool
+    residual_rms: np.ndarray
+    chi2: float
+    dof: int
+    n: int                                    # scalar measurements
+
+    @property
+    def std(self) -> np.ndarray:
+        return np.sqrt(np.diag(self.cov))
+
+    @property
+    def params(self) -> tuple[str, ...]:
+        return loiter.get(self.model).params
+
+    @property
+    def bic(self) -> float:
+        return self.chi2 + len(self.q) * math.log(self.n)
+
+    def as_dict(self) -> dict:
+        return {"model": self.model, "q": dict(zip(self.params, map(float, self.q))), "cov": self.cov.tolist(),
+                "iterations": int(self.iterations), "converged": bool(self.converged)}
+
+    # --- the prediction the guidance flies on ---------------------------------------------------
+
+    def state_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Predicted position, velocity and acceleration of the aircraft at t, each (3,)."""
+        if self.model == "circle":
+            return circle.state_at(self.q, t)
+        return loiter.get(self.model).state_at(self.q, t)
+
+    def kinematics(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return loiter.get(self.model).kinematics(self.q, t)
+
+    def position_cov(self, t) -> np.ndarray:
+        """G(t) P Gᵀ, (N, 3, 3): the covariance of the predicted position at the times t."""
+        G = loiter.get(self.model).position_jacobian(self.q, t)
+        return G @ self.cov @ G.transpose(0, 2, 1)
+
+    @property
+    def wind(self) -> np.ndarray:
+        return loiter.get(self.model).wind(self.q)
+
+
+@dataclass(frozen=True)
+class Selection:
+    """Every candidate's fit (or why it failed) and the chosen one."""
+
+    fits: dict                               # name -> LoiterFit
+    failed: dict = field(default_factory=dict)   # name -> reason
+    chosen: str = "circle"
+
+    @property
+    def best(self) -> LoiterFit:
+        return self.fits[self.chosen]
+
+    def as_dict(self) -> dict:
+        return {"criterion": CRITERION, "chosen": self.chosen,
+                "candidates": {name: {"chi2": f.chi2, "dof": f.dof, "bic": f.bic, "converged": f.converged}
+                               for name, f in self.fits.items()},
+                "failed": dict(self.failed)}
+
+
+def _channels(Y: np.ndarray, sigma) -> tuple[tuple[int, ...], np.ndarray]:
+    sigma = np.asarray(sigma, float)
+    if sigma.shape == (4,):
+        return loiter.MEASURED, sigma
+    if sigma.shape == (7,):
+        if Y.shape[1] < 7:
+            raise EstimationError(f"velocity noise given but the history has no velocity columns "
+                                  f"(shape {Y.shape})")
+        return loiter.MEASURED_WITH_VELOCITY, sigma
+    raise EstimationError(f"noise std must have 4 (x, y, z, psi) or 7 (… vx, vy, vz) entries, got {sigma.size}")
+
+
+def _sorted(t, Y) -> tuple[np.ndarray, np.ndarray]:
+    """The history checked as the circle's estimator checks it, in time order; Y may carry velocity."""
+    t, Y = np.asarray(t, float), np.asarray(Y, float)
+    if Y.ndim != 2 or Y.shape[1] not in (4, 7):
+        raise EstimationError(f"measurements must have shape (N, 4) [x, y, z, psi] or (N, 7) [... vx, vy, vz], "
+                              f"got {Y.shape}")
+    if Y.shape[1] == 7 and t.shape == (Y.shape[0],):
+        if not np.isfinite(Y[:, 4:]).all():
+            raise EstimationError(f"measurement {int(np.argwhere(~np.isfinite(Y[:, 4:]))[0, 0])} (velocity) is not finite")
+        order = np.argsort(t, kind="stable")
+        t, Y = t[order], Y[order]
+    t4, Y4 = estimation._check_history(t, Y[:, :4])
+    return t4, (np.column_stack([Y4, Y[:, 4:]]) if Y.shape[1] == 7 else Y4)
+
+
+def _effective(sigma: np.ndarray) -> np.ndarray:
+    """Zero σ floored as in the circle's estimator, per group (positions/heading, velocity)."""
+    out = estimation.effective_sigma(sigma[:4])
+    if sigma.size == 7:
+        if not (np.isfinite(sigma[4:]).all() and (sigma[4:] >= 0).all()):
+            raise EstimationError(f"noise std of the velocity must be finite and >= 0, got {sigma[4:]}")
+        pos = [a for a in sigma[4:] if a > 0]
+        floor = estimation.SIGMA_FLOOR * min(pos) if pos else 1.0
+        out = np.r_[out, [a if a > 0 else floor for a in sigma[4:]]]
+    return out
+
+
+class _Problem:
+    """Whitened residuals and Jacobian of one history for one model, at the reference time."""
+
+    def __init__(self, model: loiter.LoiterModel, tau, Y, sigma, channels):
+        self.model, self.tau, self.ch = model, tau, list(channels)
+        self.k = 1.0 / sigma
+        self.sigma = sigma
+        self.Y = np.array(Y[:, self.ch], float)
+
+    def set_headings(self, psi) -> None:
+        self.Y[:, 3] = psi
+
+    def residual(self, q) -> np.ndarray:
+        H, _ = self.model.evaluate(q, self.tau, jacobian=False)
+        return (self.Y - H[:, self.ch]) * self.k
+
+    def anchor(self, q) -> bool:
+        r = self.residual(q)[:, 3]
+        off = np.abs(r) > math.pi * self.k[3]
+        if off.any():
+            d = r[off] * self.sigma[3]
+            self.Y[off, 3] -= d - circle.wrap_angle(d)
+            return True
+        return False
+
+    def feasible(self, q_new, q) -> bool:
+        return self.model.feasible(q_new) and float(q_new[5]) * float(q[5]) > 0
+
+    def evaluate(self, q):
+        H, J = self.model.evaluate(q, self.tau)
+        r = ((self.Y - H[:, self.ch]) * self.k).ravel()
+        Jw = (J[:, self.ch, :] * self.k[None, :, None]).reshape(-1, self.model.size)
+        return Jw.T @ Jw, Jw.T @ r, float(r @ r)
+
+
+def _drift_start(tau, Y, q6) -> np.ndarray | None:
+    """Linear least squares for the drift given the heading regression's yaw (module docstring)."""
+    _, _, _, psi, v, rho = q6
+    phi = psi + (v / rho) * tau
+    n = tau.size
+    A = np.zeros((2 * n, 5))
+    A[:n, 0], A[:n, 2], A[:n, 3] = 1.0, np.sin(phi), tau
+    A[n:, 1], A[n:, 2], A[n:, 4] = 1.0, -np.cos(phi), tau
+    sol, *_ = np.linalg.lstsq(A, np.r_[Y[:, 0], Y[:, 1]], rcond=None)
+    cx, cy, rho_d, wx, wy = sol
+    v_d = (v / rho) * rho_d
+    if not (v_d > 0 and np.isfinite(sol).all()):
+        return None
+    return np.array([cx + rho_d * math.sin(psi), cy - rho_d * math.cos(psi), q6[2], psi, v_d, rho_d, wx, wy])
+
+
+def _orbit_start(tau, Y, q6) -> np.ndarray | None:
+    """Regression of the sample times on the courses read off the circle (module docstring)."""
+    x0, y0, z0, psi, v, rho = q6
+    cx, cy = x0 - rho * math.sin(psi), y0 + rho * math.cos(psi)
+    chi = np.unwrap(np.arctan2((Y[:, 0] - cx) / rho, -(Y[:, 1] - cy) / rho))
+    A = np.column_stack([np.ones_like(chi), chi, np.sin(chi), np.cos(chi)])
+    (c0, b1, b2, b3), *_ = np.linalg.lstsq(A, tau, rcond=None)
+    va = rho / b1
+    if not (va > 0 and math.isfinite(va)):
+        return None
+    wx, wy = -b2 * va * va / rho, b3 * va * va / rho
+    w = math.hypot(wx, wy)
+    if w >= 0.8 * va:
+        wx, wy = wx * 0.8 * va / w, wy * 0.8 * va / w
+    c = float(chi[np.argmin(np.abs(tau))])
+    for _ in range(20):                                  # the course at τ = 0
+        c -= (c0 + b1 * c + b2 * math.sin(c) + b3 * math.cos(c)) / (b1 + b2 * math.cos(c) - b3 * math.sin(c))
+    return np.array([cx + rho * math.sin(c), cy - rho * math.cos(c), z0, c, va, rho, wx, wy])
+
+
+def fit(t, Y, sigma, model: str = "circle", *, max_iter: int = estimation.MAX_ITER,
+        strict: bool = True) -> LoiterFit:
+    """Maximum-likelihood estimate of ``model`` from the samples ``t`` (N,) and ``Y`` (N, 4 or 7) with
+    per-channel noise std ``sigma`` (4: positions and heading; 7: and the velocity)."""
+    t, Y = _sorted(t, Y)
+    channels, sigma = _channels(Y, sigma)
+    if model == "circle" and channels == loiter.MEASURED:
+        f = estimation.fit(t, Y[:, :4], sigma, max_iter=max_iter, strict=strict)
+        return LoiterFit("circle", f.q, f.cov, f.iterations, f.converged, f.residual_rms, f.chi2, f.dof,
+                         4 * np.size(t))
+    m = loiter.get(model)
+    Y4 = Y[:, :4]
+    sigma = _effective(sigma)
+    t_ref = estimation._reference_time(t)
+    tau = t - t_ref
+    q6, psi_u = estimation._guess_at(tau, Y4, float(sigma[3]))
+    Yu = Y.copy()
+    Yu[:, 3] = psi_u
+    starts = [q6] if model == "circle" else [np.r_[q6, 0.0, 0.0]]
+    if model == "drift":
+        starts.insert(0, _drift_start(tau, Yu, q6))
+    elif model == "orbit":
+        starts.insert(0, _orbit_start(tau, Yu, q6))
+    best = None
+    for q in starts:
+        if q is None or not m.feasible(q):
+            continue
+        prob = _Problem(m, tau, Yu, sigma, channels)
+        try:
+            iterations = 0
+            for _ in range(3):
+                q, A, it, converged = _gauss_newton(prob, q, max_iter - iterations)
+                iterations += it
+                if not (converged and prob.anchor(q)):
+                    break
+            cost = float((prob.residual(q) ** 2).sum())
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+            continue
+        if best is None or (converged, -cost) > (best[3], -best[4]):
+            best = (q, A, iterations, converged, cost, prob)
+    if best is None:
+        raise EstimationError(f"the {model} model could not be fitted from any start")
+    q, A, iterations, converged, _, prob = best
+    if not converged and strict:
+        raise EstimationError(f"the {model} fit did not converge in {iterations} iterations")
+    cov_ref = _inverse(A)
+    v, rho = float(q[4]), float(q[5])
+    g = np.zeros(m.size)
+    g[4], g[5] = 1.0 / rho, -v / (rho * rho)              # ω = v/ρ: the air-relative (drift) or mean turn rate
+    _check_turn(v / rho, math.sqrt(max(float(g @ cov_ref @ g), 0.0)), float(tau[-1] - tau[0]))
+    M = m.shift_jacobian(q, -t_ref)
+    q_out = m.shift(q, -t_ref)
+    q_out[3] = circle.wrap_angle(q_out[3])
+    cov = M @ cov_ref @ M.T
+    r = prob.residual(q)
+    chi2_c = (r * r).sum(axis=0)
+    return LoiterFit(model, q_out, 0.5 * (cov + cov.T), iterations, converged,
+                     np.sqrt(chi2_c / t.size) * sigma, float(chi2_c.sum()), r.size - m.size, r.size)
+
+
+def select(t, Y, sigma, models=loiter.NAMES) -> Selection:
+    """Fit every model; choose by the smallest BIC. EstimationError if none can be fitted."""
+    fits, failed = {}, {}
+    for name in models:
+        try:
+            fits[name] = fit(t, Y, sigma, name)
+        except EstimationError as exc:
+            failed[name] = str(exc)
+    if not fits:
+        raise EstimationError("; ".join(f"{k}: {v}" for k, v in failed.items()))
+    chosen = min(fits, key=lambda k: fits[k].bic)
+    return Selection(fits, failed, chosen)
+
+
+def estimate(t, Y, sigma, model: str = "auto") -> tuple[LoiterFit, Selection | None]:
+    """The fit the guidance flies on: ``model`` fixed, or the BIC choice with ``auto``."""
+    if model == "auto":
+        sel = select(t, Y, sigma)
+        return sel.best, sel
+    return fit(t, Y, sigma, model), None
+
+
+def information(model: str, q, t, sigma) -> np.ndarray:
+    """Fisher information JᵀR⁻¹J about q (at t = 0) of samples at ``t`` (σ of 4 or 7 channels)."""
+    m = loiter.get(model)
+    sigma = _effective(np.asarray(sigma, float))
+    ch = list(loiter.MEASURED if sigma.size == 4 else loiter.MEASURED_WITH_VELOCITY)
+    J = (m.evaluate(np.asarray(q, float), t)[1][:, ch, :] / sigma[None, :, None]).reshape(-1, m.size)
+    return J.T @ J
+
+
+def crlb(model: str, q, t, sigma) -> np.ndarray:
+    """Cramér–Rao bound on unbiased estimates of q (at t = 0), inverted at the reference time."""
+    m = loiter.get(model)
+    t = np.asarray(t, float)
+    t_ref = estimation._reference_time(t)
+    q_ref = m.shift(np.asarray(q, float), t_ref)
+    M = m.shift_jacobian(q_ref, -t_ref)
+    return M @ _inverse(information(model, q_ref, t - t_ref, sigma)) @ M.T

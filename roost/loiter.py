@@ -1,0 +1,140 @@
+"""The loiter models, side by side: one small interface over roost.circle, roost.drift, roost.orbit.
+
+Each model maps its parameters q (at t = 0) and times t to the channels
+
+    [x, y, z, ψ, v_x, v_y, v_z, a]      (seed frame; ψ the yaw, unwrapped; v the ground velocity)
+
+and their derivatives by q. ``a`` is the model's own phase angle (the yaw for the circle and the
+drift, the course for the orbit): with the position it is the state of the flow, so that the state
+at another time is again a parameter vector (:meth:`LoiterModel.shift`) — the estimator fits at a
+reference time inside the history and maps back exactly.
+
+The broadcast measures [x, y, z, ψ] and, when its velocity is noisy rather than absent, [v_x, v_y,
+v_z] (``MEASURED`` and ``MEASURED_WITH_VELOCITY`` below). The guidance needs position, velocity and
+acceleration (:meth:`LoiterModel.kinematics`); the prediction-error covariance needs ∂r/∂q.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from roost import circle, drift, orbit
+
+CHANNELS = ("x", "y", "z", "psi", "vx", "vy", "vz")
+MEASURED = (0, 1, 2, 3)
+MEASURED_WITH_VELOCITY = (0, 1, 2, 3, 4, 5, 6)
+STATE_ROWS = [0, 1, 2, 7]       # position and phase angle: the first four parameters of every model
+NAMES = ("circle", "drift", "orbit")
+
+
+def _circle_evaluate(q, t, jacobian: bool = True):
+    """The circle in the common channel layout: the broadcast rows of roost.circle, plus velocity."""
+    _, _, _, _, v, rho = (float(a) for a in q)
+    t = np.atleast_1d(np.asarray(t, float))
+    n = t.size
+    H = np.empty((n, 8))
+    H[:, :4] = circle.measure(q, t)
+    phi = H[:, 3]
+    s, c = np.sin(phi), np.cos(phi)
+    H[:, 4] = v * c
+    H[:, 5] = v * s
+    H[:, 6] = 0.0
+    H[:, 7] = phi
+    if not jacobian:
+        return H, None
+    J = np.zeros((n, 8, 6))
+    J[:, :4] = circle.jacobian(q, t)
+    w = v / rho
+    J[:, 4, 3] = -v * s
+    J[:, 4, 4] = c - v * s * t / rho
+    J[:, 4, 5] = v * s * w * t / rho
+    J[:, 5, 3] = v * c
+    J[:, 5, 4] = s + v * c * t / rho
+    J[:, 5, 5] = -v * c * w * t / rho
+    J[:, 7] = J[:, 3]
+    return H, J
+
+
+@dataclass(frozen=True)
+class LoiterModel:
+    name: str
+    params: tuple[str, ...]
+    evaluate: Callable          # (q, t, jacobian=True) -> (H (N, 8), J (N, 8, P) or None)
+    kinematics: Callable        # (q, t) -> position, velocity, acceleration, each (N, 3)
+    summary: str
+
+    @property
+    def size(self) -> int:
+        return len(self.params)
+
+    def state_at(self, q, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        pos, vel, acc = self.kinematics(q, [t])
+        return pos[0], vel[0], acc[0]
+
+    def position_jacobian(self, q, t) -> np.ndarray:
+        """∂(x, y, z)/∂q, (N, 3, P): G(t) of the prediction-error covariance G P Gᵀ."""
+        return self.evaluate(q, t)[1][:, :3]
+
+    def shift(self, q, dt: float) -> np.ndarray:
+        """The parameters of the same flight with the time origin moved to dt (exact: a flow)."""
+        out = np.array(q, float)
+        out[:4] = self.evaluate(q, [dt], jacobian=False)[0][0, STATE_ROWS]
+        return out
+
+    def shift_jacobian(self, q, dt: float) -> np.ndarray:
+        """∂ shift(q, dt) / ∂q."""
+        M = np.eye(self.size)
+        M[:4] = self.evaluate(q, [dt])[1][0, STATE_ROWS]
+        return M
+
+    def wind(self, q) -> np.ndarray:
+        """The horizontal wind the model carries, (2,) m/s (zero for the circle)."""
+        return np.asarray(q[6:8], float) if self.size == 8 else np.zeros(2)
+
+    def feasible(self, q) -> bool:
+        """Inside the model's domain: v > 0, ρ ≠ 0 (and for the orbit v > |w|)."""
+        v, rho = float(q[4]), float(q[5])
+        if not (v > 0 and rho != 0 and math.isfinite(v) and math.isfinite(rho)):
+            return False
+        return self.name != "orbit" or v > math.hypot(float(q[6]), float(q[7]))
+
+
+MODELS = {
+    "circle": LoiterModel("circle", circle.PARAMS, _circle_evaluate, circle.kinematics,
+                          "constant ground speed on a ground circle (calm air)"),
+    "drift": LoiterModel("drift", drift.PARAMS, drift.evaluate, drift.kinematics,
+                         "constant-bank turn in the air mass, drifting with the wind (a trochoid)"),
+    "orbit": LoiterModel("orbit", orbit.PARAMS, orbit.evaluate, orbit.kinematics,
+                         "ground circle held at constant airspeed in the wind"),
+}
+
+
+def get(name: str) -> LoiterModel:
+    try:
+        return MODELS[name]
+    except KeyError:
+        raise ValueError(f"unknown loiter model {name!r}: one of {', '.join(NAMES)}") from None
+
+
+@dataclass(frozen=True)
+class Path:
+    """A loiter model with known parameters as a path in time (what the guidance flies towards)."""
+
+    model: LoiterModel
+    q: np.ndarray
+
+    def state_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if self.model.name == "circle":
+            return circle.state_at(self.q, t)
+        return self.model.state_at(self.q, t)
+
+    def kinematics(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.model.kinematics(self.q, t)
+
+
+def path(name: str, q) -> Path:
+    return Path(get(name), np.asarray(q, float))
