@@ -3,6 +3,7 @@
 ``key`` is the full key expression (``roost/<run>/<name>``), ``wall`` the Unix time the recorder
 received it, ``payload`` the sample's JSON object. Each line is flushed as it is written, so a
 killed run keeps everything recorded up to the kill; :func:`read` skips a last line cut in half.
+Beside it, the same samples go to ``telemetry.mcap`` (gcs.mcaplog) for Foxglove and PlotJuggler.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+from gcs.mcaplog import McapLog
 from roost import bus
 from roost.errors import InputError
 
@@ -20,9 +22,10 @@ TELEMETRY = "telemetry.jsonl"
 
 
 class Recorder:
-    """Subscribes to ``roost/<run>/**`` on ``session`` and appends every sample to ``path``."""
+    """Subscribes to ``roost/<run>/**`` on ``session`` and appends every sample to ``path`` and, with
+    ``mcap`` (the default), to the MCAP file of the same name beside it."""
 
-    def __init__(self, session, run: str, path: str | Path):
+    def __init__(self, session, run: str, path: str | Path, *, mcap: bool = True):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         # One recorder per run: a reused run directory starts a fresh file. Line-buffered: flushed per record.
@@ -30,6 +33,7 @@ class Recorder:
         self._lock = threading.Lock()
         self.records = 0
         self.dropped = 0       # samples whose payload is not a JSON object
+        self.mcap = McapLog(self.path.with_suffix(".mcap"), run) if mcap else None
         self._sub = session.declare_subscriber(bus.key(run, "**"), self._on)
 
     def _on(self, sample) -> None:
@@ -37,12 +41,15 @@ class Recorder:
         if obj is None:
             self.dropped += 1
             return
-        line = json.dumps({"key": str(sample.key_expr), "wall": time.time(), "payload": obj},
-                          separators=(",", ":"))
+        key, wall = str(sample.key_expr), time.time()
+        line = json.dumps({"key": key, "wall": wall, "payload": obj}, separators=(",", ":"))
         with self._lock:
             if not self._f.closed:
                 self._f.write(line + "\n")
                 self.records += 1
+                if self.mcap is not None:
+                    name = (split_key(key) or (None, key))[1]
+                    self.mcap.write(name, obj, json.dumps(obj, separators=(",", ":")).encode(), wall)
 
     def close(self) -> None:
         try:
@@ -51,6 +58,8 @@ class Recorder:
             pass
         with self._lock:
             self._f.close()
+            if self.mcap is not None:
+                self.mcap.close()
 
 
 def split_key(key: str) -> tuple[str, str] | None:

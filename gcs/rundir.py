@@ -5,9 +5,10 @@ What `roost up` leaves in a run directory:
 | file              | what                                                                       |
 |-------------------|----------------------------------------------------------------------------|
 | scenario.yaml     | the scenario file used                                                     |
-| summary.json      | the run's summary (docs/protocol.md), per link                              |
+| summary.json      | the run's summary (docs/protocol.md), per-link counters                    |
 | telemetry.jsonl   | every Zenoh sample of the run (gcs.recorder)                               |
-| <process>.tlog    | every MAVLink packet the process sent or received (roost.tlog)              |
+| telemetry.mcap    | the same samples as MCAP, for Foxglove / PlotJuggler (gcs.mcaplog)         |
+| <process>.tlog    | every MAVLink packet the process sent or received (roost.tlog)             |
 | <process>.log     | the process's stdout/stderr                                                |
 """
 

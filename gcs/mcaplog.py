@@ -1,0 +1,79 @@
+"""The Zenoh telemetry of a run as MCAP, so that Foxglove and PlotJuggler open a run directly.
+
+One channel per key name (``clock``, ``truth/drone``, ``guidance/plan``, ...), JSON messages (the
+very payload published on Zenoh), each channel with a JSON Schema inferred from its first sample (the
+field names and types a viewer lists before it has parsed anything). ``log_time`` is the wall time the
+recorder received the sample (ns), ``publish_time`` the sample's sim time ``t`` (ns; 0 without one),
+so a viewer can plot against either. The file's metadata record ``roost`` names the run.
+
+The file is complete only once :meth:`McapLog.close` has written its summary; ``telemetry.jsonl``
+beside it is the record that survives a killed run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from mcap.writer import CompressionType, Writer
+
+MCAP = "telemetry.mcap"
+PROFILE = ""                 # no ROS profile: plain JSON messages
+_JSON_TYPES = ((bool, "boolean"), (int, "integer"), (float, "number"), (str, "string"), (list, "array"),
+               (dict, "object"))
+
+
+def schema_of(payload: dict) -> dict:
+    """A JSON Schema for payloads shaped like ``payload``: its keys with their JSON types (nullable,
+    since a non-finite float is published as null)."""
+    props = {}
+    for name, value in payload.items():
+        kind = next((k for py, k in _JSON_TYPES if isinstance(value, py)), None)
+        if kind == "integer":
+            kind = "number"      # a float field that happened to be whole in the first sample
+        props[name] = {"type": [kind, "null"]} if kind else {}
+    return {"type": "object", "properties": props}
+
+
+class McapLog:
+    """Appends samples ``(name, payload, wall)`` to an MCAP file; not thread-safe (the recorder locks)."""
+
+    def __init__(self, path: str | Path, run: str):
+        self.path = Path(path)
+        self._f = open(self.path, "wb")
+        self._w = Writer(self._f, compression=CompressionType.LZ4, chunk_size=256 * 1024)
+        self._w.start(profile=PROFILE, library="roost")
+        self._w.add_metadata("roost", {"run": run})
+        self._channels: dict[str, int] = {}
+        self._seq: dict[str, int] = {}
+        self.messages = 0
+
+    def write(self, name: str, payload: dict, data: bytes, wall: float) -> None:
+        channel = self._channels.get(name)
+        if channel is None:
+            schema = self._w.register_schema(name=f"roost.{name.replace('/', '.')}", encoding="jsonschema",
+                                             data=json.dumps(schema_of(payload)).encode())
+            channel = self._channels[name] = self._w.register_channel(topic=name, message_encoding="json",
+                                                                      schema_id=schema)
+        t = payload.get("t")
+        sim_ns = int(t * 1e9) if isinstance(t, (int, float)) and math.isfinite(t) and t >= 0 else 0
+        seq = self._seq[name] = self._seq.get(name, -1) + 1
+        self._w.add_message(channel, log_time=int(wall * 1e9), data=data, publish_time=sim_ns, sequence=seq)
+        self.messages += 1
+
+    def close(self) -> None:
+        if self._f.closed:
+            return
+        self._w.finish()
+        self._f.close()
+
+
+def read(path: str | Path) -> dict[str, list[dict]]:
+    """Payloads by channel, in log order (what a viewer shows); for tests and scripts."""
+    from mcap.reader import make_reader
+    out: dict[str, list[dict]] = {}
+    with open(path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
+            out.setdefault(channel.topic, []).append(json.loads(message.data))
+    return out

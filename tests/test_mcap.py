@@ -1,0 +1,49 @@
+"""Each run's Zenoh telemetry as MCAP beside telemetry.jsonl: the same samples, read back with the
+`mcap` package's own reader, JSON messages on channels with JSON-Schema schemas."""
+
+import json
+from collections import Counter
+
+from mcap.reader import make_reader
+
+from gcs import mcaplog, recorder
+from tests.sitl_support import SITL_SCENARIOS, RoostUp
+
+
+def _jsonl_counts(path):
+    names = [recorder.split_key(json.loads(line)["key"])[1] for line in path.read_text().splitlines()]
+    return Counter(names)
+
+
+def test_a_run_writes_the_same_samples_to_mcap_as_to_jsonl(tmp_path):
+    with RoostUp(tmp_path, SITL_SCENARIOS / "sitl_short.yaml") as up:
+        code, _, err = up.wait()
+    assert code in (0, 1), err
+    jsonl = up.run_dir / recorder.TELEMETRY
+    path = up.run_dir / mcaplog.MCAP
+    counts = _jsonl_counts(jsonl)
+    assert counts["clock"] > 100 and counts["truth/drone"] > 100
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary.statistics.message_count == sum(counts.values())
+        assert {s.encoding for s in summary.schemas.values()} == {"jsonschema"}
+        assert {c.message_encoding for c in summary.channels.values()} == {"json"}
+        by_topic = Counter(c.topic for _, c, _ in reader.iter_messages())
+        meta = [m for m in reader.iter_metadata()]
+    assert by_topic == counts
+    assert meta[0].name == "roost" and meta[0].metadata["run"] == up.run
+    # the payloads are the published ones, and the schema names every field of them
+    read = mcaplog.read(path)
+    first = recorder.read(jsonl)["truth/drone"][0]
+    first.pop("_wall")
+    assert read["truth/drone"][0] == first
+    schema = json.loads(next(s for s in summary.schemas.values() if s.name == "roost.truth.drone").data)
+    assert set(schema["properties"]) == set(first)
+
+
+def test_schema_of_is_nullable_json_types():
+    schema = mcaplog.schema_of({"t": 1, "ok": True, "name": "x", "v": [1.0], "q": {"a": 1}, "none": None})
+    types = {k: v.get("type") for k, v in schema["properties"].items()}
+    assert types == {"t": ["number", "null"], "ok": ["boolean", "null"], "name": ["string", "null"],
+                     "v": ["array", "null"], "q": ["object", "null"], "none": None}
