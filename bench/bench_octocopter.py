@@ -1,28 +1,39 @@
 """Speed of the in-process octocopter: the 1 kHz onboard loop (setpoint filter, geometric controller,
-allocation, motors, RK4 rigid body, wrench observer) as sim seconds per wall second, i.e. the factor
-over real time, stepped the way the drone SITL steps it (50 Hz acceleration setpoints). Baselines
-measured in the same run: the rigid-body RK4 step alone and the controller alone, per 1 ms step.
-Times are this process's CPU time (time.process_time), so other jobs on a shared machine inflate
-them less than wall time; the full loop's wall-clock factor is printed too.
+allocation, motors, RK4 rigid body, wrench observer), compiled by numba, as sim seconds per wall
+second, i.e. the factor over real time, stepped the way the drone SITL steps it (50 Hz acceleration
+setpoints). Times are this process's CPU time (time.process_time), so other jobs on a shared machine
+inflate them less than wall time; the full loop's wall-clock factor is printed too.
 
-    .venv/bin/python bench/bench_octocopter.py [--seconds 20] [--repeats 3]
+Also measured in the same run: the first call in this process (loading the compiled loop from the
+disk cache, or compiling it when the cache is stale), a cold compile in a child process with an
+empty numba cache directory (what a fresh clone pays once), and, as the baseline, the same loop with
+numba's JIT disabled (NUMBA_DISABLE_JIT=1: the identical source run by the interpreter).
+
+    .venv/bin/python bench/bench_octocopter.py [--seconds 20] [--repeats 3] [--no-cold]
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
 
-from sitl.octocopter import rigidbody, so3
-from sitl.octocopter.params import DEFAULTS
-from sitl.octocopter.vehicle import Octocopter
+
+def _vehicle():
+    from sitl.octocopter.params import DEFAULTS
+    from sitl.octocopter.vehicle import Octocopter
+
+    return Octocopter(DEFAULTS, drag=0.1)
 
 
-def full_loop(seconds: float) -> float:
-    v = Octocopter(DEFAULTS, drag=0.1)
+def full_loop(seconds: float) -> tuple[float, float]:
+    v = _vehicle()
     v.reset([13.0, 12.0, 112.0], [0.0, 0.0, 0.0])
     n = int(round(seconds * 50))
     cmds = [np.array([2.0 * math.sin(0.3 * k / 50), 1.5 * math.cos(0.2 * k / 50), 0.5]) for k in range(n)]
@@ -32,44 +43,48 @@ def full_loop(seconds: float) -> float:
     return time.process_time() - c0, time.perf_counter() - t0
 
 
-def rigid_body_only(steps: int) -> float:
-    s = rigidbody.initial_state(w=(0.1, 0.2, 0.3))
-    w = (14.7, (0.01, -0.02, 0.001))
-    t0 = time.process_time()
-    for _ in range(steps):
-        s = rigidbody.rk4_step(s, 1e-3, lambda k: w, (0.0, 0.0, 0.0), 1.5, DEFAULTS.inertia, 0.1)
-    return time.process_time() - t0
-
-
-def controller_only(steps: int) -> float:
-    v = Octocopter(DEFAULTS, drag=0.1)
-    c = v.controller
-    R = so3.quat_to_rot((0.99, 0.05, -0.08, 0.1))
-    W = (0.1, -0.2, 0.05)
-    t0 = time.process_time()
-    for _ in range(steps):
-        c.accel(R, W, (1.0, 0.5, -0.2), (0.1, 0.0, 0.0), (0.0, 0.1, 0.0), 0.3, 0.1, 0.0)
-    return time.process_time() - t0
+def _child(args: list[str], env: dict) -> str:
+    r = subprocess.run([sys.executable, __file__, *args], env={**os.environ, **env}, capture_output=True,
+                       text=True, check=True)
+    return r.stdout.strip().splitlines()[-1]
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="sim seconds per repeat")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--no-cold", action="store_true", help="skip the cold-cache compile in a child process")
+    ap.add_argument("--child", choices=("first-call", "loop"), help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
-    steps = int(round(a.seconds * DEFAULTS.rate_hz))
+    if a.child == "first-call":
+        from sitl.octocopter import loop
+        print(loop.compile_seconds(_vehicle))
+        return 0
+    if a.child == "loop":
+        print(full_loop(a.seconds)[0])
+        return 0
+
+    from sitl.octocopter import loop
+
+    first = loop.compile_seconds(_vehicle)
+    rate = _vehicle().params.rate_hz
     runs = [full_loop(a.seconds) for _ in range(a.repeats)]
     full, wall = min(r[0] for r in runs), min(r[1] for r in runs)
-    body = min(rigid_body_only(steps) for _ in range(a.repeats))
-    ctrl = min(controller_only(steps) for _ in range(a.repeats))
-    us = lambda x: x / steps * 1e6  # noqa: E731
-    print(f"octocopter, {DEFAULTS.rate_hz} Hz inner loop, {a.seconds:g} sim s, best of {a.repeats}")
-    print(f"  full onboard loop   {us(full):7.1f} µs/step   {a.seconds / full:6.1f}× real time "
-          f"(requirement ≥ 10×, aim 50×); wall clock {a.seconds / wall:.1f}×")
-    print(f"  rigid body RK4 only {us(body):7.1f} µs/step   {a.seconds / body:6.1f}× real time   "
-          f"{body / full:5.2f} of the full loop")
-    print(f"  controller only     {us(ctrl):7.1f} µs/step   {a.seconds / ctrl:6.1f}× real time   "
-          f"{ctrl / full:5.2f} of the full loop")
+    base_s = min(1.0, a.seconds)
+    base = float(_child(["--child", "loop", "--seconds", str(base_s)], {"NUMBA_DISABLE_JIT": "1"}))
+    us = lambda x, s=a.seconds: x / (s * rate) * 1e6  # noqa: E731
+    print(f"octocopter, {rate} Hz inner loop, {a.seconds:g} sim s, best of {a.repeats}; load: {os.getloadavg()[0]:.1f}")
+    print(f"  full onboard loop, compiled   {us(full):7.1f} µs/step  {a.seconds / full:7.1f}× real time "
+          f"(requirement ≥ 100×); wall clock {a.seconds / wall:.1f}×")
+    print(f"  same loop, JIT disabled       {us(base, base_s):7.1f} µs/step  {base_s / base:7.1f}× real time   "
+          f"compiled is {base / base_s / (full / a.seconds):.0f}× faster")
+    print(f"  first call in this process    {first:7.2f} s (compiled loop loaded from the disk cache, or compiled)")
+    if not a.no_cold:
+        with tempfile.TemporaryDirectory() as d:
+            cold = float(_child(["--child", "first-call"], {"NUMBA_CACHE_DIR": d}))
+            warm = float(_child(["--child", "first-call"], {"NUMBA_CACHE_DIR": d}))
+        print(f"  cold cache: first call        {cold:7.2f} s (compile, once per clone and source change); "
+              f"next process {warm:.2f} s (cache load)")
     return 0
 
 

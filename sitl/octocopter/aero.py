@@ -16,8 +16,10 @@ held below the same clip height. k1 = 16, k2 = 0 (the defaults) mirror the groun
 
 from __future__ import annotations
 
+from numba.extending import register_jitable as jitable
 
 
+@jitable
 def ground_effect_ratio(z: float, radius: float, clip: float = 0.5) -> float:
     z = max(z, clip * radius)
     r = radius / (4.0 * z)
@@ -33,22 +35,14 @@ def ceiling_effect_ratio(z: float, radius: float, k1: float = 16.0, k2: float = 
     return 1.0 / d
 
 
-NO_EFFECT = (1.0,) * 8  # the factors without a surface; identity-checked by the vehicle's fast path
-
-
 def rotor_heights(p, R, hubs, surface_down: float):
     """Height (m) of each rotor hub above a horizontal surface at NED depth ``surface_down``.
 
     p: centre of mass (NED), R: body→world row-major 9-tuple, hubs: body-frame hub positions.
     """
-    return [surface_down - (p[2] + R[6] * h[0] + R[7] * h[1] + R[8] * h[2]) for h in hubs]
+    return [rotor_height(p, R, h, surface_down) for h in hubs]
 
 
-def ground_factors(p, R, hubs, surface_down, radius, clip):
-    """Thrust multiplier of every rotor over a landing surface (1 everywhere when there is none)."""
-    if surface_down is None:
-        return NO_EFFECT
-    return [ground_effect_ratio(z, radius, clip) for z in rotor_heights(p, R, hubs, surface_down)]
-
-
-
+@jitable
+def rotor_height(p, R, h, surface_down):
+    return surface_down - (p[2] + R[6] * h[0] + R[7] * h[1] + R[8] * h[2])

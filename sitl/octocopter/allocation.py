@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba.extending import register_jitable as jitable
 
 from roost.errors import InputError
 
@@ -76,20 +77,22 @@ class Allocator:
         A = matrix(table, c_T, c_Q)
         return cls(A=A, pinv=np.linalg.pinv(A), lo=omega_min ** 2, hi=omega_max ** 2)
 
-    def columns(self):
-        """The pseudo-inverse as plain-float column tuples (thrust, τx, τy, τz) for the fast path."""
-        P = self.pinv
-        return tuple(tuple(float(x) for x in P[:, j]) for j in range(4))
+    def columns(self) -> np.ndarray:
+        """The pseudo-inverse's columns (thrust, τx, τy, τz) as the rows of a contiguous 4 × n array."""
+        return np.ascontiguousarray(self.pinv.T)
 
     def speeds_squared(self, wrench) -> np.ndarray:
-        cols = self.columns()
-        return np.array(allocate(cols, self.lo, self.hi, *(float(w) for w in wrench)))
+        out = np.empty(self.pinv.shape[0])
+        allocate(self.columns(), self.lo, self.hi, *(float(w) for w in wrench), out)
+        return out
 
 
+@jitable
 def _largest_fraction(base, part, lo, hi):
     """Largest s in [0, 1] with lo ≤ base_i + s·part_i ≤ hi for every i (base is within bounds)."""
     s = 1.0
-    for b, p in zip(base, part):
+    for i in range(base.size):
+        b, p = base[i], part[i]
         if p > 0.0 and b + p > hi:
             s = min(s, (hi - b) / p)
         elif p < 0.0 and b + p < lo:
@@ -97,23 +100,32 @@ def _largest_fraction(base, part, lo, hi):
     return max(s, 0.0)
 
 
-def allocate(cols, lo, hi, thrust, tx, ty, tz):
-    """Plain-float core of :meth:`Allocator.speeds_squared`; ``cols`` from :meth:`Allocator.columns`."""
-    ct, cx, cy, cz = cols
-    n = len(ct)
-    out = [thrust * a + tx * b + ty * c + tz * d for a, b, c, d in zip(ct, cx, cy, cz)]
-    if lo <= min(out) and max(out) <= hi:  # nothing saturates: A⁺w exactly
-        return out
+@jitable
+def allocate(cols, lo, hi, thrust, tx, ty, tz, out):
+    """ω² into ``out`` (n); ``cols`` from :meth:`Allocator.columns`. The core of
+    :meth:`Allocator.speeds_squared`, compiled into the onboard loop."""
+    n = cols.shape[1]
+    for i in range(n):
+        out[i] = thrust * cols[0, i] + tx * cols[1, i] + ty * cols[2, i] + tz * cols[3, i]
+    if lo <= out.min() and out.max() <= hi:  # nothing saturates: A⁺w exactly
+        return
     # Uniform speeds give thrust k·ct_i; clip it so the base point itself is feasible.
-    t_lo = max(lo / c for c in ct if c > 0.0)
-    t_hi = min(hi / c for c in ct if c > 0.0)
+    t_lo, t_hi = -math.inf, math.inf
+    for i in range(n):
+        c = cols[0, i]
+        if c > 0.0:
+            t_lo, t_hi = max(t_lo, lo / c), min(t_hi, hi / c)
     thrust = min(max(thrust, t_lo), t_hi)
-    base = [thrust * ct[i] for i in range(n)]
-    rp = [tx * cx[i] + ty * cy[i] for i in range(n)]
-    s = _largest_fraction(base, rp, lo, hi)
-    base = [base[i] + s * rp[i] for i in range(n)]
-    yw = [tz * cz[i] for i in range(n)]
-    s = _largest_fraction(base, yw, lo, hi)
-    out = [base[i] + s * yw[i] for i in range(n)]
-    # Round-off can put a value an ulp outside.
-    return [min(max(w, lo), hi) for w in out]
+    base = np.empty(n)
+    part = np.empty(n)
+    for i in range(n):
+        base[i] = thrust * cols[0, i]
+        part[i] = tx * cols[1, i] + ty * cols[2, i]
+    s = _largest_fraction(base, part, lo, hi)
+    for i in range(n):
+        base[i] = base[i] + s * part[i]
+        part[i] = tz * cols[3, i]
+    s = _largest_fraction(base, part, lo, hi)
+    for i in range(n):
+        # Round-off can put a value an ulp outside.
+        out[i] = min(max(base[i] + s * part[i], lo), hi)

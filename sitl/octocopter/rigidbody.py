@@ -18,10 +18,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba.extending import register_jitable as jitable
 
 GRAVITY = 9.81  # m/s², the value the problem's numbers use (0.25 kg × 9.81 = 2.45 N)
 
 
+@jitable
 def derivative(s, f, tau, fext, m, J, cd):
     """ẋ for state s (13 floats), thrust f (N), body torque τ (3), world force f_ext (3)."""
     px, py, pz, vx, vy, vz, qw, qx, qy, qz, wx, wy, wz = s
@@ -46,21 +48,40 @@ def derivative(s, f, tau, fext, m, J, cd):
 
 def rk4_step(s, h, wrench_at, fext, m, J, cd):
     """One RK4 step of length h; ``wrench_at(θ)`` gives (f, τ) at θ ∈ {0, ½, 1} of the step."""
-    f0, t0 = wrench_at(0)
-    fm, tm = wrench_at(1)
-    f1, t1 = wrench_at(2)
+    (f0, t0), (fm, tm), (f1, t1) = wrench_at(0), wrench_at(1), wrench_at(2)
+    return list(rk4(tuple(s), h, f0, tuple(t0), fm, tuple(tm), f1, tuple(t1), tuple(fext), m, tuple(J), cd))
+
+
+@jitable
+def _axpy(s, h, k):
+    """s + h k for 13-tuples."""
+    return (s[0] + h * k[0], s[1] + h * k[1], s[2] + h * k[2], s[3] + h * k[3], s[4] + h * k[4],
+            s[5] + h * k[5], s[6] + h * k[6], s[7] + h * k[7], s[8] + h * k[8], s[9] + h * k[9],
+            s[10] + h * k[10], s[11] + h * k[11], s[12] + h * k[12])
+
+
+@jitable
+def _rk4_sum(a, h6, b1, b2, b3, b4, i):
+    return a[i] + h6 * (b1[i] + 2.0 * (b2[i] + b3[i]) + b4[i])
+
+
+@jitable
+def rk4(s, h, f0, t0, fm, tm, f1, t1, fext, m, J, cd):
+    """RK4 step of the 13-tuple s with the wrench (f, τ) given at θ = 0, ½, 1; q renormalised."""
     k1 = derivative(s, f0, t0, fext, m, J, cd)
-    k2 = derivative([a + 0.5 * h * b for a, b in zip(s, k1)], fm, tm, fext, m, J, cd)
-    k3 = derivative([a + 0.5 * h * b for a, b in zip(s, k2)], fm, tm, fext, m, J, cd)
-    k4 = derivative([a + h * b for a, b in zip(s, k3)], f1, t1, fext, m, J, cd)
+    k2 = derivative(_axpy(s, 0.5 * h, k1), fm, tm, fext, m, J, cd)
+    k3 = derivative(_axpy(s, 0.5 * h, k2), fm, tm, fext, m, J, cd)
+    k4 = derivative(_axpy(s, h, k3), f1, t1, fext, m, J, cd)
     h6 = h / 6.0
-    out = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
-    n = math.sqrt(out[6] ** 2 + out[7] ** 2 + out[8] ** 2 + out[9] ** 2)
-    out[6] /= n
-    out[7] /= n
-    out[8] /= n
-    out[9] /= n
-    return out
+    qw, qx = _rk4_sum(s, h6, k1, k2, k3, k4, 6), _rk4_sum(s, h6, k1, k2, k3, k4, 7)
+    qy, qz = _rk4_sum(s, h6, k1, k2, k3, k4, 8), _rk4_sum(s, h6, k1, k2, k3, k4, 9)
+    n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)  # not x ** 2: libm pow may differ from x·x in the last bit
+    return (_rk4_sum(s, h6, k1, k2, k3, k4, 0), _rk4_sum(s, h6, k1, k2, k3, k4, 1),
+            _rk4_sum(s, h6, k1, k2, k3, k4, 2), _rk4_sum(s, h6, k1, k2, k3, k4, 3),
+            _rk4_sum(s, h6, k1, k2, k3, k4, 4), _rk4_sum(s, h6, k1, k2, k3, k4, 5),
+            qw / n, qx / n, qy / n, qz / n,
+            _rk4_sum(s, h6, k1, k2, k3, k4, 10), _rk4_sum(s, h6, k1, k2, k3, k4, 11),
+            _rk4_sum(s, h6, k1, k2, k3, k4, 12))
 
 
 def initial_state(p=(0.0, 0.0, 0.0), v=(0.0, 0.0, 0.0), q=(1.0, 0.0, 0.0, 0.0), w=(0.0, 0.0, 0.0)) -> list:

@@ -2,7 +2,9 @@
 
 Each inner period: setpoint filter → controller (believing the nominal mass/inertia) → saturation-
 aware allocation → first-order motors → rigid body (RK4 on SO(3), rotor speeds exact within the
-step, ground effect per rotor over the landing surface) → wrench observer. Internally everything is
+step, ground effect per rotor over the landing surface) → wrench observer, run by the compiled loop
+of :mod:`sitl.octocopter.loop` on state arrays this class owns (``s``, ``omega``, the filter's and
+the observer's). Internally everything is
 world NED / body FRD (see :mod:`sitl.octocopter`); this class is the one place that converts from and
 to the seed frame (x north, y east, z up), via :func:`roost.frames.seed_to_ned`.
 
@@ -19,10 +21,10 @@ import math
 import numpy as np
 
 from roost.frames import ned_to_seed, seed_to_ned
-from sitl.octocopter import aero, allocation, rigidbody, rotors
+from sitl.octocopter import allocation, loop, rigidbody, rotors
 from sitl.octocopter.controllers import base
 from sitl.octocopter.controllers.setpoint import SetpointFilter
-from sitl.octocopter.so3 import quat_from_yaw, quat_to_rot, tmul
+from sitl.octocopter.so3 import quat_from_yaw, quat_to_rot
 from sitl.octocopter.wrench import WrenchObserver
 
 _ZERO = (0.0, 0.0, 0.0)
@@ -46,14 +48,12 @@ class Octocopter:
         table = allocation.rotor_table(params.frame, params.arm_length)
         alloc = allocation.Allocator.build(table, params.thrust_coefficient, params.torque_coefficient,
                                            params.omega_min, params.omega_max)
-        self._cols, self._lo, self._hi = alloc.columns(), alloc.lo, alloc.hi
-        A = alloc.A
         self._ct = float(params.thrust_coefficient)
-        self._arm_x = tuple(float(x) for x in A[1] / self._ct)  # τx per newton of rotor i
-        self._arm_y = tuple(float(x) for x in A[2] / self._ct)
-        self._yaw = tuple(float(x) for x in A[3])
-        self._hubs = tuple(tuple(float(c) for c in h) for h in allocation.positions(table))
-        self._decay = rotors.decay(self.dt, params.motor_time_constant)
+        A = alloc.A
+        # τx, τy per newton of rotor i, τz per ω².
+        self._rot = np.ascontiguousarray(np.vstack([A[1] / self._ct, A[2] / self._ct, A[3]]))
+        self._hubs = np.ascontiguousarray(allocation.positions(table), dtype=float)
+        self._cols = alloc.columns()
         nm = params.mass if nominal_mass is None else float(nominal_mass)
         nJ = tuple(params.inertia if nominal_inertia is None else nominal_inertia)
         self.controller = base.make(params, mass=nm, inertia=nJ, drag=self.drag, law=controller)
@@ -65,6 +65,20 @@ class Octocopter:
         self._gyro = float(gyro_noise)
         if (any(self._noise) or self._gyro) and rng is None:
             raise ValueError("sensor_noise and gyro_noise need an rng")
+        # Standard normals per inner period: gyro (3), then observer (6).
+        self._draws = (3 if self._gyro else 0) + (6 if any(self._noise) else 0)
+        self._veh = np.zeros(loop.N_VEH)
+        self._veh[:loop.V_LO] = (self._ct, params.mass, *params.inertia, self.drag, self.dt, params.omega_min,
+                                 params.omega_max, params.rotor_radius, params.ground_clip,
+                                 *rotors.decay(self.dt, params.motor_time_constant))
+        self._veh[loop.V_LO:] = (alloc.lo, alloc.hi, self._gyro, *self._noise, float(self.feedforward))
+        c = self.controller
+        self._ctl = np.array([c.mass, c.drag, *c.gains.kp, *c.gains.kv])
+        self._law, self._lawg = _law_arrays(c.law)
+        self._u = np.zeros(18)
+        self._fext = np.zeros(3)
+        self._text = np.zeros(3)
+        self._out = np.zeros(16)
         self.reset([0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
 
     # ---- seed-frame API (the drone SITL) ------------------------------------------------------------
@@ -72,13 +86,14 @@ class Octocopter:
     def reset(self, position, velocity, yaw: float = 0.0):
         """Trimmed hover at ``position``/``velocity`` (seed frame), level, heading ``yaw``."""
         self.t = 0.0
-        self.s = rigidbody.initial_state(seed_to_ned(position), seed_to_ned(velocity), quat_from_yaw(yaw))
+        self.s = np.array(rigidbody.initial_state(seed_to_ned(position), seed_to_ned(velocity), quat_from_yaw(yaw)))
         w = math.sqrt(self.params.mass * rigidbody.GRAVITY / (8 * self._ct))
-        self.omega = [min(max(w, self.params.omega_min), self.params.omega_max)] * 8
+        self.omega = np.full(8, min(max(w, self.params.omega_min), self.params.omega_max))
         self.filter.reset(_ZERO, yaw)
         self.last_command = (0.0, _ZERO)
-        self._omega_wrench = None
-        self._observe(reset=True)
+        e = self._rng.standard_normal(6) if self._draws >= 6 else np.zeros(0)
+        o = self.observer
+        loop.start_observer(self._veh, self._rot, self.s, self.omega, o.model, o.K, o.gamma, o.q, o.known, e)
 
     def step(self, accel_cmd_seed, yaw_cmd: float, dt_outer: float, wind_force_seed=None, surface_height=None):
         """Run the inner loop for ``dt_outer`` s (a multiple of 1/rate_hz) holding the guidance's acceleration setpoint (seed
@@ -90,8 +105,8 @@ class Octocopter:
         n = int(round(dt_outer / self.dt))
         if n < 1 or abs(n * self.dt - dt_outer) > 1e-9:
             raise ValueError(f"dt_outer must be a multiple of the {self.dt:g} s inner period, got {dt_outer}")
-        for _ in range(n):
-            self.step_accel_ned(a, float(yaw_cmd), fext, _ZERO, surf)
+        self._u[:4] = (*a, float(yaw_cmd))
+        self._run(n, 0, fext, _ZERO, surf)
 
     @property
     def position(self) -> np.ndarray:
@@ -130,95 +145,53 @@ class Octocopter:
     def step_accel_ned(self, a, yaw, fext=_ZERO, text=_ZERO, surface_down=None, derivatives=None):
         """One period holding the acceleration setpoint a (NED) and yaw. With ``derivatives`` =
         (ȧ, ä, ψ̇, ψ̈) of an analytic setpoint the filter is bypassed (offline comparisons)."""
+        u = self._u
+        u[:4] = (a[0], a[1], a[2], yaw)
         if derivatives is None:
-            y, dy, ddy = self.filter.step(a, yaw)
-        else:
-            da, dda, dpsi, ddpsi = derivatives
-            y, dy, ddy = (*a, yaw), (*da, dpsi), (*dda, ddpsi)
-        R = quat_to_rot(self.s[6:10])
-        fhat = self.observer.force if self.feedforward else _ZERO
-        out = self.controller.accel(R, self._rates(), y, dy, ddy, y[3], dy[3], ddy[3], fhat)
-        self._advance(R, out[0], out[1], fext, text, surface_down)
-        return out
+            return self._run(1, 0, fext, text, surface_down)
+        da, dda, dpsi, ddpsi = derivatives
+        u[4:12] = (*da, *dda, dpsi, ddpsi)
+        return self._run(1, 1, fext, text, surface_down)
 
     def step_track_ned(self, ref, yaw, fext=_ZERO, text=_ZERO, surface_down=None):
         """One period tracking ref = (p_d, v_d, a_d, j_d, s_d) with yaw = (ψ, ψ̇, ψ̈), all NED."""
-        s = self.s
-        R = quat_to_rot(s[6:10])
-        out = self.controller.track(s[0:3], s[3:6], R, self._rates(), ref, *yaw)
-        self._advance(R, out[0], out[1], fext, text, surface_down)
-        return out
+        u = self._u
+        for i in range(5):
+            u[3 * i:3 * i + 3] = ref[i]
+        u[15:18] = yaw
+        return self._run(1, 2, fext, text, surface_down)
 
     def step_attitude_ned(self, Rd, Wd, dWd, thrust, fext=_ZERO, text=_ZERO):
         """One period tracking an attitude reference at a fixed thrust (for the attitude-law comparison)."""
-        R = quat_to_rot(self.s[6:10])
-        out = self.controller.attitude(R, self._rates(), Rd, Wd, dWd, thrust)
-        self._advance(R, out[0], out[1], fext, text, None)
-        return out
+        u = self._u
+        u[:9], u[9:12], u[12:15], u[15] = tuple(Rd), Wd, dWd, thrust
+        return self._run(1, 3, fext, text, None)
 
-    def _rates(self):
-        """The body rate as the controller's gyro reports it."""
-        W = self.s[10:13]
-        if not self._gyro:
-            return W
-        e = self._rng.standard_normal(3)
-        return [W[0] + self._gyro * e[0], W[1] + self._gyro * e[1], W[2] + self._gyro * e[2]]
+    def _run(self, n, mode, fext, text, surface_down):
+        """``n`` inner periods of the compiled loop in ``mode``; returns the last (f, τ, R_d, Ω_d)."""
+        self._fext[:] = fext
+        self._text[:] = text
+        noise = self._rng.standard_normal((n, self._draws)) if self._draws else np.empty((n, 0))
+        surf = math.nan if surface_down is None else float(surface_down)
+        o, f, out = self.observer, self.filter, self._out
+        loop.run(n, mode, self._u, self._fext, self._text, surf, noise, self._veh, self._rot, self._hubs,
+                 self._cols, self._ctl, self._law, self._lawg, f.coef, f.y, f.dy, self.s, self.omega,
+                 o.model, o.K, o.gamma, o.q, o.known, out)
+        for _ in range(n):
+            self.t += self.dt
+        o = out.tolist()
+        tau = (o[1], o[2], o[3])
+        self.last_command = (o[0], tau)
+        return o[0], tau, tuple(o[4:13]), (o[13], o[14], o[15])
 
-    def _advance(self, R, f, tau, fext, text, surface_down):
-        p = self.params
-        self.last_command = (f, tau)
-        wsq = allocation.allocate(self._cols, self._lo, self._hi, f, tau[0], tau[1], tau[2])
-        wc = rotors.command(wsq, p.omega_min, p.omega_max)
-        w0 = self.omega
-        ge = aero.ground_factors(self.s[0:3], R, self._hubs, surface_down, p.rotor_radius, p.ground_clip)
-        tb = tmul(R, text) if text is not _ZERO else _ZERO
-        ct, ax, ay, az = self._ct, self._arm_x, self._arm_y, self._yaw
-        # Rotor speeds and the wrench they make at the RK4 stage times (θ = 0, ½, 1 of the step).
-        stages, wrenches = [], []
-        for e in self._decay:
-            w = [c + (a - c) * e for a, c in zip(w0, wc)]
-            ft = tx = ty = tz = 0.0
-            for i in range(8):
-                sq = w[i] * w[i]
-                T = ct * sq * ge[i]
-                ft += T
-                tx += ax[i] * T
-                ty += ay[i] * T
-                tz += az[i] * sq
-            stages.append(w)
-            wrenches.append((ft, (tx + tb[0], ty + tb[1], tz + tb[2])))
-        self.s = rigidbody.rk4_step(self.s, self.dt, wrenches.__getitem__, fext, p.mass, p.inertia, self.drag)
-        self.omega = stages[2]
-        # Without ground effect or external torque the last stage's wrench is what the observer measures.
-        self._omega_wrench = wrenches[2] if ge is aero.NO_EFFECT and tb is _ZERO else None
-        self.t += self.dt
-        self._observe()
 
-    def _observe(self, reset=False):
-        """Feed the observer what the onboard software measures: v, Ω, R and the rotor speeds
-        (ESC telemetry) mapped through the nominal thrust model (it cannot see ground effect)."""
-        s = self.s
-        v, W = s[3:6], s[10:13]
-        if self._rng is not None and any(self._noise):
-            nv, nw = self._noise
-            e = self._rng.standard_normal(6)
-            v = [v[i] + nv * e[i] for i in range(3)]
-            W = [W[i] + nw * e[3 + i] for i in range(3)]
-        R = quat_to_rot(s[6:10])
-        known = self._omega_wrench
-        if known is not None and not reset:
-            f, tau = known
-        else:
-            ct, ax, ay, az = self._ct, self._arm_x, self._arm_y, self._yaw
-            sq = [x * x for x in self.omega]
-            T = [ct * x for x in sq]
-            f = sum(T)
-            tau = (sum(ax[i] * T[i] for i in range(8)), sum(ay[i] * T[i] for i in range(8)),
-                   sum(az[i] * sq[i] for i in range(8)))
-        if reset:
-            self.observer.reset(v, W, R, f, tau)
-        else:
-            self.observer.update(v, W, R, f, tau)
+def _law_arrays(law):
+    """The attitude law as the compiled loop takes it: its code and a 4 × 3 gain array."""
+    if law.name == "geometric":
+        return loop.GEOMETRIC, np.array([law.J, law.kR, law.kW, (0.0, 0.0, 0.0)])
+    if law.name == "hierarchical":
+        return loop.HIERARCHICAL, np.array([law.J, law.kp, law.kd, (0.0, 0.0, 0.0)])
+    return loop.PASSIVITY, np.array([law.J, law.nu, law.Do, law.Ko])
 
 
 def from_scenario(scn, feedforward: bool | None = None) -> Octocopter:

@@ -24,6 +24,9 @@ The torque estimate is in the body frame; :meth:`world_torque` rotates it into N
 
 from __future__ import annotations
 
+import numpy as np
+from numba.extending import register_jitable as jitable
+
 from sitl.octocopter.rigidbody import GRAVITY
 
 
@@ -32,55 +35,81 @@ def gains(order: int, c0: float) -> list[float]:
 
 
 class WrenchObserver:
+    """The observer's state (γ, order × 6; the last momentum q; the last known rate) lives in arrays
+    that the compiled onboard loop updates in place through :func:`update`; ``model`` holds
+    (m, Jx, Jy, Jz, C_d, Ts)."""
+
     def __init__(self, mass, inertia, drag, order, c0, dt):
         self.m, self.J, self.cd = float(mass), tuple(float(x) for x in inertia), float(drag)
-        self.K = gains(order, c0)
+        self.K = np.array(gains(order, c0))
         self.dt = float(dt)
         self.order = int(order)
+        self.model = np.array([self.m, *self.J, self.cd, self.dt])
+        self.gamma = np.zeros((self.order, 6))
+        self.q = np.zeros(6)
+        self.known = np.zeros(6)
         self.reset((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0), 0.0, (0.0, 0.0, 0.0))
 
     def reset(self, v, W, R, f, tau):
         """Start from ŵ = 0 with q(0) the momentum now (the problem starts the observer before take-off)."""
-        self.gamma = [[0.0] * 6 for _ in range(self.order)]
-        self.q = self._momentum(v, W)
-        self.known = self._known(v, W, R, f, tau)
-
-    def _momentum(self, v, W):
-        m, J = self.m, self.J
-        return [m * v[0], m * v[1], m * v[2], J[0] * W[0], J[1] * W[1], J[2] * W[2]]
-
-    def _known(self, v, W, R, f, tau):
-        """Model rate of the momentum without the external wrench."""
-        m, (Jx, Jy, Jz), cd = self.m, self.J, self.cd
-        return [-f * R[2] - m * cd * v[0], -f * R[5] - m * cd * v[1], m * GRAVITY - f * R[8] - m * cd * v[2],
-                tau[0] - (Jz - Jy) * W[1] * W[2], tau[1] - (Jx - Jz) * W[2] * W[0], tau[2] - (Jy - Jx) * W[0] * W[1]]
+        start(self.model, self.gamma, self.q, self.known, v, W, R, f, tau)
 
     def update(self, v, W, R, f, tau):
-        """One sample: v (NED), Ω (body), R now, and the rotor thrust f and torque τ now.
-
-        Forward Euler as the problem states it: the interval's known rate is the previous sample's.
-        """
-        q = self._momentum(v, W)
-        g, K, dt, known = self.gamma, self.K, self.dt, self.known
-        w = g[-1]
-        new1 = [g[0][i] + K[0] * (q[i] - self.q[i] - dt * (w[i] + known[i])) for i in range(6)]
-        for k in range(self.order - 1, 0, -1):  # descending, so g[k-1] is still the old value
-            gk, gp, Kk = g[k], g[k - 1], K[k] * dt
-            g[k] = [gk[i] + Kk * (gp[i] - w[i]) for i in range(6)]
-        g[0] = new1
-        self.q = q
-        self.known = self._known(v, W, R, f, tau)
+        """One sample: v (NED), Ω (body), R now, and the rotor thrust f and torque τ now."""
+        update(self.model, self.K, self.gamma, self.q, self.known, v, W, R, f, tau)
 
     @property
     def force(self):
         """f̂_e, world NED (N)."""
-        return tuple(self.gamma[-1][:3])
+        return tuple(float(x) for x in self.gamma[-1, :3])
 
     @property
     def torque_body(self):
-        return tuple(self.gamma[-1][3:])
+        return tuple(float(x) for x in self.gamma[-1, 3:])
 
     def world_torque(self, R):
-        t = self.gamma[-1][3:]
+        t = self.gamma[-1, 3:]
         return (R[0] * t[0] + R[1] * t[1] + R[2] * t[2], R[3] * t[0] + R[4] * t[1] + R[5] * t[2],
                 R[6] * t[0] + R[7] * t[1] + R[8] * t[2])
+
+
+@jitable
+def _momentum(model, v, W):
+    m = model[0]
+    return (m * v[0], m * v[1], m * v[2], model[1] * W[0], model[2] * W[1], model[3] * W[2])
+
+
+@jitable
+def _known(model, v, W, R, f, tau, out):
+    """Model rate of the momentum without the external wrench."""
+    m, Jx, Jy, Jz, cd = model[0], model[1], model[2], model[3], model[4]
+    out[0] = -f * R[2] - m * cd * v[0]
+    out[1] = -f * R[5] - m * cd * v[1]
+    out[2] = m * GRAVITY - f * R[8] - m * cd * v[2]
+    out[3] = tau[0] - (Jz - Jy) * W[1] * W[2]
+    out[4] = tau[1] - (Jx - Jz) * W[2] * W[0]
+    out[5] = tau[2] - (Jy - Jx) * W[0] * W[1]
+
+
+@jitable
+def start(model, gamma, q, known, v, W, R, f, tau):
+    gamma[:, :] = 0.0
+    qn = _momentum(model, v, W)
+    for i in range(6):
+        q[i] = qn[i]
+    _known(model, v, W, R, f, tau, known)
+
+
+@jitable
+def update(model, K, gamma, q, known, v, W, R, f, tau):
+    """One sample in place. Forward Euler: the interval's known rate is the previous sample's."""
+    dt, r = model[5], gamma.shape[0]
+    w = gamma[r - 1].copy()
+    qn = _momentum(model, v, W)
+    for i in range(6):
+        new1 = gamma[0, i] + K[0] * (qn[i] - q[i] - dt * (w[i] + known[i]))
+        for k in range(r - 1, 0, -1):  # descending, so γ_{k−1} is still the old value
+            gamma[k, i] = gamma[k, i] + K[k] * dt * (gamma[k - 1, i] - w[i])
+        gamma[0, i] = new1
+        q[i] = qn[i]
+    _known(model, v, W, R, f, tau, known)

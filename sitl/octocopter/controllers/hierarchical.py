@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from numba.extending import register_jitable as jitable
+
 from sitl.octocopter.controllers import rpy
 from sitl.octocopter.so3 import cross, norm
 
@@ -30,16 +32,26 @@ class Hierarchical:
         return cls(J=tuple(J), kp=tuple(w * w for w in g.att_w), kd=tuple(2 * g.att_z * w for w in g.att_w))
 
     def thrust(self, F, R):
-        return norm(F)
+        return thrust(F, R)
 
     def torque(self, R, W, Rd, Wd, dWd):
-        J = self.J
-        eta = rpy.euler(R)
-        deta = rpy.q_inv_mul(eta, W)
-        ed, ded, dded = rpy.desired_rates(Rd, Wd, dWd)
-        e = rpy.angle_error(ed, eta)
-        v = tuple(dded[i] + self.kd[i] * (ded[i] - deta[i]) + self.kp[i] * e[i] for i in range(3))
-        qv = rpy.q_mul(eta, v)
-        qd = rpy.qdot_mul(eta, deta, deta)
-        gyro = cross(W, (J[0] * W[0], J[1] * W[1], J[2] * W[2]))
-        return tuple(J[i] * (qv[i] + qd[i]) + gyro[i] for i in range(3))
+        return torque(self.J, self.kp, self.kd, R, W, Rd, Wd, dWd)
+
+
+@jitable
+def thrust(F, R):
+    return norm(F)
+
+
+@jitable
+def torque(J, kp, kd, R, W, Rd, Wd, dWd):
+    eta = rpy.euler(R)
+    deta = rpy.q_inv_mul(eta, W)
+    ed, ded, dded = rpy.desired_rates(Rd, Wd, dWd)
+    e = rpy.angle_error(ed, eta)
+    v = (dded[0] + kd[0] * (ded[0] - deta[0]) + kp[0] * e[0], dded[1] + kd[1] * (ded[1] - deta[1]) + kp[1] * e[1],
+         dded[2] + kd[2] * (ded[2] - deta[2]) + kp[2] * e[2])
+    qv = rpy.q_mul(eta, v)
+    qd = rpy.qdot_mul(eta, deta, deta)
+    gyro = cross(W, (J[0] * W[0], J[1] * W[1], J[2] * W[2]))
+    return (J[0] * (qv[0] + qd[0]) + gyro[0], J[1] * (qv[1] + qd[1]) + gyro[1], J[2] * (qv[2] + qd[2]) + gyro[2])

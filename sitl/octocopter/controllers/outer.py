@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import math
 
+from numba.extending import register_jitable as jitable
+
 from sitl.octocopter.rigidbody import GRAVITY
 from sitl.octocopter.so3 import add, cross, dot, from_columns, scale, sub, unit_derivatives
 
@@ -23,6 +25,7 @@ from sitl.octocopter.so3 import add, cross, dot, from_columns, scale, sub, unit_
 MIN_LIFT = 0.1  # × m g: the least upward thrust asked for, so b3_d = −F/|F| always exists
 
 
+@jitable
 def _keep_lift(m, F, dF, ddF):
     """Hold the upward (−z) component of F at ≥ MIN_LIFT·m g. A command at or beyond free fall
     (possible only if a scenario's accel_limit ≥ g) would otherwise leave no thrust direction."""
@@ -32,29 +35,38 @@ def _keep_lift(m, F, dF, ddF):
     return (F[0], F[1], floor), (dF[0], dF[1], 0.0), (ddF[0], ddF[1], 0.0)
 
 
+@jitable
 def thrust_accel(m, a, da, dda, fhat=(0.0, 0.0, 0.0)):
     F = (m * a[0] - fhat[0], m * a[1] - fhat[1], m * (a[2] - GRAVITY) - fhat[2])
     return _keep_lift(m, F, scale(m, da), scale(m, dda))
 
 
+@jitable
 def thrust_position(m, cd, kp, kv, p, v, R, W, ref):
     """(F, Ḟ, F̈) for a position reference ref = (p_d, v_d, a_d, j_d, s_d) (NED, each 3)."""
     pd, vd, ad, jd, sd = ref
     ep, ev = sub(p, pd), sub(v, vd)
-    F = tuple(m * (ad[i] - kp[i] * ep[i] - kv[i] * ev[i] + cd * v[i]) for i in range(3))
-    F = (F[0], F[1], F[2] - m * GRAVITY)
+    F = (m * (ad[0] - kp[0] * ep[0] - kv[0] * ev[0] + cd * v[0]),
+         m * (ad[1] - kp[1] * ep[1] - kv[1] * ev[1] + cd * v[1]),
+         m * (ad[2] - kp[2] * ep[2] - kv[2] * ev[2] + cd * v[2]) - m * GRAVITY)
     b1, b2, b3 = (R[0], R[3], R[6]), (R[1], R[4], R[7]), (R[2], R[5], R[8])
     f = -dot(F, b3)
-    acc = tuple((GRAVITY if i == 2 else 0.0) - f / m * b3[i] - cd * v[i] for i in range(3))
+    acc = (0.0 - f / m * b3[0] - cd * v[0], 0.0 - f / m * b3[1] - cd * v[1], GRAVITY - f / m * b3[2] - cd * v[2])
     eacc = sub(acc, ad)
-    dF = tuple(m * (jd[i] - kp[i] * ev[i] - kv[i] * eacc[i] + cd * acc[i]) for i in range(3))
+    dF = (m * (jd[0] - kp[0] * ev[0] - kv[0] * eacc[0] + cd * acc[0]),
+          m * (jd[1] - kp[1] * ev[1] - kv[1] * eacc[1] + cd * acc[1]),
+          m * (jd[2] - kp[2] * ev[2] - kv[2] * eacc[2] + cd * acc[2]))
     db3 = sub(scale(W[1], b1), scale(W[0], b2))  # R Ω̂ e3
     df = -dot(dF, b3) - dot(F, db3)
-    jerk = tuple(-(df * b3[i] + f * db3[i]) / m - cd * acc[i] for i in range(3))
-    ddF = tuple(m * (sd[i] - kp[i] * eacc[i] - kv[i] * (jerk[i] - jd[i]) + cd * jerk[i]) for i in range(3))
+    jerk = (-(df * b3[0] + f * db3[0]) / m - cd * acc[0], -(df * b3[1] + f * db3[1]) / m - cd * acc[1],
+            -(df * b3[2] + f * db3[2]) / m - cd * acc[2])
+    ddF = (m * (sd[0] - kp[0] * eacc[0] - kv[0] * (jerk[0] - jd[0]) + cd * jerk[0]),
+           m * (sd[1] - kp[1] * eacc[1] - kv[1] * (jerk[1] - jd[1]) + cd * jerk[1]),
+           m * (sd[2] - kp[2] * eacc[2] - kv[2] * (jerk[2] - jd[2]) + cd * jerk[2]))
     return _keep_lift(m, F, dF, ddF)
 
 
+@jitable
 def desired_attitude(F, dF, ddF, psi, dpsi, ddpsi):
     """R_d (row-major 9-tuple), Ω_d and Ω̇_d (body, 3-tuples) from the thrust vector and the yaw.
 

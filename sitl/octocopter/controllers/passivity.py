@@ -15,6 +15,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from numba.extending import register_jitable as jitable
+
 from sitl.octocopter.controllers import rpy
 from sitl.octocopter.so3 import cross, norm
 
@@ -34,20 +36,29 @@ class Passivity:
                    Ko=tuple(J[i] * g.att_w[i] ** 2 * (1 - z * z) for i in range(3)))
 
     def thrust(self, F, R):
-        return norm(F)
+        return thrust(F, R)
 
     def torque(self, R, W, Rd, Wd, dWd):
-        J, nu = self.J, self.nu
-        eta = rpy.euler(R)
-        deta = rpy.q_inv_mul(eta, W)
-        ed, ded, dded = rpy.desired_rates(Rd, Wd, dWd)
-        e = rpy.angle_error(ed, eta)
-        de = tuple(ded[i] - deta[i] for i in range(3))
-        dr = tuple(ded[i] + nu[i] * e[i] for i in range(3))
-        ddr = tuple(dded[i] + nu[i] * de[i] for i in range(3))
-        nv = tuple(dr[i] - deta[i] for i in range(3))
-        a = rpy.q_mul(eta, ddr)
-        b = rpy.qdot_mul(eta, deta, dr)
-        c = cross(rpy.q_mul(eta, dr), (J[0] * W[0], J[1] * W[1], J[2] * W[2]))
-        d = rpy.q_inv_t_mul(eta, tuple(self.Do[i] * nv[i] + self.Ko[i] * e[i] for i in range(3)))
-        return tuple(J[i] * (a[i] + b[i]) + c[i] + d[i] for i in range(3))
+        return torque(self.J, self.nu, self.Do, self.Ko, R, W, Rd, Wd, dWd)
+
+
+@jitable
+def thrust(F, R):
+    return norm(F)
+
+
+@jitable
+def torque(J, nu, Do, Ko, R, W, Rd, Wd, dWd):
+    eta = rpy.euler(R)
+    deta = rpy.q_inv_mul(eta, W)
+    ed, ded, dded = rpy.desired_rates(Rd, Wd, dWd)
+    e = rpy.angle_error(ed, eta)
+    de = (ded[0] - deta[0], ded[1] - deta[1], ded[2] - deta[2])
+    dr = (ded[0] + nu[0] * e[0], ded[1] + nu[1] * e[1], ded[2] + nu[2] * e[2])
+    ddr = (dded[0] + nu[0] * de[0], dded[1] + nu[1] * de[1], dded[2] + nu[2] * de[2])
+    nv = (dr[0] - deta[0], dr[1] - deta[1], dr[2] - deta[2])
+    a = rpy.q_mul(eta, ddr)
+    b = rpy.qdot_mul(eta, deta, dr)
+    c = cross(rpy.q_mul(eta, dr), (J[0] * W[0], J[1] * W[1], J[2] * W[2]))
+    d = rpy.q_inv_t_mul(eta, (Do[0] * nv[0] + Ko[0] * e[0], Do[1] * nv[1] + Ko[1] * e[1], Do[2] * nv[2] + Ko[2] * e[2]))
+    return (J[0] * (a[0] + b[0]) + c[0] + d[0], J[1] * (a[1] + b[1]) + c[1] + d[1], J[2] * (a[2] + b[2]) + c[2] + d[2])
