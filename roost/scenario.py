@@ -11,7 +11,7 @@ maths never sees YAML.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -51,8 +51,11 @@ class Aircraft:
     # How the aircraft flies the loiter (roost.loiter): "circle" at constant ground speed (the
     # idealised problem), "orbit" (the ground circle at constant airspeed in the mean wind, as a loiter
     # autopilot flies it; ψ0 is then the course) or "drift" (a constant-bank turn in the air mass,
-    # whose ground track drifts with the mean wind; speed is the airspeed).
+    # whose ground track drifts with the mean wind; speed is the airspeed) or "jsbsim" (a JSBSim
+    # airframe under our loiter autopilot holds the orbit's ground circle, section ``jsbsim``).
     model: str = "circle"
+    # With model jsbsim: its section ``aircraft.jsbsim`` (roost.jsbsim_loiter), defaults filled in.
+    jsbsim: Any = None
 
     @property
     def q(self) -> np.ndarray:
@@ -277,7 +280,7 @@ def _between(lo: float, hi: float) -> Callable[[float], str | None]:
 # Loading
 # --------------------------------------------------------------------------------------------------
 
-AIRCRAFT_MODELS = ("circle", "orbit", "drift")
+AIRCRAFT_MODELS = ("circle", "orbit", "drift", "jsbsim")
 _TOP = {"name", "seed", "origin", "aircraft", "history", "drone", "mission", "sim"}
 
 
@@ -298,7 +301,7 @@ def parse(raw: Any, source: str = "<memory>") -> Scenario:
 
     a = r.mapping(top["aircraft"], "aircraft",
                   {"x0", "y0", "z0", "psi0", "speed", "radius", "pad_offset", "pad_radius", "footprint_radius"},
-                  {"model"})
+                  {"model", "jsbsim"})
     aircraft = Aircraft(
         x0=r.number(a["x0"], "aircraft.x0"),
         y0=r.number(a["y0"], "aircraft.y0"),
@@ -387,6 +390,12 @@ def parse(raw: Any, source: str = "<memory>") -> Scenario:
         if not aircraft.speed > w:
             r.fail("aircraft.speed", f"must be above the mean wind speed ({w:g} m/s) for model orbit "
                                      f"(the aircraft must make headway at every course), got {aircraft.speed:g}")
+    if "jsbsim" in a and aircraft.model != "jsbsim":
+        r.fail("aircraft.jsbsim", f"only with aircraft.model jsbsim, got model {aircraft.model!r}")
+    if aircraft.model == "jsbsim":
+        from roost import jsbsim_loiter
+        aircraft = replace(aircraft, jsbsim=jsbsim_loiter.parse(
+            r, a.get("jsbsim"), aircraft, np.zeros(3) if wind is None else wind.mean, origin.alt))
     g = r.mapping(top.get("guidance", {}), "guidance", set(), {"estimator"})
     guidance = Guidance(estimator=r.string(g.get("estimator", "auto"), "guidance.estimator", ESTIMATORS))
     return Scenario(name=name, seed=seed, origin=origin, aircraft=aircraft, history=history, drone=drone,
@@ -500,6 +509,8 @@ def to_dict(scn: Scenario) -> dict:
         out["aircraft"]["model"] = scn.aircraft.model
     if scn.guidance != Guidance():
         out["guidance"] = {"estimator": scn.guidance.estimator}
+    if scn.aircraft.jsbsim is not None:
+        out["aircraft"]["jsbsim"] = scn.aircraft.jsbsim.as_dict()
     if scn.history.jitter:
         out["history"]["jitter"] = scn.history.jitter
     if d.gps.dropouts:

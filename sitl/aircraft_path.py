@@ -105,9 +105,13 @@ class TabulatedLoiter(LevelPath):
         return out
 
 
-def from_scenario(scn) -> AircraftPath:
-    """The true aircraft of a scenario (``aircraft.model``), flying in the scenario's mean wind."""
+def from_scenario(scn, seed: int | None = None) -> AircraftPath:
+    """The true aircraft of a scenario (``aircraft.model``), flying in the scenario's mean wind, in run
+    ``seed`` (default the scenario's: a JSBSim aircraft's turbulence is drawn per run)."""
     a = scn.aircraft
+    if a.model == "jsbsim":
+        from sitl.jsbsim_aircraft import path
+        return path.from_scenario(scn, scn.seed if seed is None else seed)
     if a.model == "circle":
         return CirclePath(a.q)
     wind = np.zeros(2) if scn.wind is None else scn.wind.mean[:2]

@@ -31,7 +31,7 @@ class Heartbeat:
 
 class AircraftSim:
     def __init__(self, scn: Scenario, seed: int | None = None):
-        self.path = aircraft_path.from_scenario(scn)
+        self.path = aircraft_path.from_scenario(scn, seed)
         self.t_loss = scn.history.t_comms_loss
         t, Y = measurements(scn, seed)
         self._samples = [Sample(float(ti), yi) for ti, yi in zip(t, Y)]

@@ -31,7 +31,7 @@ def measurements(scn: Scenario, seed: int | None = None) -> tuple[np.ndarray, np
     The velocity noise has its own stream, so the position and heading draws do not depend on it."""
     seed = scn.seed if seed is None else seed
     t = sample_times(scn, rng.stream(seed, "history.times"))
-    path = aircraft_path.from_scenario(scn)
+    path = aircraft_path.from_scenario(scn, seed)
     noise = scn.history.noise_std
     pos, vel, _ = path.kinematics(t)
     Y = np.empty((t.size, 7 if noise.has_velocity else 4))

@@ -44,9 +44,9 @@ class Judge:
     max_touchdown_speed: float
 
     @classmethod
-    def from_scenario(cls, scn) -> "Judge":
+    def from_scenario(cls, scn, seed: int | None = None) -> "Judge":
         a = scn.aircraft
-        return cls(aircraft=from_scenario(scn), pad_offset=a.pad_offset, pad_radius=a.pad_radius,
+        return cls(aircraft=from_scenario(scn, seed), pad_offset=a.pad_offset, pad_radius=a.pad_radius,
                    footprint_radius=a.footprint_radius, max_touchdown_speed=scn.mission.max_touchdown_speed)
 
     def relative(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

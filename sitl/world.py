@@ -67,7 +67,7 @@ class DroneWorld:
         self._gps_chol = np.linalg.cholesky(d.gps.noise_cov)
         self._gps_period = 1.0 / d.gps.rate_hz
         self._next_fix = 0
-        self.judge = Judge.from_scenario(scn)
+        self.judge = Judge.from_scenario(scn, seed)
         self.u_last = np.zeros(3)
         self.t_command: float | None = None
         self.failsafe = False

@@ -1,0 +1,175 @@
+"""The JSBSim aircraft's scenario section (``aircraft.jsbsim``) and what its airframe can fly.
+
+A scenario with this section flies a real six-degree-of-freedom aircraft from the ``jsbsim`` package
+(the engine behind FlightGear and the JSBSim backends of ArduPilot and PX4 SITL) instead of a
+kinematic loiter. The loiter is the ground circle of the ``aircraft`` keys (position x0, y0, z0 and
+course ψ0 at t = 0, signed radius), flown at the airspeed ``aircraft.speed`` and the altitude z0 by
+our autopilot (sitl/jsbsim_aircraft) in the scenario's mean wind and the turbulence named here:
+
+    aircraft:
+      jsbsim:
+        aircraft: J3Cub        # any aircraft the jsbsim package ships (default J3Cub)
+        turbulence: moderate   # none | light | moderate | severe (default none)
+        max_bank: 30           # deg, the autopilot's bank limit (default 30)
+
+The default J3Cub (Piper J-3 Cub) is the lightest powered aircraft the package ships that loiters at
+24 m/s: its stall speed at 100 m is 16 m/s, the Cessna 172's 24 m/s (measured by :func:`stall_speed`
+from each model's own lift curve).
+
+Turbulence is JSBSim's MIL-F-8785C / MIL-HDBK-1797 Dryden model (``atmosphere/turb-type`` 3,
+"Milspec"), whose intensity is the wind speed at 20 ft and, above 2000 ft, a probability of
+exceedance: light 15 kt / 10⁻², moderate 30 kt / 10⁻³, severe 45 kt / 10⁻⁵ (the standard's
+categories). Below 1000 ft AGL the vertical gust has σ_w = 0.1 W20 (moderate: 1.5 m/s) and the
+horizontal ones σ_w / (0.177 + 0.000823 h[ft])^0.4 (moderate, 100 m AGL: 2.1 m/s).
+
+What the airframe cannot fly is a scenario error naming the key: airspeed under
+``STALL_MARGIN`` × the stall speed in the loiter's steepest steady bank, or a circle whose steady
+bank (downwind, where the ground speed v + |w| is highest: tan φ = (v + |w|)² / (g |ρ|)) exceeds
+``BANK_SHARE`` of ``max_bank`` (the rest is the autopilot's authority to correct).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+from dataclasses import dataclass
+
+G = 9.80665
+FT = 0.3048
+DEFAULT_AIRCRAFT = "J3Cub"
+TURBULENCE = {  # name: (MIL-F-8785C wind speed at 20 ft, m/s; JSBSim severity index)
+    "none": (0.0, 0),
+    "light": (15 * 0.514444, 3),
+    "moderate": (30 * 0.514444, 4),
+    "severe": (45 * 0.514444, 6),
+}
+STALL_MARGIN = 1.2     # airspeed ≥ this × stall speed at the steepest steady bank
+BANK_SHARE = 0.8       # steady bank ≤ this × max_bank
+MAX_BANK_LIMIT = 60.0  # deg
+
+
+@dataclass(frozen=True)
+class JsbsimLoiter:
+    aircraft: str = DEFAULT_AIRCRAFT
+    turbulence: str = "none"
+    max_bank: float = 30.0          # deg
+
+    @property
+    def w20(self) -> float:
+        return TURBULENCE[self.turbulence][0]
+
+    @property
+    def severity(self) -> int:
+        return TURBULENCE[self.turbulence][1]
+
+    def as_dict(self) -> dict:
+        return {"aircraft": self.aircraft, "turbulence": self.turbulence, "max_bank": self.max_bank}
+
+
+class MissingPackage(ImportError):
+    pass
+
+
+def package():
+    """The jsbsim module, quiet; MissingPackage when it is not installed."""
+    try:
+        import jsbsim
+    except ImportError:
+        raise MissingPackage("needs the jsbsim package (pip install jsbsim)") from None
+    _quiet(jsbsim)
+    return jsbsim
+
+
+@functools.lru_cache(maxsize=1)
+def _quiet(jsbsim) -> None:
+    # JSBSim prints a banner and model notes on stdout; the processes' stdout is their log.
+    jsbsim.FGJSBBase().debug_lvl = 0
+    if hasattr(jsbsim, "set_logger") and hasattr(jsbsim, "FGLogger"):
+        class _Silent(jsbsim.FGLogger):
+            def set_level(self, level): pass
+            def file_location(self, filename, line): pass
+            def message(self, message): pass
+            def format(self, format): pass
+            def flush(self): pass
+        jsbsim.set_logger(_Silent())
+
+
+@functools.lru_cache(maxsize=1)
+def available() -> tuple[str, ...]:
+    """The aircraft the installed package ships (folders ``aircraft/NAME/NAME.xml``)."""
+    root = os.path.join(package().get_default_root_dir(), "aircraft")
+    return tuple(sorted((n for n in os.listdir(root) if os.path.isfile(os.path.join(root, n, f"{n}.xml"))),
+                        key=str.lower))
+
+
+def new_fdm(name: str):
+    """A fresh FGFDMExec with aircraft ``name`` loaded, file output off."""
+    jsbsim = package()
+    fdm = jsbsim.FGFDMExec(None)
+    fdm.set_debug_level(0)
+    if not fdm.load_model(name):
+        raise ValueError(f"JSBSim could not load aircraft {name!r}")
+    fdm.disable_output()   # some models (c172x) carry an output directive that writes CSV files
+    return fdm
+
+
+@functools.lru_cache(maxsize=32)
+def stall_speed(name: str, altitude_msl: float, terrain: float) -> float:
+    """1-g power-off stall speed (true airspeed, m/s) of aircraft ``name`` at its loaded weight:
+    V_s = √(2W / (ρ S CL_max)), CL_max the largest lift coefficient over α in [0°, 30°] of the model's
+    own aerodynamics, evaluated by JSBSim at each α."""
+    fdm = new_fdm(name)
+    fdm["ic/terrain-elevation-ft"] = terrain / FT
+    fdm["ic/h-sl-ft"] = altitude_msl / FT
+    fdm["ic/vt-fps"] = 30.0 / FT
+    cl_max = 0.0
+    for a in range(0, 61):
+        fdm["ic/alpha-deg"] = 0.5 * a
+        fdm["ic/gamma-deg"] = 0.0
+        fdm.run_ic()
+        cl_max = max(cl_max, fdm["forces/fwz-aero-lbs"] / (fdm["aero/qbar-psf"] * fdm["metrics/Sw-sqft"]))
+    if cl_max <= 0:
+        raise ValueError(f"aircraft {name!r} has no positive lift coefficient")
+    w, s, rho = fdm["inertia/weight-lbs"], fdm["metrics/Sw-sqft"], fdm["atmosphere/rho-slugs_ft3"]
+    return math.sqrt(2.0 * w / (rho * s * cl_max)) * FT
+
+
+def steady_bank(airspeed: float, wind_speed: float, radius: float) -> float:
+    """The steepest steady bank (rad) of the ground circle: downwind, tan φ = (v + |w|)² / (g |ρ|)."""
+    return math.atan((airspeed + wind_speed) ** 2 / (G * abs(radius)))
+
+
+def parse(r, raw, aircraft, wind_mean, origin_alt: float) -> JsbsimLoiter:
+    """Validate ``aircraft.jsbsim`` (``r`` is the scenario's reader) against the loiter it must fly."""
+    key = "aircraft.jsbsim"
+    raw = {} if raw is None else raw
+    m = r.mapping(raw, key, set(), {"aircraft", "turbulence", "max_bank"})
+    try:
+        names = available()
+    except MissingPackage as exc:
+        r.fail(key, str(exc))
+    name = m.get("aircraft", DEFAULT_AIRCRAFT)
+    if not isinstance(name, str) or name not in names:
+        r.fail(f"{key}.aircraft", f"unknown aircraft {name!r}; the jsbsim package ships: {', '.join(names)}")
+    spec = JsbsimLoiter(
+        aircraft=name,
+        turbulence=r.string(m.get("turbulence", "none"), f"{key}.turbulence", tuple(TURBULENCE)),
+        max_bank=r.number(m.get("max_bank", 30.0), f"{key}.max_bank",
+                          lambda v: None if 0 < v <= MAX_BANK_LIMIT else f"must be in (0, {MAX_BANK_LIMIT:g}]"),
+    )
+    v = aircraft.speed
+    w = math.hypot(float(wind_mean[0]), float(wind_mean[1]))
+    if not v > w:
+        r.fail("aircraft.speed", f"airspeed must exceed the mean wind speed ({w:g} m/s) with model jsbsim, got {v:g}")
+    bank = math.degrees(steady_bank(v, w, aircraft.radius))
+    if bank > BANK_SHARE * spec.max_bank:
+        r.fail("aircraft.radius", f"the loiter needs a {bank:.1f}° bank downwind ((v + |w|)² / (g |ρ|) with "
+                                  f"v = {v:g} m/s, |w| = {w:g} m/s), more than {BANK_SHARE:g} × {key}.max_bank "
+                                  f"({spec.max_bank:g}°), got {aircraft.radius:g}")
+    vs = stall_speed(name, origin_alt + aircraft.z0, origin_alt)
+    vs_bank = vs / math.sqrt(math.cos(math.radians(bank)))
+    if v < STALL_MARGIN * vs_bank:
+        r.fail("aircraft.speed", f"airspeed under {STALL_MARGIN:g} × the stall speed of {name} "
+                                 f"({vs_bank:.1f} m/s in the loiter's {bank:.1f}° bank, {vs:.1f} m/s level), got {v:g}")
+    return spec

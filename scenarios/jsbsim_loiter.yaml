@@ -1,0 +1,41 @@
+# Scenario 1's loiter flown by a real aircraft: a JSBSim Piper J-3 Cub under our loiter autopilot, in
+# calm air (docs/jsbsim.md). The circle keys are the autopilot's ground circle; speed is its airspeed.
+name: jsbsim_loiter
+seed: 1                        # every random draw of the run derives from it
+origin: {lat: 42.2936, lon: -83.7166, alt: 250.0}
+aircraft:                       # truth: only the aircraft simulator and the judge read it
+  x0: 500.0                     # m, seed frame (x north, y east, z up): the start on the circle
+  y0: 0.0
+  z0: 100.0                     # the altitude the autopilot holds
+  psi0: 1.5707963               # rad, the ground course at the start, from north towards east
+  speed: 24.0                   # m/s, airspeed
+  radius: 500.0                 # m, signed: > 0 turns right (clockwise from above)
+  pad_offset: 4.0               # m along the body's up axis: the pad banks with the airframe
+  pad_radius: 3.0               # m
+  footprint_radius: 15.0        # m
+  model: jsbsim                 # circle | orbit | drift | jsbsim: a JSBSim airframe under our autopilot
+  jsbsim:
+    aircraft: J3Cub             # any aircraft the jsbsim package ships
+    turbulence: none            # none | light | moderate | severe (MIL-F-8785C)
+    max_bank: 30                # deg, the autopilot's bank limit
+history:                        # the broadcasts before comms loss
+  t_start: 0.0                  # s
+  t_comms_loss: 130.0           # s; nothing is received after it
+  samples: 50                   # N, evenly spaced on [t_start, t_comms_loss]
+  noise_std: {x: 2.7, y: 2.7, z: 1.2, psi: 0.02}
+drone:
+  model: point_mass             # point_mass | octocopter
+  position: [13.0, 12.0, 112.0] # r̂(0); the true r(0) is drawn from N(r̂(0), P_r(0))
+  velocity: [0.0, 0.0, 0.0]     # v̂(0); likewise
+  initial_cov: {position: [0.9, 0.8, 0.5], velocity: [0.2, 0.2, 0.2]}   # diagonals of P_r(0), P_v(0)
+  drag: 0.1                     # C_d, 1/s
+  accel_limit: 8.0              # m/s², bound on |u|
+  accel_noise_density: 0.05     # m/s²/√Hz per axis
+  gps: {rate_hz: 10.0, noise_cov: [[1, 0, 0], [0, 1, 0], [0, 0, 0.8]]}   # R_ε, m²
+mission:
+  t_battery_low: 140.0          # t_w: landing starts
+  max_touchdown_speed: 1.0      # m/s, relative to the pad, judged at contact
+sim:
+  duration: 400.0               # s of sim time before the run is called a timeout
+  physics_rate_hz: 200
+  control_rate_hz: 50
