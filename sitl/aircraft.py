@@ -10,7 +10,8 @@ What goes on the wire, from sysid 2 / compid 1:
   (x, y, z, ψ) and whose time_boot_ms is the sample time, and ATTITUDE with yaw = the noisy ψ.
   The velocity fields carry the noisy ground velocity when the scenario gives its noise
   (history.noise_std.vx, vy, vz), else 0: broadcasting the aircraft's true speed would hand the
-  estimator a parameter it must estimate. Roll and pitch are 0.
+  estimator a parameter it must estimate. Roll and pitch are the aircraft's own (0 for the level
+  kinematic loiters; a JSBSim aircraft's bank and pitch, which the estimator does not use).
 After t_comms_loss it is silent on MAVLink and keeps publishing `truth/aircraft` (10 Hz of sim time).
 A repeated clock tick (the drone retries when an ack is late) is acked again and sends nothing new.
 """
@@ -83,7 +84,7 @@ def run(args) -> int:
                 msgs = [hb] if isinstance(m, Heartbeat) else [
                     wire.global_position(frame, m.t, m.y[:3], m.y[4:7] if m.y.size >= 7 else (0.0, 0.0, 0.0),
                                          psi=float(m.y[3])),
-                    wire.attitude(m.t, float(m.y[3]))]
+                    wire.attitude(m.t, float(m.y[3]), *map(float, sim.path.attitude([m.t])[0, :2]))]
                 sock.send_all(msgs, guidance, "guidance")
                 sock.send_all(msgs, gcs, "gcs")
             if due:
