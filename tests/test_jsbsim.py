@@ -225,6 +225,12 @@ def test_bad_section_values(key, value, message):
     assert message in _error(raw)
 
 
+def test_section_needs_model_jsbsim():
+    raw = _raw()
+    raw["aircraft"]["model"] = "orbit"
+    assert "aircraft.jsbsim: only with aircraft.model jsbsim, got model 'orbit'" in _error(raw)
+
+
 def test_package_missing(monkeypatch):
     monkeypatch.setitem(__import__("sys").modules, "jsbsim", None)    # import jsbsim → ImportError
     jsbsim_loiter.available.cache_clear()
