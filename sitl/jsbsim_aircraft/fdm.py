@@ -19,7 +19,7 @@ from roost.frames import local_frame
 from roost.jsbsim_loiter import FT, JsbsimLoiter, new_fdm
 from sitl.jsbsim_aircraft.autopilot import G, Controls, State, Trim
 
-TURB_MILSPEC = 3          # atmosphere/turb-type: MIL-F-8785C / MIL-HDBK-1797 Dryden
+TURB_DRYDEN = 3          # atmosphere/turb-type: MIL-F-8785C / MIL-HDBK-1797 Dryden
 
 _READ = ("position/ecef-x-ft", "position/ecef-y-ft", "position/ecef-z-ft",
          "velocities/ecef-x-fps", "velocities/ecef-y-fps", "velocities/ecef-z-fps",
@@ -101,7 +101,7 @@ class Airframe:
         fdm["atmosphere/wind-east-fps"] = we / FT
         fdm["atmosphere/wind-down-fps"] = -wu / FT
         if self.spec.turbulence != "none":
-            fdm["atmosphere/turb-type"] = TURB_MILSPEC
+            fdm["atmosphere/turb-type"] = TURB_DRYDEN
             fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = self.spec.w20 / FT
             fdm["atmosphere/turbulence/milspec/severity"] = self.spec.severity
         else:
