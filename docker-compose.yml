@@ -1,7 +1,15 @@
-# Roost in containers (docs/protocol.md, "Processes"): the upstream Zenoh router and our four services, one image.
+# Roost in containers (docs/protocol.md, "Processes"): the upstream Zenoh router and our services, one image.
 #
 #   docker-compose up --build --exit-code-from drone          # scenario 1 in real time
 #   ROOST_SCENARIO=scenarios/scenario2.yaml ROOST_SPEEDUP=max docker-compose up --exit-code-from drone
+#
+# As safe as `roost up`: the one-shot `init` service writes a fresh signing key for the command link
+# (guidance ↔ drone) into the named volume `roost-keys` and readies the run directory; the drone and
+# the guidance service read the key from there (ROOST_SIGNING_KEY_FILE), so the link is signed and
+# the drone refuses unsigned setpoints. The run directory ./runs/<run>/ (ROOST_RUNS to move it) gets
+# scenario.yaml, one .tlog per process, the guidance journal, telemetry.jsonl/.mcap and summary.json
+# (written by the `recorder` service at the verdict). The guidance service is restarted on failure and
+# resumes from its journal, as under `roost up`.
 #
 # Every endpoint is a ROOST_* variable (README, "Running a scenario"). Inside the compose network the
 # service names are the hosts; ground-station traffic goes to the Docker host's UDP 14550, where
@@ -15,7 +23,9 @@ x-roost: &roost
   working_dir: /roost
   volumes:
     - ./scenarios:/roost/scenarios:ro
-  environment:
+    - roost-keys:/keys:ro
+    - ${ROOST_RUNS:-./runs}:/roost/runs
+  environment: &env
     ROOST_SCENARIO: ${ROOST_SCENARIO:-scenarios/scenario1.yaml}
     ROOST_SEED: ${ROOST_SEED:-}
     ROOST_RUN: ${ROOST_RUN:-compose}
@@ -24,10 +34,14 @@ x-roost: &roost
     ROOST_GUIDANCE_UDP: guidance:14560
     ROOST_DRONE_UDP: drone:14540
     ROOST_GCS_UDP: ${ROOST_GCS_UDP:-host.docker.internal:14550}
+    ROOST_SIGNING_KEY_FILE: /keys/signing.key
   extra_hosts:
     - "host.docker.internal:host-gateway"
   depends_on:
-    - zenoh
+    zenoh:
+      condition: service_started
+    init:
+      condition: service_completed_successfully
 
 services:
   zenoh:
@@ -35,22 +49,65 @@ services:
     ports:
       - "7447:7447"
 
+  init:
+    build: .
+    image: roost:latest
+    working_dir: /roost
+    volumes:
+      - ./scenarios:/roost/scenarios:ro
+      - roost-keys:/keys
+      - ${ROOST_RUNS:-./runs}:/roost/runs
+    environment: *env
+    command: ["roost", "init-run", "--key-dir", "/keys", "--run-dir", "/roost/runs/${ROOST_RUN:-compose}"]
+    restart: "no"
+
+  recorder:
+    <<: *roost
+    command: ["roost", "record", "--run-dir", "/roost/runs/${ROOST_RUN:-compose}"]
+    healthcheck:
+      test: ["CMD", "roost", "health", "--file", "/roost/runs/${ROOST_RUN:-compose}/telemetry.jsonl"]
+      interval: 2s
+      timeout: 5s
+      retries: 15
+
   guidance:
     <<: *roost
-    command: ["roost-guidance"]
+    command: ["roost-guidance", "--tlog", "/roost/runs/${ROOST_RUN:-compose}/guidance.tlog",
+              "--journal", "/roost/runs/${ROOST_RUN:-compose}/guidance.journal.jsonl"]
+    restart: on-failure:5
+    healthcheck:
+      test: ["CMD", "roost", "health", "--udp", "14560"]
+      interval: 2s
+      timeout: 5s
+      retries: 15
 
   aircraft:
     <<: *roost
-    command: ["roost-aircraft"]
+    command: ["roost-aircraft", "--tlog", "/roost/runs/${ROOST_RUN:-compose}/aircraft.tlog"]
 
   drone:
     <<: *roost
-    command: ["roost-drone"]
+    command: ["roost-drone", "--tlog", "/roost/runs/${ROOST_RUN:-compose}/drone.tlog"]
+    healthcheck:
+      test: ["CMD", "roost", "health", "--udp", "14540"]
+      interval: 2s
+      timeout: 5s
+      retries: 15
     depends_on:
-      - zenoh
-      - guidance
-      - aircraft
+      zenoh:
+        condition: service_started
+      init:
+        condition: service_completed_successfully
+      recorder:
+        condition: service_healthy
+      guidance:
+        condition: service_healthy
+      aircraft:
+        condition: service_started
 
   gcs:
     <<: *roost
     command: ["roost", "monitor", "--plain", "--zenoh", "tcp/zenoh:7447", "--run", "${ROOST_RUN:-compose}"]
+
+volumes:
+  roost-keys:

@@ -22,6 +22,9 @@ _HANDLERS = {
     "montecarlo": "harness.commands:cmd_montecarlo",
     "campaign": "harness.commands:cmd_campaign",
     "report": "harness.report:cmd_report",
+    "init-run": "harness.record:cmd_init_run",
+    "record": "harness.record:cmd_record",
+    "health": "harness.health:cmd_health",
     "monitor": "gcs.monitor:cmd_monitor",
     "plot": "gcs.plots:cmd_plot",
     "wrench-demo": "sitl.octocopter.demo:cmd_wrench_demo",
@@ -79,6 +82,23 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(flag, metavar="HOST:PORT", help=f"where {what} (env {env}; defaults: README)")
     p.add_argument("--free-ports", action="store_true",
                    help="give every link not named above a free port (runs and tests that coexist)")
+
+    p = sub.add_parser("init-run", help="prepare a run for docker-compose: a fresh link key, a clean run directory")
+    p.add_argument("scenario", nargs="?", help="scenario file (env ROOST_SCENARIO)")
+    p.add_argument("--run-dir", required=True, metavar="DIR")
+    p.add_argument("--key-dir", metavar="DIR", help="write a fresh signing key to DIR/signing.key (mode 0600)")
+
+    p = sub.add_parser("record", help="attach to a running scenario: telemetry, verdict, summary.json")
+    p.add_argument("scenario", nargs="?", help="scenario file (env ROOST_SCENARIO)")
+    p.add_argument("--run-dir", required=True, metavar="DIR")
+    p.add_argument("--seed", type=int, help="the run's seed (env ROOST_SEED; default the scenario's)")
+    p.add_argument("--run", help="run name of the Zenoh keys (env ROOST_RUN; default the scenario's name)")
+    p.add_argument("--zenoh", metavar="ENDPOINT", help="router endpoint (env ROOST_ZENOH)")
+    p.add_argument("--timeout", type=float, metavar="S", help="wall seconds to wait for the verdict (default: no limit)")
+
+    p = sub.add_parser("health", help="container healthcheck: exit 0 when every condition holds")
+    p.add_argument("--udp", type=int, action="append", default=[], metavar="PORT", help="a socket is bound to UDP PORT")
+    p.add_argument("--file", action="append", default=[], metavar="PATH", help="PATH exists")
 
     p = sub.add_parser("history", help="write the noisy history the aircraft will broadcast")
     p.add_argument("scenario")

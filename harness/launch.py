@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
+from gcs.mcaplog import MCAP
 from gcs.recorder import TELEMETRY, Recorder
 from guidance_service.journal import JOURNAL_NAME
 from roost import proc, scenario, signing
@@ -238,6 +239,20 @@ def _run_name(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]", "_", text)
 
 
+def prepare_run_dir(run_dir: Path, scenario_path: str) -> None:
+    """The run directory made ready for a fresh run (also docker-compose's, by `roost init-run`)."""
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--run-dir {run_dir}: cannot create: {exc.strerror or exc}") from None
+    shutil.copyfile(scenario.resolve(scenario_path), run_dir / "scenario.yaml")
+    (run_dir / JOURNAL_NAME).unlink(missing_ok=True)   # a reused run directory must not resume an old run
+    for name in PROCESSES:   # nor append to an old run's flight logs (a restarted process appends to its own)
+        (run_dir / f"{name}.tlog").unlink(missing_ok=True)
+    for name in ("summary.json", TELEMETRY, MCAP):     # nor show an old run's outcome while this one flies
+        (run_dir / name).unlink(missing_ok=True)
+
+
 def cmd_up(args) -> int:
     scn = scenario.load(args.scenario)
     faults = FaultSpec.parse(args.link_faults) if getattr(args, "link_faults", None) else None
@@ -247,14 +262,7 @@ def cmd_up(args) -> int:
     run_dir = Path(args.run_dir) if args.run_dir else Path("runs") / f"{scn.name}-{stamp}"
     ep = Endpoints.choose(args.zenoh, getattr(args, "free_ports", False),
                           **{name: getattr(args, name, None) for name in ("guidance_udp", "drone_udp", "gcs_udp")})
-    try:
-        run_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--run-dir {run_dir}: cannot create: {exc.strerror or exc}") from None
-    shutil.copyfile(scenario.resolve(args.scenario), run_dir / "scenario.yaml")
-    (run_dir / JOURNAL_NAME).unlink(missing_ok=True)   # a reused run directory must not resume an old run
-    for name in PROCESSES:   # nor append to an old run's flight logs (a restarted process appends to its own)
-        (run_dir / f"{name}.tlog").unlink(missing_ok=True)
+    prepare_run_dir(run_dir, args.scenario)
     env = dict(os.environ)
     if signing.key_from(env, scn.link.signing_key_file) is None:
         env[signing.ENV_KEY_FILE] = str(signing.write_new_key(run_dir).resolve())   # a fresh key per run

@@ -1,30 +1,35 @@
-"""docker-compose.yml cannot rot: it validates, and its services' own commands fly scenario 1.
+"""docker-compose.yml cannot rot, and is as safe as `roost up`: it validates, it declares the signing
+key volume, the run directory, the guidance restart and the healthchecks, and its services' own
+commands fly scenario 1 signed, leaving a full run directory.
 
-There is no Docker engine on the test machines. So the file is validated with `docker-compose config`
+There is no Docker engine on the test machines. So the file is checked through `docker-compose config`
 (skipped when docker-compose is not installed; .ci/run installs Debian's), and each of our services'
-`command` is started as a local process with the compose environment, its endpoints pointed at
-127.0.0.1 free ports and an embedded router (`roost-router`) standing in for the zenoh image."""
+`command` is started as a local process, in compose's dependency order (a one-shot service to its
+exit, a service with a healthcheck until its check passes), with the compose environment, every
+volume mapped to a local directory, its endpoints pointed at 127.0.0.1 free ports and an embedded
+router (`roost-router`) standing in for the zenoh image."""
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shutil
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
 import pytest
 import yaml
 
-from roost import bus, udp
+from roost import udp, wire
 from tests.conftest import ROOT
-from tests.sitl_support import kill_all
+from tests.sitl_support import kill_all, send_while
 
 COMPOSE = ROOT / "docker-compose.yml"
-OURS = ("guidance", "aircraft", "drone", "gcs")
+OURS = ("init", "recorder", "guidance", "aircraft", "drone", "gcs")
+START_ORDER = ("init", "recorder", "guidance", "aircraft", "drone", "gcs")
 
 
 def _compose() -> dict:
@@ -36,13 +41,14 @@ def _interpolate(text: str, env: dict) -> str:
     return re.sub(r"\$\{(\w+)(?::-([^}]*))?\}", lambda m: env.get(m.group(1)) or (m.group(2) or ""), text)
 
 
-def test_compose_file_validates_with_docker_compose():
+def _docker_compose_config() -> dict:
     exe = shutil.which("docker-compose")
     if exe is None:
         pytest.skip("docker-compose is not installed (.ci/run installs Debian's docker-compose)")
-    res = subprocess.run([exe, "-f", str(COMPOSE), "config", "-q"], capture_output=True, text=True, timeout=60,
-                         cwd=ROOT)
+    res = subprocess.run([exe, "-f", str(COMPOSE), "config"], capture_output=True, text=True, timeout=60, cwd=ROOT,
+                         env={k: v for k, v in os.environ.items() if not k.startswith("ROOST_")})
     assert res.returncode == 0, res.stderr
+    return yaml.safe_load(res.stdout)
 
 
 def test_compose_declares_the_router_and_our_services_from_one_image():
@@ -54,60 +60,134 @@ def test_compose_declares_the_router_and_our_services_from_one_image():
     assert (ROOT / "Dockerfile").exists()
 
 
+def test_docker_compose_config_shows_the_key_volume_the_run_volume_restart_and_healthchecks():
+    cfg = _docker_compose_config()
+    services = cfg["services"]
+    assert "roost-keys" in cfg["volumes"]
+
+    def mounts(name):
+        return {v.split(":")[1]: v.split(":")[0] for v in services[name]["volumes"]}
+
+    # the one-shot key service writes the key into the named volume; both ends of the link read it
+    assert mounts("init")["/keys"] == "roost-keys" and not services["init"]["volumes"][1].endswith(":ro")
+    key = services["drone"]["environment"]["ROOST_SIGNING_KEY_FILE"]
+    assert "--key-dir" in services["init"]["command"]
+    key_dir = services["init"]["command"][services["init"]["command"].index("--key-dir") + 1]
+    assert key == f"{key_dir}/signing.key"
+    for name in ("guidance", "drone"):
+        assert services[name]["environment"]["ROOST_SIGNING_KEY_FILE"] == key
+        assert mounts(name)[key_dir] == "roost-keys"
+        assert services[name]["depends_on"]["init"]["condition"] == "service_completed_successfully"
+    # one run directory, on the host, holding every process's flight log, the journal and the summary
+    run_dir = "/roost/runs/compose"
+    for name in ("recorder", "guidance", "aircraft", "drone"):
+        assert mounts(name)["/roost/runs"].endswith("/runs")
+        argv = services[name]["command"]
+        assert run_dir in " ".join(argv), name
+        if name != "recorder":
+            assert argv[argv.index("--tlog") + 1] == f"{run_dir}/{name}.tlog"
+    assert "--journal" in services["guidance"]["command"]
+    assert services["recorder"]["command"][:2] == ["roost", "record"]
+    # supervised as under `roost up`, and checked
+    assert services["guidance"]["restart"].startswith("on-failure")
+    for name in ("recorder", "guidance", "drone"):
+        assert services[name]["healthcheck"]["test"][:3] == ["CMD", "roost", "health"]
+    assert services["drone"]["depends_on"]["guidance"]["condition"] == "service_healthy"
+    assert services["drone"]["depends_on"]["recorder"]["condition"] == "service_healthy"
+
+
 def _bin(name: str) -> str:
     exe = Path(sys.executable).with_name(name)
     return str(exe) if exe.exists() else name
 
 
-def test_the_compose_commands_fly_scenario1_to_the_verdict_as_local_processes(tmp_path):
+class _Local:
+    """Compose's view of the file system and network, mapped onto this machine."""
+
+    def __init__(self, tmp: Path, env: dict, ports: dict[str, str]):
+        self.tmp, self.env, self.ports = tmp, env, ports
+
+    def mapping(self, svc: dict) -> list[tuple[str, str]]:
+        out = [(svc.get("working_dir", "/roost"), str(ROOT))]
+        for vol in svc.get("volumes", []):
+            src, dst = _interpolate(vol, self.env).split(":")[:2]
+            local = (ROOT / src) if src.startswith(".") else Path(src) if src.startswith("/") else self.tmp / src
+            local.mkdir(parents=True, exist_ok=True)
+            out.append((dst, str(local.resolve())))
+        return sorted(out, key=lambda m: -len(m[0]))   # the longest container path first
+
+    def value(self, text: str, svc: dict) -> str:
+        text = _interpolate(str(text), self.env)
+        for dst, local in self.mapping(svc):
+            text = re.sub(rf"(?<![\w/]){re.escape(dst)}(?=/|$|\s)", local, text)
+        for container_port, local_port in self.ports.items():
+            if text == container_port:
+                return local_port
+        return text
+
+
+def _wait_healthy(check: list[str], env: dict, proc: subprocess.Popen, timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while subprocess.run(check, env=env, cwd=ROOT, capture_output=True).returncode != 0:
+        assert proc.poll() is None, f"{check} never passed; the service exited {proc.returncode}"
+        assert time.monotonic() < deadline, f"{check} never passed"
+        time.sleep(0.2)
+
+
+def test_the_compose_commands_fly_scenario1_signed_to_a_full_run_directory(tmp_path):
     services = _compose()["services"]
     zenoh = f"tcp/127.0.0.1:{udp.free_port(kind=1)}"
     run = f"compose-test-{os.getpid()}"
-    local = {"ROOST_ZENOH": zenoh, "ROOST_GUIDANCE_UDP": f"127.0.0.1:{udp.free_port()}",
-             "ROOST_DRONE_UDP": f"127.0.0.1:{udp.free_port()}", "ROOST_GCS_UDP": f"127.0.0.1:{udp.free_port()}",
-             "ROOST_RUN": run, "ROOST_SPEEDUP": "max"}
+    drone_port, guidance_port = udp.free_port(), udp.free_port()
+    local = {"ROOST_ZENOH": zenoh, "ROOST_GUIDANCE_UDP": f"127.0.0.1:{guidance_port}",
+             "ROOST_DRONE_UDP": f"127.0.0.1:{drone_port}", "ROOST_GCS_UDP": f"127.0.0.1:{udp.free_port()}",
+             "ROOST_RUN": run, "ROOST_SPEEDUP": "max", "ROOST_RUNS": str(tmp_path / "runs")}
+    fs = _Local(tmp_path, local, {"14560": str(guidance_port), "14540": str(drone_port)})
     procs: dict[str, subprocess.Popen] = {}
-    verdicts: list[dict] = []
-    got = threading.Event()
     router = subprocess.Popen([_bin("roost-router"), "--zenoh", zenoh], stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL, start_new_session=True)
-    session = None
+    forging = True
     try:
-        deadline = time.monotonic() + 30
-        while session is None:
-            try:
-                session = bus.open_client(zenoh)
-            except Exception:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.2)
-        watcher = bus.Bus(session, run)
-        watcher.subscribe("events", lambda _k, p: (verdicts.append(p), got.set()) if p.get("name") == "verdict"
-                          else None)
-        for name in ("guidance", "aircraft", "drone", "gcs"):
+        for name in START_ORDER:
             svc = services[name]
-            env = dict(os.environ)
-            env.update({k: _interpolate(str(v), local) for k, v in svc["environment"].items()})
-            env.update(local)   # endpoints to 127.0.0.1, the run to ours
-            argv = [_interpolate(str(a), local) for a in svc["command"]]
-            if name == "gcs" and not (ROOT / "gcs" / "monitor.py").exists():
-                continue   # the monitor is another issue's; its service is declared all the same
+            env = {k: v for k, v in os.environ.items() if not k.startswith("ROOST_")}
+            env.update({k: fs.value(v, svc) for k, v in svc["environment"].items()})
+            env.update({k: v for k, v in local.items() if k != "ROOST_RUNS"})   # endpoints to 127.0.0.1, our run
+            argv = [fs.value(a, svc) for a in svc["command"]]
             argv[0] = _bin(argv[0])
-            procs[name] = subprocess.Popen(argv, env=env, cwd=ROOT, stdout=subprocess.PIPE,
-                                           stderr=subprocess.STDOUT, start_new_session=True)
+            procs[name] = p = subprocess.Popen(argv, env=env, cwd=ROOT, stdout=subprocess.PIPE,
+                                               stderr=subprocess.STDOUT, start_new_session=True)
+            if name == "init":   # one-shot: the others start after it succeeded
+                assert p.wait(timeout=60) == 0, p.stdout.read().decode(errors="replace")
+            elif "healthcheck" in svc:
+                _wait_healthy([_bin("roost")] + [fs.value(a, svc) for a in svc["healthcheck"]["test"][2:]], env, p)
+        # an attacker's unsigned setpoints at the drone, all run long
+        forged = wire.setpoint(0.0, [5.0, 0.0, 0.0]).pack(wire.new_mav(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID))
+        sender = send_while(lambda: forging, local["ROOST_DRONE_UDP"], [forged], period=0.2)
         rc = procs["drone"].wait(timeout=120)
-        assert rc == 0, procs["drone"].stdout.read().decode(errors="replace")[-2000:]
-        assert got.wait(5.0), "no verdict on events"
-        assert verdicts[0]["outcome"] == "landed", verdicts[0]
-        for name in ("guidance", "aircraft"):   # they leave by themselves on the verdict
-            assert procs[name].wait(timeout=15) == 0, procs[name].stdout.read().decode(errors="replace")[-2000:]
-        if "gcs" in procs:
-            assert procs["gcs"].poll() in (None, 0), procs["gcs"].stdout.read().decode(errors="replace")[-2000:]
+        forging = False
+        sender.join()
+        out = {name: "" for name in procs}
+        for name in ("drone", "guidance", "aircraft", "recorder"):
+            assert procs[name].wait(timeout=30) in (0,), (name, procs[name].stdout.read().decode(errors="replace"))
+            out[name] = procs[name].stdout.read().decode(errors="replace")
+        assert rc == 0, out["drone"][-2000:]
+        if procs["gcs"].poll() not in (None, 0):
+            pytest.fail(procs["gcs"].stdout.read().decode(errors="replace")[-2000:])
     finally:
-        if session is not None:
-            session.close()
+        forging = False
         for p in [*procs.values(), router]:
             if p.poll() is None:
                 p.kill()
             p.wait()
         kill_all(run)
+    # signed: neither end of the link warns that it is unsigned, and the drone refused the forgeries
+    assert "unsigned" not in out["drone"] and "unsigned" not in out["guidance"], (out["drone"], out["guidance"])
+    run_dir = tmp_path / "runs" / run
+    assert (tmp_path / "roost-keys" / "signing.key").stat().st_mode & 0o077 == 0
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["outcome"] == "landed" and summary["run"] == run
+    assert summary["links"]["drone"]["guidance"]["rejected"]["unsigned"] > 0
+    for name in ("scenario.yaml", "guidance.tlog", "aircraft.tlog", "drone.tlog", "guidance.journal.jsonl",
+                 "telemetry.jsonl", "telemetry.mcap"):
+        assert (run_dir / name).stat().st_size > 0, name
