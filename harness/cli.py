@@ -20,7 +20,7 @@ _HANDLERS = {
     "history": "harness.commands:cmd_history",
     "estimate": "harness.commands:cmd_estimate",
     "montecarlo": "harness.commands:cmd_montecarlo",
-    "campaign": "harness.commands:cmd_campaign",
+    "campaign": "harness.campaign:cmd_campaign",
     "report": "harness.report:cmd_report",
     "init-run": "harness.record:cmd_init_run",
     "record": "harness.record:cmd_record",
@@ -58,6 +58,12 @@ def _positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
     return value
+
+
+def _engine_options(p: argparse.ArgumentParser, jobs_default: str) -> None:
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on this Dask cluster (tcp://host:8786); default: on this machine")
+    p.add_argument("--jobs", type=_positive_int, help=f"local worker processes (default: {jobs_default})")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -114,12 +120,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario")
     p.add_argument("--runs", type=_positive_int, default=1000)
     p.add_argument("--json", action="store_true")
+    _engine_options(p, jobs_default="1")
 
-    p = sub.add_parser("campaign", help="the closed loop in-process over N seeds")
-    p.add_argument("scenario")
-    p.add_argument("--runs", type=_positive_int, default=100)
-    p.add_argument("--jobs", type=_positive_int, help="worker processes (default: one per CPU)")
-    p.add_argument("--json", action="store_true")
+    p = sub.add_parser("campaign", help="the closed loop in-process over N seeds, optionally over a grid")
+    p.add_argument("scenario", nargs="?", help="scenario file (not with --resume)")
+    p.add_argument("--runs", type=_positive_int, help="seeds per grid point (default 100)")
+    p.add_argument("--set", dest="sets", action="append", metavar="KEY=V1,V2,...",
+                   help="sweep a dotted scenario key over values (repeatable: the grid of all combinations)")
+    p.add_argument("--out", metavar="DIR", help="campaign directory (default runs/campaign-<scenario>-<time>/)")
+    p.add_argument("--resume", metavar="DIR", help="complete the campaign in DIR (killed or interrupted)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    _engine_options(p, jobs_default="one per CPU")
 
     p = sub.add_parser("report", help="regenerate the problem-set report (tables and figures)")
     p.add_argument("--out", default="docs/report", metavar="DIR")

@@ -76,31 +76,3 @@ def cmd_montecarlo(args) -> int:
     lo, hi = summary.nees_interval
     print(f"  NEES mean {summary.nees_mean:.4f}, 95 % interval [{lo:.4f}, {hi:.4f}]")
     return 0
-
-
-def cmd_campaign(args) -> int:
-    from harness import campaign
-    from roost import scenario
-
-    scn = scenario.load(args.scenario)
-    stats = campaign.campaign(scn, args.runs, jobs=args.jobs)
-    if args.json:
-        print(json.dumps(stats))
-        return 0
-    o, td = stats["outcomes"], stats["touchdown_after_tw"]
-
-    def fmt(v, spec):
-        return "n/a" if v is None else format(v, spec)
-
-    print(f"{scn.name}: {stats['runs']} runs (seeds {scn.seed}..{scn.seed + stats['runs'] - 1})")
-    print(f"  landed {o['landed']}, missed {o['missed']}, timeout {o['timeout']}  "
-          f"(landed fraction {stats['landed_fraction']:.3f})")
-    if stats.get("miss_reasons"):
-        print("  missed: " + ", ".join(f"{k} {n}" for k, n in sorted(stats["miss_reasons"].items())))
-    print(f"  miss rms {fmt(stats['miss_rms'], '.3f')} m, predicted sigma rms "
-          f"{fmt(stats['predicted_sigma_rms'], '.3f')} m, ratio {fmt(stats['miss_ratio'], '.3f')}")
-    print(f"  touchdown after t_w: median {fmt(td['median'], '.2f')} s, max {fmt(td['max'], '.2f')} s; "
-          f"touchdown speed rms {fmt(stats['touchdown_speed_rms'], '.3f')}, "
-          f"max {fmt(stats['touchdown_speed_max'], '.3f')} m/s")
-    print(f"  {stats['sim_seconds_per_wall_second']:.0f} sim s per wall s")
-    return 0

@@ -454,6 +454,11 @@ def _windows(r: _Reader, raw: Any, key: str) -> tuple[tuple[float, float], ...]:
 
 def load(path: str | Path) -> Scenario:
     """Load and validate a scenario file; a bare name such as ``scenario1`` looks in ``scenarios/``."""
+    return parse(read_raw(path), str(path))
+
+
+def read_raw(path: str | Path) -> Any:
+    """The scenario file's YAML tree, not yet validated (``parse`` does that)."""
     p = resolve(path)
     try:
         text = p.read_text()
@@ -466,7 +471,7 @@ def load(path: str | Path) -> Scenario:
         where = f"line {mark.line + 1}: " if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise ScenarioError(f"{path}: {where}not valid YAML: {problem}") from None
-    return parse(raw, str(path))
+    return raw
 
 
 def resolve(path: str | Path) -> Path:

@@ -1,0 +1,100 @@
+"""Map a pure function over work items and hand back the results as they complete.
+
+The engine knows nothing of what an item means (a seed, a grid point and a seed, a history draw): the
+caller gives a function ``fn(item) -> result`` that depends on its argument alone, so a result is
+the same whichever process or host computed it, in whatever order.
+
+- ``scheduler=None``: a local pool of ``workers`` processes (``workers=1``: inline, no pool). A
+  process pool starts in tens of milliseconds where Dask's LocalCluster takes seconds, and one host
+  needs no scheduler.
+- ``scheduler="tcp://host:8786"``: the tasks go to that Dask cluster (``dask scheduler`` and ``dask
+  worker`` processes on any hosts that can import this package). Dask re-runs the task of a worker
+  that dies on another worker, so a lost worker costs only its tasks in flight.
+
+Items are sent in batches of ``batch`` so that cheap items (a single fit) do not drown in per-task
+overhead; results are still yielded one item at a time, as ``(item, result)``.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from typing import Any
+
+from roost.errors import InputError
+
+CONNECT_TIMEOUT = 3.0   # s to reach a scheduler before giving up
+
+
+class SchedulerError(InputError):
+    """The scheduler cannot be reached or the address is not one."""
+
+
+def _run_batch(fn: Callable[[Any], Any], batch: Sequence[Any]) -> list:
+    return [fn(item) for item in batch]
+
+
+def batches(items: Sequence[Any], size: int) -> list[list[Any]]:
+    return [list(items[i:i + size]) for i in range(0, len(items), max(1, size))]
+
+
+def default_workers() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def imap_unordered(fn: Callable[[Any], Any], items: Iterable[Any], *, scheduler: str | None = None,
+                   workers: int | None = None, batch: int = 1,
+                   connect_timeout: float = CONNECT_TIMEOUT) -> Iterator[tuple[Any, Any]]:
+    """``(item, fn(item))`` for every item, in completion order. ``fn`` must be picklable by reference
+    (a module-level function, or a functools.partial of one)."""
+    items = list(items)
+    if not items:
+        return iter(())
+    groups = batches(items, batch)
+    if scheduler is not None:
+        client = connect(scheduler, connect_timeout)
+        return _dask(client, fn, groups)
+    workers = max(1, min(workers or default_workers(), len(groups)))
+    if workers == 1:
+        return ((item, fn(item)) for item in items)
+    return _pool(fn, groups, workers)
+
+
+def connect(address: str, timeout: float = CONNECT_TIMEOUT):
+    """A Dask client of the scheduler at ``address``; a :class:`SchedulerError` if it is not there."""
+    from distributed import Client
+
+    try:
+        return Client(address, timeout=timeout, set_as_default=False)
+    except Exception as exc:   # noqa: BLE001 — whatever answers at that address, it is not a scheduler we can use
+        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise SchedulerError(f"--scheduler {address}: cannot reach a Dask scheduler ({text})") from None
+
+
+def _dask(client, fn, groups) -> Iterator[tuple[Any, Any]]:
+    from distributed import as_completed
+
+    try:
+        # pure=False: every batch is its own task even if an identical one ran before on this cluster.
+        futures = client.map(_run_batch, [fn] * len(groups), groups, pure=False)
+        index = {f.key: g for f, g in zip(futures, groups)}
+        for future in as_completed(futures, loop=client.loop):
+            group = index.pop(future.key)
+            results = future.result()
+            future.release()
+            yield from zip(group, results)
+    finally:
+        client.close()
+
+
+def _pool(fn, groups, workers: int) -> Iterator[tuple[Any, Any]]:
+    pool = ProcessPoolExecutor(max_workers=workers)
+    try:
+        pending = {pool.submit(_run_batch, fn, g): g for g in groups}
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                yield from zip(pending.pop(future), future.result())
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
