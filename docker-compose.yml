@@ -109,5 +109,28 @@ services:
     <<: *roost
     command: ["roost", "monitor", "--plain", "--zenoh", "tcp/zenoh:7447", "--run", "${ROOST_RUN:-compose}"]
 
+  # A Dask cluster from the same image, for `roost campaign --scheduler` (README, "Campaigns on a
+  # cluster"); started only with the profile, e.g. four worker containers, one process per core each:
+  #
+  #   docker-compose --profile cluster up --scale worker=4 scheduler worker
+  #   .venv/bin/roost campaign scenarios/scenario1.yaml --runs 1000 --scheduler tcp://localhost:8786
+  scheduler:
+    image: roost:latest
+    build: .
+    profiles: ["cluster"]
+    command: ["dask", "scheduler", "--host", "0.0.0.0", "--port", "8786", "--no-dashboard"]
+    ports:
+      - "8786:8786"
+
+  worker:
+    image: roost:latest
+    build: .
+    profiles: ["cluster"]
+    # One single-threaded process per core: a run is pure Python, so threads would share one core.
+    command: ["dask", "worker", "tcp://scheduler:8786", "--nworkers", "${ROOST_WORKER_PROCS:-auto}",
+              "--nthreads", "1", "--no-dashboard"]
+    depends_on:
+      - scheduler
+
 volumes:
   roost-keys:

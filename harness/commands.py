@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from roost import circle, historyio
+from roost import circle, engine, historyio
 from roost.errors import InputError
 
 _UNITS = {"x0": "m", "y0": "m", "z0": "m", "psi0": "rad", "v": "m/s", "rho": "m"}
@@ -63,7 +63,10 @@ def cmd_montecarlo(args) -> int:
     from roost import scenario
 
     scn = scenario.load(args.scenario)
-    summary, spent = montecarlo.run(scn, args.runs, clock=time.perf_counter)
+    if args.scheduler:
+        engine.connect(args.scheduler).close()      # an unreachable scheduler fails before any work
+    summary, spent = montecarlo.run(scn, args.runs, clock=time.perf_counter, scheduler=args.scheduler,
+                                    workers=args.jobs or 1)
     out = summary.as_dict()
     out["time_per_fit_ms"] = 1e3 * spent / args.runs
     if args.json:

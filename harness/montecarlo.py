@@ -18,13 +18,14 @@ Pure except for the optional ``clock`` used to time the fits.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 from typing import Callable
 
 import numpy as np
 from scipy import stats
 
 from guidance_service import estimation
-from roost import circle
+from roost import circle, engine
 from roost.scenario import Scenario
 from sitl import history
 
@@ -91,31 +92,50 @@ def summarize(errors: np.ndarray, covs: np.ndarray, bound: np.ndarray, failures:
                    failures=failures)
 
 
-def run(scn: Scenario, runs: int, clock: Callable[[], float] | None = None) -> tuple[Summary, float]:
-    """The estimator over ``runs`` fresh histories of ``scn``: (summary, seconds spent in the fits;
-    NaN without a ``clock``)."""
-    q_true = scn.aircraft.q
+@dataclass(frozen=True)
+class RunResult:
+    """What one run of the Monte Carlo keeps."""
+
+    k: int
+    error: np.ndarray | None          # q̂ − q; None if the estimator rejected the history
+    cov: np.ndarray | None            # the fit's own covariance
+    bound: np.ndarray | None          # the CRLB at this run's sample times (jittered histories only)
+    seconds: float                    # spent in the fit (0.0 without a clock)
+
+
+def run_one(scn: Scenario, k: int, clock: Callable[[], float] | None = None) -> RunResult:
+    """Run k: draw its history, fit it. A pure function of (scenario, k), bar ``seconds``."""
     sigma = scn.history.noise_std.vector
-    errors, covs, bounds = [], [], []
-    failures = 0
-    spent = 0.0
-    for k in range(runs):
-        t, Y = history.measurements(scn, seed=run_seed(scn.seed, k))
-        start = clock() if clock else 0.0
-        try:
-            f = estimation.fit(t, Y, sigma)
-        except estimation.EstimationError:
-            failures += 1
-            continue
-        finally:
-            if clock:
-                spent += clock() - start
-        errors.append(error(f.q, q_true))
-        covs.append(f.cov)
-        # Only jittered histories have run-dependent sample times; otherwise one bound serves all.
-        if scn.history.jitter > 0 or not bounds:
-            bounds.append(estimation.crlb(q_true, t, sigma))
-    if len(errors) < 2:
-        raise estimation.EstimationError(f"{scn.source}: only {len(errors)} of {runs} histories could be fitted")
-    return summarize(np.array(errors), np.array(covs), np.mean(bounds, axis=0), failures), \
-        (spent if clock else float("nan"))
+    t, Y = history.measurements(scn, seed=run_seed(scn.seed, k))
+    start = clock() if clock else 0.0
+    try:
+        f = estimation.fit(t, Y, sigma)
+    except estimation.EstimationError:
+        return RunResult(k, None, None, None, clock() - start if clock else 0.0)
+    spent = clock() - start if clock else 0.0
+    # Only jittered histories have run-dependent sample times; otherwise one bound serves all.
+    bound = estimation.crlb(scn.aircraft.q, t, sigma) if scn.history.jitter > 0 else None
+    return RunResult(k, error(f.q, scn.aircraft.q), f.cov, bound, spent)
+
+
+def run(scn: Scenario, runs: int, clock: Callable[[], float] | None = None, *,
+        scheduler: str | None = None, workers: int | None = 1) -> tuple[Summary, float]:
+    """The estimator over ``runs`` fresh histories of ``scn``: (summary, seconds spent in the fits;
+    NaN without a ``clock``). ``scheduler``/``workers``: where the runs go (roost.engine); the
+    summary is the same wherever they ran."""
+    task = partial(run_one, scn, clock=clock)
+    batch = max(1, min(250, runs // 16))            # fits take milliseconds: many per task
+    results = sorted((r for _, r in engine.imap_unordered(task, range(runs), scheduler=scheduler,
+                                                          workers=workers, batch=batch)),
+                     key=lambda r: r.k)
+    fitted = [r for r in results if r.error is not None]
+    if len(fitted) < 2:
+        raise estimation.EstimationError(f"{scn.source}: only {len(fitted)} of {runs} histories could be fitted")
+    if scn.history.jitter > 0:
+        bound = np.mean([r.bound for r in fitted], axis=0)
+    else:
+        t, _ = history.measurements(scn, seed=run_seed(scn.seed, fitted[0].k))
+        bound = estimation.crlb(scn.aircraft.q, t, scn.history.noise_std.vector)
+    summary = summarize(np.array([r.error for r in fitted]), np.array([r.cov for r in fitted]), bound,
+                        len(results) - len(fitted))
+    return summary, (sum(r.seconds for r in results) if clock else float("nan"))

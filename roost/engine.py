@@ -18,6 +18,7 @@ overhead; results are still yielded one item at a time, as ``(item, result)``.
 from __future__ import annotations
 
 import os
+import socket
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
@@ -63,13 +64,39 @@ def imap_unordered(fn: Callable[[Any], Any], items: Iterable[Any], *, scheduler:
 
 def connect(address: str, timeout: float = CONNECT_TIMEOUT):
     """A Dask client of the scheduler at ``address``; a :class:`SchedulerError` if it is not there."""
+    _reachable(address, timeout)
+    import asyncio
+
     from distributed import Client
+    from distributed.comm import connect as comm_connect
+
+    async def handshake() -> None:
+        comm = await comm_connect(address, timeout=timeout)
+        await comm.close()
 
     try:
+        # The handshake first: a Client that fails half-way lingers and stalls the exit for seconds.
+        asyncio.run(handshake())
         return Client(address, timeout=timeout, set_as_default=False)
     except Exception as exc:   # noqa: BLE001 — whatever answers at that address, it is not a scheduler we can use
         text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise SchedulerError(f"--scheduler {address}: cannot reach a Dask scheduler ({text})") from None
+
+
+def _reachable(address: str, timeout: float) -> None:
+    """Fail fast on a TCP address nothing listens at: Dask itself retries a refused connection until
+    its timeout, and importing it takes seconds on a busy machine."""
+    scheme, _, rest = address.rpartition("://")
+    if scheme not in ("", "tcp"):
+        return                          # tls://, ws://...: left to Dask
+    host, _, port = rest.rpartition(":")
+    if not host or not port.isdigit():
+        raise SchedulerError(f"--scheduler {address}: expected tcp://HOST:PORT")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise SchedulerError(f"--scheduler {address}: cannot reach a Dask scheduler "
+                             f"({exc.strerror or type(exc).__name__})") from None
 
 
 def _dask(client, fn, groups) -> Iterator[tuple[Any, Any]]:

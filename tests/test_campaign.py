@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from harness import campaign
+from harness import campaign, montecarlo
 from roost import engine, jsonlog, proportion, scenario, sweep, udp
 from roost.errors import InputError
 from roost.progress import Progress
@@ -87,6 +87,14 @@ def test_dask_cluster_same_records_and_a_killed_worker_loses_nothing(reference, 
     want = _by_key(jsonlog.read(reference / campaign.RESULTS)[0])
     out = tmp_path / "dask"
     with LoopbackCluster(2, tmp_path / "cluster") as cluster:
+        # The estimator's Monte Carlo too: the same summary on the cluster as in this process.
+        mc = SITL_SCENARIOS.parent.parent / "scenarios" / "short_arc.yaml"
+        res = _run_cli("montecarlo", str(mc), "--runs", "60", "--json", "--scheduler", cluster.address)
+        assert res.returncode == 0, res.stderr
+        got = json.loads(res.stdout)
+        got.pop("time_per_fit_ms")
+        assert got == montecarlo.run(scenario.load(mc), 60)[0].as_dict()
+
         proc = subprocess.Popen(roost_cmd() + ["campaign", str(SHORT), "--runs", str(RUNS), "--out", str(out),
                                                "--scheduler", cluster.address, "--json"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)

@@ -53,7 +53,7 @@ def _docker_compose_config() -> dict:
 
 def test_compose_declares_the_router_and_our_services_from_one_image():
     services = _compose()["services"]
-    assert set(services) == {"zenoh", *OURS}
+    assert {s for s, v in services.items() if "profiles" not in v} == {"zenoh", *OURS}
     assert services["zenoh"]["image"].startswith("eclipse/zenoh")
     assert {services[s]["image"] for s in OURS} == {"roost:latest"}
     assert all(services[s]["environment"]["ROOST_ZENOH"] == "tcp/zenoh:7447" for s in OURS)
@@ -191,3 +191,47 @@ def test_the_compose_commands_fly_scenario1_signed_to_a_full_run_directory(tmp_p
     for name in ("scenario.yaml", "guidance.tlog", "aircraft.tlog", "drone.tlog", "guidance.journal.jsonl",
                  "telemetry.jsonl", "telemetry.mcap"):
         assert (run_dir / name).stat().st_size > 0, name
+
+
+def test_the_compose_cluster_profile_runs_a_monte_carlo_as_local_processes(tmp_path):
+    """The cluster profile's scheduler and worker commands, as local processes on loopback, take
+    `roost montecarlo --scheduler` and give the in-process summary."""
+    import json
+
+    from harness import montecarlo
+    from roost import scenario
+    from tests.conftest import roost_cmd
+
+    services = _compose()["services"]
+    assert services["scheduler"]["profiles"] == services["worker"]["profiles"] == ["cluster"]
+    assert services["scheduler"]["image"] == services["worker"]["image"] == "roost:latest"
+    port = udp.free_port(kind=1)
+
+    def local(argv: list[str]) -> list[str]:
+        # The compose host names and ports → loopback and a free port; one worker process.
+        out = [_interpolate(str(a), {"ROOST_WORKER_PROCS": "1"}) for a in argv]
+        out = [a.replace("tcp://scheduler:8786", f"tcp://127.0.0.1:{port}").replace("0.0.0.0", "127.0.0.1")
+               for a in out]
+        out = [str(port) if a == "8786" else a for a in out]
+        return [_bin(out[0]), *out[1:]]
+
+    procs = []
+    try:
+        for name in ("scheduler", "worker"):
+            procs.append(subprocess.Popen(local(services[name]["command"]) +
+                                          (["--death-timeout", "20"] if name == "worker" else []),
+                                          cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                          start_new_session=True))
+        mc = ROOT / "scenarios" / "short_arc.yaml"
+        res = subprocess.run(roost_cmd() + ["montecarlo", str(mc), "--runs", "30", "--json",
+                                            "--scheduler", f"tcp://127.0.0.1:{port}"],
+                             capture_output=True, text=True, timeout=120, cwd=ROOT)
+        assert res.returncode == 0, res.stderr
+        got = json.loads(res.stdout)
+        got.pop("time_per_fit_ms")
+        assert got == montecarlo.run(scenario.load(mc), 30)[0].as_dict()
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.killpg(p.pid, 9)
+            p.wait()
