@@ -280,6 +280,9 @@ def plot_run(run_dir: str | Path, out: str | Path | None = None) -> list[Path]:
 
 
 def cmd_plot(args) -> int:
-    for p in plot_run(args.run_dir, args.out):
+    from gcs import campaign_plots
+
+    plot = campaign_plots.plot_campaign if campaign_plots.is_campaign(args.run_dir) else plot_run
+    for p in plot(args.run_dir, args.out):
         print(p)
     return 0

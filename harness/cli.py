@@ -144,7 +144,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="stop after this many wall seconds")
     p.add_argument("--lifeline", type=int, help=argparse.SUPPRESS)   # set by `roost up --monitor`
 
-    p = sub.add_parser("plot", help="figures from a recorded run directory")
+    p = sub.add_parser("plot", help="figures from a recorded run directory or a campaign directory")
     p.add_argument("run_dir")
     p.add_argument("--out", metavar="DIR", help="where to write the figures (default: RUN_DIR/plots)")
 

@@ -271,3 +271,50 @@ def test_progress_plain_lines_and_live_bar():
     now[0] += 2.0
     bar.update(landed=True)
     assert live.getvalue().startswith("\r[##################......] 3/4 runs (75 %), 0.50 runs/s, ETA 0m02s")
+
+
+# --- pictures --------------------------------------------------------------------------------------
+
+
+def _synthetic_campaign(directory: Path) -> dict:
+    """A finished 2×2 sweep with made-up records (no flights): point i lands i+1 of 4 seeds."""
+    plan = _plan(runs=4, sets=["history.samples=20,150", "drone.gps.rate_hz=5,10"])
+    campaign.create(plan, directory)
+    with jsonlog.Writer(directory / campaign.RESULTS) as log:
+        for point, seed in plan.items():
+            k = seed - plan.points[point].scenario.seed
+            landed = k <= point
+            log.append({"point": point, "seed": seed, "outcome": "landed" if landed else "missed",
+                        "reason": "" if landed else "off the pad", "t_battery_low": 35.0,
+                        "touchdown_time": 55.0 + k, "miss_distance": 1.0 + k, "predicted_miss_sigma": 2.0,
+                        "touchdown_relative_speed": 0.4, "sim_time": 55.0 + k})
+    summary = campaign.summarize(plan, jsonlog.read(directory / campaign.RESULTS)[0])
+    (directory / campaign.SUMMARY).write_text(json.dumps(summary))
+    return summary
+
+
+def test_roost_plot_of_a_campaign_directory(tmp_path):
+    import matplotlib.image
+
+    from gcs import campaign_plots
+
+    summary = _synthetic_campaign(tmp_path / "c")
+    series = campaign_plots.sweep_series(summary)
+    assert [s["label"] for s in series] == ["drone.gps.rate_hz=5", "drone.gps.rate_hz=10"]
+    assert series[0]["x"].tolist() == [20, 150]
+    assert series[0]["y"].tolist() == [0.25, 0.75] and series[1]["y"].tolist() == [0.5, 1.0]
+    assert series[1]["hi"][1] == 1.0 and series[1]["lo"][1] == pytest.approx(proportion.wilson(4, 4)[0])
+    res = _run_cli("plot", str(tmp_path / "c"))
+    assert res.returncode == 0, res.stderr
+    names = [Path(line).name for line in res.stdout.split()]
+    assert names == ["miss.png", "miss_vs_sigma.png", "touchdown.png", "sweep.png"]
+    for line in res.stdout.split():
+        img = matplotlib.image.imread(line)
+        assert img.shape[0] > 300 and img.shape[1] > 500 and img[..., :3].std() > 0.05   # drawn, not blank
+
+
+def test_roost_plot_of_an_unfinished_campaign_says_so(tmp_path):
+    _synthetic_campaign(tmp_path / "c")
+    (tmp_path / "c" / campaign.SUMMARY).unlink()
+    res = _run_cli("plot", str(tmp_path / "c"))
+    assert res.returncode == 2 and "--resume" in res.stderr and len(res.stderr.strip().splitlines()) == 1
