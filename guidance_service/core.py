@@ -65,6 +65,7 @@ class GuidanceConfig:
     resume_fraction: float = 0.4
     wait_margin: float = 3.0
     estimator: str = "auto"          # the loiter model fitted to the history (guidance_service.loiter_fit)
+    wind_compensation: str = "aircraft"   # "aircraft": the wind of the aircraft's fit is the drone's too
 
     @classmethod
     def from_scenario(cls, scn: Scenario) -> "GuidanceConfig":
@@ -80,7 +81,7 @@ class GuidanceConfig:
                                           approach_height=approach,
                                           descent_rate=sink * scn.mission.max_touchdown_speed),
             sigma_max=SIGMA_PAD_FRACTION * scn.aircraft.pad_radius,
-            estimator=scn.guidance.estimator,
+            estimator=scn.guidance.estimator, wind_compensation=scn.guidance.wind_compensation,
         )
 
 
@@ -97,7 +98,9 @@ class GuidanceCore:
         self.model = PointMass(cfg.drag, cfg.accel_noise_density)
         self.kf = KalmanFilter.from_initial(self.model, cfg.gps_cov, cfg.r0, cfg.v0, cfg.pr0, cfg.pv0)
         self.t_kf = 0.0
-        self.u = np.zeros(3)
+        self.u = np.zeros(3)                          # the command sent
+        self.u_model = np.zeros(3)                    # what it does to the drone in still air: u + C_d w
+        self.disturbance = np.zeros(3)                # C_d w, the wind's acceleration through the drag
         F = guidance.lqr_gain(self.model)
         self.lander = landing.Lander(cfg.landing, F, cfg.r0)
         self.samples: dict[int, np.ndarray] = {}     # key: sample time in ms (duplicates dropped)
@@ -170,7 +173,16 @@ class GuidanceCore:
                                           f"t={td:.1f} s, predicted miss sigma {self.predicted_sigma:.2f} m")
         elif self.fit is not None and self.lander.path is not None and self.lander.path is not self.fit:
             self.lander.path = self.fit   # a late sample refined the estimate: follow it
-        self.u = self.lander.command(t, self.kf.x)
+        u = self.lander.command(t, self.kf.x)
+        d = self.disturbance
+        if d.any():
+            # The lander plans in still air; the wind adds C_d w through the drag, so command u − C_d w
+            # and let the filter see the still-air equivalent of what was really sent.
+            u = guidance.saturate(u - d, self.cfg.accel_limit)
+            self.u_model = u + d
+        else:
+            self.u_model = u
+        self.u = u
         return self.u
 
     # --- internals -----------------------------------------------------------------------------------
@@ -208,7 +220,7 @@ class GuidanceCore:
 
     def _predict_to(self, t: float) -> None:
         if t > self.t_kf:
-            self.kf.predict(self.u, t - self.t_kf)
+            self.kf.predict(self.u_model, t - self.t_kf)
             self.t_kf = t
 
     def _estimate(self, t: float) -> None:
@@ -221,6 +233,9 @@ class GuidanceCore:
         except estimation.EstimationError as exc:
             self._event(t, "estimate_failed", str(exc))
             return
+        if self.cfg.wind_compensation == "aircraft":
+            # the same air mass: the aircraft's fitted wind (horizontal; the loiters hold altitude)
+            self.disturbance = self.cfg.drag * np.r_[self.fit.wind, 0.0]
         f, s = self.fit, self.fit.std
         text = (f"{f.model} estimated from {len(keys)} samples: rho={f.q[5]:.1f}+-{s[5]:.1f} m, "
                 f"v={f.q[4]:.2f}+-{s[4]:.2f} m/s")

@@ -77,14 +77,21 @@ class LoiterFit:
 
     # --- the prediction the guidance flies on ---------------------------------------------------
 
+    @property
+    def path(self) -> loiter.Path:
+        """The predicted path (state_at / kinematics), made once."""
+        p = self.__dict__.get("_path")
+        if p is None:
+            p = loiter.path(self.model, self.q)
+            object.__setattr__(self, "_path", p)
+        return p
+
     def state_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Predicted position, velocity and acceleration of the aircraft at t, each (3,)."""
-        if self.model == "circle":
-            return circle.state_at(self.q, t)
-        return loiter.get(self.model).state_at(self.q, t)
+        return self.path.state_at(t)
 
     def kinematics(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return loiter.get(self.model).kinematics(self.q, t)
+        return self.path.kinematics(t)
 
     def position_cov(self, t) -> np.ndarray:
         """G(t) P Gᵀ, (N, 3, 3): the covariance of the predicted position at the times t."""

@@ -130,11 +130,56 @@ class Path:
     def state_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if self.model.name == "circle":
             return circle.state_at(self.q, t)
-        return self.model.state_at(self.q, t)
+        return self._table.state_at(t)
 
     def kinematics(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self.model.kinematics(self.q, t)
 
+    @property
+    def _table(self) -> "Table":
+        table = self.__dict__.get("_tab")
+        if table is None:
+            table = Table(self.model, self.q)
+            object.__setattr__(self, "_tab", table)
+        return table
+
 
 def path(name: str, q) -> Path:
     return Path(get(name), np.asarray(q, float))
+
+
+class Table:
+    """A loiter's path at scalar times, fast: piecewise cubic Hermite tables of position (with the
+    velocity) and velocity (with the acceleration), made chunk by chunk as times are asked for.
+
+    The per-step callers (the judge at the physics rate, the guidance at the control rate) need one
+    time at a time; the orbit's exact evaluation solves for the course each call. At step h = 0.1 s
+    the interpolation error, h⁴/384 × the fourth derivative (≈ v ω³ for the position), is below
+    1e-9 m for a 24 m/s, 500 m loiter.
+    """
+
+    def __init__(self, model: LoiterModel, q, step: float = 0.1, chunk: float = 60.0):
+        self.model, self.q = model, np.asarray(q, float)
+        self.h, self.chunk = step, chunk
+        self._per = int(round(chunk / step))
+        self._chunks: dict[int, np.ndarray] = {}
+
+    def _coefficients(self, j: int) -> np.ndarray:
+        c = self._chunks.get(j)
+        if c is None:
+            t = j * self.chunk + self.h * np.arange(self._per + 1)
+            pos, vel, acc = self.model.kinematics(self.q, t)
+            y, dy = np.hstack([pos, vel]), np.hstack([vel, acc]) * self.h
+            y0, y1, d0, d1 = y[:-1], y[1:], dy[:-1], dy[1:]
+            c = self._chunks[j] = np.stack([y0, d0, 3 * (y1 - y0) - 2 * d0 - d1, 2 * (y0 - y1) + d0 + d1], axis=1)
+        return c
+
+    def state_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        j = math.floor(t / self.chunk)
+        u = (t - j * self.chunk) / self.h
+        k = min(int(u), self._per - 1)
+        s = u - k
+        c0, c1, c2, c3 = self._coefficients(j)[k]
+        y = c0 + s * (c1 + s * (c2 + s * c3))
+        acc = (c1[3:] + s * (2.0 * c2[3:] + 3.0 * s * c3[3:])) / self.h
+        return y[:3], y[3:], acc

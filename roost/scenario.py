@@ -158,6 +158,7 @@ class Wind:
 
 
 ESTIMATORS = ("auto", "circle", "drift", "orbit")
+WIND_COMPENSATIONS = ("aircraft", "none")
 
 
 @dataclass(frozen=True)
@@ -165,6 +166,10 @@ class Guidance:
     # Optional: which loiter model the guidance service fits to the history (roost.loiter);
     # "auto" fits them all and keeps the one with the smallest BIC (guidance_service.estimation).
     estimator: str = "auto"
+    # Optional: how the guidance meets the wind on its own drag. "aircraft": the horizontal wind of the
+    # aircraft's fit (drift and orbit models; the same air) is fed forward and into the filter's model;
+    # "none": the drone ignores the wind (the feedback alone fights it).
+    wind_compensation: str = "aircraft"
 
 
 @dataclass(frozen=True)
@@ -396,8 +401,10 @@ def parse(raw: Any, source: str = "<memory>") -> Scenario:
         from roost import jsbsim_loiter
         aircraft = replace(aircraft, jsbsim=jsbsim_loiter.parse(
             r, a.get("jsbsim"), aircraft, np.zeros(3) if wind is None else wind.mean, origin.alt))
-    g = r.mapping(top.get("guidance", {}), "guidance", set(), {"estimator"})
-    guidance = Guidance(estimator=r.string(g.get("estimator", "auto"), "guidance.estimator", ESTIMATORS))
+    g = r.mapping(top.get("guidance", {}), "guidance", set(), {"estimator", "wind_compensation"})
+    guidance = Guidance(estimator=r.string(g.get("estimator", "auto"), "guidance.estimator", ESTIMATORS),
+                        wind_compensation=r.string(g.get("wind_compensation", "aircraft"),
+                                                   "guidance.wind_compensation", WIND_COMPENSATIONS))
     return Scenario(name=name, seed=seed, origin=origin, aircraft=aircraft, history=history, drone=drone,
                     mission=mission, sim=sim, source=source, link=_link(r, top.get("link", {}), source),
                     wind=wind, guidance=guidance)
@@ -513,7 +520,8 @@ def to_dict(scn: Scenario) -> dict:
     if scn.aircraft.model != "circle":
         out["aircraft"]["model"] = scn.aircraft.model
     if scn.guidance != Guidance():
-        out["guidance"] = {"estimator": scn.guidance.estimator}
+        out["guidance"] = {"estimator": scn.guidance.estimator,
+                           "wind_compensation": scn.guidance.wind_compensation}
     if scn.aircraft.jsbsim is not None:
         out["aircraft"]["jsbsim"] = scn.aircraft.jsbsim.as_dict()
     if scn.history.jitter:

@@ -18,7 +18,6 @@ a real attitude (a flight-dynamics model) puts the pad where the banking airfram
 
 from __future__ import annotations
 
-import math
 from typing import Protocol
 
 import numpy as np
@@ -64,36 +63,16 @@ class CirclePath(LevelPath):
         return out
 
 
-class TabulatedLoiter(LevelPath):
-    """A kinematic loiter of :mod:`roost.loiter` (the drift, the orbit) with parameters q.
+class LoiterPath(LevelPath):
+    """A kinematic loiter of :mod:`roost.loiter` (the drift, the orbit) with parameters q: exact at
+    many times, interpolated (:class:`roost.loiter.Table`, error < 1e-9 m) at the per-step scalar ones."""
 
-    Vector calls evaluate the model exactly. The per-step scalar calls interpolate a table made once
-    at ``step`` s on [0, ``span``]: cubic Hermite on position (with the velocity) and on velocity
-    (with the acceleration), whose error, h⁴/384 × the fourth derivative (≈ v ω³), is below 1e-9 m
-    for a 24 m/s, 500 m loiter at h = 0.1 s. Outside the table it evaluates the model.
-    """
-
-    def __init__(self, model, q, span: float, step: float = 0.1):
+    def __init__(self, model, q):
         self.model, self.q = model, np.asarray(q, float)
-        n = int(math.ceil(span / step)) + 2
-        self._h = step
-        self._t = np.arange(n) * step
-        self._pos, self._vel, self._acc = model.kinematics(self.q, self._t)
+        self._table = loiter.Table(model, self.q)
 
     def state_at(self, t: float):
-        k = int(t / self._h)
-        if not 0 <= k < self._t.size - 1:
-            pos, vel, acc = self.model.kinematics(self.q, [t])
-            return pos[0], vel[0], acc[0]
-        h = self._h
-        s = (t - k * h) / h
-        s2, s3 = s * s, s * s * s
-        h00, h10, h01, h11 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, -2 * s3 + 3 * s2, s3 - s2
-        p, v, a = self._pos, self._vel, self._acc
-        pos = h00 * p[k] + (h10 * h) * v[k] + h01 * p[k + 1] + (h11 * h) * v[k + 1]
-        vel = h00 * v[k] + (h10 * h) * a[k] + h01 * v[k + 1] + (h11 * h) * a[k + 1]
-        acc = a[k] + s * (a[k + 1] - a[k])
-        return pos, vel, acc
+        return self._table.state_at(t)
 
     def kinematics(self, t):
         return self.model.kinematics(self.q, t)
@@ -115,7 +94,7 @@ def from_scenario(scn, seed: int | None = None) -> AircraftPath:
     if a.model == "circle":
         return CirclePath(a.q)
     wind = np.zeros(2) if scn.wind is None else scn.wind.mean[:2]
-    return TabulatedLoiter(loiter.get(a.model), np.r_[a.q, wind], span=scn.sim.duration + 1.0)
+    return LoiterPath(loiter.get(a.model), np.r_[a.q, wind])
 
 
 def heading(path: AircraftPath, t: float) -> float:

@@ -122,3 +122,15 @@ def test_orbit_ground_speed_varies_by_the_wind_and_strong_winds_converge():
         assert speed.min() == pytest.approx(24.0 - w, abs=0.05 * w)
     with pytest.raises(orbit.OrbitError, match="must exceed the wind speed"):
         orbit.evaluate(np.array([0, 0, 100, 0, 10.0, 500, 8.0, 8.0]), [1.0])
+
+
+@pytest.mark.parametrize("name", ["drift", "orbit"])
+def test_table_interpolates_the_exact_path(name):
+    model = loiter.get(name)
+    table = loiter.Table(model, Q8[name])
+    t = np.r_[np.linspace(-30.0, 250.0, 97), 59.99999, 60.0, 120.05]
+    pos, vel, acc = model.kinematics(Q8[name], t)
+    got = [table.state_at(float(ti)) for ti in t]
+    assert np.abs(np.array([g[0] for g in got]) - pos).max() < 1e-8
+    assert np.abs(np.array([g[1] for g in got]) - vel).max() < 1e-8
+    assert np.abs(np.array([g[2] for g in got]) - acc).max() < 1e-5
