@@ -1,7 +1,7 @@
 # Roost in containers (docs/protocol.md, "Processes"): the upstream Zenoh router and our services, one image.
 #
-#   docker-compose up --build --exit-code-from drone          # scenario 1 in real time
-#   ROOST_SCENARIO=scenarios/scenario2.yaml ROOST_SPEEDUP=max docker-compose up --exit-code-from drone
+#   docker-compose up --build --exit-code-from recorder          # scenario 1 in real time
+#   ROOST_SCENARIO=scenarios/scenario2.yaml ROOST_SPEEDUP=max docker-compose up --exit-code-from recorder
 #
 # As safe as `roost up`: the one-shot `init` service writes a fresh signing key for the command link
 # (guidance ↔ drone) into the named volume `roost-keys` and readies the run directory; the drone and
