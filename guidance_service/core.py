@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from guidance_service import estimation, guidance, landing, loiter_fit
+from guidance_service import consistency, estimation, guidance, landing, loiter_fit
 from guidance_service.error_analysis import predicted_miss_sigma
 from guidance_service.kalman import KalmanFilter
 from roost.pointmass import PointMass
@@ -108,6 +108,7 @@ class GuidanceCore:
         self.t_comms_lost: float | None = None
         self.fit: loiter_fit.LoiterFit | None = None
         self.selection: loiter_fit.Selection | None = None   # every candidate's fit, with "auto"
+        self.history_check: consistency.HistoryCheck | None = None   # of the history behind ``fit``
         self._fit_count = 0
         self.t_battery_low: float | None = None
         self.predicted_sigma: float | None = None
@@ -236,6 +237,11 @@ class GuidanceCore:
         if self.cfg.wind_compensation == "aircraft":
             # the same air mass: the aircraft's fitted wind (horizontal; the loiters hold altitude)
             self.disturbance = self.cfg.drag * np.r_[self.fit.wind, 0.0]
+        self.history_check = consistency.check(ts, Y, self.fit, self.cfg.noise_std)
+        if not self.history_check.consistent:
+            self._event(t, "history_inconsistent", f"the history is not one loiter (p={self.history_check.p_value:.1e}:"
+                                                   f" chi2 {self.history_check.chi2:.0f} on {self.history_check.dof}"
+                                                   f" dof, lag-1 z {self.history_check.lag1_z:.1f}): forged?")
         f, s = self.fit, self.fit.std
         text = (f"{f.model} estimated from {len(keys)} samples: rho={f.q[5]:.1f}+-{s[5]:.1f} m, "
                 f"v={f.q[4]:.2f}+-{s[4]:.2f} m/s")

@@ -60,14 +60,23 @@ class Service:
         last_stamp = ((resumed or {}).get("state") or {}).get("signing_timestamp") or 0
         self.aircraft = MavSocket(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID, peer="aircraft",
                                   bind=proc.endpoint(args, "guidance_udp"))
+        # With a fleet key only the aircraft's signed broadcasts reach the core: forged, replayed and
+        # unsigned ones are counted by kind on the aircraft link, and do not count as hearing it.
+        self.fleet = signing.enable(self.aircraft.mav, signing.fleet_key_from(None, self.scn.link.fleet_key_file),
+                                    signing.GUIDANCE_LINK_ID)
         self.drone = MavSocket(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID, peer="drone")
         # Past anything the killed process may have signed after its last journal record.
-        self.signer = signing.enable(self.drone.mav, signing.key_from(None, self.scn.link.signing_key_file), 0,
+        self.signer = signing.enable(self.drone.mav, signing.key_from(None, self.scn.link.signing_key_file),
+                                     signing.GUIDANCE_LINK_ID,
                                      start_timestamp=last_stamp + journal.SIGNING_MARGIN if last_stamp else 0)
         self.journal = journal.JournalWriter(args.journal, resumed) if args.journal else None
         if self.signer is None:
             print(f"{PROG}: warning: no signing key ({signing.ENV_KEY_FILE}, {signing.ENV_KEY} or "
                   "link.signing_key_file): the drone link is unsigned", file=sys.stderr, flush=True)
+        if self.fleet is None:
+            print(f"{PROG}: warning: no fleet key ({signing.FLEET_ENV_KEY_FILE}, {signing.FLEET_ENV_KEY} or "
+                  "link.fleet_key_file): taking unsigned aircraft broadcasts, which anyone can forge",
+                  file=sys.stderr, flush=True)
         self.setpoint = None          # the answer to the last tick, repeated if the drone asks again
         self.repeats = 0
         self.drone_addr = proc.endpoint(args, "drone_udp")
@@ -155,7 +164,7 @@ class Service:
         core = self.core
         for ev in core.events[self.n_events:]:
             self.n_events += 1
-            severity = M.MAV_SEVERITY_WARNING if ev.name in ("comms_loss", "estimate_failed") else M.MAV_SEVERITY_INFO
+            severity = M.MAV_SEVERITY_WARNING if ev.name in ("comms_loss", "estimate_failed", "history_inconsistent") else M.MAV_SEVERITY_INFO
             texts = wire.statustexts(severity, ev.text, self.n_events)
             self.drone.send_all(texts, self.drone_addr)
             self.drone.send_all(texts, self.gcs, "gcs")
@@ -192,8 +201,9 @@ class Service:
                 "t_comms_loss_detected": c.t_comms_lost, "t_battery_low": c.t_battery_low,
                 "predicted_miss_sigma": c.predicted_sigma,
                 "estimate": c.fit.as_dict() if c.fit is not None else None,
+                "history_check": c.history_check.as_dict() if c.history_check is not None else None,
                 "rejected_samples": c.rejected_samples, "setpoint_repeats": self.repeats,
-                "signed": self.signer is not None, **self.busy.as_dict()}
+                "signed": self.signer is not None, "fleet_signed": self.fleet is not None, **self.busy.as_dict()}
 
     def close(self) -> None:
         self.bus.put("stats/guidance", self.stats())

@@ -190,6 +190,7 @@ def summary(scn, seed: int, run: str, verdict: dict | None, stats: dict, total_w
         "touchdown_relative_speed": v.get("relative_speed"),
         "predicted_miss_sigma": guidance.get("predicted_miss_sigma"),
         "estimate": guidance.get("estimate"),
+        "history_check": guidance.get("history_check"),   # is the history one loiter (a forged one is not)
         "sim_time": sim_time,
         "wall_time": wall,                       # the lockstep, tick 0 to the verdict
         "realtime_factor": sim_time / wall if sim_time and wall else None,
@@ -197,6 +198,7 @@ def summary(scn, seed: int, run: str, verdict: dict | None, stats: dict, total_w
         "speedup": "max" if speedup == float("inf") else speedup,
         "links": {name: s.get("links", {}) for name, s in stats.items()},
         "setpoints_accepted": drone.get("setpoints_accepted"),
+        "broadcasts_signed": guidance.get("fleet_signed"),   # the guidance service took signed history only
         "processes": {name: {k: s.get(k) for k in ("ticks", "busy_us_per_tick", "cpu_us_per_tick")}
                       for name, s in stats.items()},
     }
@@ -266,6 +268,8 @@ def cmd_up(args) -> int:
     env = dict(os.environ)
     if signing.key_from(env, scn.link.signing_key_file) is None:
         env[signing.ENV_KEY_FILE] = str(signing.write_new_key(run_dir).resolve())   # a fresh key per run
+    if not signing.fleet_key_off(env) and signing.fleet_key_from(env, scn.link.fleet_key_file) is None:
+        env[signing.FLEET_ENV_KEY_FILE] = str(signing.write_new_key(run_dir, signing.FLEET_KEY_FILE_NAME).resolve())
     try:
         router = open_router(ep.zenoh)
     except Exception as exc:   # zenoh's own error type: a taken or malformed endpoint

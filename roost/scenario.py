@@ -141,9 +141,11 @@ class Sim:
 
 @dataclass(frozen=True)
 class Link:
-    # Optional: the MAVLink 2 signing key of the guidance ↔ drone link (roost.signing), resolved
-    # against the scenario file's folder. The key itself never enters the scenario tree.
+    # Optional: the MAVLink 2 signing key of the guidance ↔ drone link, and the fleet key that signs
+    # the aircraft's broadcasts (roost.signing), resolved against the scenario file's folder. The
+    # keys themselves never enter the scenario tree.
     signing_key_file: str | None = None
+    fleet_key_file: str | None = None
 
 
 @dataclass(frozen=True)
@@ -423,17 +425,20 @@ def _wind(r: _Reader, raw: Any) -> Wind:
 
 def _link(r: _Reader, raw: Any, source: str) -> Link:
     from roost import signing
-    lk = r.mapping(raw, "link", set(), {"signing_key_file"})
-    if "signing_key_file" not in lk:
-        return Link()
-    path = Path(r.string(lk["signing_key_file"], "link.signing_key_file")).expanduser()
-    if not path.is_absolute() and source != "<memory>":
-        path = Path(source).parent / path
-    try:
-        signing.read_key(path, "key")
-    except signing.SigningKeyError as exc:
-        r.fail("link.signing_key_file", str(exc).removeprefix("key: "))
-    return Link(signing_key_file=str(path.resolve()))
+    lk = r.mapping(raw, "link", set(), {"signing_key_file", "fleet_key_file"})
+    files = {}
+    for name in ("signing_key_file", "fleet_key_file"):
+        if name not in lk:
+            continue
+        path = Path(r.string(lk[name], f"link.{name}")).expanduser()
+        if not path.is_absolute() and source != "<memory>":
+            path = Path(source).parent / path
+        try:
+            signing.read_key(path, "key")
+        except signing.SigningKeyError as exc:
+            r.fail(f"link.{name}", str(exc).removeprefix("key: "))
+        files[name] = str(path.resolve())
+    return Link(**files)
 
 
 def _covariance(r: _Reader, raw: Any, key: str) -> np.ndarray:
@@ -530,8 +535,10 @@ def to_dict(scn: Scenario) -> dict:
         out["drone"]["gps"]["dropouts"] = [list(w) for w in d.gps.dropouts]
     if d.octocopter:
         out["drone"]["octocopter"] = d.octocopter
-    if scn.link.signing_key_file:
-        out["link"] = {"signing_key_file": scn.link.signing_key_file}
+    link = {name: getattr(scn.link, name) for name in ("signing_key_file", "fleet_key_file")
+            if getattr(scn.link, name)}
+    if link:
+        out["link"] = link
     if scn.wind is not None:
         out["wind"] = {"mean": scn.wind.mean.tolist(), "gust_std": scn.wind.gust_std.tolist(),
                        "gust_tau": scn.wind.gust_tau}

@@ -1,15 +1,19 @@
-"""MAVLink 2 message signing on the guidance ↔ drone link: where the key comes from, and how a
-pymavlink codec signs, verifies and sorts what it rejects.
+"""MAVLink 2 message signing: where the keys come from, and how a pymavlink codec signs, verifies
+and sorts what it rejects.
 
-The key (32 bytes, the MAVLink 2 secret) is found in this order, never in code:
+Two keys (32 bytes each, the MAVLink 2 secret), each found in this order, never in code:
 
-1. ``ROOST_SIGNING_KEY``: 64 hex digits in the environment;
-2. ``ROOST_SIGNING_KEY_FILE``: a file holding 32 raw bytes or 64 hex digits;
-3. the scenario's ``link.signing_key_file`` (relative to the scenario file).
+| key | signs | environment (hex, then file) | scenario | `roost up` writes |
+|---|---|---|---|---|
+| command link | guidance service ↔ drone SITL | ``ROOST_SIGNING_KEY``, ``ROOST_SIGNING_KEY_FILE`` | ``link.signing_key_file`` | ``signing.key`` |
+| fleet | the aircraft's broadcasts | ``ROOST_FLEET_KEY``, ``ROOST_FLEET_KEY_FILE`` | ``link.fleet_key_file`` | ``fleet.key`` |
 
-`roost up` writes a fresh random key to ``<run dir>/signing.key`` (mode 0600) when none of these is
-set, and hands it to the drone and guidance processes through ``ROOST_SIGNING_KEY_FILE``; a process
-started on its own with no key runs the link unsigned and says so on stderr.
+The hex variable holds 64 hex digits; a key file 32 raw bytes or 64 hex digits; a scenario's file is
+relative to the scenario. ``ROOST_FLEET_KEY=off`` says "no fleet key" outright (it wins over the
+scenario, and `roost up` then writes none): the aircraft broadcasts unsigned, as a vehicle of
+another owner would. `roost up` writes a fresh random key (mode 0600) to the run directory for each
+key none of these sets, and hands it to the processes through the ``*_FILE`` variable; a process
+started on its own with no key runs its link unsigned and says so on stderr.
 
 Verification uses pymavlink's own machinery (``MAVLink.signing``: secret_key, link_id, timestamp,
 sign_outgoing, allow_unsigned_callback) with one change: pymavlink's ``check_signature`` records a
@@ -38,6 +42,13 @@ KEY_BYTES = 32
 ENV_KEY = "ROOST_SIGNING_KEY"
 ENV_KEY_FILE = "ROOST_SIGNING_KEY_FILE"
 KEY_FILE_NAME = "signing.key"
+FLEET_ENV_KEY = "ROOST_FLEET_KEY"
+FLEET_ENV_KEY_FILE = "ROOST_FLEET_KEY_FILE"
+FLEET_KEY_FILE_NAME = "fleet.key"
+OFF = "off"
+
+# Link ids (the first byte of a signature): with the sender's sysid/compid they name its stream.
+GUIDANCE_LINK_ID, DRONE_LINK_ID, AIRCRAFT_LINK_ID = 0, 1, 2
 
 # MAVLink signing timestamps count 10 µs units since 2015-01-01 00:00:00 UTC.
 _EPOCH_2015 = 1420070400
@@ -76,21 +87,40 @@ def read_key(path: str | Path, what: str | None = None) -> bytes:
     return parse_key(data, what)
 
 
-def key_from(environ: dict | None = None, scenario_key_file: str | None = None) -> bytes | None:
-    """The key by the precedence above, or None when none is configured."""
-    env = os.environ if environ is None else environ
-    if env.get(ENV_KEY, ""):
-        return parse_key(env[ENV_KEY].encode(), ENV_KEY)
-    if env.get(ENV_KEY_FILE, ""):
-        return read_key(env[ENV_KEY_FILE], ENV_KEY_FILE)
+def _key_from(env: dict, hex_var: str, file_var: str, scenario_key_file: str | None, scenario_key: str,
+              may_be_off: bool = False) -> bytes | None:
+    value = env.get(hex_var, "")
+    if may_be_off and value.strip().lower() == OFF:
+        return None
+    if value:
+        return parse_key(value.encode(), hex_var)
+    if env.get(file_var, ""):
+        return read_key(env[file_var], file_var)
     if scenario_key_file:
-        return read_key(scenario_key_file, "link.signing_key_file")
+        return read_key(scenario_key_file, scenario_key)
     return None
 
 
-def write_new_key(directory: str | Path) -> Path:
-    """A fresh random key in ``directory/signing.key``, readable by its owner only."""
-    path = Path(directory) / KEY_FILE_NAME
+def key_from(environ: dict | None = None, scenario_key_file: str | None = None) -> bytes | None:
+    """The command-link key by the precedence above, or None when none is configured."""
+    env = os.environ if environ is None else environ
+    return _key_from(env, ENV_KEY, ENV_KEY_FILE, scenario_key_file, "link.signing_key_file")
+
+
+def fleet_key_from(environ: dict | None = None, scenario_key_file: str | None = None) -> bytes | None:
+    """The fleet key (the aircraft's broadcasts) by the precedence above, or None (none, or ``off``)."""
+    env = os.environ if environ is None else environ
+    return _key_from(env, FLEET_ENV_KEY, FLEET_ENV_KEY_FILE, scenario_key_file, "link.fleet_key_file", True)
+
+
+def fleet_key_off(environ: dict | None = None) -> bool:
+    env = os.environ if environ is None else environ
+    return env.get(FLEET_ENV_KEY, "").strip().lower() == OFF
+
+
+def write_new_key(directory: str | Path, name: str = KEY_FILE_NAME) -> Path:
+    """A fresh random key in ``directory/name``, readable by its owner only."""
+    path = Path(directory) / name
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "w") as f:
         f.write(secrets.token_hex(KEY_BYTES) + "\n")
@@ -129,6 +159,13 @@ class Signer:
     @property
     def timestamp(self) -> int:
         return self.mav.signing.timestamp
+
+    def catch_up(self, clock: Callable[[], float] = time.time) -> None:
+        """Move the outgoing timestamp up to the wall clock. pymavlink only counts it up by one per
+        frame, so a sender that signs less than 100 000 frames a second falls behind real time, and a
+        receiver started (or restarted) more than a minute later would take its stream for a replay."""
+        s = self.mav.signing
+        s.timestamp = max(s.timestamp, timestamp_now(clock))
 
     def _check(self, msgbuf, src_system: int, src_component: int) -> bool:
         s = self.mav.signing

@@ -108,6 +108,18 @@ class MavSocket:
         if frames:
             self._out(b"".join(frames), len(frames), addr, peer or self.peer)
 
+    def broadcast(self, msgs, targets) -> None:
+        """The same datagram (packed, and signed, once) to each (addr, peer) of ``targets``, as a radio
+        broadcast is one transmission: a copy heard at one receiver is a replay at any other."""
+        frames = []
+        for m in msgs:
+            frames.append(m.pack(self.mav))
+            self.mav.seq = (self.mav.seq + 1) % 256
+        data = b"".join(frames)
+        for addr, peer in targets:
+            if addr is not None and frames:
+                self._out(data, len(frames), addr, peer)
+
     def _resolve(self, addr: Address) -> Address:
         # Once per host, not per datagram (getaddrinfo costs more than the send); failures are not
         # cached, so a compose service whose name is not yet in DNS is found when it appears.

@@ -12,6 +12,8 @@ What goes on the wire, from sysid 2 / compid 1:
   (history.noise_std.vx, vy, vz), else 0: broadcasting the aircraft's true speed would hand the
   estimator a parameter it must estimate. Roll and pitch are the aircraft's own (0 for the level
   kinematic loiters; a JSBSim aircraft's bank and pitch, which the estimator does not use).
+With a fleet key (roost.signing) every broadcast is signed, on the aircraft's own link id, so the
+guidance service can refuse forged history; without one they go out unsigned (and say so on stderr).
 After t_comms_loss it is silent on MAVLink and keeps publishing `truth/aircraft` (10 Hz of sim time).
 A repeated clock tick (the drone retries when an ack is late) is acked again and sends nothing new.
 """
@@ -24,7 +26,7 @@ import sys
 import threading
 import time
 
-from roost import proc, wire
+from roost import proc, signing, wire
 from roost.bus import COUNTERS_PERIOD, Bus, open_client
 from roost.frames import local_frame
 from roost.udp import MavSocket
@@ -55,6 +57,10 @@ def run(args) -> int:
     sim = AircraftSim(scn, seed)
     guidance, gcs = proc.endpoint(args, "guidance_udp"), proc.endpoint(args, "gcs_udp")
     sock = MavSocket(wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID, peer="guidance")
+    signer = signing.enable(sock.mav, signing.fleet_key_from(None, scn.link.fleet_key_file), signing.AIRCRAFT_LINK_ID)
+    if signer is None:
+        print(f"{PROG}: warning: no fleet key ({signing.FLEET_ENV_KEY_FILE}, {signing.FLEET_ENV_KEY} or "
+              "link.fleet_key_file): broadcasting unsigned, anyone can forge the history", file=sys.stderr, flush=True)
     bus = Bus(open_client(args.zenoh), run_name)
     clock: queue.SimpleQueue = queue.SimpleQueue()
     stop = threading.Event()
@@ -80,13 +86,14 @@ def run(args) -> int:
                 continue
             last_tick = tick
             due = sim.due(t)
+            if due and signer is not None:
+                signer.catch_up()
             for m in due:
                 msgs = [hb] if isinstance(m, Heartbeat) else [
                     wire.global_position(frame, m.t, m.y[:3], m.y[4:7] if m.y.size >= 7 else (0.0, 0.0, 0.0),
                                          psi=float(m.y[3])),
                     wire.attitude(m.t, float(m.y[3]), *map(float, sim.path.attitude([m.t])[0, :2]))]
-                sock.send_all(msgs, guidance, "guidance")
-                sock.send_all(msgs, gcs, "gcs")
+                sock.broadcast(msgs, ((guidance, "guidance"), (gcs, "gcs")))
             if due:
                 bus.put("aircraft/ack", {"t": t, "tick": tick})
             # Nobody should talk to us: whatever arrives on our socket is counted (and ignored).

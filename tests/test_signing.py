@@ -148,3 +148,66 @@ def test_scenario_names_a_key_file_relative_to_itself(tmp_path):
     path.write_text(yaml.safe_dump(raw))
     with pytest.raises(scenario.ScenarioError, match=r"s.yaml: link.signing_key: unknown key"):
         scenario.load(path)
+
+
+def test_fleet_key_sources_off_and_errors(tmp_path):
+    hexfile = tmp_path / "fleet.hex"
+    hexfile.write_text(KEY.hex())
+    raw = tmp_path / "fleet.bin"
+    raw.write_bytes(OTHER)
+    env = {signing.FLEET_ENV_KEY: OTHER.hex(), signing.FLEET_ENV_KEY_FILE: str(hexfile)}
+    assert signing.fleet_key_from(env) == OTHER
+    assert signing.fleet_key_from({signing.FLEET_ENV_KEY_FILE: str(hexfile)}, str(raw)) == KEY
+    assert signing.fleet_key_from({}, str(raw)) == OTHER
+    # the command-link variables are not the fleet's, nor the other way round
+    assert signing.fleet_key_from({signing.ENV_KEY: KEY.hex()}) is None
+    assert signing.key_from({signing.FLEET_ENV_KEY: KEY.hex()}) is None
+    # "off" wins over a scenario's key file: broadcasts unsigned, on purpose
+    assert signing.fleet_key_from({signing.FLEET_ENV_KEY: " OFF "}, str(raw)) is None
+    assert signing.fleet_key_off({signing.FLEET_ENV_KEY: "off"}) and not signing.fleet_key_off({})
+    with pytest.raises(signing.SigningKeyError, match="^ROOST_FLEET_KEY: must hold 32 bytes"):
+        signing.fleet_key_from({signing.FLEET_ENV_KEY: "12" * 31})
+    hexfile.write_text("00")
+    with pytest.raises(signing.SigningKeyError, match="^link.fleet_key_file: must hold 32 bytes"):
+        signing.fleet_key_from({}, str(hexfile))
+    assert os.path.basename(signing.write_new_key(tmp_path, signing.FLEET_KEY_FILE_NAME)) == "fleet.key"
+
+
+def test_scenario_names_a_fleet_key_file(tmp_path):
+    import yaml
+
+    from roost import scenario
+    from tests.conftest import SCENARIOS
+
+    raw = yaml.safe_load((SCENARIOS / "scenario1.yaml").read_text())
+    (tmp_path / "fleet.key").write_text(OTHER.hex())
+    (tmp_path / "link.key").write_text(KEY.hex())
+    raw["link"] = {"fleet_key_file": "fleet.key", "signing_key_file": "link.key"}
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    scn = scenario.load(path)
+    assert signing.fleet_key_from({}, scn.link.fleet_key_file) == OTHER
+    assert signing.key_from({}, scn.link.signing_key_file) == KEY
+    assert scenario.to_dict(scn)["link"]["fleet_key_file"] == str((tmp_path / "fleet.key").resolve())
+    assert scenario.parse(scenario.to_dict(scn)).link == scn.link
+    (tmp_path / "fleet.key").write_text("00" * 31)
+    with pytest.raises(scenario.ScenarioError, match=r"s.yaml: link.fleet_key_file: must hold 32 bytes"):
+        scenario.load(path)
+
+
+def test_a_slow_sender_keeps_its_timestamp_at_the_wall_clock():
+    """pymavlink counts a sender's timestamp up by one per frame (10 µs); a receiver started more than
+    a minute later takes a stream that far behind for a replay. catch_up() keeps it at the clock."""
+    out = wire.new_mav(wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID)
+    now = [1.8e9]
+    signer = signing.enable(out, KEY, signing.AIRCRAFT_LINK_ID)
+    out.signing.timestamp = signing.timestamp_now(lambda: now[0])
+    now[0] += 120.0                                   # two minutes of a few frames only
+    late = wire.new_mav(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID)
+    signing.enable(late, KEY, signing.GUIDANCE_LINK_ID)
+    late.signing.timestamp = signing.timestamp_now(lambda: now[0])
+    hb = wire.heartbeat(wire.mavlink.MAV_TYPE_FIXED_WING, wire.mavlink.MAV_AUTOPILOT_GENERIC)
+    assert wire.parse_datagram(late, hb.pack(out)) == ([], ["replayed"])
+    signer.catch_up(lambda: now[0])
+    msgs, rejects = wire.parse_datagram(late, hb.pack(out))
+    assert len(msgs) == 1 and rejects == []

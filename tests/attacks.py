@@ -1,0 +1,123 @@
+"""Attackers for the reliability tests and benches: a forger of the aircraft's history and its fake
+loiter.
+
+The forger is what anyone on the network can do. It listens where both vehicles send their
+ground-station traffic (the aircraft's broadcasts tell it the history's sample times, the drone's
+telemetry the sim time), and sends to the guidance service's aircraft port, as 2/1, a plausible
+fake loiter: the true circle moved by ``offset`` metres, with the broadcasts' own noise, one fake
+sample between each two genuine ones (GLOBAL_POSITION_INT + ATTITUDE), and a HEARTBEAT every sim
+second until ``heartbeats_until`` (past the true comms loss, they hide it).
+
+With ``signed_too`` it also sends each fake signed with a wrong key, and replays every genuine
+signed broadcast it hears, so that a guidance service with the fleet key sees all three kinds of
+forgery (unsigned, bad signature, replay).
+"""
+
+from __future__ import annotations
+
+import socket
+import time
+
+import numpy as np
+
+from roost import circle, rng, signing, wire
+from roost.frames import local_frame
+from roost.scenario import Scenario
+
+M = wire.mavlink
+WRONG_KEY = bytes.fromhex("a5" * 32)
+UNSIGNED, BAD_SIGNATURE, REPLAYED = 0, 1, 2   # indices of the forger's ``sent`` counters (messages)
+
+
+def fake_q(scn: Scenario, offset) -> np.ndarray:
+    """The fake loiter: the true circle with its centre (and so every point) moved by ``offset`` (x, y) m."""
+    q = np.array(scn.aircraft.q, float)
+    q[0] += offset[0]
+    q[1] += offset[1]
+    return q
+
+
+def fake_samples(scn: Scenario, t, offset, seed: int) -> np.ndarray:
+    """Noisy [x, y, z, ψ] of the fake loiter at times ``t``, with the history's own noise."""
+    t = np.asarray(t, float)
+    Y = circle.measure(fake_q(scn, offset), t)
+    Y += rng.stream(seed, "forger").standard_normal(Y.shape) * scn.history.noise_std.vector
+    Y[:, 3] = circle.wrap_angle(Y[:, 3])
+    return Y
+
+
+def _pack(mav, msgs) -> bytes:
+    out = []
+    for m in msgs:
+        out.append(m.pack(mav))
+        mav.seq = (mav.seq + 1) % 256
+    return b"".join(out)
+
+
+def forge_history(scn: Scenario, listen: tuple[str, int], target: tuple[str, int], offset, heartbeats_until: float,
+                  stop_at: float, stop, sent, signed_too: bool = False, seed: int = 7) -> None:
+    """Run the forger (in a process of its own) until sim time ``stop_at`` or ``stop`` is set.
+
+    ``sent`` (a shared array of 3) counts the forged messages by kind: unsigned, bad signature, replayed.
+    """
+    frame = local_frame(scn.origin)
+    h = scn.history
+    half = 0.5 * (h.t_comms_loss - h.t_start) / max(1, h.samples - 1)
+    ears = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    ears.bind(listen)
+    ears.settimeout(0.05)
+    mouth = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    parser = wire.new_mav(255, 0)               # no key: reads signed and unsigned frames alike
+    plain = wire.new_mav(wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID)
+    wrong = wire.new_mav(wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID)
+    signing.enable(wrong, WRONG_KEY, signing.AIRCRAFT_LINK_ID)
+    hb = wire.heartbeat(M.MAV_TYPE_FIXED_WING, M.MAV_AUTOPILOT_GENERIC)
+    g = rng.stream(seed, "forger")
+    t_sim, next_hb, k = 0.0, 1.0, 0
+
+    def send(data: bytes, kind: int, n: int) -> None:
+        try:
+            mouth.sendto(data, target)
+            sent[kind] += n
+        except OSError:
+            pass
+
+    while not stop.is_set() and t_sim < stop_at:
+        try:
+            data, _ = ears.recvfrom(65535)
+        except (socket.timeout, OSError):
+            continue
+        for m in wire.parse_datagram(parser, data)[0]:
+            if hasattr(m, "time_boot_ms"):
+                t_sim = max(t_sim, m.time_boot_ms / 1000.0)
+            if wire.sender(m) != (wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID):
+                continue
+            raw = bytes(m.get_msgbuf())
+            if signed_too and raw[0] == 0xFD and raw[2] & M.MAVLINK_IFLAG_SIGNED:
+                send(raw, REPLAYED, 1)   # a genuine signed frame, heard on the ground-station port
+            if m.get_type() != "GLOBAL_POSITION_INT" or m.time_boot_ms / 1000.0 + half > h.t_comms_loss:
+                continue
+            t_fake = m.time_boot_ms / 1000.0 + half
+            y = circle.measure(fake_q(scn, offset), np.array([t_fake]))[0]
+            y += g.standard_normal(4) * h.noise_std.vector
+            msgs = [wire.global_position(frame, t_fake, y[:3], psi=float(y[3])), wire.attitude(t_fake, float(y[3]))]
+            send(_pack(plain, msgs), UNSIGNED, 2)
+            if signed_too:
+                send(_pack(wrong, msgs), BAD_SIGNATURE, 2)
+            k += 1
+        if t_sim >= next_hb and t_sim < heartbeats_until:
+            send(_pack(plain, [hb]), UNSIGNED, 1)
+            if signed_too:
+                send(_pack(wrong, [hb]), BAD_SIGNATURE, 1)
+            next_hb = np.floor(t_sim) + 1.0
+    ears.close()
+    mouth.close()
+
+
+def wait_for(cond, timeout: float, period: float = 0.02) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(period)
+    return False
