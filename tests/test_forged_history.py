@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 import yaml
 
-from roost import closedloop, scenario, signing, udp
+from harness import closedloop
+from roost import scenario, signing, udp
 from tests import attacks
 from tests.sitl_support import SITL_SCENARIOS, RoostUp, free_env
 
