@@ -6,7 +6,8 @@
 # As safe as `roost up`: the one-shot `init` service writes a fresh signing key for the command link
 # (guidance ↔ drone) into the named volume `roost-keys` and readies the run directory; the drone and
 # the guidance service read the key from there (ROOST_SIGNING_KEY_FILE), so the link is signed and
-# the drone refuses unsigned setpoints. The run directory ./runs/<run>/ (ROOST_RUNS to move it) gets
+# the drone refuses unsigned setpoints. It writes the fleet key too (ROOST_FLEET_KEY_FILE): the
+# aircraft signs its broadcasts and the guidance service keeps only signed history. The run directory ./runs/<run>/ (ROOST_RUNS to move it) gets
 # scenario.yaml, one .tlog per process, the guidance journal, telemetry.jsonl/.mcap and summary.json
 # (written by the `recorder` service at the verdict). The guidance service is restarted on failure and
 # resumes from its journal, as under `roost up`.
@@ -35,6 +36,7 @@ x-roost: &roost
     ROOST_DRONE_UDP: drone:14540
     ROOST_GCS_UDP: ${ROOST_GCS_UDP:-host.docker.internal:14550}
     ROOST_SIGNING_KEY_FILE: /keys/signing.key
+    ROOST_FLEET_KEY_FILE: /keys/fleet.key
   extra_hosts:
     - "host.docker.internal:host-gateway"
   depends_on:

@@ -1,8 +1,9 @@
 """A run without the launcher (docker-compose): `roost init-run` prepares it, `roost record` records it.
 
 `roost up` does both inside the launcher. Under docker-compose the processes are separate
-containers, so a one-shot `init-run` writes a fresh signing key for the command link and readies the
-run directory (the same preparation as `roost up`'s), and `record` attaches to the router like a
+containers, so a one-shot `init-run` writes fresh keys for the command link and for the aircraft's
+broadcasts (the fleet key) and readies the run directory (the same preparation as `roost up`'s),
+and `record` attaches to the router like a
 ground station: it records every Zenoh sample of the run (telemetry.jsonl, telemetry.mcap), waits for
 the drone's verdict and the processes' final stats, and writes summary.json — the same summary as
 `roost up`'s, from the same functions.
@@ -40,9 +41,10 @@ def cmd_init_run(args) -> int:
         try:
             key_dir.mkdir(parents=True, exist_ok=True)
             key = signing.write_new_key(key_dir)        # a fresh key per run, as `roost up` makes
+            fleet = signing.write_new_key(key_dir, signing.FLEET_KEY_FILE_NAME)   # and the aircraft's
         except OSError as exc:
             raise InputError(f"--key-dir {key_dir}: cannot write the key: {exc.strerror or exc}") from None
-        print(f"roost init-run: signing key {key}, run directory {args.run_dir}")
+        print(f"roost init-run: signing key {key}, fleet key {fleet}, run directory {args.run_dir}")
     return 0
 
 

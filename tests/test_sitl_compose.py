@@ -187,6 +187,7 @@ def test_the_compose_commands_fly_scenario1_signed_to_a_full_run_directory(tmp_p
     assert (tmp_path / "roost-keys" / "signing.key").stat().st_mode & 0o077 == 0
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["outcome"] == "landed" and summary["run"] == run
+    assert summary["broadcasts_signed"] is True   # the fleet key from the init service
     assert summary["links"]["drone"]["guidance"]["rejected"]["unsigned"] > 0
     for name in ("scenario.yaml", "guidance.tlog", "aircraft.tlog", "drone.tlog", "guidance.journal.jsonl",
                  "telemetry.jsonl", "telemetry.mcap"):
