@@ -29,3 +29,22 @@ def test_no_reference_outside_the_repository():
             for name, text in _tracked_text_files()
             for n, line in enumerate(text.splitlines(), 1) if OUTSIDE.search(line)]
     assert not hits, "references to documents outside the repository:\n" + "\n".join(hits)
+
+
+TOP = ("roost", "sitl", "guidance_service", "gcs", "harness", "docs", "scenarios", "tests", "bench")
+NAMED = re.compile(r"`((?:%s)/[\w./-]+\.\w+)`|\]\(([^)#:\s]+)\)" % "|".join(TOP))
+
+
+def test_every_file_the_docs_name_exists():
+    """A moved or renamed file leaves no stale path in the README or docs/."""
+    stale = []
+    for name, text in _tracked_text_files():
+        if not name.endswith(".md"):
+            continue
+        for m in NAMED.finditer(text):
+            ref = m.group(1) or m.group(2)
+            if "<" in ref or "*" in ref:
+                continue
+            if not ((ROOT / ref).exists() or (ROOT / name).parent.joinpath(ref).exists()):
+                stale.append(f"{name}: {ref}")
+    assert not stale, "paths named in the docs that do not exist:\n" + "\n".join(stale)
