@@ -31,6 +31,8 @@ def test_a_run_writes_the_same_samples_to_mcap_as_to_jsonl(tmp_path):
         assert {c.message_encoding for c in summary.channels.values()} == {"json"}
         by_topic = Counter(c.topic for _, c, _ in reader.iter_messages())
         meta = [m for m in reader.iter_metadata()]
+    print(f"telemetry.jsonl {sum(counts.values())} samples, telemetry.mcap {summary.statistics.message_count} "
+          f"messages on {len(summary.channels)} channels")
     assert by_topic == counts
     assert meta[0].name == "roost" and meta[0].metadata["run"] == up.run
     # the payloads are the published ones, and the schema names every field of them

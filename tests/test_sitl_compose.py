@@ -188,7 +188,10 @@ def test_the_compose_commands_fly_scenario1_signed_to_a_full_run_directory(tmp_p
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["outcome"] == "landed" and summary["run"] == run
     assert summary["broadcasts_signed"] is True   # the fleet key from the init service
-    assert summary["links"]["drone"]["guidance"]["rejected"]["unsigned"] > 0
+    refused = summary["links"]["drone"]["guidance"]["rejected"]["unsigned"]
+    print(f"compose run {summary['outcome']}: drone refused {refused} unsigned setpoints, flew "
+          f"{summary['setpoints_accepted']} signed ones")
+    assert refused > 0
     for name in ("scenario.yaml", "guidance.tlog", "aircraft.tlog", "drone.tlog", "guidance.journal.jsonl",
                  "telemetry.jsonl", "telemetry.mcap"):
         assert (run_dir / name).stat().st_size > 0, name
