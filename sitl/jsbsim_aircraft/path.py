@@ -107,11 +107,13 @@ class TabulatedPath:
 
 
 class Flight:
-    """A flown path and what the autopilot did (bank commands, controls), for docs and tests."""
+    """A flown path and what the autopilot saw and did (airspeed, bank commands; the wind at the aircraft
+    when recorded), per FDM step, for docs and tests."""
 
-    def __init__(self, path: TabulatedPath, bank_command: np.ndarray, wind: np.ndarray, trim: ap.Trim,
-                 loiter: ap.Loiter):
-        self.path, self.bank_command, self.wind, self.trim, self.loiter = path, bank_command, wind, trim, loiter
+    def __init__(self, path: TabulatedPath, airspeed: np.ndarray, bank_command: np.ndarray, wind: np.ndarray,
+                 trim: ap.Trim, loiter: ap.Loiter):
+        self.path, self.airspeed, self.bank_command, self.wind = path, airspeed, bank_command, wind
+        self.trim, self.loiter = trim, loiter
 
 
 def fly(scn: Scenario, seed: int, duration: float | None = None, record_wind: bool = False) -> Flight:
@@ -132,10 +134,12 @@ def fly(scn: Scenario, seed: int, duration: float | None = None, record_wind: bo
     steps = int(math.ceil(duration / frame.dt)) + 1
     rows = np.empty((steps, 12))
     bank = np.empty(steps)
+    airspeed = np.empty(steps)
     winds = np.empty((steps, 3)) if record_wind else np.zeros((0, 3))
     dt = frame.dt
     for k in range(steps):
         state, rows[k] = frame.read()
+        airspeed[k] = state.airspeed
         c = pilot(state, dt)
         bank[k] = c.bank_command
         if record_wind:
@@ -144,7 +148,7 @@ def fly(scn: Scenario, seed: int, duration: float | None = None, record_wind: bo
             frame.command(c)
             frame.step()
     path = TabulatedPath(0.0, dt, rows[:, 0:3], rows[:, 3:6], rows[:, 6:9], rows[:, 9:12])
-    return Flight(path, bank, winds, trim, loiter)
+    return Flight(path, airspeed, bank, winds, trim, loiter)
 
 
 _cache: OrderedDict = OrderedDict()

@@ -1,0 +1,111 @@
+"""What the JSBSim aircraft does to the problem (docs/jsbsim.md): its loiter against the ideal one,
+and the estimator's prediction on its history.
+
+Prints two tables for scenarios/jsbsim_loiter.yaml (calm) and scenarios/jsbsim_windy.yaml (6 m/s mean
+wind) with its turbulence set to none, light and moderate (the scenario's own):
+
+  1. the loiter over the first loop after a 10 s settling: deviation from the ground circle (radius)
+     and from the altitude, RMS and max; the airspeed's deviation from the commanded one; the ground
+     speed's range, and its deviation from the orbit model's V_g(χ) = w_∥ + √(v² − w_⊥²) at the
+     flown course (the ideal airspeed-holding loiter in the mean wind); the bank's range;
+  2. the estimator on the history of each seed (the broadcasts before comms loss): the model BIC
+     chooses, and the horizontal error of the predicted aircraft position 10 s and 30 s after comms
+     loss (t_w and t_w + 20 s, where the landing happens) with the predicted σ beside it (RMS over the
+     seeds), for ``auto`` and for the circle-only estimator.
+
+    .venv/bin/python bench/jsbsim_loiter.py [--seeds 20]     # about 3 min on a shared core
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections import Counter
+
+import numpy as np
+import yaml
+
+from guidance_service import loiter_fit
+from roost import orbit, scenario
+from sitl.history import measurements
+from sitl.jsbsim_aircraft import path as jpath
+
+CASES = [("calm", "scenarios/jsbsim_loiter.yaml", None),
+         ("6 m/s, no turbulence", "scenarios/jsbsim_windy.yaml", "none"),
+         ("6 m/s, light", "scenarios/jsbsim_windy.yaml", "light"),
+         ("6 m/s, moderate", "scenarios/jsbsim_windy.yaml", "moderate")]
+AHEAD = (10.0, 30.0)      # s after comms loss
+
+
+def load(path: str, turbulence: str | None) -> scenario.Scenario:
+    raw = yaml.safe_load(open(path))
+    if turbulence is not None:
+        raw["aircraft"]["jsbsim"]["turbulence"] = turbulence
+    return scenario.parse(raw, path)
+
+
+def loop_table(cases) -> None:
+    print("1. The loiter over one loop (t = 10 s ... 10 s + 2π R / v), seed 1")
+    print(f"{'case':24s} {'radius dev m':>14s} {'altitude dev m':>15s} {'airspeed dev':>13s} "
+          f"{'ground speed m/s':>17s} {'vs orbit model':>15s} {'bank deg':>12s}")
+    print(f"{'':24s} {'rms / max':>14s} {'rms / max':>15s} {'rms m/s':>13s} {'min..max':>17s} "
+          f"{'rms m/s':>15s} {'min..max':>12s}")
+    for name, scn in cases:
+        a = scn.aircraft
+        loop = 2 * math.pi * abs(a.radius) / a.speed
+        f = jpath.fly(scn, scn.seed, duration=10.0 + loop + 1.0)
+        lo, path = f.loiter, f.path
+        t = np.arange(10.0, 10.0 + loop, 0.05)
+        p, v, _ = path.kinematics(t)
+        dr = np.hypot(p[:, 0] - lo.cx, p[:, 1] - lo.cy) - lo.radius
+        dz = p[:, 2] - lo.altitude
+        k = np.round(t / path.h).astype(int)
+        dv = f.airspeed[k] - a.speed
+        vg = np.hypot(v[:, 0], v[:, 1])
+        w = np.zeros(2) if scn.wind is None else scn.wind.mean[:2]
+        ideal = orbit._ground_speed(np.arctan2(v[:, 1], v[:, 0]), a.speed, w[0], w[1])[0]
+        bank = np.degrees(path.attitude(t)[:, 0])
+
+        def rms(x):
+            return float(np.sqrt(np.mean(np.square(x))))
+        print(f"{name:24s} {rms(dr):6.2f} / {np.abs(dr).max():5.2f} {rms(dz):7.2f} / {np.abs(dz).max():5.2f} "
+              f"{rms(dv):13.2f} {vg.min():8.1f}..{vg.max():4.1f} {rms(vg - ideal):15.2f} "
+              f"{bank.min():5.1f}..{bank.max():4.1f}")
+
+
+def prediction_table(cases, seeds: int) -> None:
+    print(f"\n2. Prediction of the aircraft's position from its history, {seeds} seeds: horizontal error RMS "
+          f"(predicted σ RMS) at t_loss + {AHEAD[0]:g} s and + {AHEAD[1]:g} s")
+    print(f"{'case':24s} {'estimator':9s} {'chosen':22s} " + " ".join(f"{'+%g s' % d:>18s}" for d in AHEAD))
+    for name, scn in cases:
+        t_pred = scn.history.t_comms_loss + np.array(AHEAD)
+        sigma = scn.history.noise_std.vector
+        rows = {m: ([], [], Counter()) for m in ("auto", "circle")}
+        for seed in range(1, seeds + 1):
+            t, Y = measurements(scn, seed)
+            truth = jpath.from_scenario(scn, seed).kinematics(t_pred)[0]
+            for m, (err, sig, chosen) in rows.items():
+                fit, _ = loiter_fit.estimate(t, Y, sigma, m)
+                pred = fit.kinematics(t_pred)[0]
+                cov = fit.position_cov(t_pred)
+                err.append(np.hypot(*(pred - truth)[:, :2].T))
+                sig.append(np.sqrt(cov[:, 0, 0] + cov[:, 1, 1]))
+                chosen[fit.model] += 1
+        for m, (err, sig, chosen) in rows.items():
+            e = np.sqrt(np.mean(np.square(err), 0))
+            s = np.sqrt(np.mean(np.square(sig), 0))
+            picks = ", ".join(f"{k} {v}" for k, v in chosen.most_common())
+            print(f"{name:24s} {m:9s} {picks:22s} " + " ".join(f"{ei:8.1f} m ({si:5.1f})" for ei, si in zip(e, s)))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", type=int, default=20)
+    args = ap.parse_args()
+    cases = [(name, load(path, turb)) for name, path, turb in CASES]
+    loop_table(cases)
+    prediction_table(cases, args.seeds)
+
+
+if __name__ == "__main__":
+    main()
