@@ -41,6 +41,6 @@ mission:
   t_battery_low: 140.0          # t_w: landing starts
   max_touchdown_speed: 1.0      # m/s, relative to the pad, judged at contact
 sim:
-  duration: 300.0               # s of sim time before the run is called a timeout (160 s after t_w)
+  duration: 240.0               # s of sim time before the run is called a timeout (100 s after t_w)
   physics_rate_hz: 200
   control_rate_hz: 50
