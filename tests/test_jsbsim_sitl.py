@@ -1,0 +1,38 @@
+"""The JSBSim aircraft under `roost up` (docs/jsbsim.md): the processes fly the very path the in-process
+closed loop flies, and a ground station sees the aircraft bank."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+pytest.importorskip("jsbsim")
+
+from harness import closedloop  # noqa: E402
+from roost import scenario  # noqa: E402
+from tests.sitl_support import SITL_SCENARIOS, GroundStation, RoostUp, free_env  # noqa: E402
+
+pytestmark = pytest.mark.timeout(180)
+
+
+def test_jsbsim_aircraft_lands_as_in_process_and_banks_on_the_ground_station(tmp_path):
+    path = SITL_SCENARIOS / "jsbsim_short.yaml"
+    scn = scenario.load(path)
+    env = free_env()
+    with GroundStation(env["ROOST_GCS_UDP"]) as gcs, RoostUp(tmp_path, path, env=env) as up:
+        rc, out, err = up.wait()
+        s = up.summary
+    ref = closedloop.run(scn).verdict
+    print(f"roost up: {s['outcome']} at {s['touchdown_time']:.3f} s, miss {s['miss_distance']:.3f} m; "
+          f"in-process: {ref.outcome} at {ref.t:.3f} s, miss {ref.miss_distance:.3f} m")
+    assert rc == 0, (out, err)
+    assert s["outcome"] == ref.outcome == "landed"
+    assert abs(s["touchdown_time"] - ref.t) <= 1.0 / scn.sim.control_rate_hz
+    assert abs(s["miss_distance"] - ref.miss_distance) <= 0.05
+    att = gcs.of("ATTITUDE", 2, 1)
+    assert len(att) == scn.history.samples
+    # The coordinated turn of the 500 m loiter at 24 m/s: tan φ = v² / (g R), 6.7°.
+    bank = math.degrees(math.atan(24.0 ** 2 / (9.80665 * 500.0)))
+    assert all(abs(math.degrees(m.roll) - bank) < 0.5 for m in att), [round(math.degrees(m.roll), 2) for m in att]
+    assert all(abs(math.degrees(m.pitch)) < 5.0 for m in att)
