@@ -167,7 +167,10 @@ def parse(r, raw, aircraft, wind_mean, origin_alt: float) -> JsbsimLoiter:
         r.fail("aircraft.radius", f"the loiter needs a {bank:.1f}° bank downwind ((v + |w|)² / (g |ρ|) with "
                                   f"v = {v:g} m/s, |w| = {w:g} m/s), more than {BANK_SHARE:g} × {key}.max_bank "
                                   f"({spec.max_bank:g}°), got {aircraft.radius:g}")
-    vs = stall_speed(name, origin_alt + aircraft.z0, origin_alt)
+    try:
+        vs = stall_speed(name, origin_alt + aircraft.z0, origin_alt)
+    except Exception as exc:   # whatever JSBSim makes of a model that is no aeroplane (a ball, a bomb)
+        r.fail(f"{key}.aircraft", f"{name}: no stall speed: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}")
     vs_bank = vs / math.sqrt(math.cos(math.radians(bank)))
     if v < STALL_MARGIN * vs_bank:
         r.fail("aircraft.speed", f"airspeed under {STALL_MARGIN:g} × the stall speed of {name} "

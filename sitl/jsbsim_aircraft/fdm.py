@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from roost.errors import InputError
 from roost.frames import local_frame
 from roost.jsbsim_loiter import FT, JsbsimLoiter, new_fdm
 from sitl.jsbsim_aircraft.autopilot import G, Controls, State, Trim
@@ -29,8 +30,8 @@ _READ = ("position/ecef-x-ft", "position/ecef-y-ft", "position/ecef-z-ft",
 _WRITE = ("fcs/aileron-cmd-norm", "fcs/elevator-cmd-norm", "fcs/rudder-cmd-norm", "fcs/throttle-cmd-norm")
 
 
-class TrimError(RuntimeError):
-    pass
+class TrimError(InputError):
+    """The scenario's aircraft cannot be trimmed at its loiter's start (one line, names the key)."""
 
 
 class Airframe:
@@ -88,8 +89,8 @@ class Airframe:
         try:
             fdm.do_trim(5 if abs(bank) > 1e-3 else 1)    # 5: steady turn, 1: full (straight and level)
         except Exception as exc:   # jsbsim.TrimFailureError; the package's exception types vary by version
-            raise TrimError(f"{self.spec.aircraft} cannot be trimmed at {airspeed:g} m/s, bank "
-                            f"{math.degrees(bank):.1f}°: {exc}") from None
+            raise TrimError(f"aircraft.jsbsim.aircraft: {self.spec.aircraft} cannot be trimmed at {airspeed:g} m/s, "
+                            f"bank {math.degrees(bank):.1f}°: {str(exc).splitlines()[0]}") from None
         self._set_air()
         return Trim(aileron=fdm["fcs/aileron-cmd-norm"], elevator=fdm["fcs/elevator-cmd-norm"],
                     rudder=fdm["fcs/rudder-cmd-norm"], throttle=fdm["fcs/throttle-cmd-norm"],
