@@ -1,0 +1,66 @@
+"""Campaign throughput: seeds per second with 1 and 2 local workers and through a 2-worker Dask
+cluster on loopback (real `dask scheduler` / `dask worker` processes), in one run, on the same seeds.
+
+Prints each configuration's seeds/s, the parallel efficiency rate(2) / (2 × rate(1)) of the local
+pool and of the cluster, and checks that all three gave the same per-seed records. The efficiency
+is only meaningful on an otherwise idle machine with at least 2 free cores: the load average is
+printed beside it.
+
+    .venv/bin/python bench/bench_campaign.py [--scenario tests/scenarios/sitl_short.yaml] [--seeds 8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from functools import partial
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from harness import campaign  # noqa: E402
+from roost import engine, scenario  # noqa: E402
+from tests.dask_support import LoopbackCluster  # noqa: E402
+
+
+def timed(task, items, **where) -> tuple[float, dict]:
+    start = time.perf_counter()
+    out = {item: rec for item, rec in engine.imap_unordered(task, items, **where)}
+    return time.perf_counter() - start, out
+
+
+def strip(records: dict) -> dict:
+    return {k: {f: v for f, v in r.items() if f not in campaign.TIMING_FIELDS} for k, r in records.items()}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default=str(ROOT / "tests" / "scenarios" / "sitl_short.yaml"))
+    ap.add_argument("--seeds", type=int, default=8)
+    args = ap.parse_args()
+    scn = scenario.load(args.scenario)
+    task = partial(campaign._task, (scn,))
+    items = [(0, scn.seed + k) for k in range(args.seeds)]
+    print(f"{scn.name}: {args.seeds} seeds per configuration; load average before: "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}, {engine.default_workers()} CPUs")
+
+    w1, r1 = timed(task, items, workers=1)
+    w2, r2 = timed(task, items, workers=2)
+    with tempfile.TemporaryDirectory() as tmp, LoopbackCluster(2, Path(tmp)) as cluster:
+        wd, rd = timed(task, items, scheduler=cluster.address)
+    same = strip(r1) == strip(r2) == strip(rd)
+    n = args.seeds
+    print(f"local, 1 worker:          {n / w1:7.3f} seeds/s  ({w1:.1f} s)")
+    print(f"local, 2 workers:         {n / w2:7.3f} seeds/s  ({w2:.1f} s)  parallel efficiency {w1 / (2 * w2):.3f}")
+    print(f"Dask, 2 workers loopback: {n / wd:7.3f} seeds/s  ({wd:.1f} s)  parallel efficiency {w1 / (2 * wd):.3f}"
+          f"  (cluster start-up not counted)")
+    print(f"per-seed records identical across the three: {same}")
+    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+
+
+if __name__ == "__main__":
+    main()
