@@ -4,24 +4,55 @@ Baselines measured in the same run, on the same scenario and machine:
 - the drone world alone (sitl.world.DroneWorld.advance with a fixed hover command, no guidance, no
   aircraft): what the physics, sensors and judge cost by themselves;
 - the P5 tracking simulation (harness.tracking.simulate): truth + sampled filter + law, no mission logic.
-The closed loop's factor is printed against real time (1×) and as a ratio to each baseline.
+The closed loop's factor is printed against real time (1×) and as a ratio to each baseline, and its
+cost per control tick beside the recorded cost before the judge and the point mass got their fast
+paths (RECORDED_*: scenario 1 on the same 2-core machine, idle). On a loaded machine the absolute
+figures swell; the ratios to the baselines of the same run do not.
 
-    .venv/bin/python bench/bench_closedloop.py [--scenario scenarios/scenario1.yaml] [--seeds 3]
+    .venv/bin/python bench/bench_closedloop.py [--scenario scenarios/scenario1.yaml] [--seeds 2] [--repeat 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
 from harness import closedloop, tracking
 from roost import scenario
+from roost import circle
+from sitl.aircraft_path import CirclePath, LevelPath
+from sitl.judge import Judge
 from sitl.world import DroneWorld
 
 ROOT = Path(__file__).resolve().parent.parent
+RECORDED_TICK_US = 438.0          # closed loop, µs per control tick, before the fast paths
+RECORDED_WORLD_X = 64.0           # drone world alone, × real time, before the fast paths
+
+
+@contextmanager
+def before_fast_paths():
+    """The judge and the circle as they were: the pad through roost.circle's generic scalar path, and
+    both ends of every physics step evaluated (the point mass's and the filter's smaller savings
+    stay, so the ratio printed is a lower bound)."""
+    saved = CirclePath.state_at, CirclePath.pad_at, Judge.check
+    plain_check = Judge.check
+
+    def check(self, *args):
+        self._last[0] = None
+        return plain_check(self, *args)
+
+    CirclePath.state_at = lambda self, t: circle.state_at(self.q, t)
+    CirclePath.pad_at = LevelPath.pad_at
+    Judge.check = check
+    try:
+        yield
+    finally:
+        CirclePath.state_at, CirclePath.pad_at, Judge.check = saved
 
 
 def closed_loop(scn, seeds) -> tuple[float, float, list[str]]:
@@ -64,20 +95,44 @@ def tracking_only(scn, seeds, duration: float) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "scenario1.yaml"))
-    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=3, help="interleaved repetitions; the fastest counts")
     args = ap.parse_args()
     scn = scenario.load(args.scenario)
     seeds = [scn.seed + k for k in range(args.seeds)]
 
-    sim, wall, outcomes = closed_loop(scn, seeds)
+    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    # Before and after interleaved, the fastest of --repeat each: on a shared machine the minimum is
+    # the measurement least disturbed by the others.
+    b_wall = bw_wall = wall = w_wall = float("inf")
+    for _ in range(args.repeat):
+        with before_fast_paths():
+            b_sim, w, b_outcomes = closed_loop(scn, seeds)
+            b_wall = min(b_wall, w)
+            bw_sim, w = world_only(scn, seeds, b_sim / len(seeds))
+            bw_wall = min(bw_wall, w)
+        sim, w, outcomes = closed_loop(scn, seeds)
+        wall = min(wall, w)
+        assert outcomes == b_outcomes and sim == b_sim, "the fast paths changed a flight"
+        w_sim, w = world_only(scn, seeds, sim / len(seeds))
+        w_wall = min(w_wall, w)
     mean_sim = sim / len(seeds)
-    w_sim, w_wall = world_only(scn, seeds, mean_sim)
     t_sim, t_wall = tracking_only(scn, seeds, mean_sim)
     loop, world, track = sim / wall, w_sim / w_wall, t_sim / t_wall
+    tick_us = 1e6 * wall / (sim * scn.sim.control_rate_hz)
+    world_us = 1e6 * w_wall / (w_sim * scn.sim.control_rate_hz)
     print(f"scenario {scn.name}, seeds {seeds[0]}..{seeds[-1]}, outcomes {outcomes}, "
           f"{sim:.1f} sim s in {wall:.2f} wall s")
     print(f"closed loop (harness.closedloop.run):      {loop:8.1f}x real time")
     print(f"baseline, drone world alone:             {world:8.1f}x real time  -> closed loop / world    = {loop / world:.3f}")
+    b_tick_us = 1e6 * b_wall / (b_sim * scn.sim.control_rate_hz)
+    bw_us = 1e6 * bw_wall / (bw_sim * scn.sim.control_rate_hz)
+    print(f"per control tick, this run: closed loop {tick_us:.0f} µs, before the fast paths {b_tick_us:.0f} µs "
+          f"-> {b_tick_us / tick_us:.2f}x faster; drone world alone {world_us:.0f} µs, before {bw_us:.0f} µs "
+          f"-> {bw_us / world_us:.2f}x faster")
+    print(f"recorded on the idle machine before the fast paths: closed loop {RECORDED_TICK_US:.0f} µs per tick, "
+          f"world alone {RECORDED_WORLD_X:.0f}x real time (now {tick_us:.0f} µs, {world:.0f}x: "
+          f"not comparable when the machine is loaded)")
     print(f"baseline, P5 tracking (harness.tracking):  {track:8.1f}x real time  -> closed loop / tracking = {loop / track:.3f}")
 
 

@@ -19,6 +19,7 @@ roost.lti. The continuous-equivalent measurement density of a sampler at period 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -101,4 +102,5 @@ class KalmanFilter:
     @property
     def position_sigma(self) -> float:
         """RMS position uncertainty √trace(P_rr), m."""
-        return float(np.sqrt(np.trace(self.P[:3, :3])))
+        P = self.P
+        return math.sqrt(P[0, 0] + P[1, 1] + P[2, 2])   # trace of P_rr, without np.trace's overhead

@@ -28,6 +28,10 @@ def matrices(drag: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return A, B, C
 
 
+_C = np.hstack([I3, Z3])
+_C.setflags(write=False)
+
+
 def process_noise_psd(accel_noise_density: float) -> np.ndarray:
     """Q_c of the state: white noise enters the velocity only."""
     Qc = np.zeros((6, 6))
@@ -56,7 +60,7 @@ class PointMass:
 
     @property
     def C(self) -> np.ndarray:
-        return matrices(self.drag)[2]
+        return _C     # the same for every drag; read-only, shared (the filter reads it per fix)
 
     @property
     def Qc(self) -> np.ndarray:
@@ -67,11 +71,17 @@ class PointMass:
 
     def step(self, x: np.ndarray, u: np.ndarray, dt: float, noise: np.ndarray | None = None) -> np.ndarray:
         """Exact step with u held over ``dt``; ``noise`` is a standard-normal 6-vector (or None for none)."""
-        d = self.discrete(dt)
-        out = d.phi @ x + d.gamma @ u
+        phi, gamma, chol = _step_matrices(self.drag, self.accel_noise_density, dt)
+        out = phi @ x + gamma @ u
         if noise is not None and self.accel_noise_density > 0:
-            out += _chol(float(self.drag), float(self.accel_noise_density), float(dt)) @ noise
+            out += chol @ noise
         return out
+
+
+@lru_cache(maxsize=64)
+def _step_matrices(drag: float, q: float, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    d = _discrete(float(drag), float(q), float(dt))
+    return d.phi, d.gamma, (_chol(float(drag), float(q), float(dt)) if q > 0 else None)
 
 
 @lru_cache(maxsize=64)

@@ -18,6 +18,7 @@ a real attitude (a flight-dynamics model) puts the pad where the banking airfram
 
 from __future__ import annotations
 
+import math
 from typing import Protocol
 
 import numpy as np
@@ -49,9 +50,22 @@ class CirclePath(LevelPath):
 
     def __init__(self, q):
         self.q = np.asarray(q, float)
+        x0, y0, z0, psi0, v, rho = (float(a) for a in self.q)
+        self._c = (x0, y0, z0, psi0, v, rho, v / rho, math.sin(psi0), math.cos(psi0))
 
     def state_at(self, t: float):
-        return circle.state_at(self.q, t)
+        # circle.state_at with the circle's constants computed once: the same arithmetic, bit for bit.
+        x0, y0, z0, psi0, v, rho, w, s0, c0 = self._c
+        phi = psi0 + w * t
+        s, c = math.sin(phi), math.cos(phi)
+        return (np.array([x0 + rho * (s - s0), y0 + rho * (c0 - c), z0]), np.array([v * c, v * s, 0.0]),
+                np.array([-v * w * s, v * w * c, 0.0]))
+
+    def pad_at(self, t: float, offset: float):
+        x0, y0, z0, psi0, v, rho, w, s0, c0 = self._c
+        phi = psi0 + w * t
+        s, c = math.sin(phi), math.cos(phi)
+        return np.array([x0 + rho * (s - s0), y0 + rho * (c0 - c), z0 + offset]), np.array([v * c, v * s, 0.0])
 
     def kinematics(self, t):
         return circle.kinematics(self.q, t)

@@ -12,7 +12,7 @@ states and interpolated linearly, so the verdict does not depend on the physics 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -42,6 +42,9 @@ class Judge:
     pad_radius: float
     footprint_radius: float
     max_touchdown_speed: float
+    # (t1, x1, r1) of the last step checked: the next step starts where it ended, so its start is
+    # not evaluated again (the pad is the costliest part of a physics step).
+    _last: list = field(default_factory=lambda: [None], compare=False, repr=False)
 
     @classmethod
     def from_scenario(cls, scn, seed: int | None = None) -> "Judge":
@@ -56,8 +59,13 @@ class Judge:
 
     def check(self, t0: float, x0: np.ndarray, t1: float, x1: np.ndarray) -> Verdict | None:
         """The verdict if one falls in the physics step (t0, t1], else None."""
-        r0, _ = self.relative(t0, x0)
+        last = self._last[0]
+        if last is not None and last[0] == t0 and last[1] is x0:
+            r0 = last[2]
+        else:
+            r0, _ = self.relative(t0, x0)
         r1, v1 = self.relative(t1, x1)
+        self._last[0] = (t1, x1, r1)
         if r0[2] > 0.0 >= r1[2]:
             s = r0[2] / (r0[2] - r1[2])              # fraction of the step at the crossing
             tc = t0 + s * (t1 - t0)

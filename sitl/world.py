@@ -133,9 +133,12 @@ class DroneWorld:
         if self.verdict is not None:
             return self.verdict
         u = self.effective_command()
-        for _ in range(self.substeps):
+        # The point mass's process noise for the whole period in one draw: the same numbers, in the
+        # same order, as one draw per physics step.
+        noise = self._process.standard_normal((self.substeps, 6)) if self.vehicle is None else None
+        for i in range(self.substeps):
             t0, x0 = self.t, self.x
-            self.x = self._physics_step(t0, x0, u)
+            self.x = self._physics_step(t0, x0, u, None if noise is None else noise[i])
             self.tick += 1
             self.t = self.tick * self.physics_dt   # from an integer count: no rounding drift
             v = self.judge.check(t0, x0, self.t, self.x)
@@ -146,15 +149,16 @@ class DroneWorld:
             self.verdict = Verdict(TIMEOUT, self.t, reason="no verdict by sim.duration")
         return self.verdict
 
-    def _physics_step(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """The true state one physics step after (t, x), the command u held."""
+    def _physics_step(self, t: float, x: np.ndarray, u: np.ndarray, noise: np.ndarray | None = None) -> np.ndarray:
+        """The true state one physics step after (t, x), the command u held (``noise``: the point
+        mass's standard-normal draw for this step)."""
         h = self.physics_dt
         gust = None
         if self.wind is not None:
             gust = wind.drag_acceleration(self.model.drag, self.wind.velocity)
             self.wind.advance(h)
         if self.vehicle is None:
-            return self.model.step(x, u if gust is None else u + gust, h, self._process.standard_normal(6))
+            return self.model.step(x, u if gust is None else u + gust, h, noise)
         v = self.vehicle
         m = v.params.mass
         accel = self.model.accel_noise_density / np.sqrt(h) * self._process.standard_normal(3)
