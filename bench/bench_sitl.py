@@ -2,11 +2,15 @@
 
 Baseline measured in the same run, on the same scenario, seed and machine: the in-process closed loop
 (harness.closedloop.run), which does the same maths without sockets. The processes' factor is printed
-against real time (1×; done-when: ≥ 20, aim 50) and as a ratio to that baseline, with each process's
-own cost per control tick (from its stats/<process>: busy = working, not waiting; cpu = process
-CPU time including Zenoh's threads).
+against real time (done-when: ≥ 40 for scenario 1) beside that baseline and as a ratio to it, with
+each process's own cost per control tick (from its stats/<process>: busy = working, not waiting;
+cpu = process CPU time including Zenoh's threads), the round trips the batched lockstep saved
+(setpoint requests per tick), and how far the verdict is from the in-process one (the lockstep is
+meant to give it bit for bit). Several scenarios may be given; the default is scenarios 1, 2, 3 and
+octocopter1. The machine's load average is printed: on a shared machine wall-clock factors move
+with it, the ratio to the baseline much less.
 
-    .venv/bin/python bench/bench_sitl.py [--scenario scenarios/scenario1.yaml] [--runs 2]
+    .venv/bin/python bench/bench_sitl.py [SCENARIO ...] [--runs 2]
 """
 
 from __future__ import annotations
@@ -37,40 +41,54 @@ def roost_up(path: Path, out: Path) -> dict:
     return json.loads((out / "summary.json").read_text())
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "scenario1.yaml"))
-    ap.add_argument("--runs", type=int, default=2)
-    args = ap.parse_args()
-    path = Path(args.scenario)
+def bench(path: Path, runs: int) -> tuple[float, float]:
     scn = scenario.load(path)
-
     start = time.perf_counter()
     ref = closedloop.run(scn)
     base_wall = time.perf_counter() - start
     base_rtf = ref.verdict.t / base_wall
     ticks = round(ref.verdict.t * scn.sim.control_rate_hz)
     print(f"scenario {scn.name}, seed {scn.seed}; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
-    print(f"baseline  in-process closed loop: {ref.verdict.outcome}, {ref.verdict.t:.1f} s sim in {base_wall:.2f} s: "
+    print(f"baseline  in-process closed loop: {ref.verdict.outcome}, {ref.verdict.t:.2f} s sim in {base_wall:.2f} s: "
           f"RTF {base_rtf:.1f}, {1e6 * base_wall / ticks:.0f} µs per tick")
-
     rtfs = []
-    for i in range(args.runs):
+    for i in range(runs):
         with tempfile.TemporaryDirectory() as tmp:
             s = roost_up(path, Path(tmp))
         rtfs.append(s["realtime_factor"])
-        print(f"run {i + 1}     roost up --speedup max: {s['outcome']}, {s['sim_time']:.1f} s sim in {s['wall_time']:.2f} s "
-              f"lockstep ({s['total_wall_time']:.1f} s with start-up): RTF {s['realtime_factor']:.1f}, "
+        print(f"run {i + 1}     roost up --speedup max: {s['outcome']}, {s['sim_time']:.2f} s sim in {s['wall_time']:.2f} s "
+              f"lockstep ({s['total_wall_time']:.1f} s with start-up): RTF {s['realtime_factor']:.1f} "
+              f"(in-process {base_rtf:.1f}, ratio {s['realtime_factor'] / base_rtf:.2f}), "
               f"{1e6 * s['wall_time'] / max(1, s['processes']['drone']['ticks']):.0f} µs per tick")
         for name, p in sorted(s["processes"].items()):
             print(f"          {name:<9} {p['ticks']:>6} ticks handled, busy {p['busy_us_per_tick']:6.0f} µs/tick, "
                   f"cpu {p['cpu_us_per_tick']:6.0f} µs/tick")
-        same = (s["outcome"] == ref.verdict.outcome and abs(s["touchdown_time"] - ref.verdict.t) <= 1 / scn.sim.control_rate_hz
-                and abs(s["miss_distance"] - ref.verdict.miss_distance) <= 0.05)
-        print(f"          same verdict as in-process (touchdown within a tick, miss within 5 cm): {same}")
+        if s.get("round_trips"):
+            print(f"          {s['round_trips']} setpoint requests for {s['processes']['drone']['ticks']} ticks "
+                  f"({s['processes']['drone']['ticks'] / s['round_trips']:.2f} ticks per round trip)")
+        v = ref.verdict
+        dt = None if s["touchdown_time"] is None or v.miss_distance is None else s["touchdown_time"] - v.t
+        dm = None if s["miss_distance"] is None or v.miss_distance is None else s["miss_distance"] - v.miss_distance
+        exact = s["outcome"] == v.outcome and dt == 0 and dm == 0
+        print(f"          verdict vs in-process: outcome {s['outcome']} / {v.outcome}, Δtouchdown "
+              f"{'n/a' if dt is None else f'{dt:+.3f} s'}, Δmiss {'n/a' if dm is None else f'{dm:+.2e} m'}"
+              f"{' (identical)' if exact else ''}")
     best, worst = max(rtfs), min(rtfs)
-    print(f"real-time factor at --speedup max: best {best:.1f}, worst {worst:.1f} (done-when ≥ 20, aim 50); "
-          f"ratio to the in-process baseline: {best / base_rtf:.2f}")
+    print(f"{scn.name}: real-time factor at --speedup max: best {best:.1f}, worst {worst:.1f}; in-process {base_rtf:.1f}; "
+          f"ratio {best / base_rtf:.2f}\n")
+    return best, base_rtf
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scenarios", nargs="*", default=[str(ROOT / "scenarios" / f"{n}.yaml") for n in
+                                                     ("scenario1", "scenario2", "scenario3", "octocopter1")])
+    ap.add_argument("--runs", type=int, default=2)
+    args = ap.parse_args()
+    rows = [(Path(p).stem, *bench(Path(p), args.runs)) for p in args.scenarios]
+    print("summary (best roost up RTF, in-process RTF, ratio):")
+    for name, best, base in rows:
+        print(f"  {name:<14} {best:6.1f}  {base:6.1f}  {best / base:5.2f}")
 
 
 if __name__ == "__main__":

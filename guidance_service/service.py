@@ -10,7 +10,10 @@ the core's answers on the wire and on Zenoh.
   broadcasts of the tick, so draining the socket then gives exactly the messages closedloop.run feeds.
 - At the marker of sim time t: aircraft messages → core.on_aircraft_heartbeat/sample(t, ...), then
   the battery-low event (BATTERY_STATUS charge_state ≥ LOW), then the GPS fix (GPS_RAW_INT), then
-  u = core.tick(t) → SET_POSITION_TARGET_LOCAL_NED answering that tick (same time_boot_ms).
+  u = core.tick(t) → SET_POSITION_TARGET_LOCAL_NED answering that tick (same time_boot_ms). A datagram
+  may carry the markers of several ticks (roost.lockstep): each is handled in turn and answered at
+  once, so the drone flies one tick while we compute the next; a marker of a tick already answered
+  gets the same answer again.
 - Publishes guidance/estimate when the estimate changes, guidance/nav and guidance/plan at 10 Hz of
   sim time, each core event on `events` and as STATUSTEXT (to the drone and the ground station).
 - Never subscribes to truth/**: only `events`, to learn the verdict, after which it exits.
@@ -25,7 +28,7 @@ import time
 
 from guidance_service import journal
 from guidance_service.core import GuidanceConfig, GuidanceCore
-from roost import proc, signing, wire
+from roost import lockstep, proc, signing, wire
 from roost.bus import Bus, open_client
 from roost.frames import local_frame
 from roost.udp import MavSocket
@@ -77,7 +80,8 @@ class Service:
             print(f"{PROG}: warning: no fleet key ({signing.FLEET_ENV_KEY_FILE}, {signing.FLEET_ENV_KEY} or "
                   "link.fleet_key_file): taking unsigned aircraft broadcasts, which anyone can forge",
                   file=sys.stderr, flush=True)
-        self.setpoint = None          # the answer to the last tick, repeated if the drone asks again
+        self.setpoint = None          # the answer to the last tick
+        self.answers = lockstep.Answers()   # recent answers by tick, repeated if the drone asks again
         self.repeats = 0
         self.drone_addr = proc.endpoint(args, "drone_udp")
         self.gcs = proc.endpoint(args, "gcs_udp")
@@ -108,9 +112,10 @@ class Service:
         try:
             if kind == "SYSTEM_TIME":
                 t = wire.decode_tick(msg)
-                if t == self.t and self.setpoint is not None:
+                again = self.answers.get(msg.time_boot_ms) if t <= self.t else None
+                if again is not None:
                     self.repeats += 1   # our answer (or its marker) was lost: the same answer again
-                    self.drone.send(self.setpoint, self.drone_addr)
+                    self.drone.send(again, self.drone_addr)
                     return
                 if t <= self.t:
                     raise wire.Reject("stale")
@@ -149,6 +154,7 @@ class Service:
             self.fix = None
         u = self.core.tick(t)
         self.setpoint = wire.setpoint(t, u)
+        self.answers.add(wire.time_ms(t), self.setpoint)
         self.drone.send(self.setpoint, self.drone_addr)
         if self.journal is not None:
             self.journal.sync(self.core, t, self.signer.timestamp if self.signer else None)

@@ -199,6 +199,7 @@ def summary(scn, seed: int, run: str, verdict: dict | None, stats: dict, total_w
         "links": {name: s.get("links", {}) for name, s in stats.items()},
         "setpoints_accepted": drone.get("setpoints_accepted"),
         "broadcasts_signed": guidance.get("fleet_signed"),   # the guidance service took signed history only
+        "round_trips": drone.get("setpoint_requests"),   # batched lockstep requests (roost.lockstep)
         "processes": {name: {k: s.get(k) for k in ("ticks", "busy_us_per_tick", "cpu_us_per_tick")}
                       for name, s in stats.items()},
     }

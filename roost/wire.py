@@ -235,7 +235,11 @@ def gps_raw(frame: LocalFrame, t: float, xyz_seed, h_acc_mm: int = 0, v_acc_mm: 
 
 def tick_marker(t: float):
     """SYSTEM_TIME with time_boot_ms = sim ms: "every input of this control tick has been sent"."""
-    return mavlink.MAVLink_system_time_message(0, time_ms(t))
+    return tick_marker_ms(time_ms(t))
+
+
+def tick_marker_ms(ms: int):
+    return mavlink.MAVLink_system_time_message(0, ms)
 
 
 def setpoint(t: float, u_seed, target: tuple[int, int] = (DRONE_SYSID, DRONE_COMPID)):

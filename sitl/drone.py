@@ -11,14 +11,16 @@ sim time t at a time:
    waiting, so the aircraft's datagrams are in the guidance service's socket before step 5;
 3. at the battery-low event, STATUSTEXT (WARNING) and BATTERY_STATUS with charge_state LOW;
 4. when a fix is due, GPS_RAW_INT (3-D fix, time_usec = sim µs, vel/cog/eph/epv unknown);
-5. the tick marker: SYSTEM_TIME with time_boot_ms = sim ms of t (in the same datagram as the fix);
+5. the tick markers: SYSTEM_TIME with time_boot_ms = sim ms of t, and of each following tick up to
+   the next one that brings the guidance service input (roost.lockstep, sitl.lookahead), in the same
+   datagram as the fix; a tick already covered by such a request sends nothing;
 6. wait for the SET_POSITION_TARGET_LOCAL_NED whose time_boot_ms is that of t (type_mask 3135,
-   MAV_FRAME_LOCAL_NED, from 1/191 to 1/1: anything else is counted by kind and ignored), then
-   world.command(u, t) and world.advance().
+   MAV_FRAME_LOCAL_NED, from 1/191 to 1/1: anything else is counted by kind and ignored), keeping
+   those of the later ticks asked for, then world.command(u, t) and world.advance().
 
 The guidance service is whoever sends valid setpoints/heartbeats as 1/191 to our port: we answer that
-address (PX4's offboard convention). While waiting in step 6 the drone repeats the tick marker every
-MARKER_RETRY of wall time (a lost marker or setpoint costs a retry; the guidance service answers a
+address (PX4's offboard convention). While waiting in step 6 the drone repeats the markers of the
+asked ticks still without a setpoint every MARKER_RETRY of wall time (a lost marker or setpoint costs a retry; the guidance service answers a
 repeat with the same setpoint). A wall-clock timeout (--command-timeout) keeps a dead guidance service
 from hanging the world: the drone then waits only --lost-wait per tick (until it hears a setpoint
 again) and the world's failsafe flies (hold the last setpoint 0.5 s of sim time, climb clear, brake
@@ -41,12 +43,13 @@ import time
 
 import numpy as np
 
-from roost import proc, signing, wire
+from roost import lockstep, proc, signing, wire
 from roost.bus import Bus, open_client
 from roost.frames import local_frame
 from roost.udp import MavSocket
 from sitl.aircraft_sim import AircraftSim
 from sitl.judge import LANDED
+from sitl.lookahead import InputSchedule
 from sitl.world import DroneWorld
 
 PROG = "roost-drone"
@@ -122,6 +125,8 @@ class Drone:
         self.frame = local_frame(self.scn.origin)
         self.world = DroneWorld(self.scn, seed)
         self.schedule = AircraftSim(self.scn, seed)
+        self.inputs = InputSchedule(self.scn, seed, 1.0 / self.scn.sim.control_rate_hz, STATUS_PERIOD)
+        self.ahead = lockstep.Ahead()
         self.gcs = proc.endpoint(args, "gcs_udp")
         self.sock = MavSocket(wire.DRONE_SYSID, wire.DRONE_COMPID, peer="guidance", bind=proc.endpoint(args, "drone_udp"))
         # Only signed setpoints fly (roost.signing); without a key the link is open, and we say so.
@@ -130,6 +135,7 @@ class Drone:
             print(f"{PROG}: warning: no signing key ({signing.ENV_KEY_FILE}, {signing.ENV_KEY} or "
                   "link.signing_key_file): accepting unsigned setpoints", file=sys.stderr, flush=True)
         self.setpoints_accepted = 0
+        self.setpoint_requests = 0
         self.bus = Bus(open_client(args.zenoh), run_name)
         self.acks = AckWaiter()
         self.bus.subscribe("aircraft/ack", self.acks.on_ack)
@@ -151,7 +157,8 @@ class Drone:
     # --- messages in -------------------------------------------------------------------------------
 
     def _handle(self, msg, addr, want_ms: int | None) -> np.ndarray | None:
-        """Learn the guidance service's address; return u if msg is the setpoint for tick ``want_ms``."""
+        """Learn the guidance service's address; keep a setpoint for an asked tick; return u if msg is
+        the setpoint for tick ``want_ms``."""
         kind = msg.get_type()
         if kind == "HEARTBEAT":
             if wire.sender(msg) == (wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID):
@@ -164,11 +171,11 @@ class Drone:
         except wire.Reject as r:
             self.sock.reject(r.kind)
             return None
-        if want_ms is None or msg.time_boot_ms != want_ms:
+        if want_ms is None or not self.ahead.offer(msg.time_boot_ms, u):
             self.sock.reject("stale")
             return None
         self.guidance = addr   # only an answer to our own tick moves the address (unsigned links can be forged)
-        return u
+        return u if msg.time_boot_ms == want_ms else None
 
     def _wait_setpoint(self, t: float) -> np.ndarray | None:
         want = wire.time_ms(t)
@@ -181,24 +188,25 @@ class Drone:
             if now >= retry:
                 # A lost marker or setpoint costs one retry, not the timeout: the guidance service
                 # answers a repeated marker with the setpoint it already computed for that tick.
-                self.sock.send(wire.tick_marker(t), self.guidance, "guidance")
+                self.sock.send_all([wire.tick_marker_ms(ms) for ms in self.ahead.missing()], self.guidance, "guidance")
                 retry = now + MARKER_RETRY
+            # Every message of the datagram: the setpoints of the later ticks asked for come with this one.
             for msg, addr in self.sock.recv(max(0.0, min(left, retry - now))):
-                u = self._handle(msg, addr, want)
-                if u is not None:
-                    self.setpoints_accepted += 1
-                    if self.guidance_lost:
-                        self.guidance_lost = False
-                        self._event(t, "guidance_restored", "guidance service heard again")
-                    return u
+                self._handle(msg, addr, want)
+            u = self.ahead.get(want)
+            if u is not None:
+                if self.guidance_lost:
+                    self.guidance_lost = False
+                    self._event(t, "guidance_restored", "guidance service heard again")
+                return u
             if left <= 0:
                 break
         # Non-blocking pass: a setpoint may be queued behind what we read.
         for msg, addr in self.sock.drain():
-            u = self._handle(msg, addr, want)
-            if u is not None:
-                self.setpoints_accepted += 1
-                return u
+            self._handle(msg, addr, want)
+        u = self.ahead.get(want)
+        if u is not None:
+            return u
         if not self.guidance_lost:
             self.guidance_lost = True
             self._event(t, "guidance_timeout", f"no setpoint within {self.args.command_timeout:g} s wall: "
@@ -272,18 +280,29 @@ class Drone:
             self._to_all([wire.battery_status(w.battery(), True)])
             self._event(t, "battery_low", f"battery low ({w.battery():.0f}%): landing", M.MAV_SEVERITY_WARNING)
         fix = w.gps_fix()
-        inputs = [wire.tick_marker(t)]
+        inputs = []
         gcs = []
         if fix is not None:
             gps = wire.gps_raw(self.frame, t, fix, self.h_acc_mm, self.v_acc_mm)
-            inputs.insert(0, gps)
+            inputs.append(gps)
             gcs.append(gps)
-        self.sock.send_all(inputs, self.guidance, "guidance")
+        ms = wire.time_ms(t)
+        if inputs or self.t_battery_low == t or not self.ahead.covers(ms):
+            # One request for this tick and every following one without input (roost.lockstep).
+            dt = 1.0 / self.scn.sim.control_rate_hz
+            ticks = [wire.time_ms(t + (j - k) * dt) for j in lockstep.span(k, self.inputs.due)]
+            self.ahead.ask(ticks)
+            self.setpoint_requests += 1
+            self.sock.send_all(inputs + [wire.tick_marker_ms(m) for m in ticks], self.guidance, "guidance")
         self._telemetry(t, publish, gcs)   # while the guidance service thinks
-        w0 = time.perf_counter()
-        u = self._wait_setpoint(t)
-        self._waited += time.perf_counter() - w0
+        u = self.ahead.get(ms)
+        if u is None:
+            w0 = time.perf_counter()
+            u = self._wait_setpoint(t)
+            self._waited += time.perf_counter() - w0
+        self.ahead.flown(ms)
         if u is not None:
+            self.setpoints_accepted += 1
             w.command(u, t)
         return w.advance()
 
@@ -322,6 +341,7 @@ class Drone:
                                                              ("outcome", "miss_distance", "relative_speed", "reason")})
         self.bus.put("stats/drone", {"t": verdict.t, "links": self.sock.stats(), "t_battery_low": self.t_battery_low,
                                      "setpoints_accepted": self.setpoints_accepted, "signed": self.signer is not None,
+                                     "setpoint_requests": self.setpoint_requests,
                                      "verdict": v, "sim_time": self.world.t, "run_wall_time": wall,
                                      **self.busy.as_dict()})
 
