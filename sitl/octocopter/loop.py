@@ -104,6 +104,8 @@ def _kernels(digest):
         """``n`` inner periods in place; see the module docstring for the layouts. ``surf``: NED
         depth of the landing surface, NaN for none."""
         stamp = digest  # noqa: F841 — a closure constant, so numba's cache key follows the sources
+        if n == 0:   # the vehicle's warm-up call: compiled (or loaded from the cache) before any flight
+            return
         no = omega.size
         wsq, wc, w = np.empty(no), np.empty(no), np.empty(no)
         ge = np.ones(no)
@@ -198,8 +200,9 @@ run, start_observer = _kernels(SOURCE_DIGEST)
 
 
 def compile_seconds(vehicle_factory) -> float:
-    """Wall time of the first call in this process (compile, or load from the disk cache), measured
-    on a fresh vehicle from ``vehicle_factory()`` that is then thrown away."""
+    """Wall time of the first call in this process (compile, or load from the disk cache): the
+    construction of the first vehicle from ``vehicle_factory()``, which warms the loop up, and one
+    step of it."""
     t0 = time.perf_counter()
     v = vehicle_factory()
     v.reset([0.0, 0.0, 10.0], [0.0, 0.0, 0.0])

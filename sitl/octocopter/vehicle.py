@@ -80,6 +80,8 @@ class Octocopter:
         self._text = np.zeros(3)
         self._out = np.zeros(16)
         self.reset([0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+        # Compile or load the loop now, so that its first-call cost never lands in a lockstep tick.
+        self._run(0, 0, _ZERO, _ZERO, None)
 
     # ---- seed-frame API (the drone SITL) ------------------------------------------------------------
 
