@@ -21,6 +21,7 @@ the core's answers on the wire and on Zenoh.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import threading
@@ -28,6 +29,7 @@ import time
 
 from guidance_service import journal
 from guidance_service.core import GuidanceConfig, GuidanceCore
+from guidance_service.offboard import OffboardLink
 from roost import lockstep, proc, signing, wire
 from roost.bus import Bus, open_client
 from roost.frames import local_frame
@@ -44,6 +46,10 @@ def build_parser():
     p.add_argument("--journal", metavar="FILE", default=os.environ.get("ROOST_GUIDANCE_JOURNAL") or None,
                    help="append history and state here (fsync'd) and resume from it after a crash "
                         "(env ROOST_GUIDANCE_JOURNAL; see guidance_service.journal)")
+    p.add_argument("--realtime", action="store_true", default=proc.env_flag("realtime"),
+                   help="no tick markers: fly any offboard-capable autopilot on the vehicle's own time "
+                        f"(guidance_service.offboard; env {proc.ENV['realtime']})")
+    proc.add_insecure(p)
     return p
 
 
@@ -69,13 +75,9 @@ class Service:
                                     signing.GUIDANCE_LINK_ID)
         self.drone = MavSocket(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID, peer="drone")
         # Past anything the killed process may have signed after its last journal record.
-        self.signer = signing.enable(self.drone.mav, signing.key_from(None, self.scn.link.signing_key_file),
-                                     signing.GUIDANCE_LINK_ID,
+        self.signer = signing.enable(self.drone.mav, proc.link_key(PROG, args, self.scn), signing.GUIDANCE_LINK_ID,
                                      start_timestamp=last_stamp + journal.SIGNING_MARGIN if last_stamp else 0)
         self.journal = journal.JournalWriter(args.journal, resumed) if args.journal else None
-        if self.signer is None:
-            print(f"{PROG}: warning: no signing key ({signing.ENV_KEY_FILE}, {signing.ENV_KEY} or "
-                  "link.signing_key_file): the drone link is unsigned", file=sys.stderr, flush=True)
         if self.fleet is None:
             print(f"{PROG}: warning: no fleet key ({signing.FLEET_ENV_KEY_FILE}, {signing.FLEET_ENV_KEY} or "
                   "link.fleet_key_file): taking unsigned aircraft broadcasts, which anyone can forge",
@@ -98,6 +100,8 @@ class Service:
         self.n_events = 0
         self.fit = None
         self.busy = proc.BusyClock()
+        self.link = OffboardLink(self.scn.sim.control_rate_hz) if args.realtime else None
+        self.target = (wire.DRONE_SYSID, wire.DRONE_COMPID)
 
     def _on_event(self, _key: str, payload: dict) -> None:
         if payload.get("name") == "verdict" and payload.get("source") == "drone":
@@ -110,7 +114,7 @@ class Service:
     def _from_drone(self, msg) -> None:
         kind = msg.get_type()
         try:
-            if kind == "SYSTEM_TIME":
+            if kind == "SYSTEM_TIME" and self.link is None:
                 t = wire.decode_tick(msg)
                 again = self.answers.get(msg.time_boot_ms) if t <= self.t else None
                 if again is not None:
@@ -153,7 +157,7 @@ class Service:
             self.core.on_gps(*self.fix)
             self.fix = None
         u = self.core.tick(t)
-        self.setpoint = wire.setpoint(t, u)
+        self.setpoint = wire.setpoint(t, u, self.target)
         self.answers.add(wire.time_ms(t), self.setpoint)
         self.drone.send(self.setpoint, self.drone_addr)
         if self.journal is not None:
@@ -185,6 +189,8 @@ class Service:
     # --- the loop ----------------------------------------------------------------------------------
 
     def run(self) -> int:
+        if self.link is not None:
+            return self._run_offboard()
         heard = False
         next_hello = 0.0
         while not self.verdict.is_set():
@@ -197,6 +203,31 @@ class Service:
                     continue
                 heard = True
                 self._from_drone(msg)
+        if self.t_verdict is not None:
+            self.core.on_landed(self.t_verdict)
+        return 0
+
+    def _run_offboard(self) -> int:
+        """No tick markers: discover the vehicle, arm it, stream setpoints, switch it to offboard, and
+        run the core at each control tick of the vehicle's time (guidance_service.offboard)."""
+        link = self.link
+        next_hello = 0.0
+        while not self.verdict.is_set():
+            now = time.perf_counter()
+            if now >= next_hello:   # 1 Hz of wall time until a tick gives us the vehicle's time
+                self.drone.send(self.hb, self.drone_addr)
+                next_hello = now + 1.0
+            self.drone.send_all(link.requests(now), self.drone_addr)
+            for msg, _addr in self.drone.recv(0.05):
+                t = link.on_message(msg)
+                if link.vehicle is None or wire.sender(msg) != link.vehicle:
+                    continue
+                self.target = link.vehicle
+                self._from_drone(msg)
+                if t is not None and t > self.t:
+                    self._tick(t)
+                    link.sent_setpoint(t)
+                    next_hello = math.inf   # heartbeats now go at 1 Hz of the vehicle's time (_publish)
         if self.t_verdict is not None:
             self.core.on_landed(self.t_verdict)
         return 0

@@ -73,8 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("up", help="run a scenario as separate processes over MAVLink/UDP and Zenoh")
     p.add_argument("scenario")
-    p.add_argument("--speedup", type=_speedup, default=float("inf"), metavar="N|max",
-                   help="sim seconds per wall second, or 'max' for lockstep as fast as possible (default)")
+    p.add_argument("--speedup", type=_speedup, default=None, metavar="N|max",
+                   help="sim seconds per wall second, or 'max' for lockstep as fast as possible (default; "
+                        "with --realtime the default is 1)")
     p.add_argument("--summary", metavar="FILE", help="write the summary JSON here")
     p.add_argument("--run-dir", metavar="DIR", help="run directory (default runs/<scenario>-<timestamp>/)")
     p.add_argument("--seed", type=int, help="override the scenario's seed")
@@ -86,6 +87,12 @@ def build_parser() -> argparse.ArgumentParser:
                        ("--gcs-udp", "both vehicles send ground-station traffic")):
         env = "ROOST_" + flag[2:].replace("-", "_").upper()
         p.add_argument(flag, metavar="HOST:PORT", help=f"where {what} (env {env}; defaults: README)")
+    p.add_argument("--realtime", action="store_true",
+                   help="free-running: no lockstep, the drone paced by the wall clock x --speedup (default 1)")
+    p.add_argument("--without", action="append", choices=["guidance"], metavar="guidance",
+                   help="with --realtime: do not start the guidance service; the offboard port is yours")
+    p.add_argument("--insecure", action="store_true",
+                   help="no signing key: the drone link is unsigned (for tools that cannot sign); anyone can fly it")
     p.add_argument("--free-ports", action="store_true",
                    help="give every link not named above a free port (runs and tests that coexist)")
 

@@ -200,6 +200,9 @@ def summary(scn, seed: int, run: str, verdict: dict | None, stats: dict, total_w
         "setpoints_accepted": drone.get("setpoints_accepted"),
         "broadcasts_signed": guidance.get("fleet_signed"),   # the guidance service took signed history only
         "round_trips": drone.get("setpoint_requests"),   # batched lockstep requests (roost.lockstep)
+        "realtime": drone.get("realtime"),                 # free-running (no lockstep)
+        "clock_slipped": drone.get("clock_slipped"),       # free-running: wall s the drone fell behind and slipped
+        "denied_unsigned": drone.get("denied_unsigned"),   # unsigned flight-affecting input refused, by kind
         "processes": {name: {k: s.get(k) for k in ("ticks", "busy_us_per_tick", "cpu_us_per_tick")}
                       for name, s in stats.items()},
     }
@@ -257,6 +260,14 @@ def prepare_run_dir(run_dir: Path, scenario_path: str) -> None:
 
 
 def cmd_up(args) -> int:
+    realtime = getattr(args, "realtime", False)
+    without = set(getattr(args, "without", None) or ())
+    if getattr(args, "speedup", None) is None:
+        args.speedup = 1.0 if realtime else float("inf")
+    if realtime and args.speedup == float("inf"):
+        raise InputError("--realtime: --speedup must be a number (the wall clock paces the world), got max")
+    if without and not realtime:
+        raise InputError("--without guidance: needs --realtime (the lockstep needs its guidance service)")
     scn = scenario.load(args.scenario)
     faults = FaultSpec.parse(args.link_faults) if getattr(args, "link_faults", None) else None
     seed = scn.seed if args.seed is None else int(args.seed)
@@ -267,7 +278,8 @@ def cmd_up(args) -> int:
                           **{name: getattr(args, name, None) for name in ("guidance_udp", "drone_udp", "gcs_udp")})
     prepare_run_dir(run_dir, args.scenario)
     env = dict(os.environ)
-    if signing.key_from(env, scn.link.signing_key_file) is None:
+    insecure = getattr(args, "insecure", False)
+    if not insecure and signing.key_from(env, scn.link.signing_key_file) is None:
         env[signing.ENV_KEY_FILE] = str(signing.write_new_key(run_dir).resolve())   # a fresh key per run
     if not signing.fleet_key_off(env) and signing.fleet_key_from(env, scn.link.fleet_key_file) is None:
         env[signing.FLEET_ENV_KEY_FILE] = str(signing.write_new_key(run_dir, signing.FLEET_KEY_FILE_NAME).resolve())
@@ -289,7 +301,12 @@ def cmd_up(args) -> int:
         speed = "max" if args.speedup == float("inf") else repr(args.speedup)
         argvs = {}
         for name, (exe, module) in PROCESSES.items():
+            if name in without:
+                continue
             extra = ["--speedup", speed] if name == "drone" else []
+            extra += ["--realtime"] if realtime and name != "aircraft" else []
+            extra += ["--offboard-wait", "0"] if name == "drone" and "guidance" in without else []
+            extra += ["--insecure"] if insecure and name != "aircraft" else []
             extra += ["--tlog", str(run_dir / f"{name}.tlog")]
             if name == "guidance":
                 extra += ["--journal", str(run_dir / JOURNAL_NAME)]
@@ -314,7 +331,7 @@ def cmd_up(args) -> int:
             faults.delay + faults.jitter + faults.reorder * faults.hold)
         failure = _wait_verdict(collector, group, scn, args.speedup, restart, slack)
         deadline = time.monotonic() + STATS_WAIT
-        while time.monotonic() < deadline and not {"drone", "guidance", "aircraft"} <= set(collector.stats):
+        while time.monotonic() < deadline and not set(PROCESSES) - without <= set(collector.stats):
             time.sleep(0.02)
         group.wait(STOP_WAIT)
     finally:

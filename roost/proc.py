@@ -34,7 +34,7 @@ from roost.udp import Address, format_endpoint, parse_endpoint
 
 ENV = {"scenario": "ROOST_SCENARIO", "seed": "ROOST_SEED", "run": "ROOST_RUN", "zenoh": "ROOST_ZENOH",
        "guidance_udp": "ROOST_GUIDANCE_UDP", "drone_udp": "ROOST_DRONE_UDP", "gcs_udp": "ROOST_GCS_UDP",
-       "speedup": "ROOST_SPEEDUP", "tlog": "ROOST_TLOG"}
+       "speedup": "ROOST_SPEEDUP", "tlog": "ROOST_TLOG", "realtime": "ROOST_REALTIME", "insecure": "ROOST_INSECURE"}
 DEFAULTS = {"zenoh": wire.ZENOH_ROUTER, "guidance_udp": format_endpoint(wire.AIRCRAFT_TO_GUIDANCE),
             "drone_udp": format_endpoint(wire.GUIDANCE_TO_DRONE), "gcs_udp": format_endpoint(wire.GROUND_STATION)}
 
@@ -63,6 +63,31 @@ def parser(prog: str, description: str, *, scenario: bool = True) -> argparse.Ar
                    help=f"append every MAVLink packet sent and received to this .tlog (env {ENV['tlog']})")
     p.add_argument("--lifeline", type=int, help=argparse.SUPPRESS)   # fd whose EOF means "the launcher died"
     return p
+
+
+def env_flag(name: str) -> bool:
+    """A ROOST_* switch: set to 1/true/yes/on."""
+    return str(env_or(name, "")).strip().lower() in ("1", "true", "yes", "on")
+
+
+def add_insecure(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--insecure", action="store_true", default=env_flag("insecure"),
+                   help="run the drone link unsigned, for tools that cannot sign: anyone on it can fly the "
+                        f"drone (env {ENV['insecure']}; without it a missing key is an error)")
+
+
+def link_key(prog: str, args, scn) -> bytes | None:
+    """The drone link's signing key; None only with --insecure (a missing key is bad input otherwise)."""
+    from roost import signing
+    if getattr(args, "insecure", False):
+        print(f"{prog}: warning: --insecure: the drone link is unsigned, anyone on it can fly the drone",
+              file=sys.stderr, flush=True)
+        return None
+    key = signing.key_from(None, scn.link.signing_key_file)
+    if key is None:
+        raise InputError(f"no signing key for the drone link: set {signing.ENV_KEY}, {signing.ENV_KEY_FILE}, "
+                         f"{signing.ENV_PASSPHRASE} or the scenario's link.signing_key_file, or opt out with --insecure")
+    return key
 
 
 def endpoint(args, name: str) -> Address:

@@ -5,7 +5,7 @@ Two keys (32 bytes each, the MAVLink 2 secret), each found in this order, never 
 
 | key | signs | environment (hex, then file) | scenario | `roost up` writes |
 |---|---|---|---|---|
-| command link | guidance service ↔ drone SITL | ``ROOST_SIGNING_KEY``, ``ROOST_SIGNING_KEY_FILE`` | ``link.signing_key_file`` | ``signing.key`` |
+| command link | the drone's link (guidance service, ground stations) | ``ROOST_SIGNING_KEY``, ``ROOST_SIGNING_KEY_FILE``, ``ROOST_SIGNING_PASSPHRASE`` | ``link.signing_key_file`` | ``signing.key`` |
 | fleet | the aircraft's broadcasts | ``ROOST_FLEET_KEY``, ``ROOST_FLEET_KEY_FILE`` | ``link.fleet_key_file`` | ``fleet.key`` |
 
 The hex variable holds 64 hex digits; a key file 32 raw bytes or 64 hex digits; a scenario's file is
@@ -13,7 +13,10 @@ relative to the scenario. ``ROOST_FLEET_KEY=off`` says "no fleet key" outright (
 scenario, and `roost up` then writes none): the aircraft broadcasts unsigned, as a vehicle of
 another owner would. `roost up` writes a fresh random key (mode 0600) to the run directory for each
 key none of these sets, and hands it to the processes through the ``*_FILE`` variable; a process
-started on its own with no key runs its link unsigned and says so on stderr.
+started on its own with no key runs its link unsigned and says so on stderr, except the command link:
+without its key the drone and the guidance service refuse to start unless told ``--insecure``.
+``ROOST_SIGNING_PASSPHRASE`` gives the command link the SHA-256 of a passphrase, as MAVProxy's
+``signing key PASSPHRASE`` and ArduPilot derive it, so a ground station can sign with the same key.
 
 Verification uses pymavlink's own machinery (``MAVLink.signing``: secret_key, link_id, timestamp,
 sign_outgoing, allow_unsigned_callback) with one change: pymavlink's ``check_signature`` records a
@@ -41,6 +44,7 @@ from roost.errors import InputError
 KEY_BYTES = 32
 ENV_KEY = "ROOST_SIGNING_KEY"
 ENV_KEY_FILE = "ROOST_SIGNING_KEY_FILE"
+ENV_PASSPHRASE = "ROOST_SIGNING_PASSPHRASE"
 KEY_FILE_NAME = "signing.key"
 FLEET_ENV_KEY = "ROOST_FLEET_KEY"
 FLEET_ENV_KEY_FILE = "ROOST_FLEET_KEY_FILE"
@@ -88,7 +92,7 @@ def read_key(path: str | Path, what: str | None = None) -> bytes:
 
 
 def _key_from(env: dict, hex_var: str, file_var: str, scenario_key_file: str | None, scenario_key: str,
-              may_be_off: bool = False) -> bytes | None:
+              may_be_off: bool = False, passphrase_var: str | None = None) -> bytes | None:
     value = env.get(hex_var, "")
     if may_be_off and value.strip().lower() == OFF:
         return None
@@ -96,6 +100,8 @@ def _key_from(env: dict, hex_var: str, file_var: str, scenario_key_file: str | N
         return parse_key(value.encode(), hex_var)
     if env.get(file_var, ""):
         return read_key(env[file_var], file_var)
+    if passphrase_var and env.get(passphrase_var, ""):
+        return passphrase_key(env[passphrase_var])
     if scenario_key_file:
         return read_key(scenario_key_file, scenario_key)
     return None
@@ -104,7 +110,8 @@ def _key_from(env: dict, hex_var: str, file_var: str, scenario_key_file: str | N
 def key_from(environ: dict | None = None, scenario_key_file: str | None = None) -> bytes | None:
     """The command-link key by the precedence above, or None when none is configured."""
     env = os.environ if environ is None else environ
-    return _key_from(env, ENV_KEY, ENV_KEY_FILE, scenario_key_file, "link.signing_key_file")
+    return _key_from(env, ENV_KEY, ENV_KEY_FILE, scenario_key_file, "link.signing_key_file",
+                     passphrase_var=ENV_PASSPHRASE)
 
 
 def fleet_key_from(environ: dict | None = None, scenario_key_file: str | None = None) -> bytes | None:
@@ -116,6 +123,11 @@ def fleet_key_from(environ: dict | None = None, scenario_key_file: str | None = 
 def fleet_key_off(environ: dict | None = None) -> bool:
     env = os.environ if environ is None else environ
     return env.get(FLEET_ENV_KEY, "").strip().lower() == OFF
+
+
+def passphrase_key(passphrase: str) -> bytes:
+    """The key of a passphrase: its SHA-256 (MAVProxy's and ArduPilot's derivation)."""
+    return hashlib.sha256(passphrase.encode("utf-8")).digest()
 
 
 def write_new_key(directory: str | Path, name: str = KEY_FILE_NAME) -> Path:

@@ -18,6 +18,12 @@ sim time t at a time:
    MAV_FRAME_LOCAL_NED, from 1/191 to 1/1: anything else is counted by kind and ignored), keeping
    those of the later ticks asked for, then world.command(u, t) and world.advance().
 
+Every message that is not the lockstep's setpoint goes to sitl.vehicle.protocol.Vehicle, the drone
+as a MAVLink vehicle (modes, commands, parameters, mission, streams; docs/vehicle.md), and its
+replies go back to the sender. ``--realtime`` drops the lockstep: the world runs paced by the wall
+clock (× ``--speedup``), the aircraft is not waited for after the first tick, and in OFFBOARD the
+vehicle flies the latest valid setpoint of any signed sender, as PX4 does.
+
 The guidance service is whoever sends valid setpoints/heartbeats as 1/191 to our port: we answer that
 address (PX4's offboard convention). While waiting in step 6 the drone repeats the markers of the
 asked ticks still without a setpoint every MARKER_RETRY of wall time (a lost marker or setpoint costs a retry; the guidance service answers a
@@ -27,9 +33,10 @@ again) and the world's failsafe flies (hold the last setpoint 0.5 s of sim time,
 to hover). Only setpoints signed with the link key are taken (roost.signing). ``--speedup N`` paces
 the same lockstep at N × wall time; ``max`` runs it as fast as the processes allow.
 
-Ground stations (--gcs-udp) get HEARTBEAT, SYS_STATUS, BATTERY_STATUS at 1 Hz, GLOBAL_POSITION_INT,
-LOCAL_POSITION_NED and ATTITUDE at 10 Hz of sim time (true state: this is the simulator speaking),
-GPS_RAW_INT, and STATUSTEXT for every event. The verdict goes out as STATUSTEXT and on `events`,
+Ground stations (--gcs-udp), and every other address that sends a HEARTBEAT, get the vehicle's
+streams (HEARTBEAT, SYS_STATUS, BATTERY_STATUS, EXTENDED_SYS_STATE at 1 Hz, GLOBAL_POSITION_INT,
+LOCAL_POSITION_NED and ATTITUDE at 10 Hz of sim time, true state: this is the simulator speaking;
+SET_MESSAGE_INTERVAL changes them per link), GPS_RAW_INT, and STATUSTEXT for every event. The verdict goes out as STATUSTEXT and on `events`,
 then `stats/drone`, and the process exits 0.
 """
 
@@ -49,6 +56,7 @@ from roost.frames import local_frame
 from roost.udp import MavSocket
 from sitl.aircraft_sim import AircraftSim
 from sitl.judge import LANDED
+from sitl.vehicle.protocol import UNSIGNED_OK, Vehicle
 from sitl.lookahead import InputSchedule
 from sitl.world import DroneWorld
 
@@ -57,6 +65,7 @@ TELEMETRY_PERIOD = 0.1   # s of sim time: position telemetry and truth/drone
 STATUS_PERIOD = 1.0      # s of sim time: heartbeat, SYS_STATUS, BATTERY_STATUS
 ACK_RETRY = 0.05         # s of wall time between clock republications while waiting for the aircraft
 LOST_ACK_WAIT = 0.01     # s of wall time per due tick once the aircraft has not acked (an ack takes ~1 ms)
+MAX_BEHIND = 0.05        # s of wall time a free-running world may fall behind its clock before it slips
 MARKER_RETRY = 0.004     # s of wall time between repeats of the tick marker while waiting for its setpoint
 M = wire.mavlink
 
@@ -84,6 +93,13 @@ def build_parser():
                         "time at 50 Hz), so a restarting service finds the world seconds on, not minutes")
     p.add_argument("--startup-timeout", type=float, default=60.0, metavar="S",
                    help="wall seconds to wait for the guidance service and the aircraft at start")
+    p.add_argument("--realtime", action="store_true", default=proc.env_flag("realtime"),
+                   help=f"free-running: no tick markers, the world paced by the wall clock x --speedup "
+                        f"(env {proc.ENV['realtime']})")
+    p.add_argument("--offboard-wait", type=float, default=None, metavar="S",
+                   help="wall seconds to wait at start for a heartbeat on the offboard port "
+                        "(default --startup-timeout; 0 with no guidance service)")
+    proc.add_insecure(p)
     return p
 
 
@@ -129,11 +145,14 @@ class Drone:
         self.ahead = lockstep.Ahead()
         self.gcs = proc.endpoint(args, "gcs_udp")
         self.sock = MavSocket(wire.DRONE_SYSID, wire.DRONE_COMPID, peer="guidance", bind=proc.endpoint(args, "drone_udp"))
-        # Only signed setpoints fly (roost.signing); without a key the link is open, and we say so.
-        self.signer = signing.enable(self.sock.mav, signing.key_from(None, self.scn.link.signing_key_file), 1)
-        if self.signer is None:
-            print(f"{PROG}: warning: no signing key ({signing.ENV_KEY_FILE}, {signing.ENV_KEY} or "
-                  "link.signing_key_file): accepting unsigned setpoints", file=sys.stderr, flush=True)
+        # Only signed input changes the flight (roost.signing); read-only requests pass unsigned to be
+        # answered, unsigned commands to be denied. Without a key the link is open, by explicit opt-in only.
+        self.signer = signing.enable(self.sock.mav, proc.link_key(PROG, args, self.scn), signing.DRONE_LINK_ID,
+                                     accept_unsigned=UNSIGNED_OK.__contains__)
+        if args.realtime and not math.isfinite(args.speedup):
+            raise proc.InputError("--realtime needs a finite --speedup (the wall clock paces the world)")
+        self.vehicle = Vehicle(self.world, self.frame, lockstep=not args.realtime, keyed=self.signer is not None)
+        self.vehicle.add_client(self.gcs, 0.0)   # the ground-station port gets the default streams
         self.setpoints_accepted = 0
         self.setpoint_requests = 0
         self.bus = Bus(open_client(args.zenoh), run_name)
@@ -146,13 +165,11 @@ class Drone:
         self.busy = proc.BusyClock()
         self.telemetry = proc.Every(TELEMETRY_PERIOD)
         self.status = proc.Every(STATUS_PERIOD)
-        self.hb = wire.heartbeat(M.MAV_TYPE_OCTOROTOR, M.MAV_AUTOPILOT_GENERIC)
-        g = self.scn.drone.gps.noise_cov
-        self.h_acc_mm = int(round(1000 * math.sqrt(0.5 * (g[0, 0] + g[1, 1]))))
-        self.v_acc_mm = int(round(1000 * math.sqrt(g[2, 2])))
+        self.h_acc_mm, self.v_acc_mm = self.vehicle.h_acc_mm, self.vehicle.v_acc_mm
         self.n_text = 0
         self.was_failsafe = False
         self._waited = 0.0   # wall s spent blocked on the aircraft and the guidance service (not busy)
+        self.slipped = 0.0   # free-running: wall s the clock slipped behind the wall clock
 
     # --- messages in -------------------------------------------------------------------------------
 
@@ -160,11 +177,11 @@ class Drone:
         """Learn the guidance service's address; keep a setpoint for an asked tick; return u if msg is
         the setpoint for tick ``want_ms``."""
         kind = msg.get_type()
-        if kind == "HEARTBEAT":
-            if wire.sender(msg) == (wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID):
-                self.guidance = addr
-            return None
-        if kind != "SET_POSITION_TARGET_LOCAL_NED":
+        ours = wire.sender(msg) == (wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID)
+        if kind == "HEARTBEAT" and ours and (self.signer is None or msg.get_signed()):
+            self.guidance = addr   # a restarted guidance service comes from a new port; forged ones do not move it
+        if kind != "SET_POSITION_TARGET_LOCAL_NED" or self.args.realtime:
+            self._to_vehicle(msg, addr, lockstep_guidance=ours and not self.args.realtime)
             return None
         try:
             t_cmd, u = wire.decode_setpoint(msg)
@@ -213,41 +230,66 @@ class Drone:
                                                "flying on, failsafe after 0.5 s")
         return None
 
+    def _to_vehicle(self, msg, addr, lockstep_guidance: bool = False) -> None:
+        replies, kind = self.vehicle.handle(msg, self.world.t, addr, lockstep_guidance)
+        peer = "gcs" if addr == self.gcs else "guidance"
+        if kind is not None:
+            self.sock.reject(kind, "guidance")   # counted where it was received
+        elif msg.get_type().startswith("SET_POSITION_TARGET"):
+            self.setpoints_accepted += 1
+        if replies:
+            self.sock.send_all(replies, addr, peer)
+        self._vehicle_texts()
+
+    def _vehicle_texts(self) -> None:
+        while self.vehicle.text:
+            severity, text = self.vehicle.text.pop(0)
+            self._event(self.world.t, "vehicle", text, severity)
+
     def wait_for_guidance(self) -> None:
-        deadline = time.perf_counter() + self.args.startup_timeout
+        wait = self.args.startup_timeout if self.args.offboard_wait is None else self.args.offboard_wait
+        deadline = time.perf_counter() + wait
+        next_hb = 0.0
         while self.guidance is None and time.perf_counter() < deadline:
-            for msg, addr in self.sock.recv(0.2):
+            if time.perf_counter() >= next_hb:   # ground stations see the vehicle before its clock starts
+                self.sock.send(self.vehicle.heartbeat(), self.gcs, "gcs")
+                next_hb = time.perf_counter() + 1.0
+            for msg, addr in self.sock.recv(min(0.2, max(0.0, deadline - time.perf_counter()))):
                 self._handle(msg, addr, None)
+                if self.args.realtime and msg.get_type() == "HEARTBEAT" and addr != self.gcs:
+                    self.guidance = self.guidance or addr   # free-running: any offboard client will do
 
     # --- messages out ------------------------------------------------------------------------------
 
     def _to_all(self, msgs) -> None:
-        self.sock.send_all(msgs, self.guidance, "guidance")
+        sent = {self.gcs}
         self.sock.send_all(msgs, self.gcs, "gcs")
+        for addr in [self.guidance, *self.vehicle.clients]:
+            if addr is not None and addr not in sent:
+                sent.add(addr)
+                self.sock.send_all(msgs, addr, "guidance")
 
     def _event(self, t: float, name: str, text: str, severity: int = M.MAV_SEVERITY_INFO, **extra) -> None:
         self.n_text += 1
         self._to_all(wire.statustexts(severity, text, self.n_text))
         self.bus.put("events", {"t": t, "source": "drone", "name": name, "text": text, **extra})
 
-    def _telemetry(self, t: float, publish: bool, gcs: list) -> None:
+    def _telemetry(self, t: float, publish: bool, fix_msg) -> None:
         w = self.world
         if self.status.due(t):
-            # The battery state goes to the guidance service every second, not only at the event:
-            # on a lossy link one lost datagram must not cost the landing.
-            self.sock.send_all([self.hb, wire.battery_status(w.battery(), self.t_battery_low is not None)],
-                               self.guidance, "guidance")
-            pct = w.battery()
-            gcs += [self.hb, wire.sys_status(pct), wire.battery_status(pct, self.t_battery_low is not None)]
+            if not self.args.realtime and self.guidance not in self.vehicle.clients:
+                # The battery state goes to the lockstep's guidance service every second, not only at
+                # the event: on a lossy link one lost datagram must not cost the landing.
+                self.sock.send_all([self.vehicle.heartbeat(),
+                                    wire.battery_status(w.battery(), self.t_battery_low is not None)],
+                                   self.guidance, "guidance")
             self.bus.put("counters/drone", {"t": t, "links": self.sock.stats()})   # 1 Hz, with the heartbeat
         if publish:
             x = w.x
-            psi = math.atan2(x[4], x[3]) if math.hypot(x[3], x[4]) > 0.1 else 0.0
-            gcs += [wire.global_position(self.frame, t, x[:3], x[3:], psi), wire.local_position(t, x),
-                    wire.attitude(t, psi)]
             self.bus.put("truth/drone", {"t": t, "position": x[:3], "velocity": x[3:], "u": w.effective_command(),
-                                         "failsafe": w.failsafe, "battery": w.battery()})
-        self.sock.send_all(gcs, self.gcs, "gcs")
+                                         "failsafe": w.failsafe, "battery": w.battery(), "mode": self.vehicle.mode})
+        for addr, msgs in self.vehicle.streams_due(t, fix_msg):
+            self.sock.send_all(msgs, addr, "gcs" if addr == self.gcs else "guidance")
         if w.failsafe and not self.was_failsafe:
             self._event(t, "failsafe", "command lost: braking to hover", M.MAV_SEVERITY_WARNING)
         self.was_failsafe = w.failsafe
@@ -261,7 +303,7 @@ class Drone:
         publish = self.telemetry.due(t)
         if aircraft_due or publish:
             self.bus.put("clock", {"t": t, "tick": k})
-        if aircraft_due:
+        if aircraft_due and not (self.args.realtime and k > 0):   # free-running: only the first tick waits
             timeout = self.args.startup_timeout if k == 0 else self.args.command_timeout
             if self.aircraft_lost:
                 timeout = min(LOST_ACK_WAIT, timeout)   # a short look each time, so a returning aircraft is found
@@ -280,12 +322,12 @@ class Drone:
             self._to_all([wire.battery_status(w.battery(), True)])
             self._event(t, "battery_low", f"battery low ({w.battery():.0f}%): landing", M.MAV_SEVERITY_WARNING)
         fix = w.gps_fix()
-        inputs = []
-        gcs = []
-        if fix is not None:
-            gps = wire.gps_raw(self.frame, t, fix, self.h_acc_mm, self.v_acc_mm)
-            inputs.append(gps)
-            gcs.append(gps)
+        gps = None if fix is None else wire.gps_raw(self.frame, t, fix, self.h_acc_mm, self.v_acc_mm)
+        if self.args.realtime:
+            self._telemetry(t, publish, gps)
+            self._serve_until(self.wall0 + (t + w.control_dt) / self.args.speedup)
+            return self._fly(t, None)
+        inputs = [] if gps is None else [gps]
         ms = wire.time_ms(t)
         if inputs or self.t_battery_low == t or not self.ahead.covers(ms):
             # One request for this tick and every following one without input (roost.lockstep).
@@ -294,7 +336,7 @@ class Drone:
             self.ahead.ask(ticks)
             self.setpoint_requests += 1
             self.sock.send_all(inputs + [wire.tick_marker_ms(m) for m in ticks], self.guidance, "guidance")
-        self._telemetry(t, publish, gcs)   # while the guidance service thinks
+        self._telemetry(t, publish, gps)   # while the guidance service thinks
         u = self.ahead.get(ms)
         if u is None:
             w0 = time.perf_counter()
@@ -303,19 +345,36 @@ class Drone:
         self.ahead.flown(ms)
         if u is not None:
             self.setpoints_accepted += 1
-            w.command(u, t)
-        return w.advance()
+        return self._fly(t, u)
+
+    def _fly(self, t: float, u) -> object:
+        cmd = self.vehicle.control(t, u)   # the lockstep's setpoint in OFFBOARD, else the vehicle's own
+        self._vehicle_texts()
+        if cmd is not None:
+            self.world.command(*cmd)
+        return self.world.advance()
+
+    def _serve_until(self, deadline: float) -> None:
+        """Free-running: answer whatever arrives until this tick's wall deadline."""
+        while True:
+            left = deadline - time.perf_counter()
+            for msg, addr in (self.sock.recv(left) if left > 0 else self.sock.drain()):
+                self._handle(msg, addr, None)
+            if left <= 0:
+                return
 
     def run(self) -> int:
         self.wait_for_guidance()
-        if self.guidance is None:
+        if self.guidance is None and not self.args.realtime:
             self._event(0.0, "guidance_timeout", "no guidance service heartbeat at start: flying without it")
             self.guidance_lost = True
         speedup = self.args.speedup
-        wall0 = time.perf_counter()
+        wall0 = self.wall0 = time.perf_counter()
         k = 0
         verdict = None
         while verdict is None:
+            if k == 1:
+                wall0 = self.wall0 = time.perf_counter() - self.world.t / speedup   # after the aircraft's first ack
             w0 = time.perf_counter()
             waited0 = self._waited
             verdict = self.tick(k)
@@ -326,11 +385,20 @@ class Drone:
                 lag = wall0 + self.world.t / speedup - time.perf_counter()
                 if lag > 0:
                     time.sleep(lag)
-        self.finish(verdict, time.perf_counter() - wall0)
+                elif self.args.realtime and lag < -MAX_BEHIND:
+                    # Descheduled (a loaded machine): slip the clock rather than race to catch up, or
+                    # the world would fly seconds of sim time in milliseconds without any input.
+                    self.slipped += -lag
+                    wall0 = self.wall0 = time.perf_counter() - self.world.t / speedup
+        self.finish(verdict, time.perf_counter() - wall0 + self.slipped)
         return 0
 
     def finish(self, verdict, wall: float) -> None:
         v = verdict.as_dict()
+        self.vehicle.on_verdict(verdict.outcome == LANDED)
+        for _ in range(3):   # landed, disarmed: said a few times, the process is about to go
+            self._to_all([self.vehicle.heartbeat(), self.vehicle.extended_sys_state()])
+            time.sleep(0.05)
         text = verdict.outcome.upper()
         if verdict.miss_distance is not None:
             text += f": miss {verdict.miss_distance:.2f} m at {verdict.relative_speed:.2f} m/s, t={verdict.t:.2f} s"
@@ -342,6 +410,8 @@ class Drone:
         self.bus.put("stats/drone", {"t": verdict.t, "links": self.sock.stats(), "t_battery_low": self.t_battery_low,
                                      "setpoints_accepted": self.setpoints_accepted, "signed": self.signer is not None,
                                      "setpoint_requests": self.setpoint_requests,
+                                     "denied_unsigned": dict(self.vehicle.denied), "realtime": self.args.realtime,
+                                     "clock_slipped": self.slipped,
                                      "verdict": v, "sim_time": self.world.t, "run_wall_time": wall,
                                      **self.busy.as_dict()})
 

@@ -73,6 +73,12 @@ class DroneWorld:
         self.failsafe = False
         self.verdict: Verdict | None = None
         self.battery_low_sent = False
+        # What the vehicle's parameters set (sitl.vehicle.params); the defaults are the constants above.
+        self.command_hold = COMMAND_HOLD
+        self.brake_gain = BRAKE_GAIN
+        self.failsafe_climb = FAILSAFE_CLIMB
+        self.failsafe_climb_time = FAILSAFE_CLIMB_TIME
+        self.accel_limit = d.accel_limit
 
     # --- sensors -----------------------------------------------------------------------------------
 
@@ -112,15 +118,15 @@ class DroneWorld:
 
     def effective_command(self) -> np.ndarray:
         """The acceleration the vehicle flies: the last setpoint, or the failsafe (climb clear, then brake to hover)."""
-        limit = self.scn.drone.accel_limit
-        if self.t_command is None or self.t - self.t_command > COMMAND_HOLD:
+        limit = self.accel_limit
+        if self.t_command is None or self.t - self.t_command > self.command_hold:
             self.failsafe = self.t_command is not None
-            u = -BRAKE_GAIN * self.x[3:] + self.model.drag * self.x[3:]
-            if self.failsafe and self.t - self.t_command - COMMAND_HOLD < FAILSAFE_CLIMB_TIME:
+            u = -self.brake_gain * self.x[3:] + self.model.drag * self.x[3:]
+            if self.failsafe and self.t - self.t_command - self.command_hold < self.failsafe_climb_time:
                 # Climb clear first, keeping the horizontal velocity: braking right above the pad of a
                 # 24 m/s aircraft would slam the drone into it sideways before a sink is stopped.
                 u[:2] = self.model.drag * self.x[3:5]
-                u[2] = -BRAKE_GAIN * (self.x[5] - FAILSAFE_CLIMB) + self.model.drag * self.x[5]
+                u[2] = -self.brake_gain * (self.x[5] - self.failsafe_climb) + self.model.drag * self.x[5]
         else:
             u = self.u_last
         n = float(np.linalg.norm(u))

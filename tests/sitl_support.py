@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import signal
 import subprocess
 import threading
@@ -25,7 +26,8 @@ def free_env(run: str | None = None) -> dict:
                ROOST_GUIDANCE_UDP=f"127.0.0.1:{udp.free_port()}",
                ROOST_DRONE_UDP=f"127.0.0.1:{udp.free_port()}",
                ROOST_GCS_UDP=f"127.0.0.1:{udp.free_port()}",
-               ROOST_RUN=run or f"test-{uuid.uuid4().hex[:10]}")
+               ROOST_RUN=run or f"test-{uuid.uuid4().hex[:10]}",
+               ROOST_SIGNING_KEY=secrets.token_hex(32))   # the drone link is signed, as under roost up
     return env
 
 

@@ -14,7 +14,7 @@ def test_the_guidance_service_subscribes_to_no_truth_key():
         args = service.build_parser().parse_args([
             str(SCENARIOS / "scenario1.yaml"), "--run", "brain", "--zenoh", endpoint,
             "--guidance-udp", f"127.0.0.1:{udp.free_port()}", "--drone-udp", f"127.0.0.1:{udp.free_port()}",
-            "--gcs-udp", f"127.0.0.1:{udp.free_port()}"])
+            "--gcs-udp", f"127.0.0.1:{udp.free_port()}", "--insecure"])
         svc = service.Service(args)
         try:
             subs = svc.bus.subscriptions
