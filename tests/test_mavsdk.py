@@ -92,7 +92,7 @@ def test_mavsdk_follows_a_guided_landing_and_commands_the_drone(tmp_path, reques
     # HOLD until the guidance service streams setpoints and switches, then OFFBOARD to the touchdown
     first_offboard = modes.index(FlightMode.OFFBOARD)
     assert FlightMode.HOLD in modes[:first_offboard], modes[:first_offboard + 1]
-    flying = [x for x in samples if x["in_air"]]
+    flying = [x for x in samples if x["in_air"] and x["mode"] != FlightMode.UNKNOWN]   # once a heartbeat is in
     assert flying and all(x["armed"] and x["landed"] == LandedState.IN_AIR for x in flying)
     last = samples[-1]
     assert last["landed"] == LandedState.ON_GROUND and not last["in_air"] and not last["armed"]
