@@ -301,7 +301,9 @@ def select(t, Y, sigma, models=loiter.NAMES) -> Selection:
         except EstimationError as exc:
             failed[name] = str(exc)
     if not fits:
-        raise EstimationError("; ".join(f"{k}: {v}" for k, v in failed.items()))
+        reasons = set(failed.values())
+        raise EstimationError(reasons.pop() if len(reasons) == 1 else
+                              "no loiter model fits: " + "; ".join(f"{k}: {v}" for k, v in failed.items()))
     chosen = min(fits, key=lambda k: fits[k].bic)
     return Selection(fits, failed, chosen)
 

@@ -118,14 +118,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, metavar="FILE.csv")
     p.add_argument("--seed", type=int, help="override the scenario's seed")
 
-    p = sub.add_parser("estimate", help="estimate the circle q and its covariance from history CSVs")
+    p = sub.add_parser("estimate", help="estimate the aircraft's loiter and its covariance from history CSVs")
     p.add_argument("files", nargs="+", metavar="FILE.csv")
-    p.add_argument("--noise-std", required=True, metavar="SX,SY,SZ,SPSI")
+    p.add_argument("--noise-std", required=True, metavar="SX,SY,SZ,SPSI[,SVX,SVY,SVZ]",
+                   help="noise std of the broadcast channels; the velocity's only with vx,vy,vz columns")
+    p.add_argument("--model", choices=("auto", "circle", "drift", "orbit"), default="auto",
+                   help="loiter model (default auto: fit all, keep the smallest BIC; docs/wind.md)")
+    p.add_argument("--at", metavar="T[,T...]", help="also predict the position and its covariance at these times (s)")
     p.add_argument("--json", action="store_true")
 
     p = sub.add_parser("montecarlo", help="the estimator over N fresh histories against the CRLB")
     p.add_argument("scenario")
     p.add_argument("--runs", type=_positive_int, default=1000)
+    p.add_argument("--model", choices=("circle", "drift", "orbit"),
+                   help="the model fitted (default the scenario's aircraft.model)")
+    p.add_argument("--select", action="store_true", help="also count the automatic model choice per history")
     p.add_argument("--json", action="store_true")
     _engine_options(p, jobs_default="1")
 

@@ -10,7 +10,11 @@ covariance. The statistics:
   mean bound is used;
 - var_ratio = std² / crlb_std², bias_sigma = bias / crlb_std;
 - NEES = errᵀ P̂⁻¹ err with each fit's own covariance P̂; its mean over N runs is, if P̂ is right,
-  χ²(6N)/N distributed, whose central 95 % interval is ``nees_interval``.
+  χ²(kN)/N distributed (k parameters), whose central 95 % interval is ``nees_interval``.
+
+The model fitted is the aircraft's own (``aircraft.model``: circle, drift or orbit, the truth then
+q with the mean wind) unless another is asked for; ``select`` also runs the automatic model choice
+(guidance_service.loiter_fit.select) on every history and counts what it chose.
 
 Pure except for the optional ``clock`` used to time the fits.
 """
@@ -24,8 +28,8 @@ from typing import Callable
 import numpy as np
 from scipy import stats
 
-from guidance_service import estimation
-from roost import circle, engine
+from guidance_service import estimation, loiter_fit
+from roost import circle, engine, loiter
 from roost.scenario import Scenario
 from sitl import history
 
@@ -48,13 +52,18 @@ class Summary:
     nees_mean: float
     nees_interval: tuple[float, float]
     failures: int = 0        # histories the estimator rejected (not in the statistics)
+    model: str = "circle"
+    chosen: dict | None = None   # model name -> how often the automatic choice picked it
 
     def as_dict(self) -> dict:
-        return {"runs": self.runs,
+        out = {"runs": self.runs, "model": self.model,
                 "params": {k: {f: float(getattr(p, f)) for f in ParamStats.__dataclass_fields__}
                            for k, p in self.params.items()},
                 "nees_mean": float(self.nees_mean), "nees_interval": [float(x) for x in self.nees_interval],
                 "failures": self.failures}
+        if self.chosen is not None:
+            out["chosen"] = dict(self.chosen)
+        return out
 
 
 def run_seed(seed: int, k: int) -> int:
@@ -74,9 +83,10 @@ def nees_interval(runs: int, level: float = 0.95, dim: int = 6) -> tuple[float, 
     return float(lo), float(hi)
 
 
-def summarize(errors: np.ndarray, covs: np.ndarray, bound: np.ndarray, failures: int = 0) -> Summary:
-    """Statistics of ``errors`` (R, 6) with the fits' covariances ``covs`` (R, 6, 6) against the
-    bound (6, 6)."""
+def summarize(errors: np.ndarray, covs: np.ndarray, bound: np.ndarray, failures: int = 0,
+              model: str = "circle") -> Summary:
+    """Statistics of ``errors`` (R, k) with the fits' covariances ``covs`` (R, k, k) against the
+    bound (k, k) of the loiter ``model``."""
     errors = np.asarray(errors, dtype=float)
     runs = errors.shape[0]
     if runs < 2:
@@ -87,9 +97,9 @@ def summarize(errors: np.ndarray, covs: np.ndarray, bound: np.ndarray, failures:
     nees = np.einsum("ri,ri->r", errors, np.linalg.solve(covs, errors[..., None])[..., 0])
     params = {name: ParamStats(bias=bias[j], std=std[j], crlb_std=crlb_std[j],
                                var_ratio=(std[j] / crlb_std[j]) ** 2, bias_sigma=bias[j] / crlb_std[j])
-              for j, name in enumerate(circle.PARAMS)}
-    return Summary(runs=runs, params=params, nees_mean=float(nees.mean()), nees_interval=nees_interval(runs),
-                   failures=failures)
+              for j, name in enumerate(loiter.get(model).params)}
+    return Summary(runs=runs, params=params, nees_mean=float(nees.mean()),
+                   nees_interval=nees_interval(runs, dim=errors.shape[1]), failures=failures, model=model)
 
 
 @dataclass(frozen=True)
@@ -101,29 +111,68 @@ class RunResult:
     cov: np.ndarray | None            # the fit's own covariance
     bound: np.ndarray | None          # the CRLB at this run's sample times (jittered histories only)
     seconds: float                    # spent in the fit (0.0 without a clock)
+    chosen: str | None = None         # the automatic model choice, when asked for
 
 
-def run_one(scn: Scenario, k: int, clock: Callable[[], float] | None = None) -> RunResult:
+def true_parameters(scn: Scenario, model: str) -> np.ndarray:
+    """The true q of ``model`` for the scenario's aircraft (the loiters fly in the mean wind)."""
+    a = scn.aircraft
+    if a.model not in loiter.NAMES:
+        raise estimation.EstimationError(f"{scn.source}: aircraft.model {a.model} has no loiter parameters "
+                                         f"to compare the estimates with")
+    wind = np.zeros(2) if scn.wind is None or a.model == "circle" else scn.wind.mean[:2]
+    if model == "circle":
+        if wind.any():
+            raise estimation.EstimationError(f"{scn.source}: the circle model has no true parameters for an "
+                                             f"aircraft in wind (fit {a.model})")
+        return a.q
+    return np.r_[a.q, wind]
+
+
+def default_model(scn: Scenario) -> str:
+    return scn.aircraft.model if scn.aircraft.model in loiter.NAMES else "circle"
+
+
+def run_one(scn: Scenario, k: int, clock: Callable[[], float] | None = None, model: str | None = None,
+            select: bool = False) -> RunResult:
     """Run k: draw its history, fit it. A pure function of (scenario, k), bar ``seconds``."""
+    model = model or default_model(scn)
     sigma = scn.history.noise_std.vector
+    q_true = true_parameters(scn, model)
     t, Y = history.measurements(scn, seed=run_seed(scn.seed, k))
     start = clock() if clock else 0.0
     try:
-        f = estimation.fit(t, Y, sigma)
+        f = estimation.fit(t, Y, sigma) if model == "circle" and Y.shape[1] == 4 else \
+            loiter_fit.fit(t, Y, sigma, model)
     except estimation.EstimationError:
         return RunResult(k, None, None, None, clock() - start if clock else 0.0)
     spent = clock() - start if clock else 0.0
+    chosen = None
+    if select:
+        try:
+            chosen = loiter_fit.select(t, Y, sigma).chosen
+        except estimation.EstimationError:
+            chosen = "failed"
     # Only jittered histories have run-dependent sample times; otherwise one bound serves all.
-    bound = estimation.crlb(scn.aircraft.q, t, sigma) if scn.history.jitter > 0 else None
-    return RunResult(k, error(f.q, scn.aircraft.q), f.cov, bound, spent)
+    bound = _bound(model, q_true, t, sigma) if scn.history.jitter > 0 else None
+    return RunResult(k, error(f.q, q_true), f.cov, bound, spent, chosen)
+
+
+def _bound(model: str, q, t, sigma) -> np.ndarray:
+    if model == "circle" and np.size(sigma) == 4:
+        return estimation.crlb(q, t, sigma)
+    return loiter_fit.crlb(model, q, t, sigma)
 
 
 def run(scn: Scenario, runs: int, clock: Callable[[], float] | None = None, *,
-        scheduler: str | None = None, workers: int | None = 1) -> tuple[Summary, float]:
+        scheduler: str | None = None, workers: int | None = 1, model: str | None = None,
+        select: bool = False) -> tuple[Summary, float]:
     """The estimator over ``runs`` fresh histories of ``scn``: (summary, seconds spent in the fits;
     NaN without a ``clock``). ``scheduler``/``workers``: where the runs go (roost.engine); the
     summary is the same wherever they ran."""
-    task = partial(run_one, scn, clock=clock)
+    model = model or default_model(scn)
+    q_true = true_parameters(scn, model)
+    task = partial(run_one, scn, clock=clock, model=model, select=select)
     batch = max(1, min(250, runs // 16))            # fits take milliseconds: many per task
     results = sorted((r for _, r in engine.imap_unordered(task, range(runs), scheduler=scheduler,
                                                           workers=workers, batch=batch)),
@@ -135,7 +184,14 @@ def run(scn: Scenario, runs: int, clock: Callable[[], float] | None = None, *,
         bound = np.mean([r.bound for r in fitted], axis=0)
     else:
         t, _ = history.measurements(scn, seed=run_seed(scn.seed, fitted[0].k))
-        bound = estimation.crlb(scn.aircraft.q, t, scn.history.noise_std.vector)
+        bound = _bound(model, q_true, t, scn.history.noise_std.vector)
     summary = summarize(np.array([r.error for r in fitted]), np.array([r.cov for r in fitted]), bound,
-                        len(results) - len(fitted))
+                        len(results) - len(fitted), model)
+    if select:
+        counts: dict[str, int] = {}
+        for r in results:
+            if r.chosen is not None:
+                counts[r.chosen] = counts.get(r.chosen, 0) + 1
+        from dataclasses import replace
+        summary = replace(summary, chosen=counts)
     return summary, (sum(r.seconds for r in results) if clock else float("nan"))
