@@ -23,11 +23,13 @@ Initialisation, from the circle's (heading regression + Hyper circle fit), no ha
 Each wind model is also started from the circle with no wind, and the better converged fit kept.
 
 :func:`select` fits every model and keeps the one with the smallest Bayesian information criterion,
-BIC = χ² + k ln n (k parameters, n scalar measurements). The models are nested (no wind: the
-circle), so in calm air a wind model lowers χ² by about a χ²₂ variable: with n = 200 the penalty of
-its two extra parameters, 2 ln n = 10.6, is exceeded with probability e^{−5.3} ≈ 0.5 %, while a
-wind of a few m/s lowers χ² by thousands. AIC's penalty (4) would pick a wind model in 13.5 % of
-calm histories.
+BIC = χ² + k ln n (k parameters, n scalar measurements), but takes a richer model over the simplest
+(the circle) only on very strong evidence: a BIC lower by more than ``EVIDENCE`` = 10 (Kass &
+Raftery 1995, "Bayes factors", their scale for 2 ln B). The models are nested (no wind: the circle),
+so in calm air a wind model lowers χ² by about a χ²₂ variable; with n = 200 it must lower it by
+2 ln n + 10 = 20.6, which happens with probability e^{−10.3} ≈ 3·10⁻⁵, while a wind of 3 m/s lowers
+it by thousands. Plain BIC (a margin of 0) picks a wind model in about 1 % of calm histories, and each
+such pick doubles the prediction's σ for nothing; AIC's penalty would do it in 13.5 %.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ from guidance_service.estimation import EstimationError, _check_turn, _gauss_new
 from roost import circle, loiter
 
 CRITERION = "BIC"
+EVIDENCE = 10.0     # a richer model needs a BIC this much lower: "very strong" evidence (Kass & Raftery 1995)
 
 
 @dataclass(frozen=True)
@@ -305,6 +308,9 @@ def select(t, Y, sigma, models=loiter.NAMES) -> Selection:
         raise EstimationError(reasons.pop() if len(reasons) == 1 else
                               "no loiter model fits: " + "; ".join(f"{k}: {v}" for k, v in failed.items()))
     chosen = min(fits, key=lambda k: fits[k].bic)
+    simplest = min(fits, key=lambda k: len(fits[k].q))
+    if fits[chosen].bic > fits[simplest].bic - EVIDENCE:
+        chosen = simplest
     return Selection(fits, failed, chosen)
 
 

@@ -395,7 +395,7 @@ def parse(raw: Any, source: str = "<memory>") -> Scenario:
     if aircraft.model == "orbit" and wind is not None:
         w = float(np.hypot(*wind.mean[:2]))
         if not aircraft.speed > w:
-            r.fail("aircraft.speed", f"must be above the mean wind speed ({w:g} m/s) for model orbit "
+            r.fail("aircraft.speed", f"must be above the mean wind speed ({w:.3g} m/s) for model orbit "
                                      f"(the aircraft must make headway at every course), got {aircraft.speed:g}")
     if "jsbsim" in a and aircraft.model != "jsbsim":
         r.fail("aircraft.jsbsim", f"only with aircraft.model jsbsim, got model {aircraft.model!r}")

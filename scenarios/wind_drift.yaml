@@ -29,7 +29,7 @@ drone:
   accel_noise_density: 0.05     # m/s²/√Hz per axis
   gps: {rate_hz: 10.0, noise_cov: [[1, 0, 0], [0, 1, 0], [0, 0, 0.8]]}   # R_ε, m²
 wind:                           # the air mass of the whole scenario, seed frame, m/s
-  mean: [-4.2426, 4.2426, 0.0]  # 6 m/s blowing towards the south-east (from the north-west)
+  mean: [-4.242641, 4.242641, 0.0]  # 6 m/s blowing towards the south-east (from the north-west)
   gust_std: [1.0, 1.0, 0.3]     # m/s per axis: Gauss-Markov gusts on the drone
   gust_tau: 3.0                 # s
 mission:

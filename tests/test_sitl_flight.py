@@ -143,8 +143,8 @@ def test_a_bad_endpoint_in_the_environment_is_exit_2_naming_it(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["scenario2", "scenario3"])
-def test_scenarios_2_and_3_land_as_in_process(name, tmp_path):
+@pytest.mark.parametrize("name", ["scenario2", "scenario3", "wind_orbit"])
+def test_scenarios_land_as_in_process(name, tmp_path):
     scn = scenario.load(SCENARIOS / f"{name}.yaml")
     with RoostUp(tmp_path, SCENARIOS / f"{name}.yaml") as up:
         rc, out, err = up.wait()
