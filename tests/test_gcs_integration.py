@@ -28,7 +28,7 @@ from tests.conftest import SCENARIOS, roost_cmd
 from tests.sitl_support import RoostUp, free_env
 
 pytestmark = pytest.mark.timeout(150)
-SPEEDUP = 25
+SPEEDUP = 15            # the monitor's window (ATTACH_AT + MONITOR_FOR wall s, and its start-up) must end before the verdict
 ATTACH_AT = 40.0        # sim s
 MONITOR_FOR = 4.0       # wall s
 
@@ -104,7 +104,12 @@ def flight(tmp_path_factory):
             run_dir = up.run_dir
     finally:
         if mavproxy is not None:
-            time.sleep(0.5)          # its last packets into its log
+            # Its last packets into its log: on a loaded machine MAVProxy (one Python thread) may still
+            # be working through the feed when the run ends, so wait for the verdict it must print.
+            deadline = time.monotonic() + 20
+            while not any("AP: LANDED" in line for line in mp_out) and time.monotonic() < deadline:
+                time.sleep(0.1)
+            time.sleep(0.5)
             mavproxy.terminate()
             try:
                 mavproxy.wait(10)
