@@ -26,8 +26,9 @@ from matplotlib.patches import Circle, Ellipse  # noqa: E402
 from gcs.rundir import Run, load_run  # noqa: E402
 from guidance_service import estimation  # noqa: E402
 from guidance_service.error_analysis import prediction_covariance  # noqa: E402
-from roost import circle  # noqa: E402
+from roost import circle, loiter  # noqa: E402
 from roost.errors import InputError  # noqa: E402
+from sitl import aircraft_path  # noqa: E402
 
 _META = {"Software": None}
 BAND_SIGMA = 3.0
@@ -49,21 +50,22 @@ class Tracks:
     events: dict             # name → first sim time
 
 
-def _pad(q, t, offset: float) -> np.ndarray:
-    pos, vel, _ = circle.kinematics(q, t)
+def _pad(q, t, offset: float, model: str = "circle") -> np.ndarray:
+    pos, vel, _ = loiter.get(model).kinematics(q, t)
     return np.hstack([pos + [0.0, 0.0, offset], vel])
 
 
-def estimates(run: Run) -> list[tuple[float, np.ndarray, np.ndarray]]:
-    """(t, q̂, P_q) of each estimate the guidance service published, in time order."""
+def estimates(run: Run) -> list[tuple[float, np.ndarray, np.ndarray, str]]:
+    """(t, q̂, P_q, loiter model) of each estimate the guidance service published, in time order."""
     out = []
     for p in sorted(run.telemetry.get("guidance/estimate", []), key=lambda p: p.get("t") or 0.0):
         try:
-            q = np.array([float(p["q"][k]) for k in circle.PARAMS])
-            P = np.asarray(p["cov"], float).reshape(6, 6)
+            model = loiter.get(p.get("model", "circle"))
+            q = np.array([float(p["q"][k]) for k in model.params])
+            P = np.asarray(p["cov"], float).reshape(model.size, model.size)
         except (KeyError, TypeError, ValueError):
             continue
-        out.append((float(p["t"]), q, P))
+        out.append((float(p["t"]), q, P, model.name))
     return out
 
 
@@ -80,23 +82,24 @@ def tracks(run: Run) -> Tracks:
         if j is not None:
             xhat[i], sigma[i] = nav["x"][j], nav["sigma"][j]
     offset = run.scenario.aircraft.pad_offset
-    pad = _pad(run.scenario.aircraft.q, t, offset)
+    pos, vel, _ = aircraft_path.from_scenario(run.scenario).kinematics(t)
+    pad = np.hstack([pos + [0.0, 0.0, offset], vel])
     pad_pred = np.full_like(pad, np.nan)
-    for t_e, q, _P in estimates(run):
+    for t_e, q, _P, model in estimates(run):
         m = t >= t_e
         if m.any():
-            pad_pred[m] = _pad(q, t[m], offset)
+            pad_pred[m] = _pad(q, t[m], offset, model)
     events: dict = {}
     for e in run.events():
         events.setdefault(e.get("name"), e.get("t"))
     return Tracks(t, x, xhat, sigma, pad, pad_pred, events)
 
 
-def band(q, P_q, t, k: float = BAND_SIGMA) -> list[tuple[np.ndarray, float, float, float]]:
+def band(q, P_q, t, k: float = BAND_SIGMA, model: str = "circle") -> list[tuple[np.ndarray, float, float, float]]:
     """Horizontal k-σ ellipses of the predicted aircraft position at times t, in plot axes (east, north):
     (centre, width, height, angle in degrees) for matplotlib's Ellipse."""
-    pos = circle.position(q, t)
-    covs = prediction_covariance(q, P_q, t)
+    pos = loiter.get(model).kinematics(q, t)[0]
+    covs = prediction_covariance(q, P_q, t, model)
     out = []
     for p, C in zip(pos, covs):
         H = C[np.ix_([1, 0], [1, 0])]            # (east, north) block
@@ -115,7 +118,7 @@ def convergence(run: Run, min_samples: int = 6) -> dict:
     ks, qs, ss = [], [], []
     for k in range(min_samples, len(t) + 1):
         try:
-            f = estimation.fit(t[:k], Y[:k], sigma)
+            f = estimation.fit(t[:k], Y[:k, :4], sigma[:4])
         except estimation.EstimationError:
             continue
         ks.append(k)
@@ -151,13 +154,13 @@ def fig_paths(run: Run, tr: Tracks, path: Path) -> Path:
             ax.plot(run.history_y[:, 1], run.history_y[:, 0], ".", color="C1", ms=4, label="received history")
         ax.plot(tr.x[:, 1], tr.x[:, 0], "-", color="C3", lw=1.4, label="drone (truth)")
     if est:
-        _t, q, P = est[-1]
+        _t, q, P, model = est[-1]
         t0 = float(run.history_t[-1]) if len(run.history_t) else _t
         tp = np.linspace(t0, t_end, 200)
-        pp = circle.position(q, tp)
+        pp = loiter.get(model).kinematics(q, tp)[0]
         for ax in (a, b):
             ax.plot(pp[:, 1], pp[:, 0], "--", color="C2", lw=1.2, label="predicted path (q̂)")
-        for c, w, h, ang in band(q, P, np.linspace(t0, t_end, 120)):
+        for c, w, h, ang in band(q, P, np.linspace(t0, t_end, 120), model=model):
             b.add_patch(Ellipse(c, w, h, angle=ang, color="C2", alpha=0.08, lw=0))
         b.plot([], [], color="C2", alpha=0.3, lw=6, label=f"predicted {BAND_SIGMA:.0f}σ band (G P_q Gᵀ)")
     td = np.array([tr.x[-1, 1], tr.x[-1, 0]])
@@ -244,7 +247,7 @@ def fig_estimate(run: Run, conv: dict, path: Path) -> Path:
             ax.fill_between(conv["k"], -s, s, color="C0", alpha=0.25, lw=0, label="±1σ")
             ax.plot(conv["k"], err, ".-", color="C0", ms=3, lw=0.8, label="q̂_k − q")
         if est:
-            _t, q, P = est[-1]
+            _t, q, P, _model = est[-1]
             e = q[i] - q_true[i]
             e = circle.wrap_angle(e) if i == 3 else e
             ax.errorbar([len(run.history_t)], [e], yerr=[np.sqrt(P[i, i])], fmt="*", color="C3", ms=9,

@@ -100,7 +100,8 @@ def received_history(path: Path, scn: Scenario) -> tuple[np.ndarray, np.ndarray]
                 continue
             samples.setdefault(int(round(t * 1000)), y)
     keys = sorted(samples)
-    return np.array(keys, float) / 1000.0, np.array([samples[k] for k in keys]).reshape(-1, 4)
+    n = scn.history.noise_std.vector.size       # [x, y, z, ψ], and the velocity when it is broadcast
+    return np.array(keys, float) / 1000.0, np.array([samples[k][:n] for k in keys]).reshape(-1, n)
 
 
 def load_run(path: str | Path) -> Run:
