@@ -37,6 +37,9 @@ from roost.udp import MavSocket
 
 PROG = "roost-guidance"
 PUBLISH_PERIOD = 0.1       # s of sim time: guidance/nav and guidance/plan
+KEEPALIVE_PERIOD = 0.05    # s of wall time: free-running, the last setpoint is repeated this often...
+KEEPALIVE_FOR = 1.0        # ...for at most this long after the last fresh one (a hung loop still trips the failsafe)
+KEEPALIVE_LINK_ID = 3      # its own signing stream (roost.signing link ids 0-2 are taken)
 HELLO_PERIOD = 0.2         # s of wall time between heartbeats until the drone answers
 M = wire.mavlink
 
@@ -207,10 +210,35 @@ class Service:
             self.core.on_landed(self.t_verdict)
         return 0
 
+    def _keepalive(self, stop: threading.Event) -> None:
+        """Free-running: repeat the last setpoint while a long tick computes (the rendezvous plan takes
+        hundreds of ms of wall time), as MAVSDK's offboard plugin streams its last setpoint: the vehicle
+        must not take a busy guidance service for a lost one."""
+        sock = MavSocket(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID, peer="drone")
+        if self.signer is not None:
+            signing.enable(sock.mav, self.signer.key, KEEPALIVE_LINK_ID)
+        try:
+            while not stop.wait(KEEPALIVE_PERIOD):
+                sp, fresh = self.setpoint, self._fresh
+                if sp is not None and KEEPALIVE_PERIOD <= time.perf_counter() - fresh <= KEEPALIVE_FOR:
+                    sock.send(sp, self.drone_addr)
+                    self.keepalives += 1
+        finally:
+            sock.close()
+
     def _run_offboard(self) -> int:
         """No tick markers: discover the vehicle, arm it, stream setpoints, switch it to offboard, and
         run the core at each control tick of the vehicle's time (guidance_service.offboard)."""
         link = self.link
+        stop = threading.Event()
+        self._fresh, self.keepalives = -math.inf, 0
+        threading.Thread(target=self._keepalive, args=(stop,), daemon=True).start()
+        try:
+            return self._offboard_loop(link)
+        finally:
+            stop.set()
+
+    def _offboard_loop(self, link) -> int:
         next_hello = 0.0
         while not self.verdict.is_set():
             now = time.perf_counter()
@@ -226,6 +254,7 @@ class Service:
                 self._from_drone(msg)
                 if t is not None and t > self.t:
                     self._tick(t)
+                    self._fresh = time.perf_counter()
                     link.sent_setpoint(t)
                     next_hello = math.inf   # heartbeats now go at 1 Hz of the vehicle's time (_publish)
         if self.t_verdict is not None:
@@ -240,6 +269,7 @@ class Service:
                 "estimate": c.fit.as_dict() if c.fit is not None else None,
                 "history_check": c.history_check.as_dict() if c.history_check is not None else None,
                 "rejected_samples": c.rejected_samples, "setpoint_repeats": self.repeats,
+                "keepalive_setpoints": getattr(self, "keepalives", 0),
                 "signed": self.signer is not None, "fleet_signed": self.fleet is not None, **self.busy.as_dict()}
 
     def close(self) -> None:
