@@ -169,7 +169,9 @@ class GuidanceCore:
             if self.fit is not None:
                 plan = self.lander.start_landing(t, self.kf.x, self.fit)
                 td = self.lander.planned_touchdown
-                self.predicted_sigma = predicted_miss_sigma(self.fit.q, self.fit.cov, td, self.fit.model)
+                # an unexplained misfit (χ² far beyond its dof) widens the prediction by its Birge ratio
+                self.predicted_sigma = predicted_miss_sigma(self.fit.q, self.fit.cov, td, self.fit.model) * \
+                    math.sqrt(self.fit.misfit)
                 self._event(t, "landing", f"rendezvous planned: T={plan.horizon:.1f} s, touchdown at "
                                           f"t={td:.1f} s, predicted miss sigma {self.predicted_sigma:.2f} m")
         elif self.fit is not None and self.lander.path is not None and self.lander.path is not self.fit:
@@ -247,6 +249,8 @@ class GuidanceCore:
                 f"v={f.q[4]:.2f}+-{s[4]:.2f} m/s")
         if f.q.size == 8:
             text += f", wind=({f.q[6]:.2f}, {f.q[7]:.2f})+-({s[6]:.2f}, {s[7]:.2f}) m/s"
+        if f.misfit > 1.0:
+            text += f"; chi2/dof {f.chi2 / f.dof:.1f}: the model does not explain the history, sigma widened"
         if self.selection is not None:
             text += " (" + ", ".join(f"{k} chi2={v.chi2:.0f}" for k, v in self.selection.fits.items()) + \
                 f"; {loiter_fit.CRITERION} chose {f.model})"

@@ -45,6 +45,19 @@ from roost import circle, loiter
 
 CRITERION = "BIC"
 EVIDENCE = 10.0     # a richer model needs a BIC this much lower: "very strong" evidence (Kass & Raftery 1995)
+MISFIT_Z = 3.09     # χ² beyond its 99.9 % point (this many σ of the normal): the model does not explain the data
+
+
+def misfit_scale(chi2: float, dof: int) -> float:
+    """χ²/dof if χ² is beyond its 99.9 % quantile (Wilson–Hilferty), else 1.
+
+    A fit whose residuals its model does not explain (a real aircraft shaken by turbulence, an
+    aircraft none of the models describes) has a covariance that is too small; scaling it by χ²/dof
+    (the Birge ratio squared) is the usual first-order remedy. A correct model exceeds the threshold
+    in 0.1 % of histories, so calm-air and kinematic-loiter predictions keep their σ."""
+    k = 2.0 / (9.0 * dof)
+    limit = dof * (1.0 - k + MISFIT_Z * math.sqrt(k)) ** 3
+    return chi2 / dof if chi2 > limit else 1.0
 
 
 @dataclass(frozen=True)
@@ -69,6 +82,11 @@ class LoiterFit:
     @property
     def params(self) -> tuple[str, ...]:
         return loiter.get(self.model).params
+
+    @property
+    def misfit(self) -> float:
+        """The covariance's inflation for an unexplained misfit (:func:`misfit_scale`), ≥ 1."""
+        return misfit_scale(self.chi2, self.dof)
 
     @property
     def bic(self) -> float:

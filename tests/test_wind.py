@@ -137,3 +137,16 @@ def test_the_drone_lands_on_an_orbit_in_wind_with_the_winds_feedforward():
     assert np.allclose(r.core.disturbance[:2], scn.drone.drag * WIND.mean[:2], atol=0.02)
     assert r.core.predicted_sigma == pytest.approx(2.8, abs=0.3)
     assert math.isfinite(r.verdict.miss_distance) and r.verdict.miss_distance < scn.aircraft.pad_radius
+
+
+def test_a_misfit_widens_the_prediction_only_beyond_the_chi2_tail():
+    from scipy import stats
+    for dof in (46, 192, 592):
+        limit = stats.chi2.ppf(0.999, dof)
+        assert loiter_fit.misfit_scale(0.995 * limit, dof) == 1.0
+        assert loiter_fit.misfit_scale(1.005 * limit, dof) == pytest.approx(1.005 * limit / dof)
+    # the circle fitted to an orbit in wind is such a misfit; the orbit fitted to it is not
+    t, Y = history.measurements(_in_wind("orbit"), seed=4)
+    sigma = np.array([2.7, 2.7, 1.2, 0.02])
+    assert loiter_fit.fit(t, Y, sigma, "circle").misfit > 50
+    assert loiter_fit.fit(t, Y, sigma, "orbit").misfit == 1.0
