@@ -1,5 +1,7 @@
 """The landing mission in-process: start scenario 1, wait for comms loss, battery low, expect LANDED."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -26,7 +28,8 @@ def test_standard_scenarios_land(name):
 
 
 def test_same_seed_same_flight():
-    scn = scenario.load(SCENARIOS / "scenario1.yaml")
+    # The short scenario (comms loss, battery low and landing in 56 s of sim) keeps this fast.
+    scn = scenario.load(Path(__file__).parent / "scenarios" / "sitl_short.yaml")
     a, b = closedloop.run(scn, 11), closedloop.run(scn, 11)
     assert a.verdict == b.verdict
     assert closedloop.run(scn, 12).verdict.t != a.verdict.t
