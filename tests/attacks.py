@@ -5,7 +5,8 @@ The forger is what anyone on the network can do. It listens where both vehicles 
 ground-station traffic (the aircraft's broadcasts tell it the history's sample times, the drone's
 telemetry the sim time), and sends to the guidance service's aircraft port, as 2/1, a plausible
 fake loiter: the true circle moved by ``offset`` metres, with the broadcasts' own noise, one fake
-sample between each two genuine ones (GLOBAL_POSITION_INT + ATTITUDE), and a HEARTBEAT every sim
+sample half way between each two genuine ones (GLOBAL_POSITION_INT + ATTITUDE, sent when the sim
+time reaches its own, as read off the drone's 10 Hz telemetry), and a HEARTBEAT every sim
 second until ``heartbeats_until`` (past the true comms loss, they hide it).
 
 With ``signed_too`` it also sends each fake signed with a wrong key, and replays every genuine
@@ -73,7 +74,8 @@ def forge_history(scn: Scenario, listen: tuple[str, int], target: tuple[str, int
     signing.enable(wrong, WRONG_KEY, signing.AIRCRAFT_LINK_ID)
     hb = wire.heartbeat(M.MAV_TYPE_FIXED_WING, M.MAV_AUTOPILOT_GENERIC)
     g = rng.stream(seed, "forger")
-    t_sim, next_hb, k = 0.0, 1.0, 0
+    t_sim, next_hb = 0.0, 1.0
+    due: list[float] = []   # fake sample times, each half way to the next genuine one
 
     def send(data: bytes, kind: int, n: int) -> None:
         try:
@@ -97,14 +99,15 @@ def forge_history(scn: Scenario, listen: tuple[str, int], target: tuple[str, int
                 send(raw, REPLAYED, 1)   # a genuine signed frame, heard on the ground-station port
             if m.get_type() != "GLOBAL_POSITION_INT" or m.time_boot_ms / 1000.0 + half > h.t_comms_loss:
                 continue
-            t_fake = m.time_boot_ms / 1000.0 + half
+            due.append(m.time_boot_ms / 1000.0 + half)
+        while due and due[0] <= t_sim + 0.05:   # sent when its time comes, as the aircraft would
+            t_fake = due.pop(0)
             y = circle.measure(fake_q(scn, offset), np.array([t_fake]))[0]
             y += g.standard_normal(4) * h.noise_std.vector
             msgs = [wire.global_position(frame, t_fake, y[:3], psi=float(y[3])), wire.attitude(t_fake, float(y[3]))]
             send(_pack(plain, msgs), UNSIGNED, 2)
             if signed_too:
                 send(_pack(wrong, msgs), BAD_SIGNATURE, 2)
-            k += 1
         if t_sim >= next_hb and t_sim < heartbeats_until:
             send(_pack(plain, [hb]), UNSIGNED, 1)
             if signed_too:
