@@ -3,7 +3,7 @@ seeded random sim time after comms loss (detected), restarted by the launcher fr
 trial must land with the history intact and the estimate of the uninterrupted in-process run.
 The landing delay is reported against the same seed's uninterrupted run measured in this run.
 
-    .venv/bin/python bench/bench_restart.py [--trials 20] [--scenario tests/scenarios/sitl_short.yaml]
+    .venv/bin/python bench/bench_restart.py [--trials 20] [--scenario tests/scenarios/sitl_short.yaml] [--speedup N|max]
 """
 
 from __future__ import annotations
@@ -32,6 +32,8 @@ def main() -> int:
     ap.add_argument("--scenario", default=str(ROOT / "tests" / "scenarios" / "sitl_short.yaml"))
     ap.add_argument("--trials", type=int, default=20)
     ap.add_argument("--seed", type=int, default=2026)
+    ap.add_argument("--speedup", default="max",
+                    help="pace the runs (e.g. 5) so that on a busy machine the kill lands near its sim time")
     args = ap.parse_args()
     scn = scenario.load(args.scenario)
     ref = closedloop.run(scn)
@@ -44,7 +46,7 @@ def main() -> int:
         t_kill = float(g.uniform(lo, hi))
         with tempfile.TemporaryDirectory() as d:
             t0 = time.perf_counter()
-            with RoostUp(Path(d), args.scenario) as up:
+            with RoostUp(Path(d), args.scenario, "--speedup", args.speedup) as up:
                 killed = kill_guidance_at(up.run, up.run_dir, t_kill, lambda: up.proc.poll() is None)
                 try:
                     up.wait(timeout=300)

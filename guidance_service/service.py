@@ -33,7 +33,7 @@ from guidance_service.offboard import OffboardLink
 from roost import lockstep, proc, signing, wire
 from roost.bus import Bus, open_client
 from roost.frames import local_frame
-from roost.udp import MavSocket
+from roost.intake import GuardedSocket
 
 PROG = "roost-guidance"
 PUBLISH_PERIOD = 0.1       # s of sim time: guidance/nav and guidance/plan
@@ -70,13 +70,16 @@ class Service:
             print(f"{PROG}: resumed from {args.journal}: {len(resumed['samples'])} samples, "
                   f"state at t={self.core.resumed_from}", file=sys.stderr, flush=True)
         last_stamp = ((resumed or {}).get("state") or {}).get("signing_timestamp") or 0
-        self.aircraft = MavSocket(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID, peer="aircraft",
-                                  bind=proc.endpoint(args, "guidance_udp"))
+        # Each peer's datagrams first, on a socket of their own: a flood cannot starve the lockstep.
+        self.aircraft = GuardedSocket(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID, peer="aircraft",
+                                      bind=proc.endpoint(args, "guidance_udp"),
+                                      senders={(wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID)})
         # With a fleet key only the aircraft's signed broadcasts reach the core: forged, replayed and
         # unsigned ones are counted by kind on the aircraft link, and do not count as hearing it.
         self.fleet = signing.enable(self.aircraft.mav, signing.fleet_key_from(None, self.scn.link.fleet_key_file),
                                     signing.GUIDANCE_LINK_ID)
-        self.drone = MavSocket(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID, peer="drone")
+        self.drone = GuardedSocket(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID, peer="drone",
+                                   senders={(wire.DRONE_SYSID, wire.DRONE_COMPID)})
         # Past anything the killed process may have signed after its last journal record.
         self.signer = signing.enable(self.drone.mav, proc.link_key(PROG, args, self.scn), signing.GUIDANCE_LINK_ID,
                                      start_timestamp=last_stamp + journal.SIGNING_MARGIN if last_stamp else 0)
@@ -273,6 +276,8 @@ class Service:
                 "signed": self.signer is not None, "fleet_signed": self.fleet is not None, **self.busy.as_dict()}
 
     def close(self) -> None:
+        self.aircraft.count_queued()
+        self.drone.count_queued()
         self.bus.put("stats/guidance", self.stats())
         time.sleep(0.05)   # let the router take the last samples before the session goes
         self.bus.close()

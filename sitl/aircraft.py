@@ -29,7 +29,7 @@ import time
 from roost import proc, signing, wire
 from roost.bus import COUNTERS_PERIOD, Bus, open_client
 from roost.frames import local_frame
-from roost.udp import MavSocket
+from roost.intake import GuardedSocket
 from sitl.aircraft_sim import AircraftSim, Heartbeat
 
 PROG = "roost-aircraft"
@@ -56,7 +56,7 @@ def run(args) -> int:
     frame = local_frame(scn.origin)
     sim = AircraftSim(scn, seed)
     guidance, gcs = proc.endpoint(args, "guidance_udp"), proc.endpoint(args, "gcs_udp")
-    sock = MavSocket(wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID, peer="guidance")
+    sock = GuardedSocket(wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID, peer="guidance", expect_nothing=True)
     signer = signing.enable(sock.mav, signing.fleet_key_from(None, scn.link.fleet_key_file), signing.AIRCRAFT_LINK_ID)
     if signer is None:
         print(f"{PROG}: warning: no fleet key ({signing.FLEET_ENV_KEY_FILE}, {signing.FLEET_ENV_KEY} or "
@@ -107,6 +107,7 @@ def run(args) -> int:
             busy.ticks += 1
             busy.busy += time.perf_counter() - w0
     finally:
+        sock.count_queued()
         bus.put("stats/aircraft", {"t": t, "links": sock.stats(), **busy.as_dict()})
         time.sleep(0.05)   # let the router take the last samples before the session goes
         bus.close()

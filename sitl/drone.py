@@ -53,7 +53,7 @@ import numpy as np
 from roost import lockstep, proc, signing, wire
 from roost.bus import Bus, open_client
 from roost.frames import local_frame
-from roost.udp import MavSocket
+from roost.intake import GuardedSocket
 from sitl.aircraft_sim import AircraftSim
 from sitl.judge import LANDED
 from sitl.vehicle.protocol import UNSIGNED_OK, Vehicle
@@ -144,7 +144,11 @@ class Drone:
         self.inputs = InputSchedule(self.scn, seed, 1.0 / self.scn.sim.control_rate_hz, STATUS_PERIOD)
         self.ahead = lockstep.Ahead()
         self.gcs = proc.endpoint(args, "gcs_udp")
-        self.sock = MavSocket(wire.DRONE_SYSID, wire.DRONE_COMPID, peer="guidance", bind=proc.endpoint(args, "drone_udp"))
+        # The guidance service's datagrams first, on a socket of their own: a flood cannot starve the
+        # lockstep; ground stations and everyone else on a budget (roost.intake).
+        self.sock = GuardedSocket(wire.DRONE_SYSID, wire.DRONE_COMPID, peer="guidance",
+                                  bind=proc.endpoint(args, "drone_udp"),
+                                  learn_from={(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID)})
         # Only signed input changes the flight (roost.signing); read-only requests pass unsigned to be
         # answered, unsigned commands to be denied. Without a key the link is open, by explicit opt-in only.
         self.signer = signing.enable(self.sock.mav, proc.link_key(PROG, args, self.scn), signing.DRONE_LINK_ID,
@@ -407,6 +411,7 @@ class Drone:
         severity = M.MAV_SEVERITY_NOTICE if verdict.outcome == LANDED else M.MAV_SEVERITY_CRITICAL
         self._event(verdict.t, "verdict", text, severity, **{k: v[k] for k in
                                                              ("outcome", "miss_distance", "relative_speed", "reason")})
+        self.sock.count_queued()
         self.bus.put("stats/drone", {"t": verdict.t, "links": self.sock.stats(), "t_battery_low": self.t_battery_low,
                                      "setpoints_accepted": self.setpoints_accepted, "signed": self.signer is not None,
                                      "setpoint_requests": self.setpoint_requests,

@@ -43,7 +43,7 @@ def udp_ports(pid: int) -> list[int]:
         f = line.split()
         if f[9] in inodes:
             ports.append(int(f[1].split(":")[1], 16))
-    return sorted(ports)
+    return sorted(set(ports))   # a port may have several sockets (roost.intake: listen + peer)
 
 
 def last_state(run_dir: Path) -> dict | None:

@@ -58,11 +58,14 @@ def test_scenario1_lands_within_35_s_of_battery_low_while_under_attack(tmp_path)
     # the hostile datagrams were counted, by kind, and changed nothing above
     drone_rejects = s["links"]["drone"]["guidance"]["rejected"]
     guidance_rejects = s["links"]["guidance"]["aircraft"]["rejected"]
-    # the drone link is signed (roost.signing): an unsigned frame stops there, before its content is read
-    framing = {"unparsable", "bad_crc", "unknown_id", "truncated"}
+    # the drone link is signed (roost.signing), and a datagram from anyone but the peer is refused from
+    # its bytes (roost.intake): framing first, then an unsigned frame stops there, before its CRC is read
+    framing = {"unparsable", "truncated"}
     assert {k if k in framing else "unsigned" for _, k in hostile["drone"]} <= set(drone_rejects), drone_rejects
-    # ... and so are the aircraft's broadcasts (the fleet key roost up writes): forged ones likewise
-    assert {k if k in framing else "unsigned" for _, k in hostile["aircraft"]} <= set(guidance_rejects), guidance_rejects
+    # ... and so are the aircraft's broadcasts (the fleet key roost up writes), whose port also knows
+    # its sender's ids
+    assert {k if k in framing | {"wrong_sender"} else "unsigned"
+            for _, k in hostile["aircraft"]} <= set(guidance_rejects), guidance_rejects
     # ... and no honest message was lost: every tick got its setpoint
     assert s["links"]["guidance"]["drone"]["sent"] >= s["processes"]["drone"]["ticks"]
 

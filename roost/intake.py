@@ -1,0 +1,269 @@
+"""Reception a flood cannot starve: the genuine peer's datagrams first, everyone else's on a budget,
+refused before parsing where the bytes allow, and every one counted.
+
+A :class:`GuardedSocket` is a :class:`roost.udp.MavSocket` whose port is served by two sockets:
+
+- the **listen** socket (the port every sender sees). Once a datagram from address A has proved
+  genuine (on a signed link: a frame whose signature checks; on an unsigned one: any well-formed
+  message after the current peer has been silent a while), a second socket is bound to the same
+  port and ``connect``-ed to A: the kernel then delivers A's datagrams to it and everyone else's to
+  the listen socket, so the peer's datagrams never queue behind a flood.
+- the **peer** socket, read first and in full by :meth:`recv` and :meth:`drain`.
+
+The listen socket is read on a token budget (``rate`` datagrams per wall second, ``burst`` at most):
+bounded work per tick whatever arrives. What it does not read waits in the kernel's bounded receive
+queue, and what overflows that queue the kernel drops and counts (``SO_MEMINFO``); :meth:`stats`
+reports those as ``overflow``, and :meth:`close` counts what is still queued, so every datagram that
+reached the port is in the counters. Each datagram read from it is checked on its bytes first
+(:func:`precheck`): MAVLink 2 magic and frame lengths (``unparsable``, ``truncated``), sender bytes
+(``wrong_sender``), signed flag (``unsigned``, unless the signer takes that message unsigned) and the
+signature hash itself (``bad_signature``); only what passes reaches pymavlink's parser (CRC, unknown
+id, replay window). A datagram refused from its bytes counts once per frame it holds, as a parsed one
+would.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import select
+import socket
+import struct
+import time
+
+from roost.udp import MAX_DATAGRAM, Address, MavSocket
+
+MAGIC_V2 = 0xFD
+HEADER = 10                 # magic, len, incompat, compat, seq, sysid, compid, msgid (3)
+SIGNATURE = 13
+SO_MEMINFO = 55             # Linux: the socket's memory counters; index 8 is the drops
+_MEMINFO = struct.Struct("9I")
+RATE = 5000.0               # datagrams per wall second read from the listen socket
+BURST = 256
+PEER_SILENCE = 0.5          # wall s: an unsigned link takes a new peer only after the old one went quiet
+PEER_BATCH = 1024           # most datagrams read from the peer socket in one drain
+
+
+def precheck(data: bytes, senders, signer) -> tuple[str | None, int]:
+    """(kind, count): the refusal the bytes of one datagram already show, counted once per frame it
+    holds (a datagram is refused whole), or (None, 0) to parse it.
+
+    ``senders``: the (sysid, compid) it may come from (None: anyone); ``signer``: the codec's
+    roost.signing.Signer, or None on an unsigned link.
+    """
+    n = len(data)
+    if n == 0 or data[0] != MAGIC_V2:
+        return "unparsable", 1
+    i, frames, kind = 0, 0, None
+    while i < n:
+        if data[i] != MAGIC_V2:
+            return kind or "unparsable", max(frames, 1)
+        if n - i < HEADER + 2:
+            return kind or "truncated", max(frames, 1)
+        signed = data[i + 2] & 1
+        end = i + HEADER + data[i + 1] + 2 + (SIGNATURE if signed else 0)
+        if end > n:
+            return kind or "truncated", max(frames, 1)
+        frames += 1
+        if kind is None:
+            if senders is not None and (data[i + 5], data[i + 6]) not in senders:
+                kind = "wrong_sender"
+            elif signer is not None:
+                if not signed:
+                    if not signer.accept_unsigned(data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16):
+                        kind = "unsigned"
+                elif not hmac.compare_digest(hashlib.sha256(signer.key + data[i:end - 6]).digest()[:6],
+                                             data[end - 6:end]):
+                    kind = "bad_signature"
+        i = end
+    return (kind, frames) if kind is not None else (None, 0)
+
+
+def kernel_drops(sock: socket.socket) -> int:
+    try:
+        return _MEMINFO.unpack(sock.getsockopt(socket.SOL_SOCKET, SO_MEMINFO, _MEMINFO.size))[8]
+    except OSError:
+        return 0
+
+
+class GuardedSocket(MavSocket):
+    """A MavSocket that serves its genuine peer first (see the module's docstring).
+
+    ``senders``: the (sysid, compid) pairs that may send to this port (None: any); ``expect_nothing``:
+    nobody may (every datagram is counted ``unexpected`` unread, within the budget).
+    """
+
+    def __init__(self, sysid: int, compid: int, peer: str, bind: Address | None = None, *,
+                 senders=None, expect_nothing: bool = False, rate: float = RATE, burst: int = BURST):
+        super().__init__(sysid, compid, peer, bind=bind)
+        if bind is None:
+            self.sock.bind(("0.0.0.0", 0))   # an explicit port now, so that a peer socket can share it
+        # Set after bind: a later socket may share the port only if it asks to (our peer socket); a
+        # second process binding the same port still fails.
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.setblocking(False)
+        self.local = self.sock.getsockname()
+        self.senders = None if senders is None else frozenset(senders)
+        self.expect_nothing = expect_nothing
+        self.rate, self.burst = float(rate), float(burst)
+        self.tokens, self._t_tokens = float(burst), time.perf_counter()
+        self.peer_sock: socket.socket | None = None
+        self.peer_addr: Address | None = None
+        self._peer_heard = 0.0
+        self._dropped_before = 0   # kernel drops of peer sockets already closed
+
+    # --- the budget --------------------------------------------------------------------------------
+
+    def _refill(self) -> None:
+        now = time.perf_counter()
+        self.tokens = min(self.burst, self.tokens + (now - self._t_tokens) * self.rate)
+        self._t_tokens = now
+
+    def _listen_wait(self) -> float:
+        """Wall s until the listen socket may be read again (0: now)."""
+        self._refill()
+        need = min(self.burst, 16.0)
+        return 0.0 if self.tokens >= 1.0 else (need - self.tokens) / self.rate
+
+    # --- reading -----------------------------------------------------------------------------------
+
+    def _read_peer(self, limit: int) -> list:
+        out: list = []
+        for _ in range(limit):
+            try:
+                data, addr = self.peer_sock.recvfrom(MAX_DATAGRAM, socket.MSG_DONTWAIT)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                self.reject("recv_error")
+                continue
+            msgs = self._in(data, addr)
+            if msgs:
+                self._peer_heard = time.perf_counter()
+            out.extend(msgs)
+        return out
+
+    def _read_listen(self) -> list:
+        out: list = []
+        self._refill()
+        while self.tokens >= 1.0 and not out:
+            try:
+                data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                self.tokens -= 1.0
+                self.reject("recv_error")
+                continue
+            self.tokens -= 1.0
+            out.extend(self._from_listen(data, addr))
+        return out
+
+    def _from_listen(self, data: bytes, addr: Address) -> list:
+        if self.expect_nothing:
+            self.reject("unexpected")
+            return []
+        signer = getattr(self.mav, "roost_signer", None)
+        kind, frames = precheck(data, self.senders, signer)
+        if kind is not None:
+            self.link(self.peer).rejected[kind] += frames
+            return []
+        before = sum(self.link(self.peer).rejected.values())
+        msgs = self._in(data, addr)
+        if msgs and sum(self.link(self.peer).rejected.values()) == before and addr != self.peer_addr:
+            now = time.perf_counter()
+            if signer is not None or self.peer_addr is None or now - self._peer_heard > PEER_SILENCE:
+                self._take_peer(addr)
+        return msgs
+
+    def _take_peer(self, addr: Address) -> None:
+        """Give ``addr`` a socket of its own on our port (the kernel prefers the connected one)."""
+        if self.peer_sock is not None:
+            self._dropped_before += kernel_drops(self.peer_sock)
+            self.peer_sock.close()
+            self.peer_sock = None
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            s.bind(self.local)
+            s.connect(addr)
+            s.setblocking(False)
+        except OSError:
+            s.close()   # then the peer stays on the listen socket: slower under a flood, still correct
+            return
+        self.peer_sock, self.peer_addr = s, addr
+        self._peer_heard = time.perf_counter()
+
+    def recv(self, timeout: float | None) -> list:
+        """Messages of the next datagram(s), the peer's first; [] once ``timeout`` s passed."""
+        deadline = None if timeout is None else time.perf_counter() + max(0.0, timeout)
+        while True:
+            if self.peer_sock is not None:
+                out = self._read_peer(1)
+                if out:
+                    return out
+            wait_listen = self._listen_wait()
+            if wait_listen == 0.0:
+                out = self._read_listen()
+                if out:
+                    return out
+                wait_listen = self._listen_wait()
+            left = None if deadline is None else deadline - time.perf_counter()
+            if left is not None and left <= 0:
+                return []
+            socks = [self.peer_sock] if self.peer_sock is not None else []
+            if wait_listen == 0.0:
+                socks.append(self.sock)
+            span = wait_listen if wait_listen > 0 else None
+            if left is not None:
+                span = left if span is None else min(span, left)
+            if socks:
+                select.select(socks, [], [], span)
+            elif span is not None:
+                time.sleep(span)
+
+    def drain(self) -> list:
+        """What is waiting: the peer's (up to PEER_BATCH datagrams), then others' within the budget."""
+        out = self._read_peer(PEER_BATCH) if self.peer_sock is not None else []
+        while self._listen_wait() == 0.0:
+            got = self._read_listen()
+            if not got:
+                if self.tokens >= 1.0:
+                    break   # empty (or only refused datagrams, all counted)
+                continue
+            out.extend(got)
+        return out
+
+    # --- counters ----------------------------------------------------------------------------------
+
+    def overflow(self) -> int:
+        """Datagrams the kernel dropped at our port because its queue was full (never read, counted)."""
+        n = kernel_drops(self.sock) + self._dropped_before
+        return n + (kernel_drops(self.peer_sock) if self.peer_sock is not None else 0)
+
+    def stats(self) -> dict:
+        out = super().stats()
+        dropped = self.overflow()
+        if dropped:
+            link = out.setdefault(self.peer, {"sent": 0, "received": 0, "rejected": {}})
+            link["rejected"] = {**link["rejected"], "overflow": dropped}
+        return out
+
+    def count_queued(self) -> None:
+        """Count (by their bytes only) the datagrams still queued at our port, e.g. before stopping."""
+        signer = getattr(self.mav, "roost_signer", None)
+        while True:
+            try:
+                data, _addr = self.sock.recvfrom(MAX_DATAGRAM, socket.MSG_DONTWAIT)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                self.reject("recv_error")
+                continue
+            kind, frames = ("unexpected", 1) if self.expect_nothing else precheck(data, self.senders, signer)
+            self.link(self.peer).rejected[kind or "unread"] += max(frames, 1)
+
+    def close(self) -> None:
+        if self.peer_sock is not None:
+            self.peer_sock.close()
+        super().close()

@@ -1,0 +1,124 @@
+"""roost.intake: the genuine peer first under a flood, refusals from the bytes, every datagram counted."""
+
+from __future__ import annotations
+
+import socket
+import time
+
+import pytest
+
+from roost import signing, udp, wire
+from roost.errors import InputError
+from roost.intake import GuardedSocket, precheck
+
+KEY = bytes(range(32))
+WRONG = bytes(range(1, 33))
+M = wire.mavlink
+
+
+def _pack(mav, msg) -> bytes:
+    data = msg.pack(mav)
+    mav.seq = (mav.seq + 1) % 256
+    return data
+
+
+def _signed(key=KEY, ids=(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID)):
+    mav = wire.new_mav(*ids)
+    signing.enable(mav, key, 0)
+    return mav
+
+
+def test_precheck_refuses_from_the_bytes_what_they_show():
+    rx = wire.new_mav(wire.DRONE_SYSID, wire.DRONE_COMPID)
+    signer = signing.enable(rx, KEY, 1)
+    senders = {(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID)}
+    good = _pack(_signed(), wire.setpoint(1.0, [0, 0, 1]))
+    two = good + _pack(_signed(), wire.setpoint(1.02, [0, 0, 1]))
+    tampered = bytearray(good)
+    tampered[12] ^= 1
+    cases = [(b"", "unparsable"), (b"\x00hello", "unparsable"), (good[:20], "truncated"),
+             (good + b"\x00", "unparsable"), (good + good[:5], "truncated"),
+             (_pack(_signed(ids=(7, 1)), wire.setpoint(1.0, [0, 0, 1])), "wrong_sender"),
+             (_pack(wire.new_mav(1, 191), wire.setpoint(1.0, [0, 0, 1])), "unsigned"),
+             (_pack(_signed(WRONG), wire.setpoint(1.0, [0, 0, 1])), "bad_signature"),
+             (bytes(tampered), "bad_signature"), (good, None), (two, None)]
+    for data, kind in cases:
+        assert precheck(data, senders, signer)[0] == kind, (data, kind)
+    bad_pair = _pack(_signed(WRONG), wire.setpoint(1.0, [0, 0, 1])) + _pack(_signed(WRONG), wire.tick_marker(1.0))
+    assert precheck(bad_pair, senders, signer) == ("bad_signature", 2)     # a refused datagram counts its frames
+    # what the signer takes unsigned passes the bytes (its content is then pymavlink's to parse)
+    signer.accept_unsigned = lambda msg_id: msg_id == M.MAVLINK_MSG_ID_HEARTBEAT
+    hb = _pack(wire.new_mav(1, 191), wire.heartbeat(M.MAV_TYPE_GCS, 8))
+    assert precheck(hb, senders, signer) == (None, 0)
+    assert precheck(good, None, None) == (None, 0) and precheck(good, {(9, 9)}, None) == ("wrong_sender", 1)
+
+
+def _flood(port: int, n: int, data: bytes) -> socket.socket:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    for _ in range(n):
+        s.sendto(data, ("127.0.0.1", port))
+    return s
+
+
+def test_the_peer_comes_first_and_every_datagram_is_counted():
+    """A guarded drone port learns the guidance service from its first signed datagram; then 20 000
+    forged datagrams from another socket are queued ahead of the peer's next one: recv returns the
+    peer's at once, and read + refused + overflow + still queued is exactly what was sent."""
+    port = udp.free_port()
+    rx = GuardedSocket(wire.DRONE_SYSID, wire.DRONE_COMPID, peer="guidance", bind=("127.0.0.1", port), burst=64)
+    signing.enable(rx.mav, KEY, 1)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    tx.bind(("127.0.0.1", 0))
+    guidance = _signed()
+    try:
+        tx.sendto(_pack(guidance, wire.heartbeat(M.MAV_TYPE_ONBOARD_CONTROLLER, 8)), ("127.0.0.1", port))
+        msgs = rx.recv(1.0)
+        assert [m.get_type() for m, _ in msgs] == ["HEARTBEAT"] and rx.peer_addr == tx.getsockname()
+        forged = _pack(_signed(WRONG), wire.setpoint(2.0, [8, 8, 8]))
+        hostile = _flood(port, 20_000, forged)
+        tx.sendto(_pack(guidance, wire.setpoint(2.0, [0, 0, 1])), ("127.0.0.1", port))
+        t0 = time.perf_counter()
+        msgs = rx.recv(1.0)
+        assert [m.get_type() for m, _ in msgs] == ["SET_POSITION_TARGET_LOCAL_NED"], msgs
+        assert time.perf_counter() - t0 < 0.5     # not after the flood (generous: a busy machine)
+        drained = rx.drain()                      # within the budget: at most ``burst`` datagrams read
+        assert drained == []
+        rx.count_queued()
+        rejected = rx.stats()["guidance"]["rejected"]
+        assert sum(rejected.values()) == 20_000, rejected
+        assert rejected["bad_signature"] + rejected.get("unread", 0) + rejected.get("overflow", 0) == 20_000
+        hostile.close()
+    finally:
+        tx.close()
+        rx.close()
+
+
+def test_an_unbound_guarded_socket_has_a_port_and_a_taken_port_still_fails():
+    a = GuardedSocket(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID, peer="drone")
+    try:
+        assert a.local[1] > 0
+        port = udp.free_port()
+        b = GuardedSocket(wire.DRONE_SYSID, wire.DRONE_COMPID, peer="guidance", bind=("127.0.0.1", port))
+        try:
+            with pytest.raises(InputError, match="cannot listen on UDP"):
+                udp.MavSocket(9, 9, peer="x", bind=("127.0.0.1", port))
+            with pytest.raises(InputError, match="cannot listen on UDP"):
+                GuardedSocket(9, 9, peer="x", bind=("127.0.0.1", port))
+        finally:
+            b.close()
+    finally:
+        a.close()
+
+
+def test_nobody_may_talk_to_a_socket_that_expects_nothing():
+    rx = GuardedSocket(wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID, peer="guidance", expect_nothing=True, burst=16)
+    s = _flood(rx.local[1], 100, _pack(wire.new_mav(1, 1), wire.heartbeat(M.MAV_TYPE_GCS, 8)))
+    try:
+        time.sleep(0.05)
+        assert rx.drain() == []
+        rx.count_queued()
+        rejected = rx.stats()["guidance"]["rejected"]
+        assert rejected == {"unexpected": 100}
+    finally:
+        s.close()
+        rx.close()
