@@ -4,10 +4,12 @@ refused before parsing where the bytes allow, and every one counted.
 A :class:`GuardedSocket` is a :class:`roost.udp.MavSocket` whose port is served by two sockets:
 
 - the **listen** socket (the port every sender sees). Once a datagram from address A has proved
-  genuine (on a signed link: a frame whose signature checks; on an unsigned one: any well-formed
-  message after the current peer has been silent a while), a second socket is bound to the same
+  genuine (on a signed link: frames whose signatures check; on an unsigned one: any well-formed
+  message), and no other peer has spoken for ``PEER_SILENCE``, a second socket is bound to the same
   port and ``connect``-ed to A: the kernel then delivers A's datagrams to it and everyone else's to
-  the listen socket, so the peer's datagrams never queue behind a flood.
+  the listen socket, so the peer's datagrams never queue behind a flood. On a signed link, while the
+  peer speaks, its ids arriving from any other address are refused (``wrong_address``): a relayed
+  copy of a genuine signed frame checks, but proves nothing about where it came from.
 - the **peer** socket, read first and in full by :meth:`recv` and :meth:`drain`.
 
 The listen socket is read on a token budget (``rate`` datagrams per wall second, ``burst`` at most):
@@ -40,16 +42,17 @@ SO_MEMINFO = 55             # Linux: the socket's memory counters; index 8 is th
 _MEMINFO = struct.Struct("9I")
 RATE = 5000.0               # datagrams per wall second read from the listen socket
 BURST = 256
-PEER_SILENCE = 0.5          # wall s: an unsigned link takes a new peer only after the old one went quiet
+PEER_SILENCE = 2.0          # wall s: a new peer address is taken only after the old one went quiet
 PEER_BATCH = 1024           # most datagrams read from the peer socket in one drain
 
 
-def precheck(data: bytes, senders, signer) -> tuple[str | None, int]:
+def precheck(data: bytes, senders, signer, peer_ids=None) -> tuple[str | None, int]:
     """(kind, count): the refusal the bytes of one datagram already show, counted once per frame it
     holds (a datagram is refused whole), or (None, 0) to parse it.
 
     ``senders``: the (sysid, compid) it may come from (None: anyone); ``signer``: the codec's
-    roost.signing.Signer, or None on an unsigned link.
+    roost.signing.Signer, or None on an unsigned link; ``peer_ids``: ids that speak only from the
+    peer's own address (``wrong_address`` from any other).
     """
     n = len(data)
     if n == 0 or data[0] != MAGIC_V2:
@@ -66,8 +69,11 @@ def precheck(data: bytes, senders, signer) -> tuple[str | None, int]:
             return kind or "truncated", max(frames, 1)
         frames += 1
         if kind is None:
-            if senders is not None and (data[i + 5], data[i + 6]) not in senders:
+            ids = (data[i + 5], data[i + 6])
+            if senders is not None and ids not in senders:
                 kind = "wrong_sender"
+            elif peer_ids and ids in peer_ids:
+                kind = "wrong_address"
             elif signer is not None:
                 if not signed:
                     if not signer.accept_unsigned(data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16):
@@ -109,7 +115,7 @@ class GuardedSocket(MavSocket):
         self.tokens, self._t_tokens = float(burst), time.perf_counter()
         self.peer_sock: socket.socket | None = None
         self.peer_addr: Address | None = None
-        self._peer_heard = 0.0
+        self.peer_ids: set = set()   # the (sysid, compid) heard from the peer's address        self._peer_heard = 0.0
         self._dropped_before = 0   # kernel drops of peer sockets already closed
 
     # --- the budget --------------------------------------------------------------------------------
@@ -140,6 +146,7 @@ class GuardedSocket(MavSocket):
             msgs = self._in(data, addr)
             if msgs:
                 self._peer_heard = time.perf_counter()
+                self.peer_ids.update((m.get_srcSystem(), m.get_srcComponent()) for m, _ in msgs)
             out.extend(msgs)
         return out
 
@@ -164,16 +171,20 @@ class GuardedSocket(MavSocket):
             self.reject("unexpected")
             return []
         signer = getattr(self.mav, "roost_signer", None)
-        kind, frames = precheck(data, self.senders, signer)
+        # On a signed link, while the peer speaks from its own address, its ids from any other are a
+        # relay or a forgery: a copy of a genuine signed frame checks, but proves nothing about where it
+        # came from. (An unsigned link has nothing to tell them apart by: anyone may speak on it.)
+        alive = self.peer_sock is not None and time.perf_counter() - self._peer_heard <= PEER_SILENCE
+        guard_ids = alive and signer is not None and addr != self.peer_addr   # (queued before the peer socket)
+        kind, frames = precheck(data, self.senders, signer, self.peer_ids if guard_ids else None)
         if kind is not None:
             self.link(self.peer).rejected[kind] += frames
             return []
         before = sum(self.link(self.peer).rejected.values())
         msgs = self._in(data, addr)
-        if msgs and sum(self.link(self.peer).rejected.values()) == before and addr != self.peer_addr:
-            now = time.perf_counter()
-            if signer is not None or self.peer_addr is None or now - self._peer_heard > PEER_SILENCE:
-                self._take_peer(addr)
+        if msgs and sum(self.link(self.peer).rejected.values()) == before and addr != self.peer_addr and not alive:
+            self._take_peer(addr)
+            self.peer_ids = {(m.get_srcSystem(), m.get_srcComponent()) for m, _ in msgs}
         return msgs
 
     def _take_peer(self, addr: Address) -> None:

@@ -22,11 +22,11 @@ pytestmark = pytest.mark.timeout(180)
 
 
 def _attacked_run(tmp_path, env: dict, *, heartbeats_until: float, stop_at: float, signed_too: bool,
-                  path=SHORT):
+                  path=SHORT, speedup: str = "max"):
     scn = scenario.load(path)
     ctx = mp.get_context("fork")
     stop, sent = ctx.Event(), ctx.Array("l", 3)
-    with RoostUp(tmp_path, path, env=env) as up:
+    with RoostUp(tmp_path, path, "--speedup", speedup, env=env) as up:
         forger = ctx.Process(target=attacks.forge_history, daemon=True, args=(
             scn, udp.parse_endpoint(env["ROOST_GCS_UDP"]), udp.parse_endpoint(env["ROOST_GUIDANCE_UDP"]),
             OFFSET, heartbeats_until, stop_at, stop, sent, signed_too))
@@ -41,24 +41,27 @@ def _attacked_run(tmp_path, env: dict, *, heartbeats_until: float, stop_at: floa
 
 def test_with_the_fleet_key_a_forged_history_is_refused_and_the_run_is_the_clean_one(tmp_path):
     """Forged samples and heartbeats (unsigned, wrongly signed, and replays of genuine frames heard on
-    the ground-station port) until 10 s past the true comms loss; expect each one refused and counted
-    by kind, comms loss detected when the aircraft fell silent, and the estimate, touchdown and miss
-    of the in-process closed loop to the last digit."""
+    the ground-station port) until 4 s before touchdown; expect each one refused and counted, those
+    after the aircraft fell silent by their signature, comms loss detected when it did, and the
+    estimate, touchdown and miss of the in-process closed loop to the last digit. Paced at 5x, so
+    that the forger outlasts the aircraft by seconds of wall time."""
     scn = scenario.load(SHORT)
     ref = closedloop.run(scn)
-    stop_at = scn.history.t_comms_loss + 10.0
-    assert stop_at < ref.verdict.t - 5.0
+    stop_at = ref.verdict.t - 4.0
+    assert stop_at > scn.history.t_comms_loss + 10.0
     rc, s, sent, logs = _attacked_run(tmp_path, free_env(), heartbeats_until=stop_at, stop_at=stop_at,
-                                      signed_too=True)
+                                      signed_too=True, speedup="5")
     rejected = s["links"]["guidance"]["aircraft"]["rejected"]
     print(f"forged messages sent: unsigned {sent[0]}, bad signature {sent[1]}, replayed {sent[2]}; "
           f"refused: {rejected}; estimate {s['estimate']['q']}")
     assert rc == 0 and s["outcome"] == "landed", logs
     assert s["broadcasts_signed"] is True
     assert min(sent) > 100
-    assert rejected.get("unsigned") == sent[0]
-    assert rejected.get("bad_signature") == sent[1]
-    assert rejected.get("replayed") == sent[2]
+    # every forged message refused and counted: as the aircraft's ids from another address while the
+    # aircraft speaks (roost.intake), else by its signature (unsigned, bad signature, replayed) ...
+    assert sum(rejected.get(k, 0) for k in ("unsigned", "bad_signature", "replayed", "wrong_address")) == sum(sent)
+    # ... as the heartbeats forged once the aircraft had fallen silent were: not "hearing the aircraft"
+    assert rejected.get("unsigned", 0) > 0 and rejected.get("bad_signature", 0) > 0
     assert s["t_comms_loss_detected"] == pytest.approx(ref.core.t_comms_lost, abs=1e-9)
     q = np.array(list(s["estimate"]["q"].values()))
     assert np.array_equal(q, ref.core.fit.q)

@@ -62,8 +62,8 @@ def _flood(port: int, n: int, data: bytes) -> socket.socket:
 
 def test_the_peer_comes_first_and_every_datagram_is_counted():
     """A guarded drone port learns the guidance service from its first signed datagram; then 20 000
-    forged datagrams from another socket are queued ahead of the peer's next one: recv returns the
-    peer's at once, and read + refused + overflow + still queued is exactly what was sent."""
+    forged datagrams as 1/191 from another socket are queued ahead of the peer's next one: recv returns
+    the peer's at once, and refused + overflow + still queued is exactly what was sent."""
     port = udp.free_port()
     rx = GuardedSocket(wire.DRONE_SYSID, wire.DRONE_COMPID, peer="guidance", bind=("127.0.0.1", port), burst=64)
     signing.enable(rx.mav, KEY, 1)
@@ -86,7 +86,8 @@ def test_the_peer_comes_first_and_every_datagram_is_counted():
         rx.count_queued()
         rejected = rx.stats()["guidance"]["rejected"]
         assert sum(rejected.values()) == 20_000, rejected
-        assert rejected["bad_signature"] + rejected.get("unread", 0) + rejected.get("overflow", 0) == 20_000
+        # the peer's ids from another address while it speaks: refused from the bytes, like a bad signature
+        assert set(rejected) <= {"wrong_address", "bad_signature", "overflow"} and rejected["wrong_address"] > 0
         hostile.close()
     finally:
         tx.close()
@@ -121,4 +122,30 @@ def test_nobody_may_talk_to_a_socket_that_expects_nothing():
         assert rejected == {"unexpected": 100}
     finally:
         s.close()
+        rx.close()
+
+
+def test_a_relayed_copy_of_a_genuine_frame_does_not_move_the_peer():
+    """Signatures authenticate content, not the address: a genuine signed frame re-sent from another
+    address while the peer speaks is refused (wrong_address) and the peer stays where it was."""
+    port = udp.free_port()
+    rx = GuardedSocket(wire.DRONE_SYSID, wire.DRONE_COMPID, peer="guidance", bind=("127.0.0.1", port))
+    signing.enable(rx.mav, KEY, 1)
+    tx, relay = socket.socket(socket.AF_INET, socket.SOCK_DGRAM), socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    tx.bind(("127.0.0.1", 0))
+    guidance = _signed()
+    try:
+        tx.sendto(_pack(guidance, wire.heartbeat(M.MAV_TYPE_ONBOARD_CONTROLLER, 8)), ("127.0.0.1", port))
+        assert rx.recv(1.0) and rx.peer_addr == tx.getsockname()
+        fresh = _pack(guidance, wire.setpoint(3.0, [0, 0, 1]))
+        relay.sendto(fresh, ("127.0.0.1", port))            # the copy arrives first, from elsewhere
+        time.sleep(0.01)
+        tx.sendto(fresh, ("127.0.0.1", port))
+        msgs = rx.recv(1.0)
+        assert [(m.get_type(), a) for m, a in msgs] == [("SET_POSITION_TARGET_LOCAL_NED", tx.getsockname())]
+        assert rx.drain() == [] and rx.peer_addr == tx.getsockname()
+        assert rx.stats()["guidance"]["rejected"] == {"wrong_address": 1}
+    finally:
+        tx.close()
+        relay.close()
         rx.close()
