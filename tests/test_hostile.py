@@ -191,8 +191,8 @@ def _flood(targets: list[tuple[tuple[str, int], list[bytes]]], total: int, stop,
             except OSError:
                 pass
         k += 1
-        if k % 4 == 0:
-            time.sleep(0.0015)
+        if k % 64 == 0:
+            time.sleep(0.001)   # a flood, a little short of the fastest, so that other tests run beside it
 
 
 def test_100000_hostile_datagrams_at_every_port_change_nothing(tmp_path):

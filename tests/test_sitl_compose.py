@@ -188,8 +188,10 @@ def test_the_compose_commands_fly_scenario1_signed_to_a_full_run_directory(tmp_p
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["outcome"] == "landed" and summary["run"] == run
     assert summary["broadcasts_signed"] is True   # the fleet key from the init service
-    refused = summary["links"]["drone"]["guidance"]["rejected"]["unsigned"]
-    print(f"compose run {summary['outcome']}: drone refused {refused} unsigned setpoints, flew "
+    rejected = summary["links"]["drone"]["guidance"]["rejected"]
+    # unsigned, or (roost.intake) refused from its bytes as the guidance service's ids from another address
+    refused = rejected.get("unsigned", 0) + rejected.get("wrong_address", 0)
+    print(f"compose run {summary['outcome']}: drone refused {refused} forged setpoints ({rejected}), flew "
           f"{summary['setpoints_accepted']} signed ones")
     assert refused > 0
     for name in ("scenario.yaml", "guidance.tlog", "aircraft.tlog", "drone.tlog", "guidance.journal.jsonl",
