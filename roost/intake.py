@@ -32,6 +32,7 @@ import select
 import socket
 import struct
 import time
+from collections import deque
 
 from roost.udp import MAX_DATAGRAM, Address, MavSocket
 
@@ -44,6 +45,7 @@ RATE = 5000.0               # datagrams per wall second read from the listen soc
 BURST = 256
 PEER_SILENCE = 2.0          # wall s: a new peer address is taken only after the old one went quiet
 PEER_BATCH = 1024           # most datagrams read from the peer socket in one drain
+HELD_MAX = 512              # most datagrams taken from the listen queue when a peer socket opens
 
 
 def precheck(data: bytes, senders, signer, peer_ids=None) -> tuple[str | None, int]:
@@ -95,12 +97,14 @@ def kernel_drops(sock: socket.socket) -> int:
 class GuardedSocket(MavSocket):
     """A MavSocket that serves its genuine peer first (see the module's docstring).
 
-    ``senders``: the (sysid, compid) pairs that may send to this port (None: any); ``expect_nothing``:
-    nobody may (every datagram is counted ``unexpected`` unread, within the budget).
+    ``senders``: the (sysid, compid) pairs that may send to this port (None: any); ``learn_from``: those
+    that may become the peer (default: ``senders``; None: any); ``expect_nothing``: nobody may send
+    (every datagram is counted ``unexpected`` unread, within the budget).
     """
 
     def __init__(self, sysid: int, compid: int, peer: str, bind: Address | None = None, *,
-                 senders=None, expect_nothing: bool = False, rate: float = RATE, burst: int = BURST):
+                 senders=None, learn_from=..., expect_nothing: bool = False, rate: float = RATE,
+                 burst: int = BURST):
         super().__init__(sysid, compid, peer, bind=bind)
         if bind is None:
             self.sock.bind(("0.0.0.0", 0))   # an explicit port now, so that a peer socket can share it
@@ -110,6 +114,8 @@ class GuardedSocket(MavSocket):
         self.sock.setblocking(False)
         self.local = self.sock.getsockname()
         self.senders = None if senders is None else frozenset(senders)
+        learn_from = senders if learn_from is ... else learn_from
+        self.learn_from = None if learn_from is None else frozenset(learn_from)
         self.expect_nothing = expect_nothing
         self.rate, self.burst = float(rate), float(burst)
         self.tokens, self._t_tokens = float(burst), time.perf_counter()
@@ -117,6 +123,7 @@ class GuardedSocket(MavSocket):
         self.peer_addr: Address | None = None
         self.peer_ids: set = set()   # the (sysid, compid) heard from the peer's address        self._peer_heard = 0.0
         self._dropped_before = 0   # kernel drops of peer sockets already closed
+        self._held: deque = deque()  # the listen queue as it was when the peer socket opened
 
     # --- the budget --------------------------------------------------------------------------------
 
@@ -182,9 +189,12 @@ class GuardedSocket(MavSocket):
             return []
         before = sum(self.link(self.peer).rejected.values())
         msgs = self._in(data, addr)
-        if msgs and sum(self.link(self.peer).rejected.values()) == before and addr != self.peer_addr and not alive:
-            self._take_peer(addr)
-            self.peer_ids = {(m.get_srcSystem(), m.get_srcComponent()) for m, _ in msgs}
+        if (msgs and not alive and addr != self.peer_addr and sum(self.link(self.peer).rejected.values()) == before
+                and (signer is None or data[2] & 1)):   # on a signed link, only signed frames prove a peer
+            ids = {(m.get_srcSystem(), m.get_srcComponent()) for m, _ in msgs}
+            if self.learn_from is None or ids <= self.learn_from:
+                self._take_peer(addr)
+                self.peer_ids = ids
         return msgs
 
     def _take_peer(self, addr: Address) -> None:
@@ -204,11 +214,32 @@ class GuardedSocket(MavSocket):
             return
         self.peer_sock, self.peer_addr = s, addr
         self._peer_heard = time.perf_counter()
+        # What the peer sent before its socket existed is still queued at the listen socket: take it
+        # now, to be read before anything newer (a signed stream must not be read out of order: an
+        # older frame after a newer one is a replay). Bounded, as the kernel's queue is.
+        for _ in range(HELD_MAX):
+            try:
+                self._held.append(self.sock.recvfrom(MAX_DATAGRAM, socket.MSG_DONTWAIT))
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                self.reject("recv_error")
+
+    def _read_held(self, one: bool) -> list:
+        out: list = []
+        while self._held and not (one and out):
+            data, addr = self._held.popleft()
+            out.extend(self._from_listen(data, addr))
+        return out
 
     def recv(self, timeout: float | None) -> list:
         """Messages of the next datagram(s), the peer's first; [] once ``timeout`` s passed."""
         deadline = None if timeout is None else time.perf_counter() + max(0.0, timeout)
         while True:
+            if self._held:
+                out = self._read_held(True)
+                if out:
+                    return out
             if self.peer_sock is not None:
                 out = self._read_peer(1)
                 if out:
@@ -235,7 +266,8 @@ class GuardedSocket(MavSocket):
 
     def drain(self) -> list:
         """What is waiting: the peer's (up to PEER_BATCH datagrams), then others' within the budget."""
-        out = self._read_peer(PEER_BATCH) if self.peer_sock is not None else []
+        out = self._read_held(False)
+        out += self._read_peer(PEER_BATCH) if self.peer_sock is not None else []
         while self._listen_wait() == 0.0:
             got = self._read_listen()
             if not got:
@@ -265,7 +297,7 @@ class GuardedSocket(MavSocket):
         signer = getattr(self.mav, "roost_signer", None)
         while True:
             try:
-                data, _addr = self.sock.recvfrom(MAX_DATAGRAM, socket.MSG_DONTWAIT)
+                data, _addr = self._held.popleft() if self._held else self.sock.recvfrom(MAX_DATAGRAM, socket.MSG_DONTWAIT)
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:

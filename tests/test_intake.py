@@ -149,3 +149,30 @@ def test_a_relayed_copy_of_a_genuine_frame_does_not_move_the_peer():
         tx.close()
         relay.close()
         rx.close()
+
+
+def test_what_the_peer_sent_before_its_socket_opened_is_read_first_in_order():
+    """Frames queued at the listen socket before the peer socket opened are older than what then
+    arrives on it: read in order, none is taken for a replay."""
+    port = udp.free_port()
+    rx = GuardedSocket(wire.DRONE_SYSID, wire.DRONE_COMPID, peer="guidance", bind=("127.0.0.1", port))
+    signing.enable(rx.mav, KEY, 1)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    tx.bind(("127.0.0.1", 0))
+    guidance = _signed()
+    try:
+        for k in range(5):   # all queued at the listen socket: the first opens the peer socket
+            tx.sendto(_pack(guidance, wire.setpoint(k / 50, [0, 0, 1])), ("127.0.0.1", port))
+        time.sleep(0.02)
+        got = [m.time_boot_ms for m, _ in rx.recv(1.0)]
+        tx.sendto(_pack(guidance, wire.setpoint(5 / 50, [0, 0, 1])), ("127.0.0.1", port))   # on the peer socket
+        time.sleep(0.02)
+        while len(got) < 6:
+            msgs = rx.recv(0.5)
+            assert msgs, got
+            got += [m.time_boot_ms for m, _ in msgs]
+        assert got == [0, 20, 40, 60, 80, 100] and rx.peer_addr == tx.getsockname()
+        assert rx.stats()["guidance"]["rejected"] == {}
+    finally:
+        tx.close()
+        rx.close()
