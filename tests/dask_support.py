@@ -61,6 +61,21 @@ class LoopbackCluster:
         os.killpg(self.workers[i].pid, signal.SIGKILL)
         self.workers[i].wait()
 
+    def kill_busy_worker(self, i: int, timeout: float = 60.0) -> int:
+        """SIGKILL worker i while the scheduler has a task running on it; returns how many it had."""
+        from distributed import Client
+
+        deadline = time.monotonic() + timeout
+        with Client(self.address, timeout=timeout, set_as_default=False) as client:
+            address = next(a for a, w in client.scheduler_info(n_workers=-1)["workers"].items()
+                           if w.get("name") == f"w{i}")
+            while not (busy := len(client.processing().get(address, ()))):
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"worker w{i} got no task in {timeout} s")
+                time.sleep(0.02)
+            self.kill_worker(i)
+        return busy
+
     def __exit__(self, *exc) -> None:
         for p in [*self.workers, self.scheduler]:
             if p is not None and p.poll() is None:

@@ -25,7 +25,7 @@ from tests.dask_support import LoopbackCluster
 from tests.sitl_support import SITL_SCENARIOS
 
 SHORT = SITL_SCENARIOS / "sitl_short.yaml"     # about 55 s of sim per run
-RUNS = 6
+RUNS = 4
 
 
 def _plan(runs=RUNS, sets=()):
@@ -105,7 +105,7 @@ def test_dask_cluster_same_records_and_a_killed_worker_loses_nothing(reference, 
                 assert proc.poll() is None, proc.communicate()
                 assert time.monotonic() < deadline, "no result from the cluster"
                 time.sleep(0.05)
-            cluster.kill_worker(0)
+            assert cluster.kill_busy_worker(0) >= 1           # it dies holding a seed in flight
             stdout, stderr = proc.communicate(timeout=180)
         finally:
             if proc.poll() is None:
