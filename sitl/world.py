@@ -21,6 +21,8 @@ through their drag.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from roost import rng
@@ -110,7 +112,7 @@ class DroneWorld:
 
     def command(self, u: np.ndarray, t: float | None = None) -> None:
         u = np.asarray(u, float)
-        if u.shape != (3,) or not np.all(np.isfinite(u)):
+        if u.shape != (3,) or not np.isfinite(u).all():
             return
         self.u_last = u
         self.t_command = self.t if t is None else t
@@ -129,7 +131,7 @@ class DroneWorld:
                 u[2] = -self.brake_gain * (self.x[5] - self.failsafe_climb) + self.model.drag * self.x[5]
         else:
             u = self.u_last
-        n = float(np.linalg.norm(u))
+        n = math.sqrt(u.dot(u))            # np.linalg.norm's own arithmetic, without its dispatch
         return u if n <= limit else u * (limit / n)
 
     # --- physics -----------------------------------------------------------------------------------
