@@ -25,6 +25,7 @@ _HANDLERS = {
     "init-run": "harness.record:cmd_init_run",
     "record": "harness.record:cmd_record",
     "health": "harness.health:cmd_health",
+    "scenario-doc": "harness.scenario_doc:cmd_scenario_doc",
     "monitor": "gcs.monitor:cmd_monitor",
     "plot": "gcs.plots:cmd_plot",
     "wrench-demo": "sitl.octocopter.demo:cmd_wrench_demo",
@@ -112,6 +113,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("health", help="container healthcheck: exit 0 when every condition holds")
     p.add_argument("--udp", type=int, action="append", default=[], metavar="PORT", help="a socket is bound to UDP PORT")
     p.add_argument("--file", action="append", default=[], metavar="PATH", help="PATH exists")
+
+    p = sub.add_parser("scenario-doc", help="docs/scenario.md from the scenario loader's own definitions")
+    p.add_argument("--out", metavar="FILE", help="write it here (default: stdout)")
+    p.add_argument("--check", action="store_true", help="exit 1 if docs/scenario.md differs from it")
 
     p = sub.add_parser("history", help="write the noisy history the aircraft will broadcast")
     p.add_argument("scenario")

@@ -142,21 +142,27 @@ def steady_bank(airspeed: float, wind_speed: float, radius: float) -> float:
 
 def parse(r, raw, aircraft, wind_mean, origin_alt: float) -> JsbsimLoiter:
     """Validate ``aircraft.jsbsim`` (``r`` is the scenario's reader) against the loiter it must fly."""
+    from roost.scenario import rule
     key = "aircraft.jsbsim"
     raw = {} if raw is None else raw
-    m = r.mapping(raw, key, set(), {"aircraft", "turbulence", "max_bank"})
+    m = r.mapping(raw, key, set(), {"aircraft", "turbulence", "max_bank"},
+                  doc="the JSBSim airframe under our loiter autopilot (aircraft.model jsbsim only)")
     try:
         names = available()
     except MissingPackage as exc:
         r.fail(key, str(exc))
     name = m.get("aircraft", DEFAULT_AIRCRAFT)
+    r.note(f"{key}.aircraft", "string", name, allowed="an aircraft the jsbsim package ships",
+           doc="the JSBSim aircraft model; its lift curve sets the stall check")
     if not isinstance(name, str) or name not in names:
         r.fail(f"{key}.aircraft", f"unknown aircraft {name!r}; the jsbsim package ships: {', '.join(names)}")
     spec = JsbsimLoiter(
         aircraft=name,
-        turbulence=r.string(m.get("turbulence", "none"), f"{key}.turbulence", tuple(TURBULENCE)),
+        turbulence=r.string(m.get("turbulence", "none"), f"{key}.turbulence", tuple(TURBULENCE),
+                            doc="MIL-F-8785C turbulence severity"),
         max_bank=r.number(m.get("max_bank", 30.0), f"{key}.max_bank",
-                          lambda v: None if 0 < v <= MAX_BANK_LIMIT else f"must be in (0, {MAX_BANK_LIMIT:g}]"),
+                          rule(f"in (0, {MAX_BANK_LIMIT:g}]", lambda v: 0 < v <= MAX_BANK_LIMIT), unit="deg",
+                          doc="the autopilot's bank limit; the loiter's steady bank must fit within a share of it"),
     )
     v = aircraft.speed
     w = math.hypot(float(wind_mean[0]), float(wind_mean[1]))

@@ -195,14 +195,41 @@ class Scenario:
 # --------------------------------------------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class KeyDoc:
+    """One key as the loader reads it: what harness.scenario_doc turns into docs/scenario.md."""
+
+    key: str                    # dotted, e.g. "aircraft.speed"
+    kind: str                   # number | integer | string | boolean | list of n numbers | mapping | ...
+    doc: str                    # its meaning, in a sentence
+    unit: str = ""
+    allowed: str = ""           # the range the check enforces ("> 0", "in [0.1, 1000.0]", "one of a, b")
+    value: Any = None           # the raw value read (the default, when the key was absent)
+    keys: tuple = ()            # for a mapping: ((key, required, present), ...) it accepts
+
+
 class _Reader:
-    def __init__(self, source: str):
+    """Reads and checks raw values. With ``record`` (a list), it also appends a :class:`KeyDoc` for
+    every key it reads: the loader's own reads are the schema's definition, so docs cannot drift."""
+
+    def __init__(self, source: str, record: list | None = None):
         self.source = source
+        self.record = record
+
+    def note(self, key: str, kind: str, raw: Any = None, *, doc: str = "", unit: str = "", allowed: str = "",
+             keys: tuple = ()) -> None:
+        """Document a key (also one read only when present, whose absence has a meaning of its own)."""
+        if self.record is not None and "[" not in key:   # an element (key[i]) is its key's, not a key
+            self.record.append(KeyDoc(key, kind, doc, unit, allowed, raw, keys))
 
     def fail(self, key: str, msg: str) -> None:
         raise ScenarioError(f"{self.source}: {key}: {msg}")
 
-    def mapping(self, raw: Any, key: str, required: set[str], optional: set[str] = frozenset()) -> dict:
+    def mapping(self, raw: Any, key: str, required: set[str], optional: set[str] = frozenset(), *,
+                doc: str = "") -> dict:
+        present = raw if isinstance(raw, dict) else {}
+        self.note(key, "mapping", doc=doc,
+                  keys=tuple((k, k in required, k in present) for k in sorted(required | set(optional))))
         if not isinstance(raw, dict):
             self.fail(key or "<top>", f"must be a mapping, got {type(raw).__name__}")
         for k in raw:
@@ -215,7 +242,9 @@ class _Reader:
                 self.fail(_join(key, k), "missing")
         return raw
 
-    def number(self, raw: Any, key: str, check: Callable[[float], str | None] | None = None) -> float:
+    def number(self, raw: Any, key: str, check: Callable[[float], str | None] | None = None, *, doc: str = "",
+               unit: str = "") -> float:
+        self.note(key, "number", raw, doc=doc, unit=unit, allowed=_allowed(check))
         if isinstance(raw, bool) or not isinstance(raw, (int, float)):
             self.fail(key, f"must be a number, got {_show(raw)}")
         value = float(raw)
@@ -227,7 +256,9 @@ class _Reader:
                 self.fail(key, f"{problem}, got {_fmt(raw)}")
         return value
 
-    def integer(self, raw: Any, key: str, check: Callable[[float], str | None] | None = None) -> int:
+    def integer(self, raw: Any, key: str, check: Callable[[float], str | None] | None = None, *, doc: str = "",
+                unit: str = "") -> int:
+        self.note(key, "integer", raw, doc=doc, unit=unit, allowed=_allowed(check))
         if isinstance(raw, bool) or not isinstance(raw, int):
             self.fail(key, f"must be an integer, got {_show(raw)}")
         if check is not None:
@@ -236,22 +267,39 @@ class _Reader:
                 self.fail(key, f"{problem}, got {raw}")
         return int(raw)
 
-    def boolean(self, raw: Any, key: str) -> bool:
+    def boolean(self, raw: Any, key: str, *, doc: str = "") -> bool:
+        self.note(key, "boolean", raw, doc=doc, allowed="true, false")
         if not isinstance(raw, bool):
             self.fail(key, f"must be true or false, got {_show(raw)}")
         return raw
 
-    def string(self, raw: Any, key: str, choices: tuple[str, ...] | None = None) -> str:
+    def string(self, raw: Any, key: str, choices: tuple[str, ...] | None = None, *, doc: str = "") -> str:
+        self.note(key, "string", raw, doc=doc, allowed=", ".join(choices) if choices else "")
         if not isinstance(raw, str) or not raw:
             self.fail(key, f"must be a non-empty string, got {_show(raw)}")
         if choices is not None and raw not in choices:
             self.fail(key, f"must be one of {', '.join(choices)}, got {raw!r}")
         return raw
 
-    def vector(self, raw: Any, key: str, n: int, check: Callable[[float], str | None] | None = None) -> np.ndarray:
+    def vector(self, raw: Any, key: str, n: int, check: Callable[[float], str | None] | None = None, *,
+               doc: str = "", unit: str = "") -> np.ndarray:
+        self.note(key, f"list of {n} numbers", raw, doc=doc, unit=unit, allowed=_allowed(check, "each "))
         if not isinstance(raw, (list, tuple)) or len(raw) != n:
             self.fail(key, f"must be a list of {n} numbers, got {_show(raw)}")
         return np.array([self.number(v, f"{key}[{i}]", check) for i, v in enumerate(raw)])
+
+
+def rule(text: str, ok: Callable[[float], bool]) -> Callable[[float], str | None]:
+    """A check that fails with "must be <text>"; the docs list ``text`` as the allowed range."""
+    def check(v: float) -> str | None:
+        return None if ok(v) else f"must be {text}"
+    check.allowed = text
+    return check
+
+
+def _allowed(check, prefix: str = "") -> str:
+    text = getattr(check, "allowed", "")
+    return prefix + text if text else ""
 
 
 def _join(prefix: str, key: str) -> str:
@@ -267,20 +315,13 @@ def _fmt(raw: Any) -> str:
     return str(raw)
 
 
-def _positive(v: float) -> str | None:
-    return None if v > 0 else "must be > 0"
-
-
-def _non_negative(v: float) -> str | None:
-    return None if v >= 0 else "must be >= 0"
-
-
-def _nonzero(v: float) -> str | None:
-    return None if v != 0 else "must be non-zero"
+_positive = rule("> 0", lambda v: v > 0)
+_non_negative = rule(">= 0", lambda v: v >= 0)
+_nonzero = rule("non-zero", lambda v: v != 0)
 
 
 def _between(lo: float, hi: float) -> Callable[[float], str | None]:
-    return lambda v: None if lo <= v <= hi else f"must be in [{lo}, {hi}]"
+    return rule(f"in [{lo}, {hi}]", lambda v: lo <= v <= hi)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -288,102 +329,158 @@ def _between(lo: float, hi: float) -> Callable[[float], str | None]:
 # --------------------------------------------------------------------------------------------------
 
 AIRCRAFT_MODELS = ("circle", "orbit", "drift", "jsbsim")
+_NOISE_DOC = {
+    "x": {"unit": "m", "doc": "σ of the broadcast x"},
+    "y": {"unit": "m", "doc": "σ of the broadcast y"},
+    "z": {"unit": "m", "doc": "σ of the broadcast z"},
+    "psi": {"unit": "rad", "doc": "σ of the broadcast heading"},
+    "vx": {"unit": "m/s", "doc": "σ of the broadcast ground velocity's x; absent (with vy, vz): no velocity broadcast"},
+    "vy": {"unit": "m/s", "doc": "σ of the broadcast ground velocity's y; all three of vx, vy, vz or none"},
+    "vz": {"unit": "m/s", "doc": "σ of the broadcast ground velocity's z; all three of vx, vy, vz or none"},
+}
+_KEY_FILE_DOC = {
+    "signing_key_file": "file of the guidance ↔ drone link's MAVLink 2 signing key (32 raw bytes or 64 hex "
+                        "digits), relative to the scenario file; ROOST_SIGNING_KEY / ROOST_SIGNING_KEY_FILE win "
+                        "over it; none anywhere: `roost up` makes a fresh key per run",
+    "fleet_key_file": "file of the fleet key that signs the aircraft's broadcasts (32 raw bytes or 64 hex "
+                      "digits), relative to the scenario file; ROOST_FLEET_KEY / ROOST_FLEET_KEY_FILE win over "
+                      "it; ROOST_FLEET_KEY=off: unsigned broadcasts; none anywhere: `roost up` makes a fresh key "
+                      "per run",
+}
 _TOP = {"name", "seed", "origin", "aircraft", "history", "drone", "mission", "sim"}
 
 
-def parse(raw: Any, source: str = "<memory>") -> Scenario:
-    """Validate a raw YAML tree and build the :class:`Scenario`."""
-    r = _Reader(source)
-    top = r.mapping(raw, "", _TOP, {"link", "wind", "guidance"})
+def parse(raw: Any, source: str = "<memory>", *, record: list | None = None) -> Scenario:
+    """Validate a raw YAML tree and build the :class:`Scenario`; ``record`` collects a :class:`KeyDoc`
+    for every key read (harness.scenario_doc)."""
+    r = _Reader(source, record)
+    top = r.mapping(raw, "", _TOP, {"link", "wind", "guidance"}, doc="the scenario: one YAML mapping")
 
-    name = r.string(top["name"], "name")
-    seed = r.integer(top["seed"], "seed", lambda v: None if 0 <= v < 2**63 else "must be in [0, 2**63)")
+    name = r.string(top["name"], "name", doc="the scenario's name: run directories and Zenoh run names start with it")
+    seed = r.integer(top["seed"], "seed", rule("in [0, 2**63)", lambda v: 0 <= v < 2**63),
+                     doc="every random draw of the run derives from it (named streams, roost.rng); --seed overrides it")
 
-    o = r.mapping(top["origin"], "origin", {"lat", "lon", "alt"})
+    o = r.mapping(top["origin"], "origin", {"lat", "lon", "alt"},
+                  doc="WGS-84 point that is the seed frame's origin (and the NED origin of every MAVLink position)")
     origin = Origin(
-        lat=r.number(o["lat"], "origin.lat", _between(-89.0, 89.0)),
-        lon=r.number(o["lon"], "origin.lon", _between(-180.0, 180.0)),
-        alt=r.number(o["alt"], "origin.alt", _between(-500.0, 9000.0)),
+        lat=r.number(o["lat"], "origin.lat", _between(-89.0, 89.0), unit="deg", doc="latitude"),
+        lon=r.number(o["lon"], "origin.lon", _between(-180.0, 180.0), unit="deg", doc="longitude"),
+        alt=r.number(o["alt"], "origin.alt", _between(-500.0, 9000.0), unit="m", doc="altitude above mean sea level"),
     )
 
     a = r.mapping(top["aircraft"], "aircraft",
                   {"x0", "y0", "z0", "psi0", "speed", "radius", "pad_offset", "pad_radius", "footprint_radius"},
-                  {"model", "jsbsim"})
+                  {"model", "jsbsim"},
+                  doc="the truth of the loitering aircraft: only the aircraft simulator and the judge read it")
     aircraft = Aircraft(
-        x0=r.number(a["x0"], "aircraft.x0"),
-        y0=r.number(a["y0"], "aircraft.y0"),
-        z0=r.number(a["z0"], "aircraft.z0"),
-        psi0=r.number(a["psi0"], "aircraft.psi0", _between(-4 * math.pi, 4 * math.pi)),
-        speed=r.number(a["speed"], "aircraft.speed", _positive),
-        radius=r.number(a["radius"], "aircraft.radius", _nonzero),
-        pad_offset=r.number(a["pad_offset"], "aircraft.pad_offset", _non_negative),
-        pad_radius=r.number(a["pad_radius"], "aircraft.pad_radius", _positive),
-        footprint_radius=r.number(a["footprint_radius"], "aircraft.footprint_radius", _positive),
-        model=r.string(a.get("model", "circle"), "aircraft.model", AIRCRAFT_MODELS),
+        x0=r.number(a["x0"], "aircraft.x0", unit="m", doc="x (north) of the aircraft at t = 0, seed frame"),
+        y0=r.number(a["y0"], "aircraft.y0", unit="m", doc="y (east) of the aircraft at t = 0"),
+        z0=r.number(a["z0"], "aircraft.z0", unit="m", doc="height (up) of the loiter above the origin"),
+        psi0=r.number(a["psi0"], "aircraft.psi0", _between(-4 * math.pi, 4 * math.pi), unit="rad",
+                       doc="heading at t = 0, from north towards east (the course, for model orbit)"),
+        speed=r.number(a["speed"], "aircraft.speed", _positive, unit="m/s",
+                        doc="speed v: over the ground for model circle, through the air for orbit, drift and jsbsim"),
+        radius=r.number(a["radius"], "aircraft.radius", _nonzero, unit="m",
+                         doc="signed loiter radius ρ: > 0 turns right (clockwise seen from above), < 0 left"),
+        pad_offset=r.number(a["pad_offset"], "aircraft.pad_offset", _non_negative, unit="m",
+                             doc="z_l: height of the landing pad above the aircraft's centre"),
+        pad_radius=r.number(a["pad_radius"], "aircraft.pad_radius", _positive, unit="m",
+                             doc="radius of the pad: a touchdown within it (horizontally) can be a landing"),
+        footprint_radius=r.number(a["footprint_radius"], "aircraft.footprint_radius", _positive, unit="m",
+                                   doc="how far from the pad the aircraft's body reaches (contact outside the pad there is a miss); >= pad_radius"),
+        model=r.string(a.get("model", "circle"), "aircraft.model", AIRCRAFT_MODELS,
+                       doc="how the aircraft flies the loiter: circle at constant ground speed, orbit (the ground "
+                           "circle at constant airspeed in the mean wind), drift (constant-bank turn in the air "
+                           "mass), jsbsim (a JSBSim airframe on the orbit, section aircraft.jsbsim)"),
     )
     if aircraft.footprint_radius < aircraft.pad_radius:
         r.fail("aircraft.footprint_radius", f"must be >= aircraft.pad_radius ({aircraft.pad_radius}), "
                                             f"got {aircraft.footprint_radius}")
 
-    h = r.mapping(top["history"], "history", {"t_start", "t_comms_loss", "samples", "noise_std"}, {"jitter"})
-    ns = r.mapping(h["noise_std"], "history.noise_std", {"x", "y", "z", "psi"}, {"vx", "vy", "vz"})
+    h = r.mapping(top["history"], "history", {"t_start", "t_comms_loss", "samples", "noise_std"}, {"jitter"},
+                  doc="the aircraft's broadcasts before comms loss: what the drone receives")
+    ns = r.mapping(h["noise_std"], "history.noise_std", {"x", "y", "z", "psi"}, {"vx", "vy", "vz"},
+                   doc="standard deviations of the broadcast's additive Gaussian noise, per channel")
     given = [k for k in ("vx", "vy", "vz") if k in ns]
     if given and len(given) < 3:
         missing = next(k for k in ("vx", "vy", "vz") if k not in ns)
         r.fail(f"history.noise_std.{missing}", f"missing (the broadcast velocity needs all of vx, vy, vz; "
                                                f"got {', '.join(given)})")
-    noise = NoiseStd(**{k: r.number(ns[k], f"history.noise_std.{k}", _non_negative)
+    if not given:   # no velocity broadcast; the keys are documented all the same
+        for k in ("vx", "vy", "vz"):
+            r.note(f"history.noise_std.{k}", "number", None, allowed=">= 0", **_NOISE_DOC[k])
+    noise = NoiseStd(**{k: r.number(ns[k], f"history.noise_std.{k}", _non_negative, **_NOISE_DOC[k])
                         for k in ("x", "y", "z", "psi", "vx", "vy", "vz") if k in ns})
     history = History(
-        t_start=r.number(h["t_start"], "history.t_start", _non_negative),
-        t_comms_loss=r.number(h["t_comms_loss"], "history.t_comms_loss", _positive),
-        samples=r.integer(h["samples"], "history.samples", lambda v: None if 4 <= v <= 100_000 else "must be in [4, 100000]"),
+        t_start=r.number(h["t_start"], "history.t_start", _non_negative, unit="s", doc="time of the first broadcast"),
+        t_comms_loss=r.number(h["t_comms_loss"], "history.t_comms_loss", _positive, unit="s",
+                               doc="t_c: the last broadcast; nothing is received after it; > t_start"),
+        samples=r.integer(h["samples"], "history.samples", rule("in [4, 100000]", lambda v: 4 <= v <= 100_000),
+                          doc="N: broadcasts, evenly spaced on [t_start, t_comms_loss]"),
         noise_std=noise,
-        jitter=r.number(h.get("jitter", 0.0), "history.jitter", _between(0.0, 0.45)),
+        jitter=r.number(h.get("jitter", 0.0), "history.jitter", _between(0.0, 0.45), unit="× spacing",
+                        doc="each sample time moved by U(−jitter, +jitter) × the nominal spacing (uneven sampling)"),
     )
     if history.t_comms_loss <= history.t_start:
         r.fail("history.t_comms_loss", f"must be > history.t_start ({history.t_start}), got {history.t_comms_loss}")
 
     d = r.mapping(top["drone"], "drone",
                   {"model", "position", "velocity", "initial_cov", "drag", "accel_limit", "accel_noise_density", "gps"},
-                  {"octocopter"})
-    ic = r.mapping(d["initial_cov"], "drone.initial_cov", {"position", "velocity"})
-    g = r.mapping(d["gps"], "drone.gps", {"rate_hz", "noise_cov"}, {"dropouts"})
+                  {"octocopter"}, doc="the drone: its model, what it believes at t = 0, its GPS")
+    ic = r.mapping(d["initial_cov"], "drone.initial_cov", {"position", "velocity"},
+                   doc="the initial estimate's covariance; the true start is drawn from it")
+    g = r.mapping(d["gps"], "drone.gps", {"rate_hz", "noise_cov"}, {"dropouts"}, doc="the drone's GPS (position only)")
     noise_cov = _covariance(r, g["noise_cov"], "drone.gps.noise_cov")
     dropouts = _windows(r, g.get("dropouts", []), "drone.gps.dropouts")
     octo = d.get("octocopter", {})
+    r.note("drone.octocopter", "mapping", doc="the octocopter's parameters (model octocopter), every key optional "
+                                              "(sitl.octocopter.params, below)")
     if not isinstance(octo, dict):
         r.fail("drone.octocopter", f"must be a mapping, got {_show(octo)}")
     drone = Drone(
-        model=r.string(d["model"], "drone.model", ("point_mass", "octocopter")),
-        position=r.vector(d["position"], "drone.position", 3),
-        velocity=r.vector(d["velocity"], "drone.velocity", 3),
+        model=r.string(d["model"], "drone.model", ("point_mass", "octocopter"),
+                       doc="the true drone: the point mass ṙ = v, v̇ = u − C_d v, or the eight-rotor rigid body"),
+        position=r.vector(d["position"], "drone.position", 3, unit="m",
+                          doc="r̂(0), the initial position estimate; the true r(0) ~ N(r̂(0), P_r(0))"),
+        velocity=r.vector(d["velocity"], "drone.velocity", 3, unit="m/s",
+                          doc="v̂(0), the initial velocity estimate; the true v(0) ~ N(v̂(0), P_v(0))"),
         initial_cov=InitialCov(
-            position=r.vector(ic["position"], "drone.initial_cov.position", 3, _non_negative),
-            velocity=r.vector(ic["velocity"], "drone.initial_cov.velocity", 3, _non_negative),
+            position=r.vector(ic["position"], "drone.initial_cov.position", 3, _non_negative, unit="m²",
+                              doc="diagonal of P_r(0)"),
+            velocity=r.vector(ic["velocity"], "drone.initial_cov.velocity", 3, _non_negative, unit="(m/s)²",
+                              doc="diagonal of P_v(0)"),
         ),
-        drag=r.number(d["drag"], "drone.drag", _non_negative),
-        accel_limit=r.number(d["accel_limit"], "drone.accel_limit", _positive),
-        accel_noise_density=r.number(d["accel_noise_density"], "drone.accel_noise_density", _non_negative),
-        gps=Gps(rate_hz=r.number(g["rate_hz"], "drone.gps.rate_hz", _between(0.1, 1000.0)),
+        drag=r.number(d["drag"], "drone.drag", _non_negative, unit="1/s", doc="C_d, the linear drag coefficient"),
+        accel_limit=r.number(d["accel_limit"], "drone.accel_limit", _positive, unit="m/s²",
+                             doc="bound on the commanded acceleration |u|"),
+        accel_noise_density=r.number(d["accel_noise_density"], "drone.accel_noise_density", _non_negative,
+                                     unit="m/s²/√Hz", doc="white acceleration noise on the true drone, per axis "
+                                                         "(its spectral density is this squared)"),
+        gps=Gps(rate_hz=r.number(g["rate_hz"], "drone.gps.rate_hz", _between(0.1, 1000.0), unit="Hz",
+                                 doc="GPS fix rate"),
                 noise_cov=noise_cov, dropouts=dropouts),
         octocopter=dict(octo),
     )
 
-    m = r.mapping(top["mission"], "mission", {"t_battery_low", "max_touchdown_speed"})
+    m = r.mapping(top["mission"], "mission", {"t_battery_low", "max_touchdown_speed"}, doc="when and how to land")
     mission = Mission(
-        t_battery_low=r.number(m["t_battery_low"], "mission.t_battery_low", _non_negative),
-        max_touchdown_speed=r.number(m["max_touchdown_speed"], "mission.max_touchdown_speed", _positive),
+        t_battery_low=r.number(m["t_battery_low"], "mission.t_battery_low", _non_negative, unit="s",
+                               doc="t_w: the battery-low event; the landing starts; >= history.t_comms_loss"),
+        max_touchdown_speed=r.number(m["max_touchdown_speed"], "mission.max_touchdown_speed", _positive, unit="m/s",
+                                     doc="the fastest touchdown, relative to the pad, that is still a landing"),
     )
     if mission.t_battery_low < history.t_comms_loss:
         r.fail("mission.t_battery_low",
                f"must be >= history.t_comms_loss ({history.t_comms_loss}), got {mission.t_battery_low}")
 
-    s = r.mapping(top["sim"], "sim", {"duration", "physics_rate_hz", "control_rate_hz"})
+    s = r.mapping(top["sim"], "sim", {"duration", "physics_rate_hz", "control_rate_hz"}, doc="the simulation's clock")
     sim = Sim(
-        duration=r.number(s["duration"], "sim.duration", _positive),
-        physics_rate_hz=r.integer(s["physics_rate_hz"], "sim.physics_rate_hz", _between(1, 100_000)),
-        control_rate_hz=r.integer(s["control_rate_hz"], "sim.control_rate_hz", _between(1, 10_000)),
+        duration=r.number(s["duration"], "sim.duration", _positive, unit="s",
+                           doc="sim time after which a run without verdict is a timeout; > mission.t_battery_low"),
+        physics_rate_hz=r.integer(s["physics_rate_hz"], "sim.physics_rate_hz", _between(1, 100_000), unit="Hz",
+                                  doc="the true dynamics' step rate; a multiple of control_rate_hz"),
+        control_rate_hz=r.integer(s["control_rate_hz"], "sim.control_rate_hz", _between(1, 10_000), unit="Hz",
+                                  doc="the lockstep's tick rate: one guidance setpoint per tick"),
     )
     if sim.physics_rate_hz % sim.control_rate_hz:
         r.fail("sim.physics_rate_hz",
@@ -403,34 +500,46 @@ def parse(raw: Any, source: str = "<memory>") -> Scenario:
         from roost import jsbsim_loiter
         aircraft = replace(aircraft, jsbsim=jsbsim_loiter.parse(
             r, a.get("jsbsim"), aircraft, np.zeros(3) if wind is None else wind.mean, origin.alt))
-    g = r.mapping(top.get("guidance", {}), "guidance", set(), {"estimator", "wind_compensation"})
-    guidance = Guidance(estimator=r.string(g.get("estimator", "auto"), "guidance.estimator", ESTIMATORS),
+    g = r.mapping(top.get("guidance", {}), "guidance", set(), {"estimator", "wind_compensation"},
+                  doc="the guidance service's choices")
+    guidance = Guidance(estimator=r.string(g.get("estimator", "auto"), "guidance.estimator", ESTIMATORS,
+                                           doc="the loiter model fitted to the history; auto fits all and keeps "
+                                               "the smallest BIC"),
                         wind_compensation=r.string(g.get("wind_compensation", "aircraft"),
-                                                   "guidance.wind_compensation", WIND_COMPENSATIONS))
+                                                   "guidance.wind_compensation", WIND_COMPENSATIONS,
+                                                   doc="how the guidance meets the wind on its own drag: "
+                                                       "aircraft feeds the aircraft fit's horizontal wind forward "
+                                                       "(and into the filter's model); none ignores it"))
     return Scenario(name=name, seed=seed, origin=origin, aircraft=aircraft, history=history, drone=drone,
                     mission=mission, sim=sim, source=source, link=_link(r, top.get("link", {}), source),
                     wind=wind, guidance=guidance)
 
 
 def _wind(r: _Reader, raw: Any) -> Wind:
-    w = r.mapping(raw, "wind", {"mean"}, {"gust_std", "gust_tau"})
-    speed_ok = lambda v: None if abs(v) <= 40.0 else "must be within ±40 m/s"  # noqa: E731
+    w = r.mapping(raw, "wind", {"mean"}, {"gust_std", "gust_tau"},
+                  doc="the air's velocity = mean + first-order Gauss–Markov gust per axis; absent: still air")
+    speed_ok = rule("within ±40 m/s", lambda v: abs(v) <= 40.0)
     gust_std = r.vector(w.get("gust_std", [0.0, 0.0, 0.0]), "wind.gust_std", 3,
-                        lambda v: None if 0.0 <= v <= 20.0 else "must be in [0, 20] m/s")
+                        rule("in [0, 20] m/s", lambda v: 0.0 <= v <= 20.0), unit="m/s",
+                        doc="stationary standard deviation of the gust, per axis (0: constant wind)")
     if "gust_tau" not in w and gust_std.any():
         r.fail("wind.gust_tau", "missing (needed when wind.gust_std is non-zero)")
-    return Wind(mean=r.vector(w["mean"], "wind.mean", 3, speed_ok), gust_std=gust_std,
-                gust_tau=r.number(w.get("gust_tau", 1.0), "wind.gust_tau", _positive))
+    return Wind(mean=r.vector(w["mean"], "wind.mean", 3, speed_ok, unit="m/s", doc="mean wind, seed frame"),
+                gust_std=gust_std,
+                gust_tau=r.number(w.get("gust_tau", 1.0), "wind.gust_tau", _positive, unit="s",
+                                  doc="correlation time of the gust; needed when gust_std is non-zero"))
 
 
 def _link(r: _Reader, raw: Any, source: str) -> Link:
     from roost import signing
-    lk = r.mapping(raw, "link", set(), {"signing_key_file", "fleet_key_file"})
+    lk = r.mapping(raw, "link", set(), {"signing_key_file", "fleet_key_file"},
+                  doc="the keys that sign the command link and the aircraft's broadcasts")
     files = {}
     for name in ("signing_key_file", "fleet_key_file"):
+        r.note(f"link.{name}", "string", doc=_KEY_FILE_DOC[name])
         if name not in lk:
             continue
-        path = Path(r.string(lk[name], f"link.{name}")).expanduser()
+        path = Path(r.string(lk[name], f"link.{name}", doc=_KEY_FILE_DOC[name])).expanduser()
         if not path.is_absolute() and source != "<memory>":
             path = Path(source).parent / path
         try:
@@ -442,6 +551,8 @@ def _link(r: _Reader, raw: Any, source: str) -> Link:
 
 
 def _covariance(r: _Reader, raw: Any, key: str) -> np.ndarray:
+    r.note(key, "3×3 list of lists", raw, unit="m²", allowed="symmetric, positive definite",
+           doc="R_ε, the covariance of the GPS fix's noise, seed frame")
     if not isinstance(raw, (list, tuple)) or len(raw) != 3:
         r.fail(key, f"must be a 3×3 list of lists, got {_show(raw)}")
     m = np.array([r.vector(row, f"{key}[{i}]", 3) for i, row in enumerate(raw)])
@@ -453,6 +564,8 @@ def _covariance(r: _Reader, raw: Any, key: str) -> np.ndarray:
 
 
 def _windows(r: _Reader, raw: Any, key: str) -> tuple[tuple[float, float], ...]:
+    r.note(key, "list of [start, end] pairs", raw, unit="s", allowed="each >= 0, end > start",
+           doc="sim-time windows [start, end) without a GPS fix (dropouts)")
     if not isinstance(raw, (list, tuple)):
         r.fail(key, f"must be a list of [start, end] pairs, got {_show(raw)}")
     out = []

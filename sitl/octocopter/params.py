@@ -1,45 +1,8 @@
 """The ``drone.octocopter`` block of a scenario: schema, defaults, validation (docs/scenario.md).
 
 Every key is optional, so ``model: octocopter`` alone is a valid scenario. The defaults describe a
-1.5 kg, 0.5 m-span octocopter with 7-inch propellers:
-
-============================  ===============  ==================================================
-key                           default          why
-============================  ===============  ==================================================
-mass                          1.5 kg           the problem's nominal mass
-inertia                       [0.021, 0.021,   eight 50 g motors on 0.25 m arms (Σ m r² = 0.025
-                              0.037] kg·m²     about z, half that about x, y) plus a 0.9 kg core
-frame                         plus             arm 1 along body x (the problem's); ``x`` turns every
-                                               arm by 22.5° so body x bisects arms 1 and 8
-arm_length                    0.25 m           adjacent rotor hubs 0.19 m apart > 2 × rotor_radius
-rotor_radius                  0.09 m           7-inch propeller (ground-effect scale R)
-thrust_coefficient c_T        3.7e-6 N·s²      3.7 N per rotor at omega_max: 29.6 N in all
-torque_coefficient c_Q        6.0e-8 N·m·s²    c_Q / c_T = 16 mm, typical of 7–10 inch propellers
-omega_min / omega_max         100 / 1000 rad/s idle and full speed (≈ 950 and 9500 rpm)
-motor_time_constant           0.02 s           first-order ESC + motor lag of a 7-inch drive
-ground_clip                   0.5              z/R below which the ground-effect ratio is held
-gear_height                   0.1 m            rotor plane above the landing gear's feet (the
-                                               point the judge sees touch down): z/R = 1.1 at
-                                               contact, a 5 % ground-effect cushion
-ceiling_k1 / ceiling_k2       16, 0 m          make the ceiling ratio the image-method mirror of
-                                               Cheeseman–Bennett's; the problem leaves them to tune
-controller                    geometric        geometric | hierarchical | passivity
-attitude_bandwidth            14 rad/s         natural frequency of the attitude loop, below the
-                                               50 rad/s motor bandwidth
-yaw_bandwidth                 5 rad/s
-attitude_damping              0.8
-position_bandwidth            2.5 rad/s        position-hold/trajectory mode only
-position_damping              0.9
-setpoint_filter               40 rad/s         critically damped filter on the guidance's
-                                               acceleration and yaw: its states give the jerk and
-                                               snap that the desired body rates need
-estimator_order               1                r of (c0/(s + c0))^r
-estimator_c0                  10 rad/s
-rate_hz                       1000             the onboard loop (the problem's 1 ms)
-wrench_feedforward            false            subtract the observer's force estimate from the
-                                               thrust vector (wind, mass error); the landing
-                                               mission's windy scenarios compare both
-============================  ===============  ==================================================
+1.5 kg, 0.5 m-span octocopter with 7-inch propellers; each field of :class:`OctocopterParams` carries
+its unit and meaning next to its default (docs/scenario.md lists them, generated from here).
 
 Thrust margin: hover needs 1.5 × 9.81 = 14.7 N; the point-mass scenario's 8 m/s² horizontal command
 plus gravity needs 1.5 × √(8² + 9.81²) = 19.0 N, 64 % of the 29.6 N available, which leaves the
@@ -49,42 +12,78 @@ attitude loop about 10 N of differential thrust. Each rotor hovers at 705 rad/s.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
-from roost.scenario import ScenarioError, _Reader  # one home for the validation wording
+from roost.scenario import ScenarioError, _Reader, rule  # one home for the validation wording
 from sitl.octocopter.rigidbody import GRAVITY
 
 CONTROLLERS = ("geometric", "hierarchical", "passivity")
 FRAMES = ("plus", "x")
 
 
+def _doc(unit: str, doc: str) -> dict:
+    """A field's meaning and unit, next to its default (docs/scenario.md is generated from them)."""
+    return {"unit": unit, "doc": doc}
+
+
 @dataclass(frozen=True)
 class OctocopterParams:
-    mass: float = 1.5
-    inertia: tuple[float, float, float] = (0.021, 0.021, 0.037)
-    frame: str = "plus"
-    arm_length: float = 0.25
-    rotor_radius: float = 0.09
-    thrust_coefficient: float = 3.7e-6
-    torque_coefficient: float = 6.0e-8
-    omega_min: float = 100.0
-    omega_max: float = 1000.0
-    motor_time_constant: float = 0.02
-    ground_clip: float = 0.5
-    gear_height: float = 0.1
-    ceiling_k1: float = 16.0
-    ceiling_k2: float = 0.0
-    controller: str = "geometric"
-    attitude_bandwidth: float = 14.0
-    yaw_bandwidth: float = 5.0
-    attitude_damping: float = 0.8
-    position_bandwidth: float = 2.5
-    position_damping: float = 0.9
-    setpoint_filter: float = 40.0
-    estimator_order: int = 1
-    estimator_c0: float = 10.0
-    rate_hz: int = 1000
-    wrench_feedforward: bool = False
+    mass: float = field(default=1.5, metadata=_doc("kg",
+        "the vehicle's true mass (the problem's nominal mass)"))
+    inertia: tuple[float, float, float] = field(default=(0.021, 0.021, 0.037), metadata=_doc("kg·m²",
+        "diagonal of the body inertia: eight 50 g motors on 0.25 m arms (Σ m r² = 0.025 about z, half "
+        "that about x, y) plus a 0.9 kg core"))
+    frame: str = field(default="plus", metadata=_doc("",
+        "plus: arm 1 along body x (the problem's); x turns every arm by 22.5° so body x bisects arms 1 "
+        "and 8"))
+    arm_length: float = field(default=0.25, metadata=_doc("m",
+        "rotor hub distance from the centre (adjacent hubs 0.19 m apart > 2 × rotor_radius)"))
+    rotor_radius: float = field(default=0.09, metadata=_doc("m",
+        "propeller radius R, the ground effect's length scale (7-inch propeller)"))
+    thrust_coefficient: float = field(default=3.7e-6, metadata=_doc("N·s²",
+        "c_T: a rotor's thrust c_T ω² (3.7 N per rotor at omega_max: 29.6 N in all)"))
+    torque_coefficient: float = field(default=6.0e-8, metadata=_doc("N·m·s²",
+        "c_Q: a rotor's drag torque c_Q ω² (c_Q / c_T = 16 mm, typical of 7–10 inch propellers)"))
+    omega_min: float = field(default=100.0, metadata=_doc("rad/s",
+        "idle rotor speed (≈ 950 rpm); < omega_max, idle thrust < 0.8 × the weight"))
+    omega_max: float = field(default=1000.0, metadata=_doc("rad/s",
+        "full rotor speed (≈ 9500 rpm); full thrust >= 1.2 × the weight"))
+    motor_time_constant: float = field(default=0.02, metadata=_doc("s",
+        "first-order ESC + motor lag; >= one loop period"))
+    ground_clip: float = field(default=0.5, metadata=_doc("",
+        "z/R below which the ground-effect ratio is held (Cheeseman–Bennett diverges at 0.25)"))
+    gear_height: float = field(default=0.1, metadata=_doc("m",
+        "rotor plane above the landing gear's feet (the point the judge sees touch down): z/R = 1.1 at "
+        "contact, a 5 % ground-effect cushion"))
+    ceiling_k1: float = field(default=16.0, metadata=_doc("",
+        "ceiling-effect coefficient k1: 16 makes the ceiling ratio the image-method mirror of "
+        "Cheeseman–Bennett's"))
+    ceiling_k2: float = field(default=0.0, metadata=_doc("m",
+        "ceiling-effect coefficient k2 (the problem leaves k1, k2 to tune)"))
+    controller: str = field(default="geometric", metadata=_doc("",
+        "the attitude/position law that tracks the guidance's acceleration setpoint"))
+    attitude_bandwidth: float = field(default=14.0, metadata=_doc("rad/s",
+        "natural frequency of the attitude loop, below the 50 rad/s motor bandwidth"))
+    yaw_bandwidth: float = field(default=5.0, metadata=_doc("rad/s",
+        "natural frequency of the yaw loop"))
+    attitude_damping: float = field(default=0.8, metadata=_doc("",
+        "damping ratio of the attitude loop"))
+    position_bandwidth: float = field(default=2.5, metadata=_doc("rad/s",
+        "natural frequency of the position loop (position-hold/trajectory mode only)"))
+    position_damping: float = field(default=0.9, metadata=_doc("",
+        "damping ratio of the position loop"))
+    setpoint_filter: float = field(default=40.0, metadata=_doc("rad/s",
+        "critically damped filter on the guidance's acceleration and yaw: its states give the jerk and "
+        "snap the desired body rates need"))
+    estimator_order: int = field(default=1, metadata=_doc("",
+        "r of the wrench observer's (c0/(s + c0))^r"))
+    estimator_c0: float = field(default=10.0, metadata=_doc("rad/s",
+        "c0 of the wrench observer"))
+    rate_hz: int = field(default=1000, metadata=_doc("Hz",
+        "the onboard loop's rate (the problem's 1 ms)"))
+    wrench_feedforward: bool = field(default=False, metadata=_doc("",
+        "subtract the observer's force estimate from the thrust vector (wind, mass error); the landing "
+        "mission's windy scenarios compare both"))
 
     @property
     def max_thrust(self) -> float:
@@ -99,48 +98,42 @@ DEFAULTS = OctocopterParams()
 _KEYS = {f.name for f in fields(OctocopterParams)}
 
 
-def _pos(v):
-    return None if v > 0 else "must be > 0"
+_pos = rule("> 0", lambda v: v > 0)
+_non_negative = rule(">= 0", lambda v: v >= 0)
 
 
 def _range(lo, hi):
-    return lambda v: None if lo <= v <= hi else f"must be in [{lo}, {hi}]"
+    return rule(f"in [{lo}, {hi}]", lambda v: lo <= v <= hi)
 
 
-def parse(raw: dict, source: str = "<memory>") -> OctocopterParams:
-    """Validate the raw ``drone.octocopter`` mapping; missing keys take the defaults above."""
-    r = _Reader(source)
+# Cheeseman–Bennett diverges at z/R = 1/4; the clip must stay above it.
+_CHECKS = {"omega_min": _non_negative, "gear_height": _range(0.0, 2.0), "ceiling_k2": _non_negative,
+           "ground_clip": rule("> 0.25 (the ratio diverges at z/R = 0.25)", lambda v: v > 0.25),
+           "inertia": _pos, "estimator_order": _range(1, 200), "rate_hz": _range(100, 10000)}
+_CHOICES = {"frame": FRAMES, "controller": CONTROLLERS}
+
+
+def parse(raw: dict, source: str = "<memory>", *, record: list | None = None) -> OctocopterParams:
+    """Validate the raw ``drone.octocopter`` mapping; missing keys take the defaults above.
+    ``record``: as in roost.scenario.parse."""
+    r = _Reader(source, record)
     base = "drone.octocopter"
-    raw = r.mapping({} if raw is None else raw, base, set(), _KEYS)
+    raw = r.mapping({} if raw is None else raw, base, set(), _KEYS, doc="the octocopter's parameters")
     key = lambda k: f"{base}.{k}"  # noqa: E731
     out = {}
-    for k in ("mass", "arm_length", "rotor_radius", "thrust_coefficient", "torque_coefficient",
-              "omega_max", "motor_time_constant", "ceiling_k1", "attitude_bandwidth", "yaw_bandwidth",
-              "attitude_damping", "position_bandwidth", "position_damping", "setpoint_filter", "estimator_c0"):
-        if k in raw:
-            out[k] = r.number(raw[k], key(k), _pos)
-    if "omega_min" in raw:
-        out["omega_min"] = r.number(raw["omega_min"], key("omega_min"), lambda v: None if v >= 0 else "must be >= 0")
-    if "gear_height" in raw:
-        out["gear_height"] = r.number(raw["gear_height"], key("gear_height"), _range(0.0, 2.0))
-    if "ceiling_k2" in raw:
-        out["ceiling_k2"] = r.number(raw["ceiling_k2"], key("ceiling_k2"), lambda v: None if v >= 0 else "must be >= 0")
-    if "ground_clip" in raw:
-        # Cheeseman–Bennett diverges at z/R = 1/4; the clip must stay above it.
-        out["ground_clip"] = r.number(raw["ground_clip"], key("ground_clip"),
-                                      lambda v: None if v > 0.25 else "must be > 0.25 (the ratio diverges at z/R = 0.25)")
-    if "inertia" in raw:
-        out["inertia"] = tuple(float(x) for x in r.vector(raw["inertia"], key("inertia"), 3, _pos))
-    if "frame" in raw:
-        out["frame"] = r.string(raw["frame"], key("frame"), FRAMES)
-    if "controller" in raw:
-        out["controller"] = r.string(raw["controller"], key("controller"), CONTROLLERS)
-    if "estimator_order" in raw:
-        out["estimator_order"] = r.integer(raw["estimator_order"], key("estimator_order"), _range(1, 200))
-    if "rate_hz" in raw:
-        out["rate_hz"] = r.integer(raw["rate_hz"], key("rate_hz"), _range(100, 10000))
-    if "wrench_feedforward" in raw:
-        out["wrench_feedforward"] = r.boolean(raw["wrench_feedforward"], key("wrench_feedforward"))
+    for f in fields(OctocopterParams):
+        k = f.name
+        value = raw.get(k, f.default)
+        if f.type == "bool":
+            out[k] = r.boolean(value, key(k), doc=f.metadata["doc"])
+        elif f.type == "str":
+            out[k] = r.string(value, key(k), _CHOICES[k], doc=f.metadata["doc"])
+        elif f.type == "int":
+            out[k] = r.integer(value, key(k), _CHECKS.get(k, _pos), **f.metadata)
+        elif f.type.startswith("tuple"):
+            out[k] = tuple(float(x) for x in r.vector(value, key(k), 3, _CHECKS.get(k, _pos), **f.metadata))
+        else:
+            out[k] = r.number(value, key(k), _CHECKS.get(k, _pos), **f.metadata)
     p = OctocopterParams(**out)
 
     if p.omega_min >= p.omega_max:
