@@ -178,6 +178,12 @@ class GuardedSocket(MavSocket):
             self.reject("unexpected")
             return []
         signer = getattr(self.mav, "roost_signer", None)
+        # A frame claiming the peer's ids from elsewhere may be a copy of one the peer sent just now:
+        # read the peer's socket first, so the original is taken and the copy is the replay.
+        first: list = []
+        if (self.peer_sock is not None and addr != self.peer_addr and len(data) > 6
+                and (data[5], data[6]) in self.peer_ids):
+            first = self._read_peer(PEER_BATCH)
         # On a signed link, while the peer speaks from its own address, its ids from any other are a
         # relay or a forgery: a copy of a genuine signed frame checks, but proves nothing about where it
         # came from. (An unsigned link has nothing to tell them apart by: anyone may speak on it.)
@@ -186,7 +192,7 @@ class GuardedSocket(MavSocket):
         kind, frames = precheck(data, self.senders, signer, self.peer_ids if guard_ids else None)
         if kind is not None:
             self.link(self.peer).rejected[kind] += frames
-            return []
+            return first
         before = sum(self.link(self.peer).rejected.values())
         msgs = self._in(data, addr)
         if (msgs and not alive and addr != self.peer_addr and sum(self.link(self.peer).rejected.values()) == before
@@ -195,7 +201,7 @@ class GuardedSocket(MavSocket):
             if self.learn_from is None or ids <= self.learn_from:
                 self._take_peer(addr)
                 self.peer_ids = ids
-        return msgs
+        return first + msgs
 
     def _take_peer(self, addr: Address) -> None:
         """Give ``addr`` a socket of its own on our port (the kernel prefers the connected one)."""
