@@ -40,7 +40,7 @@ def windy():
 
 def test_calm_loiter_holds_radius_altitude_and_speed(calm):
     """Bounds: radius within 0.5 m, altitude within 0.5 m, ground speed within 0.3 m/s of the airspeed
-    over a whole loop from the trimmed start (measured: 0.05 m, 0.11 m, 0.02 m/s)."""
+    over a whole loop from the trimmed start (measured: 0.12 m, 0.02 m, 0.01 m/s)."""
     scn, f = calm
     a, lo = scn.aircraft, f.loiter
     t = np.arange(0.0, LOOP, 0.05)
