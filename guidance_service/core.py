@@ -27,7 +27,7 @@ way: after a restart or a failsafe the drone may be far behind the pad.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
