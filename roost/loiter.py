@@ -65,15 +65,10 @@ class LoiterModel:
     params: tuple[str, ...]
     evaluate: Callable          # (q, t, jacobian=True) -> (H (N, 8), J (N, 8, P) or None)
     kinematics: Callable        # (q, t) -> position, velocity, acceleration, each (N, 3)
-    summary: str
 
     @property
     def size(self) -> int:
         return len(self.params)
-
-    def state_at(self, q, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        pos, vel, acc = self.kinematics(q, [t])
-        return pos[0], vel[0], acc[0]
 
     def position_jacobian(self, q, t) -> np.ndarray:
         """∂(x, y, z)/∂q, (N, 3, P): G(t) of the prediction-error covariance G P Gᵀ."""
@@ -104,12 +99,9 @@ class LoiterModel:
 
 
 MODELS = {
-    "circle": LoiterModel("circle", circle.PARAMS, _circle_evaluate, circle.kinematics,
-                          "constant ground speed on a ground circle (calm air)"),
-    "drift": LoiterModel("drift", drift.PARAMS, drift.evaluate, drift.kinematics,
-                         "constant-bank turn in the air mass, drifting with the wind (a trochoid)"),
-    "orbit": LoiterModel("orbit", orbit.PARAMS, orbit.evaluate, orbit.kinematics,
-                         "ground circle held at constant airspeed in the wind"),
+    "circle": LoiterModel("circle", circle.PARAMS, _circle_evaluate, circle.kinematics),
+    "drift": LoiterModel("drift", drift.PARAMS, drift.evaluate, drift.kinematics),
+    "orbit": LoiterModel("orbit", orbit.PARAMS, orbit.evaluate, orbit.kinematics),
 }
 
 

@@ -98,12 +98,6 @@ class _Series:
         raise OrbitError("the course did not converge")   # not reached for v > |w| (tests sweep |w|/v to 0.8)
 
 
-def course(q, t) -> np.ndarray:
-    """χ(t), continuous (unwrapped), shape (len(t),)."""
-    _, _, _, chi0, v, rho, wx, wy = (float(a) for a in q)
-    return _Series(v, wx, wy).course(chi0, rho, np.atleast_1d(np.asarray(t, float)))
-
-
 def evaluate(q, t, jacobian: bool = True):
     """Channels [x, y, z, ψ, v_x, v_y, v_z, χ] at the times t, shape (N, 8), and their derivatives by
     q, shape (N, 8, 8) (None if not ``jacobian``)."""

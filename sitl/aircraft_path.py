@@ -78,18 +78,18 @@ class CirclePath(LevelPath):
 
 
 class LoiterPath(LevelPath):
-    """A kinematic loiter of :mod:`roost.loiter` (the drift, the orbit) with parameters q: exact at
-    many times, interpolated (:class:`roost.loiter.Table`, error < 1e-9 m) at the per-step scalar ones."""
+    """A kinematic loiter of :mod:`roost.loiter` (the drift, the orbit) with parameters q: its
+    :class:`roost.loiter.Path` (exact at many times, tabulated at the per-step scalar ones), level."""
 
     def __init__(self, model, q):
         self.model, self.q = model, np.asarray(q, float)
-        self._table = loiter.Table(model, self.q)
+        self._path = loiter.Path(model, self.q)
 
     def state_at(self, t: float):
-        return self._table.state_at(t)
+        return self._path.state_at(t)
 
     def kinematics(self, t):
-        return self.model.kinematics(self.q, t)
+        return self._path.kinematics(t)
 
     def attitude(self, t) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t, float))
@@ -109,9 +109,4 @@ def from_scenario(scn, seed: int | None = None) -> AircraftPath:
         return CirclePath(a.q)
     wind = np.zeros(2) if scn.wind is None else scn.wind.mean[:2]
     return LoiterPath(loiter.get(a.model), np.r_[a.q, wind])
-
-
-def heading(path: AircraftPath, t: float) -> float:
-    """Yaw at one time, wrapped to (−π, π]."""
-    return circle.wrap_angle(float(path.attitude([t])[0, 2]))
 
