@@ -145,8 +145,9 @@ def test_kill_9_at_a_random_point_then_resume_equals_the_uninterrupted_run(refer
         while len(jsonlog.read(out / campaign.RESULTS)[0]) < stop_after:
             assert proc.poll() is None, proc.communicate()
             assert time.monotonic() < deadline
-            time.sleep(rnd.uniform(0.0, 0.1))
-        time.sleep(rnd.uniform(0.0, 1.0))
+            time.sleep(rnd.uniform(0.0, 0.02))
+        # no extra wait: on an idle machine the last seeds finish within a second, and the kill must
+        # land before the campaign completes
     finally:
         os.killpg(proc.pid, signal.SIGKILL)     # the campaign and its pool, mid-flight
         proc.wait()
