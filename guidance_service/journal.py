@@ -1,8 +1,10 @@
 """The guidance service's journal: what it must not forget if it is killed, and how it resumes.
 
-A JSON Lines file (``<run dir>/guidance.journal.jsonl`` under `roost up`), appended and fsync'd
-record by record, so everything written before a ``kill -9`` is there afterwards (a torn last line
-is skipped). Records, each with ``k`` (kind) and ``t`` (sim s):
+A JSON Lines file (``<run dir>/guidance.journal.jsonl`` under `roost up`), appended and flushed
+record by record, so everything written before a ``kill -9`` is there afterwards (the kernel holds
+it; a torn last line is skipped), and fsync'd by a thread of its own moments later, so a lost
+machine loses at most those moments: an fsync costs milliseconds, and the lockstep must not wait
+for the disk. Records, each with ``k`` (kind) and ``t`` (sim s):
 
 - ``sample``: one aircraft history sample, once (``ms``: its time key, ``y``: [x, y, z, ψ]);
 - ``state``: the core's own state at a change (comms loss, battery low, a new phase) and every
@@ -26,6 +28,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -45,7 +48,8 @@ def _finite_or_none(x):
 
 
 class JournalWriter:
-    """Appends what changed in a GuidanceCore since the last call; every record is fsync'd."""
+    """Appends what changed in a GuidanceCore since the last call; every record is flushed at once
+    and fsync'd in the background (module docstring)."""
 
     def __init__(self, path: str | Path, already: dict | None = None):
         self.path = Path(path)
@@ -54,12 +58,25 @@ class JournalWriter:
         self._last_key = None
         self._t_state = -math.inf
         self.records = 0
+        self._dirty = threading.Event()
+        self._closing = False
+        self._syncer = threading.Thread(target=self._sync_loop, name="journal-fsync", daemon=True)
+        self._syncer.start()
 
     def _write(self, record: dict) -> None:
         self._f.write(json.dumps(record, separators=(",", ":"), allow_nan=False) + "\n")
         self._f.flush()
-        os.fsync(self._f.fileno())
+        self._dirty.set()
         self.records += 1
+
+    def _sync_loop(self) -> None:
+        while not self._closing:
+            self._dirty.wait()
+            self._dirty.clear()
+            try:
+                os.fsync(self._f.fileno())
+            except (OSError, ValueError):   # closed under us at the end of the run
+                return
 
     def sync(self, core, t: float, signing_timestamp: int | None = None) -> None:
         for ms in sorted(set(core.samples) - self._samples):
@@ -71,6 +88,10 @@ class JournalWriter:
             self._last_key, self._t_state = key, t
 
     def close(self) -> None:
+        self._closing = True
+        self._dirty.set()
+        self._syncer.join(timeout=5.0)
+        os.fsync(self._f.fileno())
         self._f.close()
 
 

@@ -279,7 +279,8 @@ class Service:
         self.aircraft.count_queued()
         self.drone.count_queued()
         self.bus.put("stats/guidance", self.stats())
-        time.sleep(0.05)   # let the router take the last samples before the session goes
+        if self.journal is not None:
+            self.journal.close()
         self.bus.close()
         self.aircraft.close()
         self.drone.close()

@@ -133,12 +133,28 @@ def main(prog: str, build: Callable[[], argparse.ArgumentParser], body: Callable
     start_lifeline(args.lifeline)
     try:
         udp.log_to(tlog.open_writer(getattr(args, "tlog", None)))
-        return int(body(args) or 0)
+        return int(_profiled(prog, body, args) or 0)
     except InputError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130
+
+
+def _profiled(prog: str, body: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
+    """``body(args)``, under cProfile when ROOST_PROFILE_DIR names a directory: DIR/<prog>.prof is
+    written when the process ends (read it with ``python -m pstats`` or snakeviz)."""
+    out = os.environ.get("ROOST_PROFILE_DIR", "")
+    if not out:
+        return body(args)
+    import cProfile
+
+    profile = cProfile.Profile(time.process_time) if os.environ.get("ROOST_PROFILE_CPU") else cProfile.Profile()
+    try:
+        return profile.runcall(body, args)
+    finally:
+        os.makedirs(out, exist_ok=True)
+        profile.dump_stats(os.path.join(out, f"{prog}.prof"))
 
 
 class Every:

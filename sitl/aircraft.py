@@ -109,7 +109,6 @@ def run(args) -> int:
     finally:
         sock.count_queued()
         bus.put("stats/aircraft", {"t": t, "links": sock.stats(), **busy.as_dict()})
-        time.sleep(0.05)   # let the router take the last samples before the session goes
         bus.close()
         sock.close()
     return 0

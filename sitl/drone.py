@@ -421,7 +421,6 @@ class Drone:
                                      **self.busy.as_dict()})
 
     def close(self) -> None:
-        time.sleep(0.05)   # let the router take the last samples before the session goes
         self.bus.close()
         self.sock.close()
 

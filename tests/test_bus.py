@@ -1,0 +1,65 @@
+"""The Zenoh bus of a process: payload encoding, the publisher thread's order and its last samples."""
+
+import json
+import math
+import os
+import pstats
+import time
+
+import numpy as np
+
+from roost import bus, proc, udp
+
+
+def _slow_encode(payload: dict) -> bytes:
+    return json.dumps(bus._clean(payload), separators=(",", ":")).encode()
+
+
+def test_encode_is_the_cleaned_json_with_and_without_non_finite_numbers():
+    finite = {"t": 1.5, "x": np.arange(6.0), "P": np.eye(3), "flag": np.bool_(True), "n": np.int64(7),
+              "f": np.float64(2.25), "pair": (1, 2.0), "nested": {"a": [np.float32(0.5)]}}
+    odd = {"t": math.nan, "x": np.array([np.inf, 1.0]), "nested": {"a": [np.float64("-inf")]}}
+    for payload in (finite, odd):
+        assert bus.encode(payload) == _slow_encode(payload)
+    assert json.loads(bus.encode(odd)) == {"t": None, "x": [None, 1.0], "nested": {"a": [None]}}
+
+
+def test_queued_samples_arrive_in_order_and_close_sends_the_last_ones():
+    endpoint = f"tcp/127.0.0.1:{udp.free_port(kind=1)}"
+    router = bus.open_router(endpoint)
+    got: list[tuple[str, int]] = []
+    try:
+        listener = bus.Bus(bus.open_client(endpoint), "r1")
+        for name in ("truth/drone", "events", "clock"):
+            listener.subscribe(name, lambda key, p: got.append((key.split("/", 2)[2], p["k"])))
+        time.sleep(0.3)   # the subscriptions reach the router
+        talker = bus.Bus(bus.open_client(endpoint), "r1")
+        sent = []
+        for k in range(300):
+            name = ("truth/drone", "events")[k % 2]
+            talker.put(name, {"t": 0.02 * k, "k": k})
+            sent.append((name, k))
+        talker.put("clock", {"t": 6.0, "k": 300})   # a lockstep key goes out at once, ahead of the queue
+        talker.close()   # returns once every queued sample is with Zenoh
+        deadline = time.monotonic() + 10
+        while len(got) < 301 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        listener.close()
+    finally:
+        router.close()
+    assert sorted(got, key=lambda g: g[1]) == sent + [("clock", 300)]
+    for name in ("truth/drone", "events"):   # each key's samples in the order they were put
+        assert [g for g in got if g[0] == name] == [x for x in sent if x[0] == name]
+
+
+def test_profile_dir_writes_the_process_statistics(tmp_path, monkeypatch):
+    monkeypatch.setenv("ROOST_PROFILE_DIR", str(tmp_path / "prof"))
+
+    def body(args):
+        return sum(range(1000)) and 3
+
+    assert proc._profiled("roost-test", body, None) == 3
+    stats = pstats.Stats(str(tmp_path / "prof" / "roost-test.prof"))
+    assert any(func[2] == "body" for func in stats.stats)
+    monkeypatch.delenv("ROOST_PROFILE_DIR")
+    assert proc._profiled("roost-test", body, None) == 3 and len(os.listdir(tmp_path / "prof")) == 1
