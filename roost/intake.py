@@ -121,7 +121,8 @@ class GuardedSocket(MavSocket):
         self.tokens, self._t_tokens = float(burst), time.perf_counter()
         self.peer_sock: socket.socket | None = None
         self.peer_addr: Address | None = None
-        self.peer_ids: set = set()   # the (sysid, compid) heard from the peer's address        self._peer_heard = 0.0
+        self.peer_ids: set = set()   # the (sysid, compid) heard from the peer's address
+        self._peer_heard = 0.0       # wall time the peer last proved itself
         self._dropped_before = 0   # kernel drops of peer sockets already closed
         self._held: deque = deque()  # the listen queue as it was when the peer socket opened
 
