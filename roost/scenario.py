@@ -379,7 +379,8 @@ def parse(raw: Any, source: str = "<memory>", *, record: list | None = None) -> 
         psi0=r.number(a["psi0"], "aircraft.psi0", _between(-4 * math.pi, 4 * math.pi), unit="rad",
                        doc="heading at t = 0, from north towards east (the course, for model orbit)"),
         speed=r.number(a["speed"], "aircraft.speed", _positive, unit="m/s",
-                        doc="speed v: over the ground for model circle, through the air for orbit, drift and jsbsim"),
+                        doc="speed v: over the ground for model circle (and jsbsim with aircraft.jsbsim.hold schedule), "
+                            "through the air for orbit, drift and jsbsim"),
         radius=r.number(a["radius"], "aircraft.radius", _nonzero, unit="m",
                          doc="signed loiter radius ρ: > 0 turns right (clockwise seen from above), < 0 left"),
         pad_offset=r.number(a["pad_offset"], "aircraft.pad_offset", _non_negative, unit="m",

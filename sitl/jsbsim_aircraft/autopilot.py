@@ -23,6 +23,21 @@ Inner loops (normalised surface commands about the trim, JSBSim's signs: + ailer
   elevator = −k_θ (θ_c − θ) + k_q q;
 - airspeed: throttle = k_v (V_c − V_a) + k_vi ∫(V_c − V_a).
 Integrators stop integrating while their command is saturated (no wind-up).
+
+With a :class:`Schedule` (``aircraft.jsbsim.hold: schedule``) the airspeed command is not constant: the
+aircraft flies a position-against-time reference on its circle, the bearing from the centre
+θ_ref(t) = θ0 + λ V_g t / R (where the circle model of the same keys puts it), at ground speed V_g:
+
+- along-track error e_s = λ R wrap(θ_ref(t) − θ) (> 0: behind the schedule);
+- ground-speed command V_gc = V_g + k_s e_s + k_si ∫e_s, within V_g ± dv_max (a PI position loop:
+  the integral takes out what the inner loops leave, e.g. the airspeed loop's lag round the loop);
+- airspeed command V_c = |V_gc t̂ − ŵ| along the current course t̂, ŵ the wind as a real autopilot
+  knows it: ground velocity minus air velocity (airspeed along the heading, its horizontal part),
+  low-passed with time constant τ_w; V_c kept between the stall floor floor_margin V_s √n (n = 1/cos φ,
+  the load factor of the bank flown) and the fastest the airframe holds level;
+- the throttle loop above, with V_c's rate fed forward as the thrust the acceleration needs
+  (throttle per m/s² from the trim), since the airspeed changes round the loop by ±|w| and a PI alone
+  would lag it.
 """
 
 from __future__ import annotations
@@ -56,6 +71,32 @@ class Gains:
     k_q: float = 1.5         # per rad/s
     k_v: float = 0.2         # per m/s
     k_v_i: float = 0.05      # per m
+
+
+@dataclass(frozen=True)
+class SpeedGains:
+    """The schedule's position loop (docs/jsbsim.md, "A scheduled loiter")."""
+    # Tuned on the J3Cub at 33 m/s in 6 m/s wind (docs/jsbsim.md): the airframe's excess thrust, not
+    # these gains, is what limits the tracking in turbulence.
+    k_s: float = 0.2           # 1/s: along-track error → ground speed
+    k_s_i: float = 0.002       # 1/s²
+    dv_max: float = 6.0        # m/s, ground-speed command within V_g ± this
+    tau_wind: float = 0.5      # s, low-pass of the wind estimate: short, so the gusts are fed forward too
+    floor_margin: float = 1.2  # airspeed ≥ this × the stall speed in the bank flown
+    k_thr_acc: float = 0.8     # throttle per m/s² of the schedule's airspeed rate (full throttle ≈ +0.6 m/s²)
+    k_v_scale: float = 2.0     # × the airspeed loop's proportional gain (Gains.k_v, tuned for a constant airspeed)
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Where on the circle the aircraft should be at t: bearing θ0 + λ V_g t / R from the centre."""
+    theta0: float             # rad, bearing from the centre at t = 0
+    ground_speed: float       # V_g, m/s
+    stall_speed: float        # level, m/s (the floor)
+    max_airspeed: float       # level at full throttle, m/s (the ceiling)
+
+    def bearing(self, t: float, loiter: "Loiter") -> float:
+        return self.theta0 + loiter.direction * self.ground_speed * t / loiter.radius
 
 
 @dataclass(frozen=True)
@@ -118,11 +159,47 @@ def _clip(v: float, lo: float, hi: float) -> float:
 
 
 class Autopilot:
-    def __init__(self, loiter: Loiter, trim: Trim, gains: Gains = Gains()):
+    def __init__(self, loiter: Loiter, trim: Trim, gains: Gains = Gains(), schedule: Schedule | None = None,
+                 speed_gains: SpeedGains = SpeedGains()):
         self.loiter, self.trim, self.k = loiter, trim, gains
+        self.schedule, self.ks = schedule, speed_gains
         self._i_phi = 0.0
         self._i_h = 0.0
         self._i_v = 0.0
+        self._i_s = 0.0
+        self._wind: tuple[float, float] | None = None
+        self.airspeed_rate = 0.0
+        self.along_track_error = 0.0     # m, for the record
+        self.airspeed_command = loiter.airspeed
+
+    def _wind_estimate(self, s: State, dt: float) -> tuple[float, float]:
+        air_h = math.sqrt(max(s.airspeed * s.airspeed - s.vz * s.vz, 0.0))
+        wx, wy = s.vx - air_h * math.cos(s.yaw), s.vy - air_h * math.sin(s.yaw)
+        if self._wind is None:
+            self._wind = (wx, wy)
+        else:
+            a = min(dt / self.ks.tau_wind, 1.0)
+            self._wind = (self._wind[0] + a * (wx - self._wind[0]), self._wind[1] + a * (wy - self._wind[1]))
+        return self._wind
+
+    def scheduled_airspeed(self, s: State, t: float, dt: float) -> float:
+        lo, sc, k = self.loiter, self.schedule, self.ks
+        theta = math.atan2(s.y - lo.cy, s.x - lo.cx)
+        e_s = lo.direction * lo.radius * wrap(sc.bearing(t, lo) - theta)
+        self.along_track_error = e_s
+        vgc = sc.ground_speed + k.k_s * e_s + k.k_s_i * self._i_s
+        if abs(vgc - sc.ground_speed) < k.dv_max:
+            self._i_s += e_s * dt
+        vgc = _clip(vgc, sc.ground_speed - k.dv_max, sc.ground_speed + k.dv_max)
+        wx, wy = self._wind_estimate(s, dt)
+        chi = math.atan2(s.vy, s.vx)
+        v_c = math.hypot(vgc * math.cos(chi) - wx, vgc * math.sin(chi) - wy)
+        # The rate at which the steady schedule changes the airspeed as the course turns at V_g / R:
+        # d|V_g t̂ − w|/dt = −V_g χ̇ (t̂ × w) / V_a, the acceleration the throttle must lead with.
+        rate = lo.direction * sc.ground_speed / lo.radius
+        self.airspeed_rate = -sc.ground_speed * rate * (-wx * math.sin(chi) + wy * math.cos(chi)) / max(v_c, 1.0)
+        floor = k.floor_margin * sc.stall_speed / math.sqrt(max(math.cos(s.roll), 0.2))
+        return _clip(v_c, floor, sc.max_airspeed)
 
     def bank_command(self, s: State) -> float:
         lo, k = self.loiter, self.k
@@ -136,7 +213,7 @@ class Autopilot:
         phi = math.atan(vg * rate / (G * max(crab, 0.5)))
         return _clip(phi, -lo.max_bank, lo.max_bank)
 
-    def __call__(self, s: State, dt: float) -> Controls:
+    def __call__(self, s: State, dt: float, t: float = 0.0) -> Controls:
         lo, k, tr = self.loiter, self.k, self.trim
         phi_c = self.bank_command(s)
 
@@ -158,7 +235,13 @@ class Autopilot:
         ele = _clip(tr.elevator - k.k_theta * (theta_c - s.pitch) + k.k_q * s.q, -1.0, 1.0)
 
         e_v = lo.airspeed - s.airspeed
-        thr = tr.throttle + k.k_v * e_v + k.k_v_i * self._i_v
+        if self.schedule is None:
+            thr = tr.throttle + k.k_v * e_v + k.k_v_i * self._i_v
+        else:
+            self.airspeed_command = self.scheduled_airspeed(s, t, dt)
+            e_v = self.airspeed_command - s.airspeed
+            thr = (tr.throttle + self.ks.k_thr_acc * self.airspeed_rate + self.ks.k_v_scale * k.k_v * e_v
+                   + k.k_v_i * self._i_v)
         if 0.0 < thr < 1.0:
             self._i_v += e_v * dt
         thr = _clip(thr, 0.0, 1.0)

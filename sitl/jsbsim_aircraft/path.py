@@ -20,7 +20,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from roost import rng
+from roost import jsbsim_loiter, rng
 from roost.scenario import Scenario
 from sitl.jsbsim_aircraft import autopilot as ap
 from sitl.jsbsim_aircraft.fdm import Airframe, steady_bank
@@ -111,44 +111,59 @@ class Flight:
     when recorded), per FDM step, for docs and tests."""
 
     def __init__(self, path: TabulatedPath, airspeed: np.ndarray, bank_command: np.ndarray, wind: np.ndarray,
-                 trim: ap.Trim, loiter: ap.Loiter):
+                 trim: ap.Trim, loiter: ap.Loiter, airspeed_command: np.ndarray, schedule: ap.Schedule | None):
         self.path, self.airspeed, self.bank_command, self.wind = path, airspeed, bank_command, wind
         self.trim, self.loiter = trim, loiter
+        self.airspeed_command, self.schedule = airspeed_command, schedule
 
 
-def fly(scn: Scenario, seed: int, duration: float | None = None, record_wind: bool = False) -> Flight:
+def fly(scn: Scenario, seed: int, duration: float | None = None, record_wind: bool = False,
+        speed_gains: ap.SpeedGains | None = None) -> Flight:
     """Fly the scenario's JSBSim loiter from t = 0 to ``duration`` (default sim.duration + TAIL)."""
     a, spec = scn.aircraft, scn.aircraft.jsbsim
     wind = np.zeros(3) if scn.wind is None else np.asarray(scn.wind.mean, float)
     turb_seed = int(rng.stream(seed, "aircraft.turbulence").integers(2 ** 31))
     frame = Airframe(spec, scn.origin, wind, turb_seed)
-    loiter = ap.Loiter.from_circle(a.x0, a.y0, a.z0, a.psi0, a.radius, a.speed, math.radians(spec.max_bank))
-    # The steady bank at the start: the circle's course rate at the start's ground speed and crab.
     wn, we = wind[0], wind[1]
+    v_air0 = a.speed
+    if spec.hold == "schedule":
+        # On schedule from the first step: at (x0, y0) on course ψ0 at ground speed V_g = speed, so the
+        # air velocity is V_g t̂ − w.
+        v_air0 = math.hypot(a.speed * math.cos(a.psi0) - wn, a.speed * math.sin(a.psi0) - we)
+    loiter = ap.Loiter.from_circle(a.x0, a.y0, a.z0, a.psi0, a.radius, v_air0, math.radians(spec.max_bank))
+    # The steady bank at the start: the circle's course rate at the start's ground speed and crab.
     perp = -wn * math.sin(a.psi0) + we * math.cos(a.psi0)
-    crab = math.asin(perp / a.speed)
-    vg = a.speed * math.cos(crab) + wn * math.cos(a.psi0) + we * math.sin(a.psi0)
-    trim = frame.start([a.x0, a.y0, a.z0], a.psi0, a.speed, steady_bank(a.speed, vg, a.radius, crab))
-    pilot = ap.Autopilot(loiter, trim)
+    crab = math.asin(perp / v_air0)
+    vg = v_air0 * math.cos(crab) + wn * math.cos(a.psi0) + we * math.sin(a.psi0)
+    trim = frame.start([a.x0, a.y0, a.z0], a.psi0, v_air0, steady_bank(v_air0, vg, a.radius, crab))
+    schedule = None
+    if spec.hold == "schedule":
+        alt, terrain = scn.origin.alt + a.z0, scn.origin.alt
+        schedule = ap.Schedule(theta0=math.atan2(a.y0 - loiter.cy, a.x0 - loiter.cx), ground_speed=a.speed,
+                               stall_speed=jsbsim_loiter.stall_speed(spec.aircraft, alt, terrain),
+                               max_airspeed=jsbsim_loiter.max_level_speed(spec.aircraft, alt, terrain))
+    pilot = ap.Autopilot(loiter, trim, schedule=schedule, speed_gains=speed_gains or ap.SpeedGains())
     duration = scn.sim.duration + TAIL if duration is None else duration
     steps = int(math.ceil(duration / frame.dt)) + 1
     rows = np.empty((steps, 12))
     bank = np.empty(steps)
     airspeed = np.empty(steps)
+    airspeed_command = np.empty(steps)
     winds = np.empty((steps, 3)) if record_wind else np.zeros((0, 3))
     dt = frame.dt
     for k in range(steps):
         state, rows[k] = frame.read()
         airspeed[k] = state.airspeed
-        c = pilot(state, dt)
+        c = pilot(state, dt, k * dt)
         bank[k] = c.bank_command
+        airspeed_command[k] = pilot.airspeed_command
         if record_wind:
             winds[k] = frame.total_wind()
         if k + 1 < steps:
             frame.command(c)
             frame.step()
     path = TabulatedPath(0.0, dt, rows[:, 0:3], rows[:, 3:6], rows[:, 6:9], rows[:, 9:12])
-    return Flight(path, airspeed, bank, winds, trim, loiter)
+    return Flight(path, airspeed, bank, winds, trim, loiter, airspeed_command, schedule)
 
 
 _cache: OrderedDict = OrderedDict()
