@@ -1,8 +1,10 @@
 """What the JSBSim aircraft does to the problem (docs/jsbsim.md): its loiter against the ideal one,
 and the estimator's prediction on its history.
 
-Prints two tables for scenarios/jsbsim_loiter.yaml (calm) and scenarios/jsbsim_windy.yaml (6 m/s mean
-wind) with its turbulence set to none, light and moderate (the scenario's own):
+Prints three tables for scenarios/jsbsim_loiter.yaml (calm) and scenarios/jsbsim_windy.yaml (6 m/s mean
+wind) with its turbulence set to none, light and moderate (the scenario's own), and the same four
+cases for the scheduled loiter (scenarios/jsbsim_windy_scheduled.yaml, ``aircraft.jsbsim.hold:
+schedule``; its calm case is that scenario without its wind):
 
   1. the loiter over the first loop after a 10 s settling: deviation from the ground circle (radius)
      and from the altitude, RMS and max; the airspeed's deviation from the commanded one; the ground
@@ -11,9 +13,14 @@ wind) with its turbulence set to none, light and moderate (the scenario's own):
   2. the estimator on the history of each seed (the broadcasts before comms loss): the model BIC
      chooses, and the horizontal error of the predicted aircraft position 10 s and 30 s after comms
      loss (t_w and t_w + 20 s, where the landing happens) with the predicted σ beside it (RMS over the
-     seeds), for ``auto`` and for the circle-only estimator.
+     seeds), for ``auto`` and for the circle-only estimator (the scheduled loiter: ``auto`` and the
+     schedule model, docs/wind.md);
+  3. each hold's tracking error over t = 0 … 200 s from its own ideal path of the same keys started at
+     t = 0 — the circle model for the schedule, the orbit model (constant airspeed in the mean wind)
+     for the airspeed hold: along the track R·wrap(θ_ideal − θ), across it (radius), altitude; RMS and
+     max over the seeds (1 without turbulence, ``--track-seeds`` with), and the airspeed flown.
 
-    .venv/bin/python bench/jsbsim_loiter.py [--seeds 20]     # about 3 min on a shared core
+    .venv/bin/python bench/jsbsim_loiter.py [--seeds 20] [--track-seeds 10] [--only 1,2,3] [--hold airspeed|schedule|both]
 """
 
 from __future__ import annotations
@@ -26,7 +33,7 @@ import numpy as np
 import yaml
 
 from guidance_service import loiter_fit
-from roost import orbit, scenario
+from roost import circle, orbit, scenario
 from sitl.history import measurements
 from sitl.jsbsim_aircraft import path as jpath
 
@@ -34,14 +41,66 @@ CASES = [("calm", "scenarios/jsbsim_loiter.yaml", None),
          ("6 m/s, no turbulence", "scenarios/jsbsim_windy.yaml", "none"),
          ("6 m/s, light", "scenarios/jsbsim_windy.yaml", "light"),
          ("6 m/s, moderate", "scenarios/jsbsim_windy.yaml", "moderate")]
+SCHEDULED = "scenarios/jsbsim_windy_scheduled.yaml"
+SCHEDULED_CASES = [("sched., calm", SCHEDULED, "calm"),
+                   ("sched., 6 m/s, none", SCHEDULED, "none"),
+                   ("sched., 6 m/s, light", SCHEDULED, "light"),
+                   ("sched., 6 m/s, moderate", SCHEDULED, "moderate")]
 AHEAD = (10.0, 30.0)      # s after comms loss
+TRACK = 200.0             # s, the window of table 3
 
 
 def load(path: str, turbulence: str | None) -> scenario.Scenario:
     raw = yaml.safe_load(open(path))
-    if turbulence is not None:
+    if turbulence == "calm":
+        raw.pop("wind")
+        raw["aircraft"]["jsbsim"]["turbulence"] = "none"
+    elif turbulence is not None:
         raw["aircraft"]["jsbsim"]["turbulence"] = turbulence
     return scenario.parse(raw, path)
+
+
+def _rms(x) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def tracking_errors(scn: scenario.Scenario, f: jpath.Flight, t: np.ndarray):
+    """Along-track, cross-track and altitude error of flight ``f`` from its hold's ideal path of the
+    same keys (seed frame, m)."""
+    a, lo = scn.aircraft, f.loiter
+    w = np.zeros(2) if scn.wind is None else np.asarray(scn.wind.mean[:2], float)
+    if f.schedule is not None:
+        ideal = circle.measure((a.x0, a.y0, a.z0, a.psi0, a.speed, a.radius), t)
+    else:
+        ideal = orbit.evaluate((a.x0, a.y0, a.z0, a.psi0, a.speed, a.radius, w[0], w[1]), t, jacobian=False)[0]
+    p = f.path.kinematics(t)[0]
+    theta = np.arctan2(p[:, 1] - lo.cy, p[:, 0] - lo.cx)
+    theta_ideal = np.arctan2(ideal[:, 1] - lo.cy, ideal[:, 0] - lo.cx)
+    along = lo.direction * lo.radius * circle.wrap_angle(theta_ideal - theta)
+    cross = np.hypot(p[:, 0] - lo.cx, p[:, 1] - lo.cy) - lo.radius
+    return along, cross, p[:, 2] - lo.altitude
+
+
+def track_table(cases, seeds: int) -> None:
+    print(f"\n3. Tracking error from each hold's ideal path (schedule: circle model; airspeed: orbit model), "
+          f"t = 0 … {TRACK:g} s; 1 seed without turbulence, {seeds} with (RMS over all, max over all)")
+    print(f"{'case':24s} {'hold':9s} {'along-track m':>15s} {'cross-track m':>15s} {'altitude m':>15s} "
+          f"{'airspeed m/s':>13s}")
+    print(f"{'':24s} {'':9s} {'rms / max':>15s} {'rms / max':>15s} {'rms / max':>15s} {'min..max':>13s}")
+    t = np.arange(0.0, TRACK, 0.05)
+    for name, scn in cases:
+        runs = range(1, (seeds if scn.aircraft.jsbsim.turbulence != "none" else 1) + 1)
+        err, va = [[], [], []], []
+        for seed in runs:
+            f = jpath.fly(scn, seed, duration=TRACK + 1.0)
+            for e, x in zip(err, tracking_errors(scn, f, t)):
+                e.append(x)
+            va.append(f.airspeed[np.round(t / f.path.h).astype(int)])
+        err = [np.concatenate(e) for e in err]
+        va = np.concatenate(va)
+        print(f"{name:24s} {scn.aircraft.jsbsim.hold:9s} "
+              + " ".join(f"{_rms(e):6.2f} / {np.abs(e).max():6.2f}" for e in err)
+              + f" {va.min():6.1f}..{va.max():4.1f}")
 
 
 def loop_table(cases) -> None:
@@ -80,7 +139,8 @@ def prediction_table(cases, seeds: int) -> None:
     for name, scn in cases:
         t_pred = scn.history.t_comms_loss + np.array(AHEAD)
         sigma = scn.history.noise_std.vector
-        rows = {m: ([], [], Counter()) for m in ("auto", "circle")}
+        second = "schedule" if scn.aircraft.jsbsim.hold == "schedule" else "circle"
+        rows = {m: ([], [], Counter()) for m in ("auto", second)}
         for seed in range(1, seeds + 1):
             t, Y = measurements(scn, seed)
             truth = jpath.from_scenario(scn, seed).kinematics(t_pred)[0]
@@ -101,10 +161,20 @@ def prediction_table(cases, seeds: int) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--track-seeds", type=int, default=10)
+    ap.add_argument("--only", default="1,2,3", help="which tables")
+    ap.add_argument("--hold", choices=("airspeed", "schedule", "both"), default="both")
     args = ap.parse_args()
-    cases = [(name, load(path, turb)) for name, path, turb in CASES]
-    loop_table(cases)
-    prediction_table(cases, args.seeds)
+    only = set(args.only.split(","))
+    cases = [(name, load(path, turb)) for name, path, turb in CASES] if args.hold != "schedule" else []
+    scheduled = [(name, load(path, turb)) for name, path, turb in SCHEDULED_CASES] if args.hold != "airspeed" else []
+    if "1" in only and cases:
+        loop_table(cases)
+    if "2" in only:
+        prediction_table(cases + scheduled, args.seeds)
+    if "3" in only:
+        track_table([c for pair in zip(cases or [None] * 4, scheduled or [None] * 4) for c in pair if c],
+                    args.track_seeds)
 
 
 if __name__ == "__main__":

@@ -127,7 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("files", nargs="+", metavar="FILE.csv")
     p.add_argument("--noise-std", required=True, metavar="SX,SY,SZ,SPSI[,SVX,SVY,SVZ]",
                    help="noise std of the broadcast channels; the velocity's only with vx,vy,vz columns")
-    p.add_argument("--model", choices=("auto", "circle", "drift", "orbit"), default="auto",
+    p.add_argument("--model", choices=("auto", "circle", "drift", "orbit", "schedule"), default="auto",
                    help="loiter model (default auto: fit all, keep the smallest BIC; docs/wind.md)")
     p.add_argument("--at", metavar="T[,T...]", help="also predict the position and its covariance at these times (s)")
     p.add_argument("--json", action="store_true")

@@ -153,32 +153,46 @@ def stall_speed(name: str, altitude_msl: float, terrain: float) -> float:
     return math.sqrt(2.0 * w / (rho * s * cl_max)) * FT
 
 
+@functools.lru_cache(maxsize=256)
+def level_trim(name: str, altitude_msl: float, terrain: float, airspeed: float) -> tuple[float, float, float] | None:
+    """JSBSim's own straight-and-level trim of aircraft ``name`` at true airspeed ``airspeed`` (m/s):
+    (throttle, elevator position (command plus pitch trim), pitch in rad), or None where it does not
+    trim below full throttle."""
+    fdm = new_fdm(name)
+    fdm["ic/terrain-elevation-ft"] = terrain / FT
+    fdm["ic/h-sl-ft"] = altitude_msl / FT
+    fdm["ic/vt-fps"] = airspeed / FT
+    fdm["ic/gamma-deg"] = 0.0
+    fdm.run_ic()
+    fdm.get_propulsion().init_running(-1)
+    fdm.run_ic()
+    try:
+        fdm.do_trim(1)
+    except Exception:   # jsbsim.TrimFailureError; the package's exception types vary by version
+        return None
+    if not fdm["fcs/throttle-cmd-norm"] < 1.0 - 1e-6:
+        return None
+    return fdm["fcs/throttle-cmd-norm"], fdm["fcs/elevator-pos-norm"], fdm["attitude/theta-rad"]
+
+
 @functools.lru_cache(maxsize=32)
 def max_level_speed(name: str, altitude_msl: float, terrain: float) -> float:
     """The fastest true airspeed (m/s) at which aircraft ``name`` trims in straight and level flight with
-    its throttle below full: bisection on JSBSim's own trim (a failed trim or a trimmed throttle ≥ 1 is
-    too fast), to 0.05 m/s."""
-    def holds(v: float) -> bool:
-        fdm = new_fdm(name)
-        fdm["ic/terrain-elevation-ft"] = terrain / FT
-        fdm["ic/h-sl-ft"] = altitude_msl / FT
-        fdm["ic/vt-fps"] = v / FT
-        fdm["ic/gamma-deg"] = 0.0
-        fdm.run_ic()
-        fdm.get_propulsion().init_running(-1)
-        fdm.run_ic()
-        try:
-            fdm.do_trim(1)
-        except Exception:   # jsbsim.TrimFailureError; the package's exception types vary by version
-            return False
-        return fdm["fcs/throttle-cmd-norm"] < 1.0 - 1e-6
+    its throttle below full: bisection on :func:`level_trim`, to 0.05 m/s."""
     lo, hi = 1.3 * stall_speed(name, altitude_msl, terrain), 150.0
-    if not holds(lo):
-        raise ValueError(f"aircraft {name!r} does not trim level at {lo:g} m/s")
+    if level_trim(name, altitude_msl, terrain, lo) is None:
+        raise ValueError(f"aircraft {name!r} does not trim level at {lo:.1f} m/s")
     while hi - lo > 0.05:
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if holds(mid) else (lo, mid)
+        lo, hi = (mid, hi) if level_trim(name, altitude_msl, terrain, mid) is not None else (lo, mid)
     return lo
+
+
+def level_trims(name: str, altitude_msl: float, terrain: float, lo: float, hi: float, n: int = 16):
+    """:func:`level_trim` at n airspeeds from lo to hi (those that trim): arrays (V, throttle, elevator,
+    pitch)."""
+    rows = [(v, *t) for v in np.linspace(lo, hi, n) if (t := level_trim(name, altitude_msl, terrain, float(v)))]
+    return tuple(np.array(c) for c in zip(*rows))
 
 
 def schedule_needs(ground_speed: float, wind, radius: float, n: int = 720):

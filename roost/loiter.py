@@ -1,4 +1,5 @@
-"""The loiter models, side by side: one small interface over roost.circle, roost.drift, roost.orbit.
+"""The loiter models, side by side: one small interface over roost.circle, roost.drift, roost.orbit,
+and the scheduled circle (below).
 
 Each model maps its parameters q (at t = 0) and times t to the channels
 
@@ -8,6 +9,14 @@ and their derivatives by q. ``a`` is the model's own phase angle (the yaw for th
 drift, the course for the orbit): with the position it is the state of the flow, so that the state
 at another time is again a parameter vector (:meth:`LoiterModel.shift`) — the estimator fits at a
 reference time inside the history and maps back exactly.
+
+The scheduled circle (``schedule``) is the path of an autopilot that holds the circle model's position
+against time in a steady wind w (docs/jsbsim.md, "A scheduled loiter"): the circle's positions and
+ground velocity, course φ = ψ0 + (v/ρ) t, but a yaw crabbed into the wind, along the air velocity
+v e_φ − w: ψ = φ + atan2(−w_⊥, v − w_∥) (w_∥, w_⊥ the wind along e_φ and to its right). q = (x0, y0,
+z0, ψ0, v, ρ, w_x, w_y), ψ0 the course at t = 0; with w = 0 it is the circle. Not among the automatic
+choice's candidates (``NAMES``): it is a procedure the operator chooses, and says so
+(``guidance.estimator: schedule``).
 
 The broadcast measures [x, y, z, ψ] and, when its velocity is noisy rather than absent, [v_x, v_y,
 v_z] (``MEASURED`` and ``MEASURED_WITH_VELOCITY`` below). The guidance needs position, velocity and
@@ -59,6 +68,35 @@ def _circle_evaluate(q, t, jacobian: bool = True):
     return H, J
 
 
+def _schedule_evaluate(q, t, jacobian: bool = True):
+    q = np.asarray(q, float)
+    v, wx, wy = float(q[4]), float(q[6]), float(q[7])
+    H, J6 = _circle_evaluate(q[:6], t, jacobian)
+    phi = H[:, 7]
+    s, c = np.sin(phi), np.cos(phi)
+    w_par, w_perp = wx * c + wy * s, -wx * s + wy * c
+    a, b = v - w_par, -w_perp                    # the air velocity along e_φ and to its right
+    H[:, 3] = phi + np.arctan2(b, a)
+    if not jacobian:
+        return H, None
+    n = H.shape[0]
+    J = np.zeros((n, 8, 8))
+    J[:, :, :6] = J6
+    den = a * a + b * b
+    # κ = atan2(b, a): dκ = (a db − b da) / (a² + b²), with da = dv − c dw_x − s dw_y − w_⊥ dφ and
+    # db = s dw_x − c dw_y + w_∥ dφ.
+    dphi = J6[:, 7, :]
+    J[:, 3, :6] = dphi * (1.0 + (a * w_par + b * w_perp) / den)[:, None]
+    J[:, 3, 4] += -b / den
+    J[:, 3, 6] = (a * s + b * c) / den
+    J[:, 3, 7] = (b * s - a * c) / den
+    return H, J
+
+
+def _schedule_kinematics(q, t):
+    return circle.kinematics(np.asarray(q, float)[:6], t)
+
+
 @dataclass(frozen=True)
 class LoiterModel:
     name: str
@@ -91,17 +129,18 @@ class LoiterModel:
         return np.asarray(q[6:8], float) if self.size == 8 else np.zeros(2)
 
     def feasible(self, q) -> bool:
-        """Inside the model's domain: v > 0, ρ ≠ 0 (and for the orbit v > |w|)."""
+        """Inside the model's domain: v > 0, ρ ≠ 0 (and for the orbit and the schedule v > |w|)."""
         v, rho = float(q[4]), float(q[5])
         if not (v > 0 and rho != 0 and math.isfinite(v) and math.isfinite(rho)):
             return False
-        return self.name != "orbit" or v > math.hypot(float(q[6]), float(q[7]))
+        return self.name not in ("orbit", "schedule") or v > math.hypot(float(q[6]), float(q[7]))
 
 
 MODELS = {
     "circle": LoiterModel("circle", circle.PARAMS, _circle_evaluate, circle.kinematics),
     "drift": LoiterModel("drift", drift.PARAMS, drift.evaluate, drift.kinematics),
     "orbit": LoiterModel("orbit", orbit.PARAMS, orbit.evaluate, orbit.kinematics),
+    "schedule": LoiterModel("schedule", circle.PARAMS + ("wx", "wy"), _schedule_evaluate, _schedule_kinematics),
 }
 
 
@@ -109,7 +148,7 @@ def get(name: str) -> LoiterModel:
     try:
         return MODELS[name]
     except KeyError:
-        raise ValueError(f"unknown loiter model {name!r}: one of {', '.join(NAMES)}") from None
+        raise ValueError(f"unknown loiter model {name!r}: one of {', '.join(MODELS)}") from None
 
 
 @dataclass(frozen=True)

@@ -159,14 +159,15 @@ class Wind:
     gust_tau: float                    # s
 
 
-ESTIMATORS = ("auto", "circle", "drift", "orbit")
+ESTIMATORS = ("auto", "circle", "drift", "orbit", "schedule")
 WIND_COMPENSATIONS = ("aircraft", "none")
 
 
 @dataclass(frozen=True)
 class Guidance:
     # Optional: which loiter model the guidance service fits to the history (roost.loiter);
-    # "auto" fits them all and keeps the one with the smallest BIC (guidance_service.estimation).
+    # "auto" fits circle, drift and orbit and keeps the one with the smallest BIC (guidance_service.loiter_fit);
+    # "schedule" is never chosen automatically (roost.loiter).
     estimator: str = "auto"
     # Optional: how the guidance meets the wind on its own drag. "aircraft": the horizontal wind of the
     # aircraft's fit (drift and orbit models; the same air) is fed forward and into the filter's model;
@@ -504,8 +505,10 @@ def parse(raw: Any, source: str = "<memory>", *, record: list | None = None) -> 
     g = r.mapping(top.get("guidance", {}), "guidance", set(), {"estimator", "wind_compensation"},
                   doc="the guidance service's choices")
     guidance = Guidance(estimator=r.string(g.get("estimator", "auto"), "guidance.estimator", ESTIMATORS,
-                                           doc="the loiter model fitted to the history; auto fits all and keeps "
-                                               "the smallest BIC"),
+                                           doc="the loiter model fitted to the history; auto fits circle, drift "
+                                               "and orbit and keeps the smallest BIC; schedule is the circle flown "
+                                               "on a time schedule in wind (yaw crabbed), for an aircraft known "
+                                               "to fly one"),
                         wind_compensation=r.string(g.get("wind_compensation", "aircraft"),
                                                    "guidance.wind_compensation", WIND_COMPENSATIONS,
                                                    doc="how the guidance meets the wind on its own drag: "

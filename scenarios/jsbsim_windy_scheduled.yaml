@@ -38,6 +38,8 @@ wind:                           # the air of the whole scenario: the aircraft's 
   mean: [6.0, 0.0, 0.0]         # m/s, blowing towards the north (from the south)
   gust_std: [2.1, 2.1, 1.5]     # m/s: the drone's gusts, as strong as the aircraft's moderate turbulence at 100 m
   gust_tau: 10.0                # s
+guidance:
+  estimator: schedule           # the operator knows its aircraft flies the schedule: the circle, yaw crabbed into the wind
 mission:
   t_battery_low: 140.0          # t_w: landing starts
   max_touchdown_speed: 1.0      # m/s, relative to the pad, judged at contact

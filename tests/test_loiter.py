@@ -1,5 +1,6 @@
 """The loiter models: Jacobians against finite differences, paths against a direct numerical
-integration of their definitions, the flow property, and the calm-air limit (the circle)."""
+integration of their definitions, the flow property, and the calm-air limit (the circle); the
+scheduled circle's fit against its Cramér–Rao bound."""
 
 import math
 
@@ -12,6 +13,7 @@ from roost import circle, loiter, orbit
 Q8 = {
     "drift": np.array([500.0, 0.0, 100.0, 1.5707963, 24.0, 500.0, 4.2, -4.2]),
     "orbit": np.array([500.0, 0.0, 100.0, 1.5707963, 24.0, 500.0, 4.2, -4.2]),
+    "schedule": np.array([500.0, 0.0, 100.0, 1.5707963, 33.0, 500.0, 6.0, -1.5]),
 }
 T = np.linspace(-60.0, 200.0, 37)
 
@@ -29,7 +31,9 @@ def _fd_jacobian(model, q, t, h=1e-6):
 
 @pytest.mark.parametrize("name,q", [("circle", np.array([500.0, 0.0, 100.0, 1.5707963, 24.0, -500.0])),
                                     ("drift", Q8["drift"]), ("orbit", Q8["orbit"]),
-                                    ("orbit", np.array([10.0, -30.0, 80.0, -2.5, 20.0, -300.0, -9.0, 7.0]))])
+                                    ("orbit", np.array([10.0, -30.0, 80.0, -2.5, 20.0, -300.0, -9.0, 7.0])),
+                                    ("schedule", Q8["schedule"]),
+                                    ("schedule", np.array([10.0, -30.0, 80.0, -2.5, 20.0, -300.0, -9.0, 7.0]))])
 def test_jacobian_matches_finite_differences(name, q):
     model = loiter.get(name)
     _, J = model.evaluate(q, T)
@@ -76,7 +80,7 @@ def test_drift_path_is_the_integral_of_its_definition():
     assert np.abs(H[:, [0, 1, 3]] - sol.y.T).max() < 1e-5
 
 
-@pytest.mark.parametrize("name", ["circle", "drift", "orbit"])
+@pytest.mark.parametrize("name", ["circle", "drift", "orbit", "schedule"])
 def test_kinematics_are_derivatives_of_the_path(name):
     model = loiter.get(name)
     q = Q8.get(name, np.array([500.0, 0.0, 100.0, 1.5707963, 24.0, 500.0]))
@@ -89,7 +93,7 @@ def test_kinematics_are_derivatives_of_the_path(name):
     assert np.allclose((vp - vm) / (2 * h), acc, atol=1e-5)
 
 
-@pytest.mark.parametrize("name", ["drift", "orbit"])
+@pytest.mark.parametrize("name", ["drift", "orbit", "schedule"])
 def test_shift_is_a_flow(name):
     """The state at t1 then t2 later is the state at t1 + t2, and the shift's Jacobian is exact."""
     model = loiter.get(name)
@@ -104,7 +108,7 @@ def test_shift_is_a_flow(name):
     assert np.allclose(M, Mn, atol=1e-5)
 
 
-@pytest.mark.parametrize("name", ["drift", "orbit"])
+@pytest.mark.parametrize("name", ["drift", "orbit", "schedule"])
 def test_calm_air_is_the_circle(name):
     q6 = np.array([500.0, 0.0, 100.0, 1.5707963, 24.0, -500.0])
     H8, _ = loiter.get(name).evaluate(np.r_[q6, 0.0, 0.0], T, jacobian=False)
@@ -124,7 +128,47 @@ def test_orbit_ground_speed_varies_by_the_wind_and_strong_winds_converge():
         orbit.evaluate(np.array([0, 0, 100, 0, 10.0, 500, 8.0, 8.0]), [1.0])
 
 
-@pytest.mark.parametrize("name", ["drift", "orbit"])
+def test_schedule_is_the_circle_over_the_ground_with_the_yaw_along_the_air_velocity():
+    q = Q8["schedule"]
+    t = np.linspace(-50.0, 300.0, 71)
+    H, _ = loiter.get("schedule").evaluate(q, t, jacobian=False)
+    C, _ = loiter.get("circle").evaluate(q[:6], t, jacobian=False)
+    assert np.abs(H[:, [0, 1, 2, 4, 5, 6, 7]] - C[:, [0, 1, 2, 4, 5, 6, 7]]).max() < 1e-9
+    air = H[:, 4:6] - q[6:8]
+    assert np.allclose(circle.wrap_angle(np.arctan2(air[:, 1], air[:, 0]) - H[:, 3]), 0.0, atol=1e-12)
+    assert np.abs(np.diff(H[:, 3])).max() < 1.0          # unwrapped: continuous in t
+    assert not loiter.get("schedule").feasible(np.r_[q[:6], 30.0, 20.0])   # no headway into the wind
+
+
+def test_schedule_fit_attains_the_crlb():
+    """Seeded Monte Carlo on the model's own histories (scenario 1's sampling and noise, 6 m/s): each
+    parameter's error variance within ±35 % of its bound (the 95 % band of a variance ratio from 120
+    runs is about ±25 %), the mean NEES inside its 99 % interval, the wind recovered."""
+    from guidance_service import loiter_fit
+    from harness import montecarlo
+    q = Q8["schedule"]
+    sigma = np.array([2.7, 2.7, 1.2, 0.02])
+    t = np.linspace(0.0, 130.0, 50)
+    clean = loiter.get("schedule").evaluate(q, t, jacobian=False)[0][:, :4]
+    crlb = loiter_fit.crlb("schedule", q, t, sigma)
+    gen = np.random.default_rng(7)
+    errors, nees = [], []
+    for _ in range(120):
+        Y = clean + gen.standard_normal(clean.shape) * sigma
+        Y[:, 3] = circle.wrap_angle(Y[:, 3])
+        f = loiter_fit.fit(t, Y, sigma, "schedule")
+        e = f.q - q
+        e[3] = circle.wrap_angle(e[3])
+        errors.append(e)
+        nees.append(float(e @ np.linalg.solve(f.cov, e)))
+    ratios = np.var(errors, axis=0) / np.diag(crlb)
+    assert np.all((0.65 < ratios) & (ratios < 1.35)), ratios
+    lo, hi = montecarlo.nees_interval(120, level=0.99, dim=8)
+    assert lo < np.mean(nees) < hi
+    assert np.abs(np.mean(errors, axis=0)[6:]).max() < 0.05
+
+
+@pytest.mark.parametrize("name", ["drift", "orbit", "schedule"])
 def test_table_interpolates_the_exact_path(name):
     model = loiter.get(name)
     table = loiter.Table(model, Q8[name])

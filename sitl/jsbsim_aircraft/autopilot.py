@@ -45,6 +45,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 G = 9.80665
 
 
@@ -74,17 +76,21 @@ class Gains:
 
 
 @dataclass(frozen=True)
-class SpeedGains:
-    """The schedule's position loop (docs/jsbsim.md, "A scheduled loiter")."""
+class ScheduleGains:
+    """The schedule's loops (docs/jsbsim.md, "A scheduled loiter")."""
     # Tuned on the J3Cub at 33 m/s in 6 m/s wind (docs/jsbsim.md): the airframe's excess thrust, not
     # these gains, is what limits the tracking in turbulence.
-    k_s: float = 0.2           # 1/s: along-track error → ground speed
+    k_s: float = 0.3           # 1/s: along-track error → ground speed
     k_s_i: float = 0.002       # 1/s²
     dv_max: float = 6.0        # m/s, ground-speed command within V_g ± this
     tau_wind: float = 0.5      # s, low-pass of the wind estimate: short, so the gusts are fed forward too
     floor_margin: float = 1.2  # airspeed ≥ this × the stall speed in the bank flown
-    k_thr_acc: float = 0.8     # throttle per m/s² of the schedule's airspeed rate (full throttle ≈ +0.6 m/s²)
+    k_thr_acc: float = 0.4     # throttle per m/s² of the schedule's airspeed rate, on top of the level trims
     k_v_scale: float = 2.0     # × the airspeed loop's proportional gain (Gains.k_v, tuned for a constant airspeed)
+    # Sideslip integral (rudder per rad s): without it the turn holds ≈ 0.7° of sideslip, which puts the
+    # yaw the aircraft broadcasts that far off its air velocity's direction, the crab the schedule model
+    # of the estimator (roost.loiter) reads the wind from.
+    k_beta_i: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -94,6 +100,9 @@ class Schedule:
     ground_speed: float       # V_g, m/s
     stall_speed: float        # level, m/s (the floor)
     max_airspeed: float       # level at full throttle, m/s (the ceiling)
+    # The airframe's level trims against airspeed (V, throttle, elevator, pitch: arrays), whose changes
+    # from the start's airspeed are fed forward as the airspeed varies round the loop.
+    trims: tuple = ()
 
     def bearing(self, t: float, loiter: "Loiter") -> float:
         return self.theta0 + loiter.direction * self.ground_speed * t / loiter.radius
@@ -160,13 +169,15 @@ def _clip(v: float, lo: float, hi: float) -> float:
 
 class Autopilot:
     def __init__(self, loiter: Loiter, trim: Trim, gains: Gains = Gains(), schedule: Schedule | None = None,
-                 speed_gains: SpeedGains = SpeedGains()):
+                 schedule_gains: ScheduleGains = ScheduleGains()):
         self.loiter, self.trim, self.k = loiter, trim, gains
-        self.schedule, self.ks = schedule, speed_gains
+        self.schedule, self.ks = schedule, schedule_gains
         self._i_phi = 0.0
         self._i_h = 0.0
         self._i_v = 0.0
         self._i_s = 0.0
+        self._i_beta = 0.0
+        self._trim0: tuple | None = None
         self._wind: tuple[float, float] | None = None
         self.airspeed_rate = 0.0
         self.along_track_error = 0.0     # m, for the record
@@ -181,6 +192,14 @@ class Autopilot:
             a = min(dt / self.ks.tau_wind, 1.0)
             self._wind = (self._wind[0] + a * (wx - self._wind[0]), self._wind[1] + a * (wy - self._wind[1]))
         return self._wind
+
+    def _trim_change(self, v: float) -> tuple[float, float, float]:
+        tab = self.schedule.trims
+        if not tab:
+            return 0.0, 0.0, 0.0
+        if self._trim0 is None:
+            self._trim0 = tuple(float(np.interp(self.loiter.airspeed, tab[0], c)) for c in tab[1:])
+        return tuple(float(np.interp(v, tab[0], c)) - c0 for c, c0 in zip(tab[1:], self._trim0))
 
     def scheduled_airspeed(self, s: State, t: float, dt: float) -> float:
         lo, sc, k = self.loiter, self.schedule, self.ks
@@ -224,23 +243,31 @@ class Autopilot:
         ail = _clip(ail, -1.0, 1.0)
 
         r_c = G * math.sin(s.roll) * math.cos(s.pitch) / max(s.airspeed, 1.0)
-        rud = _clip(tr.rudder - k.k_beta * s.beta + k.k_r * (s.r - r_c), -1.0, 1.0)
+        rud = tr.rudder - k.k_beta * s.beta + k.k_r * (s.r - r_c)
+        if self.schedule is not None:
+            rud -= self.ks.k_beta_i * self._i_beta
+            if -1.0 < rud < 1.0:
+                self._i_beta += s.beta * dt
+        rud = _clip(rud, -1.0, 1.0)
 
+        d_thr = d_ele = d_theta = 0.0
+        if self.schedule is not None:
+            self.airspeed_command = self.scheduled_airspeed(s, t, dt)
+            d_thr, d_ele, d_theta = self._trim_change(self.airspeed_command)
         e_h = lo.altitude - s.z
-        theta_c = tr.pitch + k.k_h * e_h + k.k_h_i * self._i_h - k.k_hdot * s.vz
-        lo_t, hi_t = tr.pitch - k.pitch_span, tr.pitch + k.pitch_span
+        theta_c = tr.pitch + d_theta + k.k_h * e_h + k.k_h_i * self._i_h - k.k_hdot * s.vz
+        lo_t, hi_t = tr.pitch + d_theta - k.pitch_span, tr.pitch + d_theta + k.pitch_span
         if lo_t < theta_c < hi_t:
             self._i_h += e_h * dt
         theta_c = _clip(theta_c, lo_t, hi_t)
-        ele = _clip(tr.elevator - k.k_theta * (theta_c - s.pitch) + k.k_q * s.q, -1.0, 1.0)
+        ele = _clip(tr.elevator + d_ele - k.k_theta * (theta_c - s.pitch) + k.k_q * s.q, -1.0, 1.0)
 
         e_v = lo.airspeed - s.airspeed
         if self.schedule is None:
             thr = tr.throttle + k.k_v * e_v + k.k_v_i * self._i_v
         else:
-            self.airspeed_command = self.scheduled_airspeed(s, t, dt)
             e_v = self.airspeed_command - s.airspeed
-            thr = (tr.throttle + self.ks.k_thr_acc * self.airspeed_rate + self.ks.k_v_scale * k.k_v * e_v
+            thr = (tr.throttle + d_thr + self.ks.k_thr_acc * self.airspeed_rate + self.ks.k_v_scale * k.k_v * e_v
                    + k.k_v_i * self._i_v)
         if 0.0 < thr < 1.0:
             self._i_v += e_v * dt

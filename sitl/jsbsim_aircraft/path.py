@@ -118,7 +118,7 @@ class Flight:
 
 
 def fly(scn: Scenario, seed: int, duration: float | None = None, record_wind: bool = False,
-        speed_gains: ap.SpeedGains | None = None) -> Flight:
+        schedule_gains: ap.ScheduleGains | None = None) -> Flight:
     """Fly the scenario's JSBSim loiter from t = 0 to ``duration`` (default sim.duration + TAIL)."""
     a, spec = scn.aircraft, scn.aircraft.jsbsim
     wind = np.zeros(3) if scn.wind is None else np.asarray(scn.wind.mean, float)
@@ -139,10 +139,12 @@ def fly(scn: Scenario, seed: int, duration: float | None = None, record_wind: bo
     schedule = None
     if spec.hold == "schedule":
         alt, terrain = scn.origin.alt + a.z0, scn.origin.alt
+        vs = jsbsim_loiter.stall_speed(spec.aircraft, alt, terrain)
+        vmax = jsbsim_loiter.max_level_speed(spec.aircraft, alt, terrain)
         schedule = ap.Schedule(theta0=math.atan2(a.y0 - loiter.cy, a.x0 - loiter.cx), ground_speed=a.speed,
-                               stall_speed=jsbsim_loiter.stall_speed(spec.aircraft, alt, terrain),
-                               max_airspeed=jsbsim_loiter.max_level_speed(spec.aircraft, alt, terrain))
-    pilot = ap.Autopilot(loiter, trim, schedule=schedule, speed_gains=speed_gains or ap.SpeedGains())
+                               stall_speed=vs, max_airspeed=vmax,
+                               trims=jsbsim_loiter.level_trims(spec.aircraft, alt, terrain, 1.1 * vs, vmax))
+    pilot = ap.Autopilot(loiter, trim, schedule=schedule, schedule_gains=schedule_gains or ap.ScheduleGains())
     duration = scn.sim.duration + TAIL if duration is None else duration
     steps = int(math.ceil(duration / frame.dt)) + 1
     rows = np.empty((steps, 12))
