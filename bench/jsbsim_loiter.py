@@ -33,7 +33,7 @@ import numpy as np
 import yaml
 
 from guidance_service import loiter_fit
-from roost import circle, orbit, scenario
+from roost import orbit, scenario
 from sitl.history import measurements
 from sitl.jsbsim_aircraft import path as jpath
 
@@ -64,23 +64,6 @@ def _rms(x) -> float:
     return float(np.sqrt(np.mean(np.square(x))))
 
 
-def tracking_errors(scn: scenario.Scenario, f: jpath.Flight, t: np.ndarray):
-    """Along-track, cross-track and altitude error of flight ``f`` from its hold's ideal path of the
-    same keys (seed frame, m)."""
-    a, lo = scn.aircraft, f.loiter
-    w = np.zeros(2) if scn.wind is None else np.asarray(scn.wind.mean[:2], float)
-    if f.schedule is not None:
-        ideal = circle.measure((a.x0, a.y0, a.z0, a.psi0, a.speed, a.radius), t)
-    else:
-        ideal = orbit.evaluate((a.x0, a.y0, a.z0, a.psi0, a.speed, a.radius, w[0], w[1]), t, jacobian=False)[0]
-    p = f.path.kinematics(t)[0]
-    theta = np.arctan2(p[:, 1] - lo.cy, p[:, 0] - lo.cx)
-    theta_ideal = np.arctan2(ideal[:, 1] - lo.cy, ideal[:, 0] - lo.cx)
-    along = lo.direction * lo.radius * circle.wrap_angle(theta_ideal - theta)
-    cross = np.hypot(p[:, 0] - lo.cx, p[:, 1] - lo.cy) - lo.radius
-    return along, cross, p[:, 2] - lo.altitude
-
-
 def track_table(cases, seeds: int) -> None:
     print(f"\n3. Tracking error from each hold's ideal path (schedule: circle model; airspeed: orbit model), "
           f"t = 0 … {TRACK:g} s; 1 seed without turbulence, {seeds} with (RMS over all, max over all)")
@@ -93,7 +76,7 @@ def track_table(cases, seeds: int) -> None:
         err, va = [[], [], []], []
         for seed in runs:
             f = jpath.fly(scn, seed, duration=TRACK + 1.0)
-            for e, x in zip(err, tracking_errors(scn, f, t)):
+            for e, x in zip(err, jpath.tracking_errors(scn, f, t)):
                 e.append(x)
             va.append(f.airspeed[np.round(t / f.path.h).astype(int)])
         err = [np.concatenate(e) for e in err]

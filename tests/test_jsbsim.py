@@ -256,3 +256,98 @@ def test_cli_bad_aircraft_is_one_line_and_exit_2(tmp_path):
                          capture_output=True, text=True, timeout=60)
     assert res.returncode == 2 and res.stderr.strip().count("\n") == 0
     assert "aircraft.jsbsim.aircraft: unknown aircraft 'Spitfire'" in res.stderr
+
+
+# --- the scheduled loiter (hold: schedule) ---------------------------------------------------------
+
+def _scheduled(turbulence="moderate", wind=True, **aircraft):
+    raw = _raw("jsbsim_windy_scheduled")
+    raw["aircraft"]["jsbsim"]["turbulence"] = turbulence
+    raw["aircraft"].update(aircraft)
+    if not wind:
+        raw.pop("wind")
+    return raw
+
+
+def _fly_scheduled(raw, seed=1, duration=100.0):
+    scn = scenario.parse(raw, "s.yaml")
+    f = jpath.fly(scn, seed, duration=duration + 1.0)
+    t = np.arange(0.0, duration, 0.05)
+    return scn, f, t, [np.abs(e).max() for e in jpath.tracking_errors(scn, f, t)]
+
+
+def test_scheduled_loiter_starts_on_schedule_and_holds_it_in_calm_air():
+    """Calm air, one loop (95 s at 33 m/s): along-track, cross-track and altitude within 0.3 m of the
+    circle model of the same keys, ground speed within 0.1 m/s of it (measured: 0.03, 0.06, 0.03 m,
+    0.01 m/s); the start is the scheduled point at the scheduled ground speed."""
+    scn, f, t, (along, cross, alt) = _fly_scheduled(_scheduled("none", wind=False), duration=95.0)
+    a = scn.aircraft
+    assert f.schedule is not None and f.schedule.ground_speed == a.speed
+    assert along < 0.3 and cross < 0.3 and alt < 0.3
+    p, v, _ = f.path.state_at(0.0)
+    assert np.allclose(p, [a.x0, a.y0, a.z0], atol=0.05)
+    assert math.hypot(v[0], v[1]) == pytest.approx(a.speed, abs=0.01)
+    assert math.atan2(v[1], v[0]) == pytest.approx(a.psi0, abs=1e-3)
+    speed = np.hypot(*f.path.kinematics(t)[1][:, :2].T)
+    assert np.abs(speed - a.speed).max() < 0.1
+
+
+def test_scheduled_loiter_in_steady_wind_varies_the_airspeed_not_the_ground_speed():
+    """6 m/s, no turbulence: the airspeed spans V_g ± |w| (27…39 m/s) while the position stays within
+    2 m along the track, 1 m across and 0.3 m in altitude of the schedule (measured 0.95, 0.53, 0.09 m)."""
+    scn, f, t, (along, cross, alt) = _fly_scheduled(_scheduled("none"))
+    assert along < 2.0 and cross < 1.0 and alt < 0.3
+    k = np.round(t / f.path.h).astype(int)
+    assert f.airspeed[k].min() < 28.0 and f.airspeed[k].max() > 38.0
+    # the start is trimmed on course at the scheduled ground speed in the wind: crabbed, at |V_g t̂ − w|
+    assert f.airspeed[0] == pytest.approx(math.hypot(33.0, 6.0), abs=0.05)
+
+
+def test_scheduled_loiter_bounds_the_gusts_random_walk():
+    """Moderate turbulence (seed 1, 120 s): the schedule keeps the aircraft within 40 m along the
+    track, 8 m across, 3 m in altitude (measured 25.5, 3.0, 1.4 m); the airspeed hold, same seed and
+    gusts, drifts 114 m along the track from its own ideal (the orbit model)."""
+    _, _, _, (along, cross, alt) = _fly_scheduled(_scheduled("moderate"), duration=120.0)
+    assert along < 40.0 and cross < 8.0 and alt < 3.0
+    held = scenario.load(SCENARIOS / "jsbsim_windy.yaml")
+    f = jpath.fly(held, 1, duration=121.0)
+    drift = np.abs(jpath.tracking_errors(held, f, np.arange(0.0, 120.0, 0.05))[0]).max()
+    assert drift > 80.0 and drift > 2 * along
+
+
+def test_default_hold_is_the_airspeed_hold_bit_for_bit():
+    raw = _raw("jsbsim_windy")
+    raw["aircraft"]["jsbsim"]["hold"] = "airspeed"
+    explicit = scenario.parse(raw, "e.yaml")
+    default = scenario.load(SCENARIOS / "jsbsim_windy.yaml")
+    assert explicit.aircraft == default.aircraft and "hold" not in scenario.to_dict(default)["aircraft"]["jsbsim"]
+    t = np.linspace(0.0, 8.0, 97)
+    a, b = (jpath.fly(s, 2, duration=8.0) for s in (explicit, default))
+    assert a.schedule is None and np.array_equal(a.path.kinematics(t)[0], b.path.kinematics(t)[0])
+    again = scenario.parse(yaml.safe_load(yaml.safe_dump(scenario.to_dict(
+        scenario.load(SCENARIOS / "jsbsim_windy_scheduled.yaml")))), "again")
+    assert again.aircraft.jsbsim.hold == "schedule"
+
+
+def test_level_speed_is_measured_by_trimming():
+    # The JSBSim J-3 Cub trims level up to 46.3 m/s at full throttle, 100 m above 250 m terrain.
+    assert jsbsim_loiter.max_level_speed("J3Cub", 350.0, 250.0) == pytest.approx(46.3, abs=0.5)
+    assert jsbsim_loiter.level_trim("J3Cub", 350.0, 250.0, 50.0) is None
+
+
+@pytest.mark.parametrize("edit,message", [
+    ({"speed": 24.0}, "aircraft.speed: a 24 m/s ground-speed schedule in 6 m/s of wind needs 18.0 m/s of airspeed "
+                      "at course 0°, under 1.2 × the stall speed of J3Cub"),
+    ({"speed": 42.0}, "aircraft.speed: a 42 m/s ground-speed schedule in 6 m/s of wind needs 48.0 m/s of airspeed "
+                      "at course 180°, more than J3Cub holds level at full throttle (46.3 m/s)"),
+    ({"radius": 200.0}, "aircraft.radius: the loiter needs a 29.5° bank on schedule"),
+])
+def test_schedule_the_airframe_cannot_fly(edit, message):
+    text = _error(_scheduled(**edit))
+    assert message in text, text
+
+
+def test_bad_hold():
+    raw = _scheduled()
+    raw["aircraft"]["jsbsim"]["hold"] = "phase"
+    assert "aircraft.jsbsim.hold: must be one of airspeed, schedule, got 'phase'" in _error(raw)

@@ -20,7 +20,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from roost import jsbsim_loiter, rng
+from roost import circle, jsbsim_loiter, orbit, rng
 from roost.scenario import Scenario
 from sitl.jsbsim_aircraft import autopilot as ap
 from sitl.jsbsim_aircraft.fdm import Airframe, steady_bank
@@ -166,6 +166,25 @@ def fly(scn: Scenario, seed: int, duration: float | None = None, record_wind: bo
             frame.step()
     path = TabulatedPath(0.0, dt, rows[:, 0:3], rows[:, 3:6], rows[:, 6:9], rows[:, 9:12])
     return Flight(path, airspeed, bank, winds, trim, loiter, airspeed_command, schedule)
+
+
+def tracking_errors(scn: Scenario, f: Flight, t: np.ndarray):
+    """Flight ``f``'s error from its hold's ideal path of the same keys started at t = 0 — the circle model
+    for a schedule, the orbit model (constant airspeed in the mean wind) for the airspeed hold — at
+    times ``t``: along the track λR wrap(θ_ideal − θ) (θ the bearing from the centre, > 0 behind), across
+    it (radius, > 0 outside) and in altitude, m."""
+    a, lo = scn.aircraft, f.loiter
+    w = np.zeros(2) if scn.wind is None else np.asarray(scn.wind.mean[:2], float)
+    if f.schedule is not None:
+        ideal = circle.measure((a.x0, a.y0, a.z0, a.psi0, a.speed, a.radius), t)
+    else:
+        ideal = orbit.evaluate((a.x0, a.y0, a.z0, a.psi0, a.speed, a.radius, w[0], w[1]), t, jacobian=False)[0]
+    p = f.path.kinematics(t)[0]
+    theta = np.arctan2(p[:, 1] - lo.cy, p[:, 0] - lo.cx)
+    theta_ideal = np.arctan2(ideal[:, 1] - lo.cy, ideal[:, 0] - lo.cx)
+    along = lo.direction * lo.radius * circle.wrap_angle(theta_ideal - theta)
+    cross = np.hypot(p[:, 0] - lo.cx, p[:, 1] - lo.cy) - lo.radius
+    return along, cross, p[:, 2] - lo.altitude
 
 
 _cache: OrderedDict = OrderedDict()
