@@ -18,9 +18,16 @@ schedule``; its calm case is that scenario without its wind):
   3. each hold's tracking error over t = 0 … 200 s from its own ideal path of the same keys started at
      t = 0 — the circle model for the schedule, the orbit model (constant airspeed in the mean wind)
      for the airspeed hold: along the track R·wrap(θ_ideal − θ), across it (radius), altitude; RMS and
-     max over the seeds (1 without turbulence, ``--track-seeds`` with), and the airspeed flown.
+     max over the seeds (1 without turbulence, ``--track-seeds`` with), and the airspeed flown;
+  4. the airframe's energy budget, what bounds any speed or schedule control: its stall speed and the
+     fastest it holds level at full throttle (scenario checks), and at each airspeed the specific
+     excess power d(h + V²/2g)/dt at full throttle and at idle (level flight held by the autopilot,
+     1 s to 4 s after the throttle step);
+  5. the schedule's design choices on the same footing as table 3 (seeds 1 … ``--track-seeds``,
+     light and moderate turbulence): the ground speed, and the time constant of the autopilot's wind
+     estimate (τ_w), against the along-track error.
 
-    .venv/bin/python bench/jsbsim_loiter.py [--seeds 20] [--track-seeds 10] [--only 1,2,3] [--hold airspeed|schedule|both]
+    .venv/bin/python bench/jsbsim_loiter.py [--seeds 20] [--track-seeds 10] [--only 1,2,3,4,5] [--hold airspeed|schedule|both]
 """
 
 from __future__ import annotations
@@ -35,7 +42,10 @@ import yaml
 from guidance_service import loiter_fit
 from roost import orbit, scenario
 from sitl.history import measurements
+from roost import jsbsim_loiter
+from sitl.jsbsim_aircraft import autopilot
 from sitl.jsbsim_aircraft import path as jpath
+from sitl.jsbsim_aircraft.fdm import Airframe
 
 CASES = [("calm", "scenarios/jsbsim_loiter.yaml", None),
          ("6 m/s, no turbulence", "scenarios/jsbsim_windy.yaml", "none"),
@@ -68,8 +78,9 @@ def track_table(cases, seeds: int) -> None:
     print(f"\n3. Tracking error from each hold's ideal path (schedule: circle model; airspeed: orbit model), "
           f"t = 0 … {TRACK:g} s; 1 seed without turbulence, {seeds} with (RMS over all, max over all)")
     print(f"{'case':24s} {'hold':9s} {'along-track m':>15s} {'cross-track m':>15s} {'altitude m':>15s} "
-          f"{'airspeed m/s':>13s}")
-    print(f"{'':24s} {'':9s} {'rms / max':>15s} {'rms / max':>15s} {'rms / max':>15s} {'min..max':>13s}")
+          f"{'airspeed m/s':>13s} {'along, max per seed m':>22s}")
+    print(f"{'':24s} {'':9s} {'rms / max':>15s} {'rms / max':>15s} {'rms / max':>15s} {'min..max':>13s} "
+          f"{'median (min..max)':>22s}")
     t = np.arange(0.0, TRACK, 0.05)
     for name, scn in cases:
         runs = range(1, (seeds if scn.aircraft.jsbsim.turbulence != "none" else 1) + 1)
@@ -79,11 +90,12 @@ def track_table(cases, seeds: int) -> None:
             for e, x in zip(err, jpath.tracking_errors(scn, f, t)):
                 e.append(x)
             va.append(f.airspeed[np.round(t / f.path.h).astype(int)])
+        per_seed = [np.abs(e).max() for e in err[0]]
         err = [np.concatenate(e) for e in err]
         va = np.concatenate(va)
         print(f"{name:24s} {scn.aircraft.jsbsim.hold:9s} "
               + " ".join(f"{_rms(e):6.2f} / {np.abs(e).max():6.2f}" for e in err)
-              + f" {va.min():6.1f}..{va.max():4.1f}")
+              + f" {va.min():6.1f}..{va.max():4.1f} {np.median(per_seed):8.1f} ({min(per_seed):.1f}..{max(per_seed):.1f})")
 
 
 def loop_table(cases) -> None:
@@ -141,6 +153,57 @@ def prediction_table(cases, seeds: int) -> None:
             print(f"{name:24s} {m:9s} {picks:22s} " + " ".join(f"{ei:8.1f} m ({si:5.1f})" for ei, si in zip(e, s)))
 
 
+def energy_table() -> None:
+    scn = load(SCHEDULED, "calm")
+    a, spec = scn.aircraft, scn.aircraft.jsbsim
+    alt, terrain = scn.origin.alt + a.z0, scn.origin.alt
+    print(f"\n4. The {spec.aircraft}'s energy budget at {a.z0:g} m above the ground: stall "
+          f"{jsbsim_loiter.stall_speed(spec.aircraft, alt, terrain):.1f} m/s, fastest level at full throttle "
+          f"{jsbsim_loiter.max_level_speed(spec.aircraft, alt, terrain):.1f} m/s")
+    print(f"{'airspeed m/s':>12s} {'full throttle: P_s m/s':>23s} {'dV/dt m/s²':>11s} {'idle: P_s m/s':>14s} {'dV/dt m/s²':>11s}")
+    for v in (24.0, 27.0, 33.0, 39.0):
+        row = []
+        for throttle in (1.0, 0.0):
+            frame = Airframe(spec, scn.origin, np.zeros(3), 1)
+            trim = frame.start([a.x0, a.y0, a.z0], a.psi0, v, 0.0)
+            straight = autopilot.Loiter(cx=a.x0 + 1e7, cy=a.y0, radius=1e7, direction=-1, altitude=a.z0,
+                                        airspeed=v, max_bank=0.5)
+            pilot, rec = autopilot.Autopilot(straight, trim), []
+            for k in range(int(4.0 / frame.dt)):
+                state, _ = frame.read()
+                c = pilot(state, frame.dt)
+                frame.command(autopilot.Controls(c.aileron, c.elevator, c.rudder, throttle, 0.0))
+                frame.step()
+                rec.append((k * frame.dt, state.z + state.airspeed ** 2 / (2 * autopilot.G), state.airspeed))
+            r = np.array(rec)
+            i = int(1.0 / frame.dt)
+            row += [(r[-1, 1] - r[i, 1]) / (r[-1, 0] - r[i, 0]), (r[-1, 2] - r[i, 2]) / (r[-1, 0] - r[i, 0])]
+        print(f"{v:12.1f} {row[0]:23.2f} {row[1]:11.2f} {row[2]:14.2f} {row[3]:11.2f}")
+
+
+def design_table(seeds: int) -> None:
+    print(f"\n5. The schedule's choices: along-track error over t = 0 … {TRACK:g} s, seeds 1…{seeds}: RMS, and the "
+          f"median (max) over seeds of each seed's maximum")
+    print(f"{'ground speed':>12s} {'tau_w s':>8s} {'light: rms':>11s} {'median (max)':>16s} {'moderate: rms':>14s} "
+          f"{'median (max)':>16s}")
+    t = np.arange(0.0, TRACK, 0.05)
+    rows = [(vg, None) for vg in (29.0, 31.0, 33.0, 35.0)] + [(33.0, tau) for tau in (2.0, 5.0)]
+    for vg, tau in rows:
+        gains = None if tau is None else autopilot.ScheduleGains(tau_wind=tau)
+        out = []
+        for turbulence in ("light", "moderate"):
+            raw = yaml.safe_load(open(SCHEDULED))
+            raw["aircraft"].update(speed=vg)
+            raw["aircraft"]["jsbsim"]["turbulence"] = turbulence
+            scn = scenario.parse(raw, SCHEDULED)
+            along = [jpath.tracking_errors(scn, jpath.fly(scn, seed, duration=TRACK + 1.0, schedule_gains=gains), t)[0]
+                     for seed in range(1, seeds + 1)]
+            maxima = [np.abs(a).max() for a in along]
+            out.append(f"{_rms(np.concatenate(along)):11.1f} {np.median(maxima):8.1f} ({max(maxima):5.1f})")
+        tau_s = autopilot.ScheduleGains().tau_wind if tau is None else tau
+        print(f"{vg:12.1f} {tau_s:8.1f} " + " ".join(f"{o:>28s}" for o in out))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=20)
@@ -155,6 +218,10 @@ def main() -> None:
         loop_table(cases)
     if "2" in only:
         prediction_table(cases + scheduled, args.seeds)
+    if "4" in only:
+        energy_table()
+    if "5" in only:
+        design_table(args.track_seeds)
     if "3" in only:
         track_table([c for pair in zip(cases or [None] * 4, scheduled or [None] * 4) for c in pair if c],
                     args.track_seeds)
