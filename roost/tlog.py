@@ -24,7 +24,8 @@ _SIGNED = 0x01            # MAVLink 2 incompat_flags: a 13-byte signature follow
 
 class TlogWriter:
     """Appends records to a .tlog; every record reaches the file before write() returns, so a process
-    killed mid-run loses nothing it has logged (the file is unbuffered: one write(2) per record)."""
+    killed mid-run loses nothing it has logged (the file is unbuffered: one write(2) per record, or
+    per datagram for :meth:`write_frames`)."""
 
     def __init__(self, path: str | Path, clock: Callable[[], float] = time.time):
         self.path = Path(path)
@@ -40,14 +41,17 @@ class TlogWriter:
 
     def write_frames(self, data: bytes, t: float | None = None) -> None:
         """Several MAVLink packets back to back (one datagram) as one record each."""
-        t = self._clock() if t is None else t
-        i = 0
+        stamp = _STAMP.pack(int((self._clock() if t is None else t) * 1e6))
+        records, i = [], 0
         while i < len(data):
             n = packet_length(data[i:i + 3])
             if n is None or i + n > len(data):
-                return   # not ours to log: only well-formed packets go in a tlog
-            self.write(data[i:i + n], t)
+                break   # not ours to log: only well-formed packets go in a tlog
+            records += (stamp, data[i:i + n])
             i += n
+        if records:
+            self._f.write(b"".join(records))
+            self.records += len(records) // 2
 
     def close(self) -> None:
         self._f.close()
