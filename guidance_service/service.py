@@ -78,8 +78,12 @@ class Service:
         # unsigned ones are counted by kind on the aircraft link, and do not count as hearing it.
         self.fleet = signing.enable(self.aircraft.mav, signing.fleet_key_from(None, self.scn.link.fleet_key_file),
                                     signing.GUIDANCE_LINK_ID)
+        self.drone_addr = proc.endpoint(args, "drone_udp")
+        # In the lockstep the drone SITL answers from the port we send to: only that address may
+        # become the peer. Free-running, any offboard autopilot may answer from a port of its own.
         self.drone = GuardedSocket(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID, peer="drone",
-                                   senders={(wire.DRONE_SYSID, wire.DRONE_COMPID)})
+                                   senders={(wire.DRONE_SYSID, wire.DRONE_COMPID)},
+                                   peer_address=None if args.realtime else self.drone_addr)
         # Past anything the killed process may have signed after its last journal record.
         self.signer = signing.enable(self.drone.mav, proc.link_key(PROG, args, self.scn), signing.GUIDANCE_LINK_ID,
                                      start_timestamp=last_stamp + journal.SIGNING_MARGIN if last_stamp else 0)
@@ -91,7 +95,6 @@ class Service:
         self.setpoint = None          # the answer to the last tick
         self.answers = lockstep.Answers()   # recent answers by tick, repeated if the drone asks again
         self.repeats = 0
-        self.drone_addr = proc.endpoint(args, "drone_udp")
         self.gcs = proc.endpoint(args, "gcs_udp")
         self.bus = Bus(open_client(args.zenoh), run_name)
         self.verdict = threading.Event()

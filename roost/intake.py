@@ -98,13 +98,16 @@ class GuardedSocket(MavSocket):
     """A MavSocket that serves its genuine peer first (see the module's docstring).
 
     ``senders``: the (sysid, compid) pairs that may send to this port (None: any); ``learn_from``: those
-    that may become the peer (default: ``senders``; None: any); ``expect_nothing``: nobody may send
-    (every datagram is counted ``unexpected`` unread, within the budget).
+    that may become the peer (default: ``senders``; None: any); ``peer_address``: the only address
+    that may become the peer, when the peer is the endpoint we send to (a process whose address is
+    known need not be learnt, and then a sender that speaks before it — even with the link's key —
+    cannot take its place); ``expect_nothing``: nobody may send (every datagram is counted
+    ``unexpected`` unread, within the budget).
     """
 
     def __init__(self, sysid: int, compid: int, peer: str, bind: Address | None = None, *,
-                 senders=None, learn_from=..., expect_nothing: bool = False, rate: float = RATE,
-                 burst: int = BURST):
+                 senders=None, learn_from=..., peer_address: Address | None = None,
+                 expect_nothing: bool = False, rate: float = RATE, burst: int = BURST):
         super().__init__(sysid, compid, peer, bind=bind)
         if bind is None:
             self.sock.bind(("0.0.0.0", 0))   # an explicit port now, so that a peer socket can share it
@@ -116,6 +119,7 @@ class GuardedSocket(MavSocket):
         self.senders = None if senders is None else frozenset(senders)
         learn_from = senders if learn_from is ... else learn_from
         self.learn_from = None if learn_from is None else frozenset(learn_from)
+        self.peer_address = peer_address
         self.expect_nothing = expect_nothing
         self.rate, self.burst = float(rate), float(burst)
         self.tokens, self._t_tokens = float(burst), time.perf_counter()
@@ -199,10 +203,18 @@ class GuardedSocket(MavSocket):
         if (msgs and not alive and addr != self.peer_addr and sum(self.link(self.peer).rejected.values()) == before
                 and (signer is None or data[2] & 1)):   # on a signed link, only signed frames prove a peer
             ids = {(m.get_srcSystem(), m.get_srcComponent()) for m, _ in msgs}
-            if self.learn_from is None or ids <= self.learn_from:
+            if (self.learn_from is None or ids <= self.learn_from) and self._may_be_peer(addr):
                 self._take_peer(addr)
                 self.peer_ids = ids
         return first + msgs
+
+    def _may_be_peer(self, addr: Address) -> bool:
+        if self.peer_address is None:
+            return True
+        try:
+            return tuple(addr) == self._resolve(self.peer_address)
+        except OSError:   # not in DNS yet (a compose service starting): nobody is the peer meanwhile
+            return False
 
     def _take_peer(self, addr: Address) -> None:
         """Give ``addr`` a socket of its own on our port (the kernel prefers the connected one)."""

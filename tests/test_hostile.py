@@ -236,7 +236,8 @@ def test_100000_hostile_datagrams_at_every_port_change_nothing(tmp_path):
     counted = {proc: sum(sum(link["rejected"].values()) for link in links.values())
                for proc, links in s["links"].items()}
     print(f"hostile datagrams sent {sent.value} to ports {ports}; rejects counted {counted}; "
-          f"outcome {s['outcome']}, miss {s['miss_distance']:.3f} m (in-process {ref.verdict.miss_distance:.3f} m)")
+          f"outcome {s['outcome']} ({s.get('reason')}), miss {s['miss_distance']} m (in-process "
+          f"{ref.verdict.miss_distance:.3f} m); setpoints accepted {s.get('setpoints_accepted')}")
     assert rc == 0 and s["outcome"] == "landed", (out, err)
     assert sent.value >= 100_000
     assert set(s["processes"]) == {"drone", "guidance", "aircraft"}   # all three lived to report

@@ -151,6 +151,33 @@ def test_a_relayed_copy_of_a_genuine_frame_does_not_move_the_peer():
         rx.close()
 
 
+def test_a_known_peer_address_is_the_only_one_that_becomes_the_peer():
+    """The guidance service sends to the drone's known port: an insider holding the link's key who
+    speaks first, from elsewhere, must not take the peer's socket (it then refused the genuine drone
+    as wrong_address for seconds, and the lockstep flew without setpoints)."""
+    drone, insider = socket.socket(socket.AF_INET, socket.SOCK_DGRAM), socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    drone.bind(("127.0.0.1", 0))
+    insider.bind(("127.0.0.1", 0))
+    rx = GuardedSocket(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID, peer="drone",
+                       senders={(wire.DRONE_SYSID, wire.DRONE_COMPID)}, peer_address=drone.getsockname())
+    signing.enable(rx.mav, KEY, 1)
+    port = rx.local[1]
+    try:
+        forged = _pack(_signed(ids=(wire.DRONE_SYSID, wire.DRONE_COMPID)), wire.tick_marker(1.0))
+        insider.sendto(forged, ("127.0.0.1", port))
+        assert [a for _m, a in rx.recv(1.0)] == [insider.getsockname()]   # taken in, as any signed frame
+        assert rx.peer_sock is None                                          # but not as the peer
+        genuine = _signed(ids=(wire.DRONE_SYSID, wire.DRONE_COMPID))
+        genuine.signing.link_id = 2
+        drone.sendto(_pack(genuine, wire.tick_marker(1.02)), ("127.0.0.1", port))
+        assert [a for _m, a in rx.recv(1.0)] == [drone.getsockname()]
+        assert rx.peer_addr == drone.getsockname()
+    finally:
+        drone.close()
+        insider.close()
+        rx.close()
+
+
 def test_what_the_peer_sent_before_its_socket_opened_is_read_first_in_order():
     """Frames queued at the listen socket before the peer socket opened are older than what then
     arrives on it: read in order, none is taken for a replay."""
