@@ -25,9 +25,13 @@ schedule``; its calm case is that scenario without its wind):
      1 s to 4 s after the throttle step);
   5. the schedule's design choices on the same footing as table 3 (seeds 1 … ``--track-seeds``,
      light and moderate turbulence): the ground speed, and the time constant of the autopilot's wind
-     estimate (τ_w), against the along-track error.
+     estimate (τ_w), against the along-track error;
+  --trace SEED: one scheduled flight of that seed (``--turbulence``, default moderate; ``--gains
+     k=v,...`` overrides ScheduleGains) every 6 s: along-track and altitude error, airspeed command and
+     airspeed, ground speed, throttle, sideslip, and the vertical wind (+ down) at the aircraft.
 
     .venv/bin/python bench/jsbsim_loiter.py [--seeds 20] [--track-seeds 10] [--only 1,2,3,4,5] [--hold airspeed|schedule|both]
+    .venv/bin/python bench/jsbsim_loiter.py --trace 8 [--turbulence moderate] [--gains k_beta_i=0]
 """
 
 from __future__ import annotations
@@ -204,13 +208,35 @@ def design_table(seeds: int) -> None:
         print(f"{vg:12.1f} {tau_s:8.1f} " + " ".join(f"{o:>28s}" for o in out))
 
 
+def trace(seed: int, turbulence: str, gains: str) -> None:
+    scn = load(SCHEDULED, turbulence)
+    kw = {k: float(v) for k, v in (item.split("=") for item in gains.split(",") if item)}
+    f = jpath.fly(scn, seed, duration=TRACK + 1.0, record_wind=True, schedule_gains=autopilot.ScheduleGains(**kw))
+    t = np.arange(0.0, TRACK, 6.0)
+    along, _, alt = jpath.tracking_errors(scn, f, t)
+    k = np.round(t / f.path.h).astype(int)
+    vg = np.hypot(*f.path.kinematics(t)[1][:, :2].T)
+    print(f"\nTrace: {SCHEDULED}, turbulence {turbulence}, seed {seed}{', ' + gains if gains else ''}")
+    print(f"{'t s':>5s} {'along m':>8s} {'alt m':>6s} {'V_c':>5s} {'V_a':>5s} {'V_g':>5s} {'throttle':>8s} "
+          f"{'beta deg':>8s} {'w down m/s':>10s}")
+    for i, ki in enumerate(k):
+        print(f"{t[i]:5.0f} {along[i]:8.1f} {alt[i]:6.1f} {f.airspeed_command[ki]:5.1f} {f.airspeed[ki]:5.1f} "
+              f"{vg[i]:5.1f} {f.throttle[ki]:8.2f} {math.degrees(f.sideslip[ki]):8.2f} {-f.wind[ki, 2]:10.1f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--track-seeds", type=int, default=10)
     ap.add_argument("--only", default="1,2,3", help="which tables")
     ap.add_argument("--hold", choices=("airspeed", "schedule", "both"), default="both")
+    ap.add_argument("--trace", type=int, metavar="SEED")
+    ap.add_argument("--turbulence", default="moderate", help="the trace's (calm for no wind)")
+    ap.add_argument("--gains", default="", help="the trace's ScheduleGains overrides, k=v,...")
     args = ap.parse_args()
+    if args.trace is not None:
+        trace(args.trace, args.turbulence, args.gains)
+        return
     only = set(args.only.split(","))
     cases = [(name, load(path, turb)) for name, path, turb in CASES] if args.hold != "schedule" else []
     scheduled = [(name, load(path, turb)) for name, path, turb in SCHEDULED_CASES] if args.hold != "airspeed" else []

@@ -35,9 +35,12 @@ aircraft flies a position-against-time reference on its circle, the bearing from
   knows it: ground velocity minus air velocity (airspeed along the heading, its horizontal part),
   low-passed with time constant τ_w; V_c kept between the stall floor floor_margin V_s √n (n = 1/cos φ,
   the load factor of the bank flown) and the fastest the airframe holds level;
-- the throttle loop above, with V_c's rate fed forward as the thrust the acceleration needs
-  (throttle per m/s² from the trim), since the airspeed changes round the loop by ±|w| and a PI alone
-  would lag it.
+- the throttle, elevator and pitch loops above, with feed-forwards so that their PI terms only
+  correct: the airframe's level trims against airspeed (throttle, elevator, pitch, as changes from the
+  start's) at V_c, and the steady schedule's airspeed rate dV_c/dt = −V_g χ̇ (t̂ × w) / V_a times
+  k_thr_acc, since the airspeed must change by ±|w| every loop;
+- a sideslip integral in the rudder loop, so that the yaw is the air velocity's direction (the crab the
+  guidance's schedule model reads the wind from).
 """
 
 from __future__ import annotations
@@ -180,7 +183,6 @@ class Autopilot:
         self._trim0: tuple | None = None
         self._wind: tuple[float, float] | None = None
         self.airspeed_rate = 0.0
-        self.along_track_error = 0.0     # m, for the record
         self.airspeed_command = loiter.airspeed
 
     def _wind_estimate(self, s: State, dt: float) -> tuple[float, float]:
@@ -205,7 +207,6 @@ class Autopilot:
         lo, sc, k = self.loiter, self.schedule, self.ks
         theta = math.atan2(s.y - lo.cy, s.x - lo.cx)
         e_s = lo.direction * lo.radius * wrap(sc.bearing(t, lo) - theta)
-        self.along_track_error = e_s
         vgc = sc.ground_speed + k.k_s * e_s + k.k_s_i * self._i_s
         if abs(vgc - sc.ground_speed) < k.dv_max:
             self._i_s += e_s * dt

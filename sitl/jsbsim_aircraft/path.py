@@ -107,14 +107,16 @@ class TabulatedPath:
 
 
 class Flight:
-    """A flown path and what the autopilot saw and did (airspeed, bank commands; the wind at the aircraft
-    when recorded), per FDM step, for docs and tests."""
+    """A flown path and what the autopilot saw and did (airspeed and its command, bank command, throttle,
+    sideslip; the wind at the aircraft when recorded), per FDM step, for docs and tests."""
 
     def __init__(self, path: TabulatedPath, airspeed: np.ndarray, bank_command: np.ndarray, wind: np.ndarray,
-                 trim: ap.Trim, loiter: ap.Loiter, airspeed_command: np.ndarray, schedule: ap.Schedule | None):
+                 trim: ap.Trim, loiter: ap.Loiter, airspeed_command: np.ndarray, schedule: ap.Schedule | None,
+                 throttle: np.ndarray, sideslip: np.ndarray):
         self.path, self.airspeed, self.bank_command, self.wind = path, airspeed, bank_command, wind
         self.trim, self.loiter = trim, loiter
         self.airspeed_command, self.schedule = airspeed_command, schedule
+        self.throttle, self.sideslip = throttle, sideslip
 
 
 def fly(scn: Scenario, seed: int, duration: float | None = None, record_wind: bool = False,
@@ -151,6 +153,8 @@ def fly(scn: Scenario, seed: int, duration: float | None = None, record_wind: bo
     bank = np.empty(steps)
     airspeed = np.empty(steps)
     airspeed_command = np.empty(steps)
+    throttle = np.empty(steps)
+    sideslip = np.empty(steps)
     winds = np.empty((steps, 3)) if record_wind else np.zeros((0, 3))
     dt = frame.dt
     for k in range(steps):
@@ -159,13 +163,14 @@ def fly(scn: Scenario, seed: int, duration: float | None = None, record_wind: bo
         c = pilot(state, dt, k * dt)
         bank[k] = c.bank_command
         airspeed_command[k] = pilot.airspeed_command
+        throttle[k], sideslip[k] = c.throttle, state.beta
         if record_wind:
             winds[k] = frame.total_wind()
         if k + 1 < steps:
             frame.command(c)
             frame.step()
     path = TabulatedPath(0.0, dt, rows[:, 0:3], rows[:, 3:6], rows[:, 6:9], rows[:, 9:12])
-    return Flight(path, airspeed, bank, winds, trim, loiter, airspeed_command, schedule)
+    return Flight(path, airspeed, bank, winds, trim, loiter, airspeed_command, schedule, throttle, sideslip)
 
 
 def tracking_errors(scn: Scenario, f: Flight, t: np.ndarray):
