@@ -351,3 +351,23 @@ def test_bad_hold():
     raw = _scheduled()
     raw["aircraft"]["jsbsim"]["hold"] = "phase"
     assert "aircraft.jsbsim.hold: must be one of airspeed, schedule, got 'phase'" in _error(raw)
+
+
+def test_the_estimators_schedule_model_predicts_the_scheduled_aircraft_where_auto_takes_the_orbit():
+    """6 m/s, no turbulence, seed 1, scenario 1's history: the schedule model predicts the aircraft
+    30 s after comms loss within 3 m and reads the wind from the crabbed heading within 0.5 m/s
+    (measured 1.40 m, (5.82, −0.45) m/s); the automatic choice takes the orbit model, more than 5 m off
+    (10.2 m; over 20 seeds, docs/jsbsim.md, 1.4 m against 10.0 m RMS)."""
+    from guidance_service import loiter_fit
+    from sitl import history
+    scn = scenario.parse(_scheduled("none"), "s.yaml")
+    t, Y = history.measurements(scn, 1)
+    sigma = scn.history.noise_std.vector
+    t_pred = scn.history.t_comms_loss + 30.0
+    truth = jpath.from_scenario(scn, 1).kinematics([t_pred])[0][0]
+    fit, _ = loiter_fit.estimate(t, Y, sigma, "schedule")
+    auto, selection = loiter_fit.estimate(t, Y, sigma, "auto")
+    assert np.hypot(*(fit.kinematics([t_pred])[0][0] - truth)[:2]) < 3.0
+    assert np.abs(fit.wind - scn.wind.mean[:2]).max() < 0.5
+    assert selection.chosen == "orbit"
+    assert np.hypot(*(auto.kinematics([t_pred])[0][0] - truth)[:2]) > 5.0
