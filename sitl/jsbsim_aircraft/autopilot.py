@@ -94,6 +94,7 @@ class ScheduleGains:
     # yaw the aircraft broadcasts that far off its air velocity's direction, the crab the schedule model
     # of the estimator (roost.loiter) reads the wind from.
     k_beta_i: float = 0.5
+    trim_feedforward: float = 1.0  # × the level trims' changes fed forward (0: none, to see what they do)
 
 
 @dataclass(frozen=True)
@@ -201,7 +202,8 @@ class Autopilot:
             return 0.0, 0.0, 0.0
         if self._trim0 is None:
             self._trim0 = tuple(float(np.interp(self.loiter.airspeed, tab[0], c)) for c in tab[1:])
-        return tuple(float(np.interp(v, tab[0], c)) - c0 for c, c0 in zip(tab[1:], self._trim0))
+        return tuple(self.ks.trim_feedforward * (float(np.interp(v, tab[0], c)) - c0)
+                     for c, c0 in zip(tab[1:], self._trim0))
 
     def scheduled_airspeed(self, s: State, t: float, dt: float) -> float:
         lo, sc, k = self.loiter, self.schedule, self.ks
