@@ -26,12 +26,15 @@ schedule``; its calm case is that scenario without its wind):
   5. the schedule's design choices on the same footing as table 3 (seeds 1 … ``--track-seeds``,
      light and moderate turbulence): the ground speed, and the time constant of the autopilot's wind
      estimate (τ_w), against the along-track error;
+  --figure PNG: the along-track error against time of both holds, light and moderate turbulence,
+     seeds 1-5 (the picture of table 3);
   --trace SEED: one scheduled flight of that seed (``--turbulence``, default moderate; ``--gains
      k=v,...`` overrides ScheduleGains) every 6 s: along-track and altitude error, airspeed command and
      airspeed, ground speed, throttle, sideslip, and the vertical wind (+ down) at the aircraft.
 
     .venv/bin/python bench/jsbsim_loiter.py [--seeds 20] [--track-seeds 10] [--only 1,2,3,4,5] [--hold airspeed|schedule|both]
     .venv/bin/python bench/jsbsim_loiter.py --trace 8 [--turbulence moderate] [--gains k_beta_i=0]
+    .venv/bin/python bench/jsbsim_loiter.py --figure docs/plots/jsbsim_schedule_tracking.png
 """
 
 from __future__ import annotations
@@ -224,6 +227,35 @@ def trace(seed: int, turbulence: str, gains: str) -> None:
               f"{vg[i]:5.1f} {f.throttle[ki]:8.2f} {math.degrees(f.sideslip[ki]):8.2f} {-f.wind[ki, 2]:10.1f}")
 
 
+def figure(out: str, seeds: int = 5) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    t = np.arange(0.0, TRACK, 0.1)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
+    for col, turbulence in enumerate(("light", "moderate")):
+        for row, path in enumerate(("scenarios/jsbsim_windy.yaml", SCHEDULED)):
+            scn, ax = load(path, turbulence), axes[row, col]
+            for seed in range(1, seeds + 1):
+                along = jpath.tracking_errors(scn, jpath.fly(scn, seed, duration=TRACK + 1.0), t)[0]
+                ax.plot(t, along, lw=1, label=f"seed {seed}")
+            hold = scn.aircraft.jsbsim.hold
+            ideal = "circle model" if hold == "schedule" else "orbit model"
+            ax.set_title(f"{turbulence} turbulence, hold {hold} ({scn.aircraft.speed:g} m/s), from the {ideal}",
+                         fontsize=9)
+            ax.axhline(0.0, color="k", lw=0.5)
+            ax.axvline(scn.history.t_comms_loss, color="grey", ls="--", lw=0.8)
+            ax.grid(alpha=0.3)
+            ax.set_ylabel("along-track error, m (> 0 behind)", fontsize=8)
+    for ax in axes[1]:
+        ax.set_xlabel("t, s (dashed: comms loss)")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("JSBSim J-3 Cub in 6 m/s wind: airspeed hold (top) against the time schedule (bottom)")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    print(f"wrote {out}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=20)
@@ -231,11 +263,15 @@ def main() -> None:
     ap.add_argument("--only", default="1,2,3", help="which tables")
     ap.add_argument("--hold", choices=("airspeed", "schedule", "both"), default="both")
     ap.add_argument("--trace", type=int, metavar="SEED")
+    ap.add_argument("--figure", metavar="PNG")
     ap.add_argument("--turbulence", default="moderate", help="the trace's (calm for no wind)")
     ap.add_argument("--gains", default="", help="the trace's ScheduleGains overrides, k=v,...")
     args = ap.parse_args()
     if args.trace is not None:
         trace(args.trace, args.turbulence, args.gains)
+        return
+    if args.figure:
+        figure(args.figure)
         return
     only = set(args.only.split(","))
     cases = [(name, load(path, turb)) for name, path, turb in CASES] if args.hold != "schedule" else []
