@@ -81,7 +81,10 @@ def _spoof(drone: tuple[str, int], tlog_path: str, stop, sent) -> None:
                 sent[kind] += 1
             except OSError:
                 pass
-        time.sleep(0.0006)   # ~6000 forged/s: a flood, yet below what the drone can read and count
+        if k % 2 == 0:
+            # ~12 000 forged/s on an idle machine, a few thousand when the suite's other tests load it:
+            # either way a flood, which the drone reads on its budget and the kernel's queue takes the rest.
+            time.sleep(0.0006)
 
 
 def test_forged_setpoints_are_refused_and_the_landing_is_unchanged(tmp_path):
@@ -95,7 +98,7 @@ def test_forged_setpoints_are_refused_and_the_landing_is_unchanged(tmp_path):
     env[signing.ENV_KEY] = KEY.hex()
     ctx = mp.get_context("fork")
     stop, sent = ctx.Event(), ctx.Array("l", 3)
-    with RoostUp(tmp_path, SHORT, "--speedup", "15", env=env) as up:
+    with RoostUp(tmp_path, SHORT, "--speedup", "10", env=env) as up:   # ~6 s of wall: long enough a flood
         spoofer = ctx.Process(target=_spoof, args=(udp.parse_endpoint(env["ROOST_DRONE_UDP"]),
                                                    str(up.run_dir / "guidance.tlog"), stop, sent), daemon=True)
         spoofer.start()
