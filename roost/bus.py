@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import json
 import math
-import queue
-import threading
 import time
 from typing import Any, Callable
 
@@ -34,7 +32,6 @@ from roost.wire import ZENOH_ROUTER
 
 KEYS = ("clock", "aircraft/ack", "truth/aircraft", "truth/drone", "guidance/estimate", "guidance/nav",
         "guidance/plan", "events", "stats", "counters")
-LOCKSTEP_KEYS = frozenset({"clock", "aircraft/ack"})   # put at once: the sim clock waits on them
 COUNTERS_PERIOD = 1.0   # s of sim time between counters/<process>
 
 
@@ -100,15 +97,7 @@ def decode(data: bytes) -> dict | None:
 
 
 class Bus:
-    """A run's publishers and subscribers on one session.
-
-    A put is encoded at once (the payload may hold views of state the caller goes on changing) and
-    handed to a publisher thread, except the lockstep's own keys (LOCKSTEP_KEYS), put at once: a
-    Zenoh put costs tens to hundreds of µs of wall time (the runtime's wake-up, the router's turn on
-    a busy machine), which the sim clock need not wait for. One queue hands the samples to Zenoh in
-    the order they were put (each key's subscribers see them in that order; Zenoh does not order
-    different keys at a subscriber); ``close`` sends what is queued.
-    """
+    """A run's publishers and subscribers on one session."""
 
     def __init__(self, session: zenoh.Session, run: str):
         self.session = session
@@ -116,43 +105,16 @@ class Bus:
         self._pubs: dict[str, Any] = {}
         self._subs: list[Any] = []
         self.subscriptions: list[str] = []   # key expressions subscribed to (the no-truth test reads it)
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._sent_any = False
-        self._sender = threading.Thread(target=self._send_queued, name="bus-publisher", daemon=True)
-        self._sender.start()
 
-    def _publisher(self, name: str):
+    def put(self, name: str, payload: dict) -> None:
+        # At once, in the caller's thread: a publisher thread was measured (bench/bench_sitl.py, same
+        # run) to cost the lockstep ~7 % in GIL hand-overs for the puts it took off the critical path.
+        self._sent_any = True
         pub = self._pubs.get(name)
         if pub is None:
             pub = self._pubs[name] = self.session.declare_publisher(key(self.run, name))
-        return pub
-
-    def put(self, name: str, payload: dict) -> None:
-        self._sent_any = True
-        data = encode(payload)
-        if name in LOCKSTEP_KEYS:
-            self._publisher(name).put(data)
-        else:
-            self._queue.put((name, data))
-
-    def _send_queued(self) -> None:
-        while True:
-            item = self._queue.get()
-            if item is None:
-                return
-            if isinstance(item[1], threading.Event):
-                item[1].set()
-                continue
-            try:
-                self._publisher(item[0]).put(item[1])
-            except Exception:   # a session closing under us: nothing left to deliver to
-                pass
-
-    def flush(self) -> None:
-        """Block until every sample put so far has been handed to Zenoh."""
-        done = threading.Event()
-        self._queue.put(("", done))
-        done.wait()
+        pub.put(encode(payload))
 
     def subscribe(self, name: str, callback: Callable[[str, dict], None]) -> None:
         expr = key(self.run, name)
@@ -166,10 +128,7 @@ class Bus:
         self.subscriptions.append(expr)
 
     def close(self, linger: float = 0.05) -> None:
-        """Send what is queued, give the router ``linger`` s to take the last samples, close."""
-        if self._sender.is_alive():
-            self._queue.put(None)
-            self._sender.join(timeout=5.0)
+        """Give the router ``linger`` s to take the last samples put (if any), then close."""
         if self._sent_any:
             time.sleep(linger)
         for s in self._subs:

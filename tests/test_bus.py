@@ -1,4 +1,4 @@
-"""The Zenoh bus of a process: payload encoding, the publisher thread's order and its last samples."""
+"""The Zenoh bus of a process: payload encoding, the order of its samples and its last ones."""
 
 import json
 import math
@@ -24,7 +24,7 @@ def test_encode_is_the_cleaned_json_with_and_without_non_finite_numbers():
     assert json.loads(bus.encode(odd)) == {"t": None, "x": [None, 1.0], "nested": {"a": [None]}}
 
 
-def test_queued_samples_arrive_in_order_and_close_sends_the_last_ones():
+def test_samples_arrive_in_order_and_close_lets_the_last_ones_out():
     endpoint = f"tcp/127.0.0.1:{udp.free_port(kind=1)}"
     router = bus.open_router(endpoint)
     got: list[tuple[str, int]] = []
@@ -39,8 +39,8 @@ def test_queued_samples_arrive_in_order_and_close_sends_the_last_ones():
             name = ("truth/drone", "events")[k % 2]
             talker.put(name, {"t": 0.02 * k, "k": k})
             sent.append((name, k))
-        talker.put("clock", {"t": 6.0, "k": 300})   # a lockstep key goes out at once, ahead of the queue
-        talker.close()   # returns once every queued sample is with Zenoh
+        talker.put("clock", {"t": 6.0, "k": 300})
+        talker.close()   # the last samples put just before closing still reach the subscriber
         deadline = time.monotonic() + 10
         while len(got) < 301 and time.monotonic() < deadline:
             time.sleep(0.02)
