@@ -206,11 +206,13 @@ class Service:
             if not heard and time.perf_counter() >= next_hello:
                 self.drone.send(self.hb, self.drone_addr)
                 next_hello = time.perf_counter() + HELLO_PERIOD
-            for msg, _addr in self.drone.recv(HELLO_PERIOD if not heard else 0.5):
+            for msg, addr in self.drone.recv(HELLO_PERIOD if not heard else 0.5):
                 if wire.sender(msg) != (wire.DRONE_SYSID, wire.DRONE_COMPID):
                     self.drone.reject("wrong_sender")
                     continue
-                heard = True
+                # Heard only from the drone's own address: a keyed sender elsewhere that speaks with
+                # the drone's ids must not end the hellos before the drone has learnt where we are.
+                heard = heard or self.drone.may_be_peer(addr)
                 self._from_drone(msg)
         if self.t_verdict is not None:
             self.core.on_landed(self.t_verdict)

@@ -203,12 +203,13 @@ class GuardedSocket(MavSocket):
         if (msgs and not alive and addr != self.peer_addr and sum(self.link(self.peer).rejected.values()) == before
                 and (signer is None or data[2] & 1)):   # on a signed link, only signed frames prove a peer
             ids = {(m.get_srcSystem(), m.get_srcComponent()) for m, _ in msgs}
-            if (self.learn_from is None or ids <= self.learn_from) and self._may_be_peer(addr):
+            if (self.learn_from is None or ids <= self.learn_from) and self.may_be_peer(addr):
                 self._take_peer(addr)
                 self.peer_ids = ids
         return first + msgs
 
-    def _may_be_peer(self, addr: Address) -> bool:
+    def may_be_peer(self, addr: Address) -> bool:
+        """Whether ``addr`` may become the peer: any address, or only ``peer_address`` when given."""
         if self.peer_address is None:
             return True
         try:

@@ -15,7 +15,7 @@ import pytest
 from harness import closedloop
 from roost import scenario, signing, tlog, udp, wire
 from tests.reliability_support import pid_of, udp_ports
-from tests.sitl_support import SITL_SCENARIOS, RoostUp, free_env
+from tests.sitl_support import SITL_SCENARIOS, Processes, RoostUp, free_env
 
 M = wire.mavlink
 SHORT = SITL_SCENARIOS / "sitl_short.yaml"
@@ -247,3 +247,53 @@ def test_100000_hostile_datagrams_at_every_port_change_nothing(tmp_path):
     assert sum(counted.values()) >= 90_000
     assert all(counted[p] > 0 for p in ("drone", "guidance", "aircraft"))
     assert s["miss_distance"] <= scn.aircraft.pad_radius
+
+
+def test_an_insider_speaking_as_the_drone_from_elsewhere_does_not_end_the_hellos(tmp_path):
+    """The guidance service greets the drone (HEARTBEAT every 0.2 s of wall) until it hears it; heard
+    from another address, even with the link key and the drone's ids, it is not the drone: the hellos
+    go on, or the drone would never learn where the guidance service is (seen as a run that never
+    started under the 100 000-datagram flood)."""
+    env = free_env()
+    env[signing.ENV_KEY] = KEY.hex()
+    drone = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    drone.bind(udp.parse_endpoint(env["ROOST_DRONE_UDP"]))
+    insider = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    mav = wire.new_mav(0, 0)
+    signing.enable(mav, KEY, 1)
+    forger = wire.new_mav(wire.DRONE_SYSID, wire.DRONE_COMPID)
+    signing.enable(forger, KEY, 9)
+    gps = M.MAVLink_gps_raw_int_message(1, 0, 422936000, -837166000, 350000, 0xFFFF, 0xFFFF, 0xFFFF, 0xFFFF, 255)
+
+    def hellos(seconds: float) -> list:
+        out, end = [], time.monotonic() + seconds
+        drone.settimeout(0.1)
+        while time.monotonic() < end:
+            try:
+                data, addr = drone.recvfrom(4096)
+            except socket.timeout:
+                continue
+            out += [(m.get_type(), addr) for m in mav.parse_buffer(data) or []]
+        return out
+
+    def hellos_until_one(seconds: float) -> list:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            got = hellos(0.3)
+            if got:
+                return got[:1]
+        return []
+
+    with Processes(env) as ps:
+        ps.start("roost-router")
+        ps.start("roost-guidance", str(SHORT))
+        first = hellos_until_one(20.0)
+        assert first and first[0][0] == "HEARTBEAT", ps.output("roost-guidance")
+        guidance = first[0][1]
+        for _ in range(20):
+            insider.sendto(_pack(forger, gps), guidance)
+            time.sleep(0.01)
+        later = hellos(1.5)
+        insider.close()
+        drone.close()
+    assert sum(kind == "HEARTBEAT" for kind, _a in later) >= 4, later   # 0.2 s apart, still greeting
