@@ -109,7 +109,11 @@ def flight(tmp_path_factory):
             deadline = time.monotonic() + 20
             while not any("AP: LANDED" in line for line in mp_out) and time.monotonic() < deadline:
                 time.sleep(0.1)
-            time.sleep(0.5)
+            # ...and for its log writer, which flushes on its own schedule (a terminated MAVProxy keeps
+            # nothing still buffered): the verdict's STATUSTEXT bytes in the file.
+            tlog_path = mp_dir / "mav.tlog"
+            while time.monotonic() < deadline and not (tlog_path.exists() and b"LANDED: miss" in tlog_path.read_bytes()):
+                time.sleep(0.2)
             mavproxy.terminate()
             try:
                 mavproxy.wait(10)
