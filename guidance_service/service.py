@@ -4,7 +4,9 @@ No maths here: it decodes MAVLink, feeds GuidanceCore in the order of harness.cl
 the core's answers on the wire and on Zenoh.
 
 - As 1/191 (MAV_TYPE_ONBOARD_CONTROLLER) it sends HEARTBEAT to the drone SITL (--drone-udp) until
-  the drone answers, so the drone learns our address, then at 1 Hz of sim time.
+  the drone answers from that address, so the drone learns ours, then at 1 Hz of sim time. In the
+  lockstep only that address is the drone (roost.intake's peer_address): a keyed sender elsewhere
+  speaking with the drone's ids neither ends the hellos nor takes the drone's place on our socket.
 - It listens for the aircraft (--guidance-udp) but reads that socket only when a tick marker arrives:
   the drone sends the marker (SYSTEM_TIME, time_boot_ms = sim ms) after the aircraft has acked its
   broadcasts of the tick, so draining the socket then gives exactly the messages closedloop.run feeds.
