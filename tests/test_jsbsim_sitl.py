@@ -11,6 +11,7 @@ pytest.importorskip("jsbsim")
 
 from harness import closedloop  # noqa: E402
 from roost import scenario  # noqa: E402
+from tests.conftest import SCENARIOS  # noqa: E402
 from tests.sitl_support import SITL_SCENARIOS, GroundStation, RoostUp, free_env  # noqa: E402
 
 pytestmark = pytest.mark.timeout(180)
@@ -36,3 +37,25 @@ def test_jsbsim_aircraft_lands_as_in_process_and_banks_on_the_ground_station(tmp
     bank = math.degrees(math.atan(24.0 ** 2 / (9.80665 * 500.0)))
     assert all(abs(math.degrees(m.roll) - bank) < 0.5 for m in att), [round(math.degrees(m.roll), 2) for m in att]
     assert all(abs(math.degrees(m.pitch)) < 5.0 for m in att)
+
+
+def test_the_scheduled_loiter_in_wind_and_turbulence_lands_as_processes_as_in_process(tmp_path):
+    """jsbsim_windy_scheduled (6 m/s, moderate turbulence, time-scheduled loiter), a seed that lands
+    in-process: `roost up` lands it at the same tick with the same miss, and the ground station sees
+    a banking, gust-shaken aircraft (roll varying round the loop, not the calm loiter's constant)."""
+    path = SCENARIOS / "jsbsim_windy_scheduled.yaml"
+    scn = scenario.load(path)
+    seed = 71
+    env = free_env()
+    with GroundStation(env["ROOST_GCS_UDP"]) as gcs, RoostUp(tmp_path, path, "--seed", str(seed), env=env) as up:
+        rc, out, err = up.wait(timeout=170)
+        s = up.summary
+    ref = closedloop.run(scn, seed).verdict
+    print(f"roost up: {s['outcome']} at {s['touchdown_time']} s, miss {s['miss_distance']} m; "
+          f"in-process: {ref.outcome} at {ref.t:.3f} s, miss {ref.miss_distance:.3f} m")
+    assert rc == 0, (out, err)
+    assert s["outcome"] == ref.outcome == "landed"
+    assert abs(s["touchdown_time"] - ref.t) <= 1.0 / scn.sim.control_rate_hz
+    assert abs(s["miss_distance"] - ref.miss_distance) <= 0.05
+    rolls = [math.degrees(m.roll) for m in gcs.of("ATTITUDE", 2, 1)]
+    assert len(rolls) >= 0.9 * scn.history.samples and max(rolls) - min(rolls) > 3.0, rolls
