@@ -31,7 +31,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from roost import signing, udp, wire  # noqa: E402
-from tests.reliability_support import journal_samples, last_state, pid_of, udp_ports  # noqa: E402
+from guidance_service.journal import JOURNAL_NAME  # noqa: E402
+from tests.reliability_support import journal_samples, last_state, process_ports  # noqa: E402
 from tests.sitl_support import RoostUp, free_env  # noqa: E402
 
 M = wire.mavlink
@@ -93,17 +94,10 @@ def one_run(scenario: str, flood_args: dict | None, stop_at: float | None) -> tu
         with RoostUp(Path(d), scenario, env=env) as up:
             proc = None
             if flood_args is not None:
-                deadline = time.monotonic() + 60
-                while time.monotonic() < deadline and up.proc.poll() is None:
-                    for name, script, module in (("guidance", "roost-guidance", "guidance_service.service"),
-                                                 ("aircraft", "roost-aircraft", "sitl.aircraft"),
-                                                 ("drone", "roost-drone", "sitl.drone")):
-                        pid = pid_of(up.run, script, module)
-                        ports[name] = udp_ports(pid) if pid else []
-                    if len(ports["guidance"]) >= 2 and ports["drone"] and ports["aircraft"] and \
-                            (up.run_dir / "guidance.journal.jsonl").exists() and journal_samples(up.run_dir):
-                        break
-                    time.sleep(0.01)
+                # The flood starts once the history is being journaled: the run is in its lockstep.
+                ports = process_ports(up.run, lambda: up.proc.poll() is None, 60.0, poll=0.01,
+                                      ready=lambda: (up.run_dir / JOURNAL_NAME).exists()
+                                      and bool(journal_samples(up.run_dir)))
                 aircraft_port = udp.parse_endpoint(env["ROOST_GUIDANCE_UDP"])[1]
                 p = pools()
                 targets = [(("127.0.0.1", q), p["drone"]) for q in ports["drone"]]

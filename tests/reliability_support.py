@@ -46,6 +46,27 @@ def udp_ports(pid: int) -> list[int]:
     return sorted(set(ports))   # a port may have several sockets (roost.intake: listen + peer)
 
 
+PROCESSES = (("guidance", "roost-guidance", "guidance_service.service"),
+             ("aircraft", "roost-aircraft", "sitl.aircraft"),
+             ("drone", "roost-drone", "sitl.drone"))
+
+
+def process_ports(run: str, alive, timeout: float, ready=lambda: True, poll: float = 0.02) -> dict[str, list[int]]:
+    """The UDP ports of each process of ``run`` (name → ports), once every process has its sockets
+    (the guidance service two: the aircraft's and the drone link's) and ``ready()`` holds, or what was
+    found when ``timeout`` s pass or ``alive()`` turns false."""
+    ports: dict[str, list[int]] = {}
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and alive():
+        for name, script, module in PROCESSES:
+            pid = pid_of(run, script, module)
+            ports[name] = udp_ports(pid) if pid else []
+        if len(ports["guidance"]) >= 2 and ports["aircraft"] and ports["drone"] and ready():
+            break
+        time.sleep(poll)
+    return ports
+
+
 def last_state(run_dir: Path) -> dict | None:
     try:
         lines = (run_dir / JOURNAL_NAME).read_text().splitlines()

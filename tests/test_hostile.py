@@ -14,7 +14,7 @@ import pytest
 
 from harness import closedloop
 from roost import scenario, signing, tlog, udp, wire
-from tests.reliability_support import pid_of, udp_ports
+from tests.reliability_support import process_ports
 from tests.sitl_support import SITL_SCENARIOS, Processes, RoostUp, free_env
 
 M = wire.mavlink
@@ -210,17 +210,7 @@ def test_100000_hostile_datagrams_at_every_port_change_nothing(tmp_path):
     stop, sent = ctx.Event(), ctx.Value("l", 0)
     pools = _hostile_pools()
     with RoostUp(tmp_path, SHORT, "--speedup", "4", env=env) as up:
-        ports: dict[str, list[int]] = {}
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and up.proc.poll() is None:
-            for name, script, module in (("guidance", "roost-guidance", "guidance_service.service"),
-                                         ("aircraft", "roost-aircraft", "sitl.aircraft"),
-                                         ("drone", "roost-drone", "sitl.drone")):
-                pid = pid_of(up.run, script, module)
-                ports[name] = udp_ports(pid) if pid else []
-            if len(ports["guidance"]) >= 2 and ports["aircraft"] and ports["drone"]:
-                break
-            time.sleep(0.05)
+        ports = process_ports(up.run, lambda: up.proc.poll() is None, 30.0)
         drone_port = udp.parse_endpoint(env["ROOST_DRONE_UDP"])[1]
         aircraft_port = udp.parse_endpoint(env["ROOST_GUIDANCE_UDP"])[1]
         assert drone_port in ports["drone"] and aircraft_port in ports["guidance"], ports
