@@ -6,7 +6,9 @@ from __future__ import annotations
 import json
 import os
 import secrets
+import select
 import signal
+import socket
 import subprocess
 import threading
 import time
@@ -90,17 +92,40 @@ class RoostUp:
 
 
 class GroundStation:
-    """Listens where the vehicles send ground-station traffic and keeps every decoded message."""
+    """Listens where the vehicles send ground-station traffic and keeps every decoded message.
+
+    The listening thread only copies datagrams out of the kernel; they are parsed when asked for.
+    Parsing MAVLink in pure Python as the datagrams arrive could not keep up with a vehicle running
+    at 40x real time on a loaded 2-core machine, and the kernel dropped what overflowed its buffer:
+    that was this test helper losing messages, not the vehicles failing to send them.
+    """
+
+    RCVBUF = 8 << 20
 
     def __init__(self, endpoint: str):
         self.sock = udp.MavSocket(255, 190, peer="vehicles", bind=udp.parse_endpoint(endpoint))
-        self.messages: list = []
+        self.sock.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, self.RCVBUF)
+        self._datagrams: list[bytes] = []
+        self._parsed: list = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, daemon=True)
 
     def _loop(self) -> None:
+        sock = self.sock.sock
         while not self._stop.is_set():
-            self.messages.extend(m for m, _ in self.sock.recv(0.1))
+            ready, _, _ = select.select([sock], [], [], 0.1)
+            while ready:
+                try:
+                    self._datagrams.append(sock.recv(udp.MAX_DATAGRAM, socket.MSG_DONTWAIT))
+                except OSError:   # nothing more waiting (BlockingIOError) or a stray ICMP error
+                    break
+
+    @property
+    def messages(self) -> list:
+        while len(self._parsed) < len(self._datagrams):
+            msgs, _ = wire.parse_datagram(self.sock.mav, self._datagrams[len(self._parsed)])
+            self._parsed.append(msgs)
+        return [m for msgs in self._parsed for m in msgs]
 
     def __enter__(self) -> "GroundStation":
         self._thread.start()
