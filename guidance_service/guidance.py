@@ -35,9 +35,23 @@ def lqr_gain(model: PointMass, position_weight: float = 1.0, velocity_weight: fl
 
 
 def pole_gain(model: PointMass, poles=SEED_POLES) -> np.ndarray:
-    """F (3×6) placing the eigenvalues of A + BF at ``poles`` (6 of them)."""
-    from scipy.signal import place_poles   # imported here: scipy.signal costs seconds at service start-up
-    return -place_poles(model.A, model.B, np.asarray(poles, dtype=float)).gain_matrix
+    """F (3×6) placing the eigenvalues of A + BF at ``poles``: axis i gets the pair (poles[2i], poles[2i+1]).
+
+    With three inputs a gain for six poles is not unique, and a general-purpose placer's choice among
+    them changes with its version (scipy's did, moving the noise analysis it feeds by 30 %). The axes
+    are decoupled, so place each pair on its own axis: for ẍ = u − C_d ẋ with u = f_r x + f_v ẋ the
+    closed loop's characteristic polynomial is s² + (C_d − f_v) s − f_r, hence f_v = p₁ + p₂ + C_d and
+    f_r = −p₁ p₂, the only such gain.
+    """
+    p = np.asarray(poles, dtype=float)
+    if p.shape != (6,):
+        raise ValueError(f"pole_gain: 6 poles needed, got {p.size}")
+    F = np.zeros((3, 6))
+    for i in range(3):
+        p1, p2 = p[2 * i], p[2 * i + 1]
+        F[i, i] = -p1 * p2
+        F[i, 3 + i] = p1 + p2 + model.drag
+    return F
 
 
 def feedforward(vel_l: np.ndarray, acc_l: np.ndarray, drag: float) -> np.ndarray:

@@ -31,6 +31,12 @@ P5_SETTLED = 50.0            # s: statistics of the steady error are taken after
 HORIZON = np.geomspace(1.0, 1e6, 61)
 
 
+def _agreement(diff: float) -> str:
+    """'to 3e-9', or 'to rounding' below 1e-14: the last bits of a residual change with the BLAS, and
+    the committed report must not."""
+    return "to rounding (below 1e-14)" if diff < 1e-14 else f"to {g(diff, 2)}"
+
+
 def g(x: float, digits: int = 4) -> str:
     """A number for the report: ``digits`` significant figures, no "-0"."""
     if x == 0 or not math.isfinite(x):
@@ -362,7 +368,7 @@ def _p5(lp: Loop, est: dict[str, Estimate], out: Path, runs: int) -> list[str]:
           "each other: with Q = 0 the gain decays to 0 (Problem 3), A − KC → A has eigenvalues at 0, and the "
           "Lyapunov equation is singular (infinitely many solutions, 0 among them), so it says nothing. With "
           "any process noise the gain exists and P_δX is the non-zero matrix above; its estimation block X̃ "
-          f"equals the Riccati P∞ of Problem 3 to {g(float(np.abs(P[6:, 6:] - lp.P_inf).max()), 2)}.", "",
+          f"equals the Riccati P∞ of Problem 3 {_agreement(float(np.abs(P[6:, 6:] - lp.P_inf).max()))}.", "",
           "Checks by Monte Carlo of the loop itself (truth, filter and law tracking scenario 1's landing point, "
           f"{runs} paths, pooled every 2 s after 20 s; `error_analysis.monte_carlo_covariance`):", "",
           "| | Lyapunov (continuous, K∞) | MC, continuous filter (5 ms steps) | ratio | discrete Lyapunov, sampled loop (10 Hz fixes, 50 Hz law) | MC, sampled loop | ratio |",

@@ -18,6 +18,15 @@ def test_lqr_and_seed_pole_gains_make_a_plus_bf_hurwitz():
     Fp = guidance.pole_gain(model)
     poles = np.sort(np.linalg.eigvals(model.A + model.B @ Fp).real)
     np.testing.assert_allclose(poles, np.sort(guidance.SEED_POLES), atol=1e-8)
+    # one pair per axis, in the order given: the gain is then unique, whatever placer would have chosen
+    for i in range(3):
+        block = (model.A + model.B @ Fp)[np.ix_([i, 3 + i], [i, 3 + i])]
+        np.testing.assert_allclose(np.sort(np.linalg.eigvals(block).real),
+                                   np.sort(guidance.SEED_POLES[2 * i:2 * i + 2]), atol=1e-12)
+    coupling = Fp.copy()
+    coupling[:, :3] -= np.diag(np.diag(Fp[:, :3]))
+    coupling[:, 3:] -= np.diag(np.diag(Fp[:, 3:]))
+    assert not coupling.any()
 
 
 def test_lqr_cost_equals_simulated_cost():
