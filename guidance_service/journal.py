@@ -9,7 +9,12 @@ for the disk. Records, each with ``k`` (kind) and ``t`` (sim s):
 - ``sample``: one aircraft history sample, once (``ms``: its time key, ``y``: [x, y, z, ψ]);
 - ``state``: the core's own state at a change (comms loss, battery low, a new phase) and every
   ``STATE_PERIOD`` of sim time: t_last_aircraft, t_comms_lost, t_battery_low, phase, the filter's
-  x̂ and P at t, and the signing timestamp of the drone link.
+  x̂ and P at t, and the signing timestamp of the drone link;
+- ``heard``: with a fleet key, the newest authentic signing timestamp of each aircraft stream
+  (``streams``: [link id, sysid, compid, stamp]), whenever it moved on. A restarted service takes
+  them up, so a recording of the aircraft's broadcasts replayed at it is refused as a replay, not
+  heard as the aircraft talking again (which would end comms loss). A frame taken in the tick of
+  the kill, before its record, is the one a replay could still pass: one message, once.
 
 Resuming (:func:`restore`) rebuilds the history exactly, so the circle estimate — a deterministic
 function of the samples — is the one the killed process had. The filter restarts from the last
@@ -57,6 +62,7 @@ class JournalWriter:
         self._samples: set[int] = set(already.get("samples", {})) if already else set()
         self._last_key = None
         self._t_state = -math.inf
+        self._heard: dict = dict(already.get("heard", {})) if already else {}
         self.records = 0
         self._dirty = threading.Event()
         self._closing = False
@@ -78,7 +84,10 @@ class JournalWriter:
             except (OSError, ValueError):   # closed under us at the end of the run
                 return
 
-    def sync(self, core, t: float, signing_timestamp: int | None = None) -> None:
+    def sync(self, core, t: float, signing_timestamp: int | None = None, heard: dict | None = None) -> None:
+        if heard and heard != self._heard:
+            self._write({"k": "heard", "t": t, "streams": [[*k, int(v)] for k, v in sorted(heard.items())]})
+            self._heard = dict(heard)
         for ms in sorted(set(core.samples) - self._samples):
             self._write({"k": "sample", "t": t, "ms": int(ms), "y": [float(v) for v in core.samples[ms]]})
             self._samples.add(ms)
@@ -102,8 +111,9 @@ def state_record(core, t: float, signing_timestamp: int | None = None) -> dict:
 
 
 def read(path: str | Path) -> dict:
-    """{"samples": {ms: y}, "state": last state record or None, "records": n, "torn": bool}."""
-    out = {"samples": {}, "state": None, "records": 0, "torn": False}
+    """{"samples": {ms: y}, "state": last state record or None, "heard": {stream: newest stamp},
+    "records": n, "torn": bool}."""
+    out = {"samples": {}, "state": None, "heard": {}, "records": 0, "torn": False}
     try:
         lines = Path(path).read_text(encoding="utf-8").splitlines()
     except FileNotFoundError:
@@ -119,6 +129,10 @@ def read(path: str | Path) -> dict:
             out["samples"].setdefault(int(rec["ms"]), np.array(rec["y"], float))
         elif rec.get("k") == "state":
             out["state"] = rec
+        elif rec.get("k") == "heard":
+            for *stream, stamp in rec.get("streams", []):
+                key = tuple(int(v) for v in stream)
+                out["heard"][key] = max(int(stamp), out["heard"].get(key, 0))
     return out
 
 

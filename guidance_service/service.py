@@ -80,6 +80,8 @@ class Service:
         # unsigned ones are counted by kind on the aircraft link, and do not count as hearing it.
         self.fleet = signing.enable(self.aircraft.mav, signing.fleet_key_from(None, self.scn.link.fleet_key_file),
                                     signing.GUIDANCE_LINK_ID)
+        if self.fleet is not None and resumed is not None:
+            self.fleet.remember(resumed["heard"])
         self.drone_addr = proc.endpoint(args, "drone_udp")
         # In the lockstep the drone SITL answers from the port we send to: only that address may
         # become the peer. Free-running, any offboard autopilot may answer from a port of its own.
@@ -172,7 +174,8 @@ class Service:
         self.answers.add(wire.time_ms(t), self.setpoint)
         self.drone.send(self.setpoint, self.drone_addr)
         if self.journal is not None:
-            self.journal.sync(self.core, t, self.signer.timestamp if self.signer else None)
+            self.journal.sync(self.core, t, self.signer.timestamp if self.signer else None,
+                              self.fleet.heard() if self.fleet else None)
         self._publish(t)
         self.busy.ticks += 1
         self.busy.busy += time.perf_counter() - w0

@@ -208,6 +208,19 @@ class Signer:
         self.rejects.append(UNSIGNED)
         return False
 
+    def heard(self) -> dict[tuple[int, int, int], int]:
+        """The newest authentic timestamp of each stream heard, (link id, sysid, compid) → stamp. The
+        dict itself, not a copy: read it, do not change it."""
+        return self.mav.signing.stream_timestamps
+
+    def remember(self, streams: dict[tuple[int, int, int], int]) -> None:
+        """Take up streams heard by a former self (a journal): anything not newer is then a replay.
+        Without it a restarted receiver takes any frame up to a minute old on a stream it has not
+        heard yet, and a recording of the aircraft's broadcasts would be heard as the aircraft."""
+        known = self.mav.signing.stream_timestamps
+        for stream, stamp in streams.items():
+            known[stream] = max(int(stamp), known.get(stream, 0))
+
     def take_reject(self) -> str:
         """The kind of the oldest refused frame not yet counted (pymavlink reports only 'Invalid signature')."""
         return self.rejects.popleft() if self.rejects else BAD_SIGNATURE

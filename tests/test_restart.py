@@ -9,9 +9,10 @@ import pytest
 from guidance_service import journal
 from guidance_service.core import GuidanceConfig, GuidanceCore
 from harness import closedloop
-from roost import scenario, wire
+from roost import scenario, udp, wire
 from roost.frames import local_frame
 from sitl import history
+from tests import attacks
 from tests.reliability_support import journal_samples, kill_guidance_at
 from tests.sitl_support import SITL_SCENARIOS, RoostUp
 
@@ -23,12 +24,16 @@ def test_journal_survives_a_torn_line_and_restores_history_and_state(tmp_path):
     ref = closedloop.run(scn)
     path = tmp_path / journal.JOURNAL_NAME
     w = journal.JournalWriter(path)
-    w.sync(ref.core, 40.0, signing_timestamp=1234)
+    w.sync(ref.core, 40.0, signing_timestamp=1234, heard={(2, 2, 1): 5000})
+    w.sync(ref.core, 40.5, 1234, heard={(2, 2, 1): 5000})   # nothing newer: no record
+    w.sync(ref.core, 41.0, 1234, heard={(2, 2, 1): 7000, (2, 9, 1): 10})
     w.close()
     with open(path, "a") as f:
         f.write('{"k":"sample","t":41.0,"ms":99')   # the kill cut this write short
     j = journal.read(path)
     assert j["torn"] and len(j["samples"]) == scn.history.samples and j["state"]["signing_timestamp"] == 1234
+    assert j["heard"] == {(2, 2, 1): 7000, (2, 9, 1): 10}
+    assert sum('"k":"heard"' in line for line in path.read_text().splitlines()) == 2
     core = GuidanceCore(GuidanceConfig.from_scenario(scn))
     assert journal.restore(core, j)
     assert set(core.samples) == set(ref.core.samples)
@@ -117,3 +122,67 @@ def test_a_crash_in_the_last_metres_of_the_descent_is_survived(t_kill, gap):
     scn = scenario.load(SHORT)
     v = _fly_with_a_crash(scn, t_kill, gap)
     assert v.outcome == "landed", v
+
+
+@pytest.mark.timeout(200)
+def test_a_restarted_service_refuses_the_aircraft_s_recorded_broadcasts_as_replays(tmp_path):
+    """Record the aircraft's signed broadcasts where anyone can hear them (the ground-station port),
+    SIGKILL the guidance service after comms loss, and once it has resumed send it the whole recording;
+    expect every frame of it refused as a replay (its journal knows the newest stamp it heard), comms
+    loss never ended, and the landing and estimate of the uninterrupted in-process run. A fresh
+    receiver would take frames up to a minute old on a stream it had not heard, and hear the aircraft
+    talking again."""
+    import socket
+    import threading
+
+    from gcs import recorder
+    from tests.sitl_support import free_env
+
+    scn = scenario.load(SHORT)
+    ref = closedloop.run(scn)
+    env = free_env()
+    ears = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    ears.bind(udp.parse_endpoint(env["ROOST_GCS_UDP"]))
+    ears.settimeout(0.05)
+    heard: list[bytes] = []
+    done = threading.Event()
+
+    def listen() -> None:
+        while not done.is_set():
+            try:
+                data = ears.recv(65535)
+            except OSError:
+                continue
+            if len(data) > 6 and data[0] == 0xFD and (data[5], data[6]) == (wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID):
+                heard.append(data)
+
+    th = threading.Thread(target=listen, daemon=True)
+    th.start()
+    try:
+        with RoostUp(tmp_path, SHORT, env=env) as up:
+            alive = lambda: up.proc.poll() is None   # noqa: E731
+            killed = kill_guidance_at(up.run, up.run_dir, scn.history.t_comms_loss + 4.0, alive)
+            log = up.run_dir / "guidance.log"
+            assert attacks.wait_for(lambda: "resumed from" in log.read_text(), 30.0) or not alive()
+            recording = list(heard)
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as mouth:
+                for data in recording:
+                    mouth.sendto(data, udp.parse_endpoint(env["ROOST_GUIDANCE_UDP"]))
+            rc, out, err = up.wait(timeout=150)
+            s = up.summary
+    finally:
+        done.set()
+        th.join()
+        ears.close()
+    assert killed is not None, "the run ended before the kill"
+    assert rc == 0 and s["outcome"] == "landed", (s.get("error"), out, err)
+    assert s["broadcasts_signed"] is True and len(s["guidance_restarts"]) == 1
+    frames = sum(len(wire.parse_datagram(wire.new_mav(255, 0), d)[0]) for d in recording)
+    assert frames > scn.history.samples                       # the whole history, and its heartbeats
+    rejected = s["links"]["guidance"]["aircraft"]["rejected"]
+    assert rejected.get("replayed", 0) == frames, rejected
+    events = [e["name"] for e in recorder.read(up.run_dir / recorder.TELEMETRY)["events"]]
+    assert "comms_restored" not in events
+    est = s["estimate"]["q"]
+    np.testing.assert_allclose([est[k] for k in ("x0", "y0", "z0", "psi0", "v", "rho")], ref.core.fit.q,
+                               rtol=0, atol=1e-9)
