@@ -75,6 +75,9 @@ def flight(tmp_path_factory):
         # Focused on the drone (sysid 1) so that its STATUSTEXTs are printed; it sees every sysid anyway.
         mavproxy = subprocess.Popen(cmd + [f"--master=udpin:{env['ROOST_GCS_UDP']}", "--daemon",
                                            "--target-system=1", "--target-component=1", "--default-modules=link",
+                                           # its log writer otherwise flushes only when its buffer fills,
+                                           # and a terminated MAVProxy loses what was still buffered
+                                           "--cmd=set flushlogs 1",
                                            f"--state-basedir={mp_dir}", f"--logfile={mp_dir / 'mav.tlog'}"],
                                     cwd=mp_dir, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         mp_thread = _reader(mavproxy.stdout, mp_out)
@@ -109,8 +112,8 @@ def flight(tmp_path_factory):
             deadline = time.monotonic() + 20
             while not any("AP: LANDED" in line for line in mp_out) and time.monotonic() < deadline:
                 time.sleep(0.1)
-            # ...and for its log writer, which flushes on its own schedule (a terminated MAVProxy keeps
-            # nothing still buffered): the verdict's STATUSTEXT bytes in the file.
+            # ...and for its log writer (flushing per packet, set above) to have written them: the
+            # verdict's STATUSTEXT bytes in the file.
             tlog_path = mp_dir / "mav.tlog"
             while time.monotonic() < deadline and not (tlog_path.exists() and b"LANDED: miss" in tlog_path.read_bytes()):
                 time.sleep(0.2)
