@@ -129,8 +129,9 @@ services:
     build: .
     profiles: ["cluster"]
     # One single-threaded process per core: a run is pure Python, so threads would share one core.
+    # --preload: each worker imports Roost as it starts, not inside its first run.
     command: ["dask", "worker", "tcp://scheduler:8786", "--nworkers", "${ROOST_WORKER_PROCS:-auto}",
-              "--nthreads", "1", "--no-dashboard"]
+              "--nthreads", "1", "--no-dashboard", "--preload", "harness.campaign"]
     depends_on:
       - scheduler
 
