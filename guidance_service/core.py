@@ -34,8 +34,8 @@ import numpy as np
 from guidance_service import consistency, estimation, guidance, landing, loiter_fit
 from guidance_service.error_analysis import predicted_miss_sigma
 from guidance_service.kalman import KalmanFilter
-from roost.pointmass import PointMass
-from roost.scenario import Scenario
+from roost.pointmass import DisturbedPointMass, PointMass
+from roost.scenario import Disturbance, Scenario
 
 COMMS_TIMEOUT = 3.0   # s: three missed 1 Hz heartbeats, as ground stations judge a link lost
 # The octocopter realises the setpoint through its attitude loop and motors (≈ 0.14 s of lag, and an
@@ -66,6 +66,7 @@ class GuidanceConfig:
     wait_margin: float = 3.0
     estimator: str = "auto"          # the loiter model fitted to the history (guidance_service.loiter_fit)
     wind_compensation: str = "aircraft"   # "aircraft": the wind of the aircraft's fit is the drone's too
+    disturbance: Disturbance | None = None   # the filter's Gauss–Markov disturbance state (None or all 0: none)
 
     @classmethod
     def from_scenario(cls, scn: Scenario) -> "GuidanceConfig":
@@ -82,6 +83,7 @@ class GuidanceConfig:
                                           descent_rate=sink * scn.mission.max_touchdown_speed),
             sigma_max=SIGMA_PAD_FRACTION * scn.aircraft.pad_radius,
             estimator=scn.guidance.estimator, wind_compensation=scn.guidance.wind_compensation,
+            disturbance=scn.guidance.disturbance,
         )
 
 
@@ -95,8 +97,12 @@ class Event:
 class GuidanceCore:
     def __init__(self, cfg: GuidanceConfig):
         self.cfg = cfg
-        self.model = PointMass(cfg.drag, cfg.accel_noise_density)
-        self.kf = KalmanFilter.from_initial(self.model, cfg.gps_cov, cfg.r0, cfg.v0, cfg.pr0, cfg.pv0)
+        self.model = PointMass(cfg.drag, cfg.accel_noise_density)   # the plan's and the LQR's: still air
+        dist = cfg.disturbance
+        self.kf = KalmanFilter.from_initial(
+            DisturbedPointMass(cfg.drag, cfg.accel_noise_density, dist.tau, dist.accel_std)
+            if dist is not None and dist.active else self.model, cfg.gps_cov, cfg.r0, cfg.v0, cfg.pr0, cfg.pv0)
+        self.estimates_disturbance = self.kf.x.size > 6
         self.t_kf = 0.0
         self.u = np.zeros(3)                          # the command sent
         self.u_model = np.zeros(3)                    # what it does to the drone in still air: u + C_d w
@@ -167,7 +173,7 @@ class GuidanceCore:
             if self.fit is None and len(self.samples) != self._fit_count:
                 self._estimate(t)
             if self.fit is not None:
-                plan = self.lander.start_landing(t, self.kf.x, self.fit)
+                plan = self.lander.start_landing(t, self.kf.x[:6], self.fit)
                 td = self.lander.planned_touchdown
                 # an unexplained misfit (χ² far beyond its dof) widens the prediction by its Birge ratio
                 self.predicted_sigma = predicted_miss_sigma(self.fit.q, self.fit.cov, td, self.fit.model) * \
@@ -176,9 +182,15 @@ class GuidanceCore:
                                           f"t={td:.1f} s, predicted miss sigma {self.predicted_sigma:.2f} m")
         elif self.fit is not None and self.lander.path is not None and self.lander.path is not self.fit:
             self.lander.path = self.fit   # a late sample refined the estimate: follow it
-        u = self.lander.command(t, self.kf.x)
+        u = self.lander.command(t, self.kf.x[:6])
         d = self.disturbance
-        if d.any():
+        if self.estimates_disturbance:
+            # The filter's d̂ is the rest of the air's push (gusts, the fitted wind's error): fed forward
+            # with C_d w, so the lander and the LQR see still air. d is a state of the filter's own
+            # model, so its input stays the still-air equivalent u + C_d w.
+            u = guidance.saturate(u - d - self.kf.x[6:], self.cfg.accel_limit)
+            self.u_model = u + d
+        elif d.any():
             # The lander plans in still air; the wind adds C_d w through the drag, so command u − C_d w
             # and let the filter see the still-air equivalent of what was really sent.
             u = guidance.saturate(u - d, self.cfg.accel_limit)
@@ -238,7 +250,12 @@ class GuidanceCore:
             return
         if self.cfg.wind_compensation == "aircraft":
             # the same air mass: the aircraft's fitted wind (horizontal; the loiters hold altitude)
-            self.disturbance = self.cfg.drag * np.r_[self.fit.wind, 0.0]
+            wind = self.cfg.drag * np.r_[self.fit.wind, 0.0]
+            if self.estimates_disturbance:
+                # d̂ carried the whole push until now; what the fitted wind explains moves into the known
+                # input, and d goes back to what its zero-mean Gauss–Markov model describes: the gusts.
+                self.kf.x[6:] -= wind - self.disturbance
+            self.disturbance = wind
         self.history_check = consistency.check(ts, Y, self.fit, self.cfg.noise_std)
         if not self.history_check.consistent:
             self._event(t, "history_inconsistent", f"the history is not one loiter (p={self.history_check.p_value:.1e}:"
@@ -271,8 +288,12 @@ class GuidanceCore:
         return out
 
     def nav_message(self, t: float) -> dict:
-        return {"t": t, "x": self.kf.x.tolist(), "P": self.kf.P.tolist(), "position_sigma": self.kf.position_sigma,
-                "nis": self.last_nis}   # of the last GPS fix: χ²₃ when the filter is consistent
+        kf = self.kf
+        out = {"t": t, "x": kf.x[:6].tolist(), "P": kf.P[:6, :6].tolist(), "position_sigma": kf.position_sigma,
+               "nis": self.last_nis}   # of the last GPS fix: χ²₃ when the filter is consistent
+        if self.estimates_disturbance:   # [r; v] and their marginal covariance as always, d beside them
+            out.update(disturbance=kf.x[6:].tolist(), disturbance_cov=kf.P[6:, 6:].tolist())
+        return out
 
     def plan_message(self, t: float) -> dict:
         out = {"t": t, "phase": self.lander.phase, "predicted_miss_sigma": self.predicted_sigma,

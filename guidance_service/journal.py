@@ -9,7 +9,8 @@ for the disk. Records, each with ``k`` (kind) and ``t`` (sim s):
 - ``sample``: one aircraft history sample, once (``ms``: its time key, ``y``: [x, y, z, ψ]);
 - ``state``: the core's own state at a change (comms loss, battery low, a new phase) and every
   ``STATE_PERIOD`` of sim time: t_last_aircraft, t_comms_lost, t_battery_low, phase, the filter's
-  x̂ and P at t, and the signing timestamp of the drone link.
+  x̂ and P at t, and the signing timestamp of the drone link; with the filter's disturbance state
+  (x̂ = [r̂; v̂; d̂]) also ``wind_accel``, the fitted wind's C_d w that d̂ is the remainder of.
 
 Resuming (:func:`restore`) rebuilds the history exactly, so the circle estimate — a deterministic
 function of the samples — is the one the killed process had. The filter restarts from the last
@@ -96,9 +97,12 @@ class JournalWriter:
 
 
 def state_record(core, t: float, signing_timestamp: int | None = None) -> dict:
-    return {"k": "state", "t": t, "t_last_aircraft": core.t_last_aircraft, "t_comms_lost": core.t_comms_lost,
-            "t_battery_low": core.t_battery_low, "phase": core.lander.phase, "t_kf": core.t_kf,
-            "x": core.kf.x.tolist(), "P": core.kf.P.tolist(), "signing_timestamp": signing_timestamp}
+    out = {"k": "state", "t": t, "t_last_aircraft": core.t_last_aircraft, "t_comms_lost": core.t_comms_lost,
+           "t_battery_low": core.t_battery_low, "phase": core.lander.phase, "t_kf": core.t_kf,
+           "x": core.kf.x.tolist(), "P": core.kf.P.tolist(), "signing_timestamp": signing_timestamp}
+    if core.estimates_disturbance:   # d̂ is relative to the fitted wind's C_d w: keep them together
+        out["wind_accel"] = core.disturbance.tolist()
+    return out
 
 
 def read(path: str | Path) -> dict:
@@ -133,9 +137,14 @@ def restore(core, journal: dict) -> bool:
     core.t_last_aircraft = _finite_or_none(state.get("t_last_aircraft"))
     core.t_comms_lost = _finite_or_none(state.get("t_comms_lost"))
     x, P = np.array(state["x"], float), np.array(state["P"], float)
-    if x.shape == (6,) and P.shape == (6, 6) and np.all(np.isfinite(x)) and np.all(np.isfinite(P)):
+    n = core.kf.x.size
+    wind_accel = np.array(state.get("wind_accel", [0.0, 0.0, 0.0]), float)
+    if x.shape == (n,) and P.shape == (n, n) and np.all(np.isfinite(x)) and np.all(np.isfinite(P)) \
+            and wind_accel.shape == (3,) and np.all(np.isfinite(wind_accel)):
         core.kf.x = x
-        core.kf.P = P + np.diag([INFLATE_POSITION] * 3 + [INFLATE_VELOCITY] * 3)
+        core.kf.P = P + np.diag([INFLATE_POSITION] * 3 + [INFLATE_VELOCITY] * 3 + [0.0] * (n - 6))
+        if core.estimates_disturbance:   # the refit below moves d̂ by what its wind changes from this
+            core.disturbance = wind_accel
         core.t_kf = float(state["t_kf"])
         core.lander.hold_point = x[:3].copy()   # hold where we are, not back at the start point
     if core.t_comms_lost is not None and core.samples:

@@ -15,6 +15,9 @@ answer.
 Sampled-data implementation. GPS gives r + ε_k at ``gps.rate_hz`` with E[ε_k ε_kᵀ] = R_ε (a discrete
 covariance, m²); between fixes the state is propagated with the exact Φ, Γ and Van Loan Q_d of
 roost.lti. The continuous-equivalent measurement density of a sampler at period T is R_c = R_ε T.
+
+With a roost.pointmass.DisturbedPointMass the state is [r; v; d], d the Gauss–Markov acceleration
+disturbance, started from its stationary law (d̂ = 0, P_dd = diag σ²); the same predict and update.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_continuous_are
 
-from roost.pointmass import PointMass
+from roost.pointmass import DisturbedPointMass, PointMass
 
 
 class NoSteadyState(ValueError):
@@ -68,16 +71,20 @@ def continuous_measurement_density(R_eps: np.ndarray, rate_hz: float) -> np.ndar
 class KalmanFilter:
     """Sampled-data filter: exact prediction between fixes, Joseph-form update at each fix."""
 
-    model: PointMass
+    model: PointMass | DisturbedPointMass
     R: np.ndarray      # R_ε, discrete measurement covariance, m²
-    x: np.ndarray      # X̂ = [r̂; v̂]
+    x: np.ndarray      # X̂ = [r̂; v̂] (or [r̂; v̂; d̂])
     P: np.ndarray      # its covariance
 
     @classmethod
-    def from_initial(cls, model: PointMass, R: np.ndarray, r0, v0, Pr0_diag, Pv0_diag) -> "KalmanFilter":
-        x = np.concatenate([np.asarray(r0, float), np.asarray(v0, float)])
-        P = np.diag(np.concatenate([np.asarray(Pr0_diag, float), np.asarray(Pv0_diag, float)]))
-        return cls(model=model, R=np.asarray(R, float), x=x, P=P)
+    def from_initial(cls, model: PointMass | DisturbedPointMass, R: np.ndarray, r0, v0, Pr0_diag,
+                     Pv0_diag) -> "KalmanFilter":
+        x = [np.asarray(r0, float), np.asarray(v0, float)]
+        P = [np.asarray(Pr0_diag, float), np.asarray(Pv0_diag, float)]
+        if isinstance(model, DisturbedPointMass):
+            x.append(np.zeros(3))
+            P.append(model.stationary_cov)
+        return cls(model=model, R=np.asarray(R, float), x=np.concatenate(x), P=np.diag(np.concatenate(P)))
 
     def predict(self, u: np.ndarray, dt: float) -> None:
         if dt <= 0:
@@ -94,7 +101,7 @@ class KalmanFilter:
         S = self.P[:3, :3] + self.R
         K = np.linalg.solve(S, self.P[:3, :]).T   # P Cᵀ S⁻¹ (S symmetric)
         self.x = self.x + K @ innovation
-        IKC = np.eye(6) - K @ C
+        IKC = np.eye(self.x.size) - K @ C
         P = IKC @ self.P @ IKC.T + K @ self.R @ K.T
         self.P = 0.5 * (P + P.T)
         return float(innovation @ np.linalg.solve(S, innovation))

@@ -28,7 +28,7 @@ class Trace:
 
     t: list = field(default_factory=list)
     x: list = field(default_factory=list)        # true drone state [r; v]
-    xhat: list = field(default_factory=list)     # filter estimate
+    xhat: list = field(default_factory=list)     # filter estimate [r̂; v̂]
     pos_sigma: list = field(default_factory=list)
     u: list = field(default_factory=list)
     pad: list = field(default_factory=list)      # true pad [r; v]
@@ -143,7 +143,7 @@ def run(scn: Scenario, seed: int | None = None, *, record: bool = False) -> Resu
 def _record(trace: Trace, t: float, world: DroneWorld, core: GuidanceCore, u: np.ndarray) -> None:
     trace.t.append(t)
     trace.x.append(world.x.copy())
-    trace.xhat.append(core.kf.x.copy())
+    trace.xhat.append(core.kf.x[:6].copy())
     trace.pos_sigma.append(core.kf.position_sigma)
     trace.u.append(np.asarray(u, float).copy())
     pad, pad_vel = world.judge.aircraft.pad_at(t, world.judge.pad_offset)

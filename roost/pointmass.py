@@ -5,6 +5,14 @@
 State X = [r; v] in the seed frame. w is white acceleration noise of spectral density q² per axis
 (``accel_noise_density`` = q, m/s²/√Hz): it stands for gusts and model error. The simulator draws
 w from the very covariance the filter assumes, so a consistent filter is a testable claim (NEES).
+
+The filter may also carry an acceleration disturbance d (``DisturbedPointMass``, scenario key
+``guidance.disturbance``): gusts are not white but correlated over seconds, per axis first-order
+Gauss–Markov as the simulator's wind (sitl.wind),
+
+    ṙ = v,  v̇ = u − C_d v + d + w,  ḋ = −d/τ + √(2/τ) σ η,   X = [r; v; d],
+
+so that E[d(t) d(t+s)] = σ² e^{−|s|/τ}. Both models are discretised by the same roost.lti.
 """
 
 from __future__ import annotations
@@ -76,6 +84,70 @@ class PointMass:
         if noise is not None and self.accel_noise_density > 0:
             out += chol @ noise
         return out
+
+
+def disturbance_matrices(drag: float, tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(A, B, C) of the model with the disturbance state: 9×9, 9×3, 3×9."""
+    A = np.zeros((9, 9))
+    A[:6, :6] = matrices(drag)[0]
+    A[3:6, 6:] = I3
+    A[6:, 6:] = -np.diag(1.0 / np.asarray(tau, float))
+    B = np.zeros((9, 3))
+    B[3:6] = I3
+    return A, B, _C9
+
+
+_C9 = np.hstack([I3, Z3, Z3])
+_C9.setflags(write=False)
+
+
+def disturbance_noise_psd(accel_noise_density: float, tau, accel_std) -> np.ndarray:
+    """Q_c of [r; v; d]: the white noise on v, and 2σ²/τ on d (its stationary variance is then σ²)."""
+    Qc = np.zeros((9, 9))
+    Qc[:6, :6] = process_noise_psd(accel_noise_density)
+    Qc[6:, 6:] = np.diag(2.0 * np.asarray(accel_std, float) ** 2 / np.asarray(tau, float))
+    return Qc
+
+
+@lru_cache(maxsize=64)
+def _discrete_disturbed(drag: float, q: float, tau: tuple, std: tuple, dt: float) -> lti.Discrete:
+    A, B, _ = disturbance_matrices(drag, tau)
+    return lti.discretise(A, B, disturbance_noise_psd(q, tau, std), dt)
+
+
+@dataclass(frozen=True)
+class DisturbedPointMass:
+    """The filter's model [r; v; d] (module docstring): ``tau`` and ``accel_std`` per axis (s, m/s²)."""
+
+    drag: float
+    accel_noise_density: float
+    tau: tuple[float, float, float]
+    accel_std: tuple[float, float, float]
+
+    @property
+    def A(self) -> np.ndarray:
+        return disturbance_matrices(self.drag, self.tau)[0]
+
+    @property
+    def B(self) -> np.ndarray:
+        return disturbance_matrices(self.drag, self.tau)[1]
+
+    @property
+    def C(self) -> np.ndarray:
+        return _C9
+
+    @property
+    def Qc(self) -> np.ndarray:
+        return disturbance_noise_psd(self.accel_noise_density, self.tau, self.accel_std)
+
+    @property
+    def stationary_cov(self) -> np.ndarray:
+        """diag σ²: the covariance of d in its stationary law (the filter's prior on it)."""
+        return np.asarray(self.accel_std, float) ** 2
+
+    def discrete(self, dt: float) -> lti.Discrete:
+        return _discrete_disturbed(float(self.drag), float(self.accel_noise_density),
+                                   tuple(map(float, self.tau)), tuple(map(float, self.accel_std)), float(dt))
 
 
 @lru_cache(maxsize=64)

@@ -164,6 +164,20 @@ WIND_COMPENSATIONS = ("aircraft", "none")
 
 
 @dataclass(frozen=True)
+class Disturbance:
+    # The drone filter's acceleration-disturbance state d (guidance_service.kalman, roost.pointmass):
+    # per axis a first-order Gauss–Markov process, ḋ = −d/τ + √(2/τ) σ η, of correlation time ``tau``
+    # and stationary standard deviation ``accel_std``. Its estimate is fed forward. The filter's own
+    # tuning, in its own units: for gusts felt through the drag it is C_d × the gusts' σ and their τ.
+    tau: tuple[float, float, float]          # s per axis
+    accel_std: tuple[float, float, float]    # m/s² per axis; all 0: no disturbance state
+
+    @property
+    def active(self) -> bool:
+        return any(s > 0 for s in self.accel_std)
+
+
+@dataclass(frozen=True)
 class Guidance:
     # Optional: which loiter model the guidance service fits to the history (roost.loiter);
     # "auto" fits circle, drift and orbit and keeps the one with the smallest BIC (guidance_service.loiter_fit);
@@ -173,6 +187,8 @@ class Guidance:
     # aircraft's fit (drift and orbit models; the same air) is fed forward and into the filter's model;
     # "none": the drone ignores the wind (the feedback alone fights it).
     wind_compensation: str = "aircraft"
+    # Optional: the disturbance state of the drone's filter; None: the 6-state filter [r; v].
+    disturbance: Disturbance | None = None
 
 
 @dataclass(frozen=True)
@@ -502,7 +518,7 @@ def parse(raw: Any, source: str = "<memory>", *, record: list | None = None) -> 
         from roost import jsbsim_loiter
         aircraft = replace(aircraft, jsbsim=jsbsim_loiter.parse(
             r, a.get("jsbsim"), aircraft, np.zeros(3) if wind is None else wind.mean, origin.alt))
-    g = r.mapping(top.get("guidance", {}), "guidance", set(), {"estimator", "wind_compensation"},
+    g = r.mapping(top.get("guidance", {}), "guidance", set(), {"estimator", "wind_compensation", "disturbance"},
                   doc="the guidance service's choices")
     guidance = Guidance(estimator=r.string(g.get("estimator", "auto"), "guidance.estimator", ESTIMATORS,
                                            doc="the loiter model fitted to the history; auto fits circle, drift "
@@ -513,7 +529,8 @@ def parse(raw: Any, source: str = "<memory>", *, record: list | None = None) -> 
                                                    "guidance.wind_compensation", WIND_COMPENSATIONS,
                                                    doc="how the guidance meets the wind on its own drag: "
                                                        "aircraft feeds the aircraft fit's horizontal wind forward "
-                                                       "(and into the filter's model); none ignores it"))
+                                                       "(and into the filter's model); none ignores it"),
+                        disturbance=_disturbance(r, g["disturbance"]) if "disturbance" in g else None)
     return Scenario(name=name, seed=seed, origin=origin, aircraft=aircraft, history=history, drone=drone,
                     mission=mission, sim=sim, source=source, link=_link(r, top.get("link", {}), source),
                     wind=wind, guidance=guidance)
@@ -532,6 +549,19 @@ def _wind(r: _Reader, raw: Any) -> Wind:
                 gust_std=gust_std,
                 gust_tau=r.number(w.get("gust_tau", 1.0), "wind.gust_tau", _positive, unit="s",
                                   doc="correlation time of the gust; needed when gust_std is non-zero"))
+
+
+def _disturbance(r: _Reader, raw: Any) -> Disturbance:
+    d = r.mapping(raw, "guidance.disturbance", {"tau", "accel_std"},
+                  doc="an acceleration-disturbance state in the drone's filter, per axis first-order "
+                      "Gauss–Markov, its estimate fed forward (docs/wind.md); absent: the 6-state filter")
+    tau = r.vector(d["tau"], "guidance.disturbance.tau", 3, rule("in (0, 1000] s", lambda v: 0.0 < v <= 1000.0),
+                   unit="s", doc="correlation time of the disturbance, per axis (for gusts: wind.gust_tau)")
+    std = r.vector(d["accel_std"], "guidance.disturbance.accel_std", 3,
+                   rule("in [0, 10] m/s²", lambda v: 0.0 <= v <= 10.0), unit="m/s²",
+                   doc="stationary standard deviation of the disturbance, per axis (for gusts felt through "
+                       "the drag: drone.drag × wind.gust_std); all 0: no disturbance state")
+    return Disturbance(tau=tuple(float(v) for v in tau), accel_std=tuple(float(v) for v in std))
 
 
 def _link(r: _Reader, raw: Any, source: str) -> Link:
@@ -644,6 +674,9 @@ def to_dict(scn: Scenario) -> dict:
     if scn.guidance != Guidance():
         out["guidance"] = {"estimator": scn.guidance.estimator,
                            "wind_compensation": scn.guidance.wind_compensation}
+        if scn.guidance.disturbance is not None:
+            out["guidance"]["disturbance"] = {"tau": list(scn.guidance.disturbance.tau),
+                                              "accel_std": list(scn.guidance.disturbance.accel_std)}
     if scn.aircraft.jsbsim is not None:
         out["aircraft"]["jsbsim"] = scn.aircraft.jsbsim.as_dict()
     if scn.history.jitter:
