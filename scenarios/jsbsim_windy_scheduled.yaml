@@ -40,6 +40,9 @@ wind:                           # the air of the whole scenario: the aircraft's 
   gust_tau: 10.0                # s
 guidance:
   estimator: schedule           # the operator knows its aircraft flies the schedule: the circle, yaw crabbed into the wind
+  disturbance:                  # the drone's filter carries its gusts' push C_d g as a Gauss-Markov state, fed forward
+    tau: [10.0, 10.0, 10.0]     # s: the gusts' correlation time, as the operator knows it
+    accel_std: [0.21, 0.21, 0.15]   # m/s²: drone.drag × the gusts' 2.1, 2.1, 1.5 m/s
 mission:
   t_battery_low: 140.0          # t_w: landing starts
   max_touchdown_speed: 1.0      # m/s, relative to the pad, judged at contact
