@@ -6,16 +6,28 @@ Baselines measured in the same run, on the same scenario and machine:
 - the P5 tracking simulation (harness.tracking.simulate): truth + sampled filter + law, no mission logic.
 The closed loop's factor is printed against real time (1×) and as a ratio to each baseline, and its
 cost per control tick beside the recorded cost before the judge and the point mass got their fast
-paths (RECORDED_*: scenario 1 on the same 2-core machine, idle). On a loaded machine the absolute
-figures swell; the ratios to the baselines of the same run do not.
+paths (RECORDED_*: scenario 1 on the same 2-core machine, its load not recorded). On a loaded machine
+the absolute figures swell; the ratios to the baselines of the same run do not.
+
+The recorded figures are not a like-for-like comparison: the code they were measured on ran 186x
+real time (107 µs a tick) on this machine idle (2026-12-15), against the recorded 44x. ``--against REV``
+gives the like-for-like one: it exports git revision REV of this repository to a temporary directory
+and times its closed loop on the same scenario and seeds in a subprocess, interleaved with this
+tree's, the fastest of --repeat each (REV's own copy of the scenario file, by the same path).
 
     .venv/bin/python bench/bench_closedloop.py [--scenario scenarios/scenario1.yaml] [--seeds 2] [--repeat 3]
+                                               [--against REV]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import shutil
+import subprocess
+import sys
+import tempfile
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -83,6 +95,47 @@ def world_only(scn, seeds, duration: float) -> tuple[float, float]:
     return sim, wall
 
 
+# Run inside an exported revision: its own closed loop, wherever that revision kept it.
+_MEASURE = """
+import json, sys, time
+try:
+    from harness import closedloop
+except ImportError:
+    from roost import closedloop
+from roost import scenario
+scn = scenario.load(sys.argv[1])
+sim = wall = 0.0
+outcomes = []
+for s in json.loads(sys.argv[2]):
+    start = time.perf_counter()
+    res = closedloop.run(scn, s)
+    wall += time.perf_counter() - start
+    sim += res.verdict.t
+    outcomes.append(res.verdict.outcome)
+print(json.dumps({"sim": sim, "wall": wall, "outcomes": outcomes}))
+"""
+
+
+def export(rev: str) -> Path:
+    """Revision ``rev`` of this repository as files in a temporary directory (git archive)."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], capture_output=True, check=False)
+    if archive.returncode != 0:
+        raise SystemExit(f"--against {rev}: {archive.stderr.decode().strip() or 'git archive failed'}")
+    out = Path(tempfile.mkdtemp(prefix="roost-bench-"))
+    subprocess.run(["tar", "-x", "-C", str(out)], input=archive.stdout, check=True)
+    return out
+
+
+def closed_loop_at(tree: Path, scenario_rel: str, seeds) -> tuple[float, float, list[str]]:
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    r = subprocess.run([sys.executable, "-c", _MEASURE, scenario_rel, json.dumps(seeds)], cwd=tree, env=env,
+                       capture_output=True, text=True, check=False)
+    if r.returncode != 0:
+        raise SystemExit(f"--against: the exported revision's closed loop failed: {r.stderr.strip().splitlines()[-1:]}")
+    got = json.loads(r.stdout.strip().splitlines()[-1])
+    return got["sim"], got["wall"], got["outcomes"]
+
+
 def tracking_only(scn, seeds, duration: float) -> tuple[float, float]:
     wall = 0.0
     for s in seeds:
@@ -97,15 +150,30 @@ def main() -> None:
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "scenario1.yaml"))
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--repeat", type=int, default=3, help="interleaved repetitions; the fastest counts")
+    ap.add_argument("--against", metavar="REV", help="also time the closed loop of git revision REV, interleaved")
     args = ap.parse_args()
     scn = scenario.load(args.scenario)
     seeds = [scn.seed + k for k in range(args.seeds)]
+    tree = export(args.against) if args.against else None
+    try:
+        measure(args, scn, seeds, tree)
+    finally:
+        if tree is not None:
+            shutil.rmtree(tree, ignore_errors=True)
+
+
+def measure(args, scn, seeds, tree: Path | None) -> None:
+    scenario_rel = os.path.relpath(Path(args.scenario).resolve(), ROOT)
+    a_wall, a_sim, a_outcomes = float("inf"), None, None
 
     print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     # Before and after interleaved, the fastest of --repeat each: on a shared machine the minimum is
     # the measurement least disturbed by the others.
     b_wall = bw_wall = wall = w_wall = float("inf")
     for _ in range(args.repeat):
+        if tree is not None:
+            a_sim, w, a_outcomes = closed_loop_at(tree, scenario_rel, seeds)
+            a_wall = min(a_wall, w)
         with before_fast_paths():
             b_sim, w, b_outcomes = closed_loop(scn, seeds)
             b_wall = min(b_wall, w)
@@ -130,9 +198,14 @@ def main() -> None:
     print(f"per control tick, this run: closed loop {tick_us:.0f} µs, before the fast paths {b_tick_us:.0f} µs "
           f"-> {b_tick_us / tick_us:.2f}x faster; drone world alone {world_us:.0f} µs, before {bw_us:.0f} µs "
           f"-> {bw_us / world_us:.2f}x faster")
-    print(f"recorded on the idle machine before the fast paths: closed loop {RECORDED_TICK_US:.0f} µs per tick, "
-          f"world alone {RECORDED_WORLD_X:.0f}x real time (now {tick_us:.0f} µs, {world:.0f}x: "
-          f"not comparable when the machine is loaded)")
+    print(f"recorded before the fast paths (machine load not recorded): closed loop {RECORDED_TICK_US:.0f} µs per "
+          f"tick, world alone {RECORDED_WORLD_X:.0f}x real time (now {tick_us:.0f} µs, {world:.0f}x: "
+          f"{RECORDED_TICK_US / tick_us:.2f}x; not like for like, see --against)")
+    if tree is not None:
+        a_tick_us = 1e6 * a_wall / (a_sim * scn.sim.control_rate_hz)
+        print(f"against {args.against}, same run, interleaved: closed loop {a_tick_us:.0f} µs per tick there "
+              f"({a_sim / a_wall:.1f}x real time, outcomes {a_outcomes}), {tick_us:.0f} µs here "
+              f"-> {a_tick_us / tick_us:.2f}x faster")
     print(f"baseline, P5 tracking (harness.tracking):  {track:8.1f}x real time  -> closed loop / tracking = {loop / track:.3f}")
 
 
