@@ -97,7 +97,10 @@ def quantize_velocity(vel_seed) -> np.ndarray:
 
 
 def quantize_accel(u_seed) -> np.ndarray:
-    return accel_from_ned(*accel_ned_float32(u_seed))
+    """The command as the guidance service's setpoint carries it: each component a float32. The NED
+    flip on the way (afz = −u_z) is exact, so rounding the seed-frame components is the same bit for
+    bit (tests/test_sitl_wire.py decodes the wire's), at a sixth of the cost: it runs every tick."""
+    return np.asarray(u_seed, float).astype(np.float32).astype(float)
 
 
 def finite(*values: float) -> bool:

@@ -29,11 +29,13 @@ def _roundtrip(msg, src=(1, 1), dst=(1, 1)):
 
 def test_setpoint_decodes_to_the_closed_loops_quantised_command():
     rng = np.random.default_rng(4)
-    for u in rng.normal(0.0, 5.0, size=(50, 3)):
+    edges = [[0.0, -0.0, 1e-40], [-1e-40, 99.99999999, -99.9999999], [1.0 + 2 ** -30, -(1.0 + 2 ** -24), 7.0]]
+    for u in [*rng.normal(0.0, 5.0, size=(50, 3)), *np.array(edges)]:
         msg = _roundtrip(wire.setpoint(12.34, u), src=(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID))
         t, got = wire.decode_setpoint(msg)
         assert t == 12.34
         np.testing.assert_array_equal(got, wire.quantize_accel(u))
+        assert np.array_equal(np.signbit(got), np.signbit(wire.quantize_accel(u)))
         assert msg.type_mask == 3135 and msg.coordinate_frame == M.MAV_FRAME_LOCAL_NED
         assert msg.afz == pytest.approx(-u[2], rel=1e-6, abs=1e-6)   # NED: afz = −u_z
 
