@@ -80,7 +80,8 @@ class GuidanceConfig:
             landing=landing.LandingConfig(pad_offset=scn.aircraft.pad_offset, drag=d.drag,
                                           accel_limit=d.accel_limit,
                                           approach_height=approach,
-                                          descent_rate=sink * scn.mission.max_touchdown_speed),
+                                          descent_rate=sink * scn.mission.max_touchdown_speed,
+                                          max_touchdown_speed=scn.mission.max_touchdown_speed),
             sigma_max=SIGMA_PAD_FRACTION * scn.aircraft.pad_radius,
             estimator=scn.guidance.estimator, wind_compensation=scn.guidance.wind_compensation,
             disturbance=scn.guidance.disturbance,
@@ -182,6 +183,8 @@ class GuidanceCore:
                                           f"t={td:.1f} s, predicted miss sigma {self.predicted_sigma:.2f} m")
         elif self.fit is not None and self.lander.path is not None and self.lander.path is not self.fit:
             self.lander.path = self.fit   # a late sample refined the estimate: follow it
+        if self.estimates_disturbance:   # the contact gate reads the filter's velocity covariance
+            self.lander.velocity_cov = self.kf.P[3:6, 3:6]
         u = self.lander.command(t, self.kf.x[:6])
         d = self.disturbance
         if self.estimates_disturbance:

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from guidance_service import guidance
+from guidance_service import contact, guidance
 
 HOLD, RENDEZVOUS, DESCENT, DONE = "hold", "rendezvous", "descent", "done"
 
@@ -37,6 +37,13 @@ class LandingConfig:
     plan_margin: float = 0.92      # fraction of accel_limit the plan may use
     min_horizon: float = 4.0       # s
     max_horizon: float = 240.0     # s
+    max_touchdown_speed: float = float("inf")   # m/s: the judge's limit on the relative speed at contact
+    gate_height: float = 1.0       # m above the pad: the final metre, where the contact gate acts
+    # P(too fast) the final metre allows a contact (Lander._final_sink). Measured on the scheduled JSBSim
+    # loiter in steady wind and the drone's gusts, seeds 1-40 (32/40 landed without the rule): 0.01 lands
+    # 38/40; 0.005 lands 34/40 (hovering longer, 3 drift off the pad); 0.01 with the gate only (no
+    # lowered sink) 36/40, 0.05 so 33/40; 0.01 in the final half metre only 36/40.
+    contact_risk: float = 0.01
 
 
 # --- per-axis closed forms for a = [[0, 1], [0, −c]], b = [0, 1] -----------------------------------
@@ -179,6 +186,9 @@ class Lander:
         self.waiting = False      # set by the core when navigation is too uncertain to go down,
         self.wait_height = cfg.approach_height   # with the height above the pad to climb back to,
         self.clearance = 0.0      # and how much higher than planned the rendezvous must arrive (m)
+        self.velocity_cov: np.ndarray | None = None   # the filter's P_vv, set by the core: the gate's input
+        self.gated = False        # the contact gate holds the sink this tick
+        self._sink = cfg.descent_rate   # the reference's sink: lower only in the final metre's budget
         self._held = False
 
     # --- the hover point riding on the predicted pad -------------------------------------------
@@ -251,8 +261,8 @@ class Lander:
             x_ref[2] += self.clearance
             u_ref = u0 + self.plan.control(tau)[0]
         else:
-            height = self.h_descent - cfg.descent_rate * (t - self.t_descent)
-            sink = cfg.descent_rate
+            height = self.h_descent - self._sink * (t - self.t_descent)
+            sink = self._sink
             if self.waiting or self._held:
                 if not self._held:   # hold from the height reached: climb back from there
                     self._held, self.h_descent, self.t_descent = True, height, t
@@ -263,8 +273,44 @@ class Lander:
                     self.h_descent, self.t_descent = height, t
                 if not self.waiting:   # navigation is good again: sink from where the hold left us
                     self._held, self.h_descent, self.t_descent, sink = False, height, t, cfg.descent_rate
+                    self._sink = sink
+            elif self.velocity_cov is not None and height <= cfg.gate_height:
+                sink = self._final_sink(t, xhat)
+                self.h_descent, self.t_descent, self._sink = height, t, sink
             x_ref, u_ref = self.hover_reference(self.path, t, height, sink=sink)
         return guidance.command(xhat, x_ref, u_ref, self.F, cfg.accel_limit)
+
+    def _final_sink(self, t: float, xhat: np.ndarray) -> float:
+        """The sink of the final metre, from the risk that the contact is too fast
+        (guidance_service.contact: the estimated relative velocity ĉ and the filter's P_vv).
+
+        The gate: while a contact at ĉ as it is would be too fast with probability above
+        ``contact_risk``, do not sink (the reference rides the predicted pad at the height reached, so the feedback takes
+        out the tracking error the filter sees). Otherwise sink at the fastest rate up to
+        ``descent_rate`` whose contact, at ĉ's horizontal part, keeps that probability within the same
+        bound (in these gusts P_vv alone allows about 0.4 m/s, less with a horizontal error). Off without ``velocity_cov``: the core sets it only when its filter carries
+        the disturbance state, whose P_vv the NEES tests show honest in gusts."""
+        cfg = self.cfg
+        _, pad_vel, _ = self.path.state_at(t)
+        c = np.asarray(xhat[3:6], float) - pad_vel
+        S, L = self.velocity_cov, cfg.max_touchdown_speed
+        self.gated = contact.too_fast_risk(c, S, L) > cfg.contact_risk
+        if self.gated:
+            return 0.0
+
+        def risk(s: float) -> float:
+            return contact.too_fast_risk([c[0], c[1], -s], S, L)
+
+        if risk(cfg.descent_rate) <= cfg.contact_risk:
+            return cfg.descent_rate
+        if risk(0.0) > cfg.contact_risk:
+            self.gated = True
+            return 0.0
+        lo, hi = 0.0, cfg.descent_rate      # risk grows with the sink: bisect for the budget's edge
+        for _ in range(12):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if risk(mid) <= cfg.contact_risk else (lo, mid)
+        return lo
 
     def finish(self) -> None:
         self.phase = DONE

@@ -554,7 +554,8 @@ def _wind(r: _Reader, raw: Any) -> Wind:
 def _disturbance(r: _Reader, raw: Any) -> Disturbance:
     d = r.mapping(raw, "guidance.disturbance", {"tau", "accel_std"},
                   doc="an acceleration-disturbance state in the drone's filter, per axis first-order "
-                      "Gauss–Markov, its estimate fed forward (docs/wind.md); absent: the 6-state filter")
+                      "Gauss–Markov, its estimate fed forward, and the final metre's contact rule on its velocity "
+                      "covariance (docs/wind.md); absent: the 6-state filter")
     tau = r.vector(d["tau"], "guidance.disturbance.tau", 3, rule("in (0, 1000] s", lambda v: 0.0 < v <= 1000.0),
                    unit="s", doc="correlation time of the disturbance, per axis (for gusts: wind.gust_tau)")
     std = r.vector(d["accel_std"], "guidance.disturbance.accel_std", 3,

@@ -1,0 +1,28 @@
+"""The risk that a contact now would be too fast, from the filter's relative velocity and its covariance.
+
+At contact the judge measures c = v − v_pad. The guidance knows ĉ = v̂ − v_p̂ (its filter's velocity
+minus the predicted pad's); what it does not know is the filter's error, c − ĉ ~ N(0, Σ) with Σ the
+filter's velocity covariance P_vv (the pad's own velocity error is not in it: measured 0.10–0.13 m/s
+RMS horizontally on the JSBSim loiter, against the filter's 0.35). The risk is P(|c| > L).
+
+|c|² is a quadratic form in a Gaussian, mean m = |ĉ|² + tr Σ and variance s² = 2 tr Σ² + 4 ĉᵀ Σ ĉ;
+it is approximated by a χ² matched in both moments (Satterthwaite–Welch: a χ²_ν with a = s²/2m,
+ν = 2m²/s²), which tests/test_contact.py checks against Monte Carlo.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.stats import chi2
+
+
+def too_fast_risk(c_hat: np.ndarray, cov: np.ndarray, limit: float) -> float:
+    """P(|c| > limit) for c ~ N(c_hat, cov), by the two-moment χ² of |c|²."""
+    c = np.asarray(c_hat, float)
+    S = np.asarray(cov, float)
+    mean = float(c @ c + np.trace(S))
+    var = float(2.0 * np.sum(S * S) + 4.0 * c @ S @ c)
+    if var <= 0.0:
+        return float(mean > limit * limit)
+    a, nu = var / (2.0 * mean), 2.0 * mean * mean / var
+    return float(chi2.sf(limit * limit / a, nu))
