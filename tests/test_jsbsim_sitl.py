@@ -48,7 +48,7 @@ def test_the_scheduled_loiter_in_wind_and_turbulence_lands_as_processes_as_in_pr
     a banking, gust-shaken aircraft (roll varying round the loop, not the calm loiter's constant)."""
     path = SCENARIOS / "jsbsim_windy_scheduled.yaml"
     scn = scenario.load(path)
-    seed = 80
+    seed = 24
     env = free_env()
     with GroundStation(env["ROOST_GCS_UDP"]) as gcs, RoostUp(tmp_path, path, "--seed", str(seed), env=env) as up:
         rc, out, err = up.wait(timeout=170)
