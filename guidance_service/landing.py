@@ -3,7 +3,8 @@
 Phases: ``hold`` (regulate at the start point until the battery-low event), ``rendezvous`` (a planned
 transfer to a point ``approach_height`` above the predicted pad, arriving with the pad's velocity and
 already sinking at ``descent_rate``), ``descent`` (follow the pad down at ``descent_rate`` until the
-drone SITL reports contact), and ``done``.
+drone SITL reports contact; with the filter's velocity covariance, in the final metre no faster than
+a contact within ``max_touchdown_speed`` allows, ``Lander._final_sink``), and ``done``.
 
 The rendezvous is planned in the pad-relative error δ = X − X_h(t), X_h the hover point moving with
 the predicted pad. Because u0(t) = r̈_h + C_d ṙ_h cancels the pad's motion, δ̇ = Aδ + B w with
@@ -38,7 +39,7 @@ class LandingConfig:
     min_horizon: float = 4.0       # s
     max_horizon: float = 240.0     # s
     max_touchdown_speed: float = float("inf")   # m/s: the judge's limit on the relative speed at contact
-    gate_height: float = 1.0       # m above the pad: the final metre, where the contact gate acts
+    gate_height: float = 1.0       # m above the pad: the final metre, where the contact rule acts
     # P(too fast) the final metre allows a contact (Lander._final_sink). Measured on the scheduled JSBSim
     # loiter in steady wind and the drone's gusts, seeds 1-40 (32/40 landed without the rule): 0.01 lands
     # 38/40; 0.005 lands 34/40 (hovering longer, 3 drift off the pad); 0.01 with the gate only (no
@@ -285,11 +286,12 @@ class Lander:
         (guidance_service.contact: the estimated relative velocity ĉ and the filter's P_vv).
 
         The gate: while a contact at ĉ as it is would be too fast with probability above
-        ``contact_risk``, do not sink (the reference rides the predicted pad at the height reached, so the feedback takes
-        out the tracking error the filter sees). Otherwise sink at the fastest rate up to
-        ``descent_rate`` whose contact, at ĉ's horizontal part, keeps that probability within the same
-        bound (in these gusts P_vv alone allows about 0.4 m/s, less with a horizontal error). Off without ``velocity_cov``: the core sets it only when its filter carries
-        the disturbance state, whose P_vv the NEES tests show honest in gusts."""
+        ``contact_risk``, do not sink (the reference rides the predicted pad at the height reached,
+        so the feedback takes out the tracking error the filter sees). Otherwise sink at the fastest
+        rate up to ``descent_rate`` whose contact, at ĉ's horizontal part, keeps that probability
+        within the same bound (in jsbsim_windy's drone gusts P_vv alone allows 0.40 m/s, less with a
+        horizontal error). Off without ``velocity_cov``: the core sets it only when its filter
+        carries the disturbance state, whose P_vv the NEES tests show honest in gusts."""
         cfg = self.cfg
         _, pad_vel, _ = self.path.state_at(t)
         c = np.asarray(xhat[3:6], float) - pad_vel
