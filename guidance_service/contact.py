@@ -13,7 +13,8 @@ it is approximated by a χ² matched in both moments (Satterthwaite–Welch: a �
 from __future__ import annotations
 
 import numpy as np
-from scipy.stats import chi2
+# chi2.sf(x, ν) is chdtrc(ν, x), bit for bit; scipy.stats would add most of a second to the service's start
+from scipy.special import chdtrc
 
 
 def too_fast_risk(c_hat: np.ndarray, cov: np.ndarray, limit: float) -> float:
@@ -25,4 +26,4 @@ def too_fast_risk(c_hat: np.ndarray, cov: np.ndarray, limit: float) -> float:
     if var <= 0.0:
         return float(mean > limit * limit)
     a, nu = var / (2.0 * mean), 2.0 * mean * mean / var
-    return float(chi2.sf(limit * limit / a, nu))
+    return float(chdtrc(nu, limit * limit / a))
