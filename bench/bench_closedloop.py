@@ -95,12 +95,16 @@ def world_only(scn, seeds, duration: float) -> tuple[float, float]:
     return sim, wall
 
 
-# Run inside an exported revision: its own closed loop, wherever that revision kept it.
+# Run inside an exported revision (cwd = its root, PYTHONPATH = its root). This environment's own
+# checkout is installed editable, and its import hook would answer for any package the revision does
+# not have (an old revision has no harness/): remove the hook, and check where every module came from.
 _MEASURE = """
-import json, sys, time
-try:
+import json, os, sys, time
+sys.meta_path[:] = [f for f in sys.meta_path if not getattr(f, "__module__", "").startswith("__editable__")]
+tree = os.path.realpath(os.getcwd())
+if os.path.exists(os.path.join(tree, "harness", "closedloop.py")):
     from harness import closedloop
-except ImportError:
+else:
     from roost import closedloop
 from roost import scenario
 scn = scenario.load(sys.argv[1])
@@ -112,6 +116,11 @@ for s in json.loads(sys.argv[2]):
     wall += time.perf_counter() - start
     sim += res.verdict.t
     outcomes.append(res.verdict.outcome)
+ours = ("roost", "harness", "sitl", "guidance_service", "gcs")
+strays = sorted(m.__name__ for m in list(sys.modules.values()) if m.__name__.split(".")[0] in ours
+                and getattr(m, "__file__", None) and not os.path.realpath(m.__file__).startswith(tree + os.sep))
+if strays:
+    sys.exit(f"modules not from the exported revision: {strays[:5]}")
 print(json.dumps({"sim": sim, "wall": wall, "outcomes": outcomes}))
 """
 
