@@ -179,8 +179,12 @@ def test_a_restarted_service_refuses_the_aircraft_s_recorded_broadcasts_as_repla
     assert s["broadcasts_signed"] is True and len(s["guidance_restarts"]) == 1
     frames = sum(len(wire.parse_datagram(wire.new_mav(255, 0), d)[0]) for d in recording)
     assert frames > scn.history.samples                       # the whole history, and its heartbeats
-    rejected = s["links"]["guidance"]["aircraft"]["rejected"]
-    assert rejected.get("replayed", 0) == frames, rejected
+    link = s["links"]["guidance"]["aircraft"]
+    rejected = link["rejected"]
+    print(f"recording: {len(recording)} datagrams, {frames} frames; restarted service's aircraft link: {link}")
+    assert link["received"] == 0, link                        # the restarted service took none of it,
+    # ... and refused every frame as a replay, bar any datagram the kernel dropped (counted as overflow)
+    assert rejected.get("replayed", 0) == frames or (0 < rejected.get("replayed", 0) and rejected.get("overflow")), link
     events = [e["name"] for e in recorder.read(up.run_dir / recorder.TELEMETRY)["events"]]
     assert "comms_restored" not in events
     est = s["estimate"]["q"]
