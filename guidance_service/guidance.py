@@ -38,10 +38,10 @@ def pole_gain(model: PointMass, poles=SEED_POLES) -> np.ndarray:
     """F (3×6) placing the eigenvalues of A + BF at ``poles``: axis i gets the pair (poles[2i], poles[2i+1]).
 
     With three inputs a gain for six poles is not unique, and a general-purpose placer's choice among
-    them changes with its version (scipy's did, moving the noise analysis it feeds by 30 %). The axes
-    are decoupled, so place each pair on its own axis: for ẍ = u − C_d ẋ with u = f_r x + f_v ẋ the
-    closed loop's characteristic polynomial is s² + (C_d − f_v) s − f_r, hence f_v = p₁ + p₂ + C_d and
-    f_r = −p₁ p₂, the only such gain.
+    them changes with its version (scipy 1.17's moved the report's slow-pole noise figure from 2.43×
+    to 2.13×). The axes are decoupled, so place each pair on its own axis: for ẍ = u − C_d ẋ with
+    u = f_r x + f_v ẋ the closed loop's characteristic polynomial is s² + (C_d − f_v) s − f_r, hence
+    f_v = p₁ + p₂ + C_d and f_r = −p₁ p₂, the only decoupled gain for that pairing.
     """
     p = np.asarray(poles, dtype=float)
     if p.shape != (6,):
