@@ -13,6 +13,12 @@ Gauss–Markov as the simulator's wind (sitl.wind),
     ṙ = v,  v̇ = u − C_d v + d + w,  ḋ = −d/τ + √(2/τ) σ η,   X = [r; v; d],
 
 so that E[d(t) d(t+s)] = σ² e^{−|s|/τ}. Both models are discretised by the same roost.lti.
+
+The simulator steps the true drone four times per control tick, so :func:`propagate` (and
+``PointMass.step``, one step of it) is compiled by numba: plain loops over Φ, Γ and the noise's
+Cholesky factor, cached on disk in ``__pycache__`` beside this file (the first process after a change
+compiles it, about a second). Its sums run in index order, so they agree with a matrix product to
+rounding, not necessarily to the last bit.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import lru_cache
 
+import numba
 import numpy as np
 
 from roost import lti
@@ -79,10 +86,21 @@ class PointMass:
 
     def step(self, x: np.ndarray, u: np.ndarray, dt: float, noise: np.ndarray | None = None) -> np.ndarray:
         """Exact step with u held over ``dt``; ``noise`` is a standard-normal 6-vector (or None for none)."""
+        return self.propagate(x, u, dt, None if noise is None else np.asarray(noise, float).reshape(1, 6), 1)[1]
+
+    def propagate(self, x: np.ndarray, u: np.ndarray, dt: float, noise: np.ndarray | None = None,
+                  steps: int | None = None) -> np.ndarray:
+        """The states after each of ``steps`` exact steps of ``dt`` from x: shape (steps + 1, 6), row 0
+        being x. u is held over every step (shape (3,)) or is one row per step ((steps, 3)); noise[k]
+        is step k's standard-normal 6-vector (None for none). ``steps`` defaults to len(noise) or 1."""
         phi, gamma, chol = _step_matrices(self.drag, self.accel_noise_density, dt)
-        out = phi @ x + gamma @ u
-        if noise is not None and self.accel_noise_density > 0:
-            out += chol @ noise
+        u = np.asarray(u, dtype=float)
+        if steps is None:
+            steps = len(u) if u.ndim == 2 else 1 if noise is None else len(noise)
+        if noise is None or chol is None:
+            chol, noise = _NO_CHOL, _NO_NOISE
+        out = np.empty((steps + 1, 6))
+        _propagate(phi, gamma, chol, np.asarray(x, dtype=float), u.reshape(-1, 3), noise, out)
         return out
 
 
@@ -150,10 +168,41 @@ class DisturbedPointMass:
                                    tuple(map(float, self.tau)), tuple(map(float, self.accel_std)), float(dt))
 
 
+_NO_CHOL = np.zeros((6, 6))
+_NO_NOISE = np.zeros((0, 6))
+
+
+@numba.njit(cache=True)
+def _propagate(phi, gamma, chol, x, u, noise, out):
+    """out[0] = x, out[k+1] = (Φ out[k] + Γ u[k]) + L noise[k]: u of one row is held over every step;
+    without noise rows the last term is left out."""
+    n = phi.shape[0]
+    for i in range(n):
+        out[0, i] = x[i]
+    noisy = noise.shape[0] > 0
+    for k in range(out.shape[0] - 1):
+        uk = u[k] if u.shape[0] > 1 else u[0]
+        for i in range(n):
+            a = 0.0
+            for j in range(n):
+                a += phi[i, j] * out[k, j]
+            b = 0.0
+            for j in range(uk.shape[0]):
+                b += gamma[i, j] * uk[j]
+            a += b
+            if noisy:
+                c = 0.0
+                for j in range(i + 1):   # L is lower-triangular
+                    c += chol[i, j] * noise[k, j]
+                a += c
+            out[k + 1, i] = a
+
+
 @lru_cache(maxsize=64)
 def _step_matrices(drag: float, q: float, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     d = _discrete(float(drag), float(q), float(dt))
-    return d.phi, d.gamma, (_chol(float(drag), float(q), float(dt)) if q > 0 else None)
+    chol = np.ascontiguousarray(_chol(float(drag), float(q), float(dt))) if q > 0 else None
+    return np.ascontiguousarray(d.phi), np.ascontiguousarray(d.gamma), chol
 
 
 @lru_cache(maxsize=64)

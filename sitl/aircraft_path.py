@@ -9,8 +9,9 @@ simulator samples it for its broadcasts and truth topic, the judge for the pad. 
     pad_at(t, offset)  -> position and velocity (3,) of the point ``offset`` m along the body's up
                           axis from the reference point (the landing pad)
 
-``state_at`` and ``pad_at`` run once or twice per physics step (the judge), so they are scalar fast
-paths. A kinematic loiter flies level with its pad straight above its reference point; a model with
+``state_at`` and ``pad_at`` are scalar fast paths; the judge asks for the pad at every physics step
+of a control period at once, through a model's compiled ``pads_at(ts, offset)`` (rows [position;
+velocity]) where it has one, else ``pad_at`` time by time. A kinematic loiter flies level with its pad straight above its reference point; a model with
 a real attitude (a flight-dynamics model) puts the pad where the banking airframe carries it.
 
 :func:`from_scenario` builds the model the scenario's ``aircraft.model`` names.
@@ -21,6 +22,7 @@ from __future__ import annotations
 import math
 from typing import Protocol
 
+import numba
 import numpy as np
 
 from roost import circle, loiter
@@ -52,6 +54,7 @@ class CirclePath(LevelPath):
         self.q = np.asarray(q, float)
         x0, y0, z0, psi0, v, rho = (float(a) for a in self.q)
         self._c = (x0, y0, z0, psi0, v, rho, v / rho, math.sin(psi0), math.cos(psi0))
+        self._c_array = np.array(self._c)
 
     def state_at(self, t: float):
         # circle.state_at with the circle's constants computed once: the same arithmetic, bit for bit.
@@ -66,6 +69,12 @@ class CirclePath(LevelPath):
         phi = psi0 + w * t
         s, c = math.sin(phi), math.cos(phi)
         return np.array([x0 + rho * (s - s0), y0 + rho * (c0 - c), z0 + offset]), np.array([v * c, v * s, 0.0])
+
+    def pads_at(self, ts: np.ndarray, offset: float) -> np.ndarray:
+        """``pad_at`` at many times as rows [position; velocity], compiled: the judge's per-period call."""
+        out = np.empty((len(ts), 6))
+        _circle_pads(self._c_array, np.asarray(ts, dtype=float), float(offset), out)
+        return out
 
     def kinematics(self, t):
         return circle.kinematics(self.q, t)
@@ -96,6 +105,21 @@ class LoiterPath(LevelPath):
         out = np.zeros((t.size, 3))
         out[:, 2] = self.model.evaluate(self.q, t, jacobian=False)[0][:, 3]
         return out
+
+
+@numba.njit(cache=True)
+def _circle_pads(c, ts, offset, out):
+    """CirclePath.pad_at's arithmetic, row by row."""
+    x0, y0, z0, psi0, v, rho, w, s0, c0 = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]
+    for k in range(ts.shape[0]):
+        phi = psi0 + w * ts[k]
+        s, co = math.sin(phi), math.cos(phi)
+        out[k, 0] = x0 + rho * (s - s0)
+        out[k, 1] = y0 + rho * (c0 - co)
+        out[k, 2] = z0 + offset
+        out[k, 3] = v * co
+        out[k, 4] = v * s
+        out[k, 5] = 0.0
 
 
 def from_scenario(scn, seed: int | None = None) -> AircraftPath:

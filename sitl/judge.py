@@ -12,8 +12,10 @@ states and interpolated linearly, so the verdict does not depend on the physics 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from sitl.aircraft_path import AircraftPath, from_scenario
@@ -42,9 +44,6 @@ class Judge:
     pad_radius: float
     footprint_radius: float
     max_touchdown_speed: float
-    # (t1, x1, r1) of the last step checked: the next step starts where it ended, so its start is
-    # not evaluated again (the pad is the costliest part of a physics step).
-    _last: list = field(default_factory=lambda: [None], compare=False, repr=False)
 
     @classmethod
     def from_scenario(cls, scn, seed: int | None = None) -> "Judge":
@@ -59,13 +58,29 @@ class Judge:
 
     def check(self, t0: float, x0: np.ndarray, t1: float, x1: np.ndarray) -> Verdict | None:
         """The verdict if one falls in the physics step (t0, t1], else None."""
-        last = self._last[0]
-        if last is not None and last[0] == t0 and last[1] is x0:
-            r0 = last[2]
-        else:
-            r0, _ = self.relative(t0, x0)
-        r1, v1 = self.relative(t1, x1)
-        self._last[0] = (t1, x1, r1)
+        return self.scan(np.array([t0, t1], dtype=float), np.stack([x0, x1]))[1]
+
+    def scan(self, ts: np.ndarray, xs: np.ndarray) -> tuple[int, Verdict | None]:
+        """The first verdict in the physics steps (ts[k], ts[k+1]] between the states xs[k] and xs[k+1]:
+        (k, verdict), or (−1, None) when none falls in them.
+
+        A compiled pass over the pad-relative states finds the steps where a verdict may fall (a
+        downward crossing of the surface, or a state too far under it near the footprint); only those
+        are judged here, from the same pad samples."""
+        pads = pad_track(self.aircraft, ts, self.pad_offset)
+        k = 0
+        while True:
+            k = _candidate(xs, pads, k, self.footprint_radius)
+            if k < 0:
+                return -1, None
+            v = self._verdict(ts[k], xs[k], xs[k] - pads[k], ts[k + 1], xs[k + 1], xs[k + 1] - pads[k + 1])
+            if v is not None:
+                return k, v
+            k += 1
+
+    def _verdict(self, t0, x0, rel0, t1, x1, rel1) -> Verdict | None:
+        """The verdict of one step, given the pad-relative [r; v] at both ends."""
+        r0, r1 = rel0[:3], rel1[:3]
         if r0[2] > 0.0 >= r1[2]:
             s = r0[2] / (r0[2] - r1[2])              # fraction of the step at the crossing
             tc = t0 + s * (t1 - t0)
@@ -78,6 +93,36 @@ class Judge:
                 why = "" if ok else ("off the pad" if dist > self.pad_radius else "too fast")
                 return Verdict(LANDED if ok else MISSED, tc, dist, speed, why)
         if r1[2] < -BELOW_LIMIT and np.hypot(r1[0], r1[1]) <= self.footprint_radius:
-            return Verdict(MISSED, t1, float(np.hypot(r1[0], r1[1])), float(np.linalg.norm(v1)),
+            return Verdict(MISSED, t1, float(np.hypot(r1[0], r1[1])), float(np.linalg.norm(rel1[3:])),
                            "below the landing surface without contact")
         return None
+
+
+def pad_track(path: AircraftPath, ts: np.ndarray, offset: float) -> np.ndarray:
+    """The pad's [position; velocity] at the times ``ts``, shape (len(ts), 6): the path's own
+    ``pads_at`` where it has one (compiled), else ``pad_at`` time by time."""
+    fast = getattr(path, "pads_at", None)
+    if fast is not None:
+        return fast(ts, offset)
+    out = np.empty((len(ts), 6))
+    for k, t in enumerate(ts):
+        pos, vel = path.pad_at(float(t), offset)
+        out[k, :3], out[k, 3:] = pos, vel
+    return out
+
+
+@numba.njit(cache=True)
+def _candidate(xs, pads, start, footprint):
+    """The first step k ≥ start whose end states may hold a verdict, or −1: a downward crossing of the
+    surface (r_z from > 0 to ≤ 0), or an end further than BELOW_LIMIT under it within (a hair more
+    than) the footprint. Conservative: ``Judge._verdict`` decides."""
+    for k in range(start, xs.shape[0] - 1):
+        z0 = xs[k, 2] - pads[k, 2]
+        z1 = xs[k + 1, 2] - pads[k + 1, 2]
+        if z0 > 0.0 >= z1:
+            return k
+        if z1 < -BELOW_LIMIT:
+            dx, dy = xs[k + 1, 0] - pads[k + 1, 0], xs[k + 1, 1] - pads[k + 1, 1]
+            if math.hypot(dx, dy) <= footprint * (1.0 + 1e-9):
+                return k
+    return -1

@@ -53,6 +53,7 @@ class DroneWorld:
         self.control_dt = 1.0 / scn.sim.control_rate_hz
         self.substeps = scn.sim.physics_rate_hz // scn.sim.control_rate_hz
         self.physics_dt = self.control_dt / self.substeps
+        self._period_steps = np.arange(self.substeps + 1)
         self._process = rng.stream(seed, "drone.process")
         self.wind = None if scn.wind is None else wind.WindField(scn.wind, rng.stream(seed, "wind"))
         self.vehicle = None
@@ -141,32 +142,50 @@ class DroneWorld:
         if self.verdict is not None:
             return self.verdict
         u = self.effective_command()
-        # The point mass's process noise for the whole period in one draw: the same numbers, in the
-        # same order, as one draw per physics step.
-        noise = self._process.standard_normal((self.substeps, 6)) if self.vehicle is None else None
-        for i in range(self.substeps):
-            t0, x0 = self.t, self.x
-            self.x = self._physics_step(t0, x0, u, None if noise is None else noise[i])
-            self.tick += 1
-            self.t = self.tick * self.physics_dt   # from an integer count: no rounding drift
-            v = self.judge.check(t0, x0, self.t, self.x)
-            if v is not None:
-                self.verdict = v
-                return v
-        if self.t >= self.scn.sim.duration - 1e-9:
+        if self.vehicle is None:
+            self._advance_point_mass(u)
+        else:
+            for _ in range(self.substeps):
+                t0, x0 = self.t, self.x
+                self.x = self._physics_step(t0, x0, u)
+                self.tick += 1
+                self.t = self.tick * self.physics_dt   # from an integer count: no rounding drift
+                v = self.judge.check(t0, x0, self.t, self.x)
+                if v is not None:
+                    self.verdict = v
+                    return v
+        if self.verdict is None and self.t >= self.scn.sim.duration - 1e-9:
             self.verdict = Verdict(TIMEOUT, self.t, reason="no verdict by sim.duration")
         return self.verdict
 
-    def _physics_step(self, t: float, x: np.ndarray, u: np.ndarray, noise: np.ndarray | None = None) -> np.ndarray:
-        """The true state one physics step after (t, x), the command u held (``noise``: the point
-        mass's standard-normal draw for this step)."""
+    def _advance_point_mass(self, u: np.ndarray) -> None:
+        """The point mass over one control period in one compiled propagation and one judge scan; the
+        world stops at the step a verdict falls in. The process noise of the whole period is one draw
+        (the same numbers, in the same order, as one draw per physics step)."""
+        n, h = self.substeps, self.physics_dt
+        noise = self._process.standard_normal((n, 6))
+        if self.wind is not None:      # the gust is held over each physics step, drawn step by step
+            gusts = np.empty((n, 3))
+            for i in range(n):
+                gusts[i] = wind.drag_acceleration(self.model.drag, self.wind.velocity)
+                self.wind.advance(h)
+            u = u + gusts
+        xs = self.model.propagate(self.x, u, h, noise, n)
+        ts = (self.tick + self._period_steps) * h    # from the integer count, as self.t
+        k, v = self.judge.scan(ts, xs)
+        steps = n if v is None else k + 1
+        self.tick += steps
+        self.t = self.tick * self.physics_dt
+        self.x = xs[steps]
+        self.verdict = v
+
+    def _physics_step(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The octocopter's true state one physics step after (t, x), the command u held."""
         h = self.physics_dt
         gust = None
         if self.wind is not None:
             gust = wind.drag_acceleration(self.model.drag, self.wind.velocity)
             self.wind.advance(h)
-        if self.vehicle is None:
-            return self.model.step(x, u if gust is None else u + gust, h, noise)
         v = self.vehicle
         m = v.params.mass
         accel = self.model.accel_noise_density / np.sqrt(h) * self._process.standard_normal(3)
