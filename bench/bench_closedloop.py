@@ -130,6 +130,16 @@ def tracking_only(scn, seeds, duration: float) -> tuple[float, float]:
     return duration * len(seeds), wall
 
 
+def _compare(there: list, here: list) -> str:
+    """How the flights of two revisions ended, seed by seed: the same outcomes, and how far apart."""
+    if [o[0] for o in there] != [o[0] for o in here]:
+        return f"OTHER OUTCOMES there: {[o[0] for o in there]}"
+    if there == here:
+        return "the same flights to the last digit"
+    gap = max(max(abs(a[1] - b[1]), abs((a[2] or 0.0) - (b[2] or 0.0))) for a, b in zip(there, here))
+    return f"the same outcomes; touchdown times and misses within {gap:.1e}"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "scenario1.yaml"))
@@ -186,10 +196,7 @@ def measure(args, scn, seeds, tree: Path | None) -> None:
     print(f"baseline, P5 tracking (harness.tracking):  {track:8.1f}x real time  -> closed loop / tracking = {loop / track:.3f}")
     if there is not None:
         a_us, aw_us = per_tick(a_wall, there["sim"]), per_tick(aw_wall, there["w_sim"])
-        same = there["outcomes"] == outcomes
-        ends = "the same flights to the last digit" if same else \
-            ("the same outcomes, times and misses differ" if [o[0] for o in there["outcomes"]] == [o[0] for o in outcomes]
-             else f"OTHER OUTCOMES {[o[0] for o in there['outcomes']]}")
+        ends = _compare(there["outcomes"], outcomes)
         print(f"against {args.against}, same run, interleaved ({ends}):")
         print(f"  closed loop per control tick: {a_us:.1f} µs there, {tick_us:.1f} µs here -> {a_us / tick_us:.2f}x faster")
         print(f"  drone world alone per tick:   {aw_us:.1f} µs there, {world_us:.1f} µs here -> {aw_us / world_us:.2f}x faster")

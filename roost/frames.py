@@ -6,6 +6,10 @@ towards east) are the same in both; only z flips: z_NED = −z_seed.
 Geodetic: the scenario's origin is the NED origin. Points are converted exactly through ECEF and the
 local tangent plane at the origin (no flat-earth approximation), so a round trip loses well under a
 millimetre within 10 km.
+
+Every GPS fix and aircraft sample crosses the wire as geodetic integers, so the conversions are
+compiled by numba (cached beside this file); their source is also run as plain Python by the tests,
+which check that both give the same bits.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import math
 from dataclasses import dataclass
 from functools import cached_property
 
+import numba
 import numpy as np
 
 # WGS-84
@@ -34,13 +39,15 @@ def seed_to_ned(v) -> np.ndarray:
 ned_to_seed = seed_to_ned  # the flip is its own inverse
 
 
+@numba.njit(cache=True)
 def _geodetic_to_ecef(lat, lon, alt):
     phi, lam = math.radians(lat), math.radians(lon)
     sp, cp = math.sin(phi), math.cos(phi)
     n = _A / math.sqrt(1.0 - _E2 * sp * sp)
-    return np.array([(n + alt) * cp * math.cos(lam), (n + alt) * cp * math.sin(lam), (n * (1.0 - _E2) + alt) * sp])
+    return (n + alt) * cp * math.cos(lam), (n + alt) * cp * math.sin(lam), (n * (1.0 - _E2) + alt) * sp
 
 
+@numba.njit(cache=True)
 def _ecef_to_geodetic(x, y, z):
     # Bowring's initial value, then Newton-free fixed-point refinement: converges to < 1e-12 rad in 3 steps.
     lon = math.atan2(y, x)
@@ -56,6 +63,23 @@ def _ecef_to_geodetic(x, y, z):
     return math.degrees(lat), math.degrees(lon), alt
 
 
+@numba.njit(cache=True)
+def _ned_to_geodetic(origin, rot, n, e, d):
+    """origin + rotᵀ (n, e, d), in ECEF, to geodetic: rot's rows are the NED axes in ECEF."""
+    x = origin[0] + ((rot[0, 0] * n + rot[1, 0] * e) + rot[2, 0] * d)
+    y = origin[1] + ((rot[0, 1] * n + rot[1, 1] * e) + rot[2, 1] * d)
+    z = origin[2] + ((rot[0, 2] * n + rot[1, 2] * e) + rot[2, 2] * d)
+    return _ecef_to_geodetic(x, y, z)
+
+
+@numba.njit(cache=True)
+def _geodetic_to_ned(origin, rot, lat, lon, alt):
+    x, y, z = _geodetic_to_ecef(lat, lon, alt)
+    dx, dy, dz = x - origin[0], y - origin[1], z - origin[2]
+    return ((rot[0, 0] * dx + rot[0, 1] * dy) + rot[0, 2] * dz, (rot[1, 0] * dx + rot[1, 1] * dy) + rot[1, 2] * dz,
+            (rot[2, 0] * dx + rot[2, 1] * dy) + rot[2, 2] * dz)
+
+
 @dataclass(frozen=True)
 class LocalFrame:
     """The tangent plane at a geodetic origin (degrees, degrees, metres above the ellipsoid)."""
@@ -66,7 +90,7 @@ class LocalFrame:
 
     @cached_property
     def _origin_ecef(self) -> np.ndarray:
-        return _geodetic_to_ecef(self.lat, self.lon, self.alt)
+        return np.array(_geodetic_to_ecef(self.lat, self.lon, self.alt))
 
     @cached_property
     def _rotation(self) -> np.ndarray:
@@ -76,18 +100,19 @@ class LocalFrame:
         return np.array([[-sp * cl, -sp * sl, cp], [-sl, cl, 0.0], [-cp * cl, -cp * sl, -sp]])
 
     def ned_to_geodetic(self, ned) -> tuple[float, float, float]:
-        ecef = self._origin_ecef + self._rotation.T @ np.asarray(ned, dtype=float)
-        return _ecef_to_geodetic(*ecef)
+        n, e, d = (float(c) for c in ned)
+        return _ned_to_geodetic(self._origin_ecef, self._rotation, n, e, d)
 
     def geodetic_to_ned(self, lat: float, lon: float, alt: float) -> np.ndarray:
-        d = _geodetic_to_ecef(lat, lon, alt) - self._origin_ecef
-        return self._rotation @ d
+        return np.array(_geodetic_to_ned(self._origin_ecef, self._rotation, float(lat), float(lon), float(alt)))
 
     def seed_to_geodetic(self, xyz) -> tuple[float, float, float]:
-        return self.ned_to_geodetic(seed_to_ned(xyz))
+        x, y, z = (float(c) for c in xyz)
+        return _ned_to_geodetic(self._origin_ecef, self._rotation, x, y, -z)
 
     def geodetic_to_seed(self, lat: float, lon: float, alt: float) -> np.ndarray:
-        return ned_to_seed(self.geodetic_to_ned(lat, lon, alt))
+        n, e, d = _geodetic_to_ned(self._origin_ecef, self._rotation, float(lat), float(lon), float(alt))
+        return np.array([n, e, -d])
 
 
 def local_frame(origin) -> LocalFrame:
