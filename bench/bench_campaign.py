@@ -2,11 +2,14 @@
 cluster on loopback (real `dask scheduler` / `dask worker` processes), in one run, on the same seeds.
 
 Prints each configuration's seeds/s, the parallel efficiency rate(2) / (2 × rate(1)) of the local
-pool and of the cluster, and checks that all three gave the same per-seed records. The efficiency
-is only meaningful on an otherwise idle machine with at least 2 free cores: the load average is
-printed beside it.
+pool and of the cluster, and checks that all three gave the same per-seed records. The three are
+timed interleaved, --repeat times each, and the fastest of each counts: on a shared machine the
+minimum is the measurement least disturbed by the others. The cluster is timed on one connected
+client, so its start-up and the connection (printed apart) are not counted: what is measured is how
+the work spreads. The efficiency is only meaningful on an otherwise idle machine with at least 2 free
+cores: the load average is printed beside it.
 
-    .venv/bin/python bench/bench_campaign.py [--scenario tests/scenarios/sitl_short.yaml] [--seeds 8]
+    .venv/bin/python bench/bench_campaign.py [--scenario tests/scenarios/sitl_short.yaml] [--seeds 16] [--repeat 3]
 """
 
 from __future__ import annotations
@@ -40,24 +43,35 @@ def strip(records: dict) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(ROOT / "tests" / "scenarios" / "sitl_short.yaml"))
-    ap.add_argument("--seeds", type=int, default=8)
+    ap.add_argument("--seeds", type=int, default=16)
+    ap.add_argument("--repeat", type=int, default=3, help="interleaved repetitions; the fastest of each counts")
     args = ap.parse_args()
     scn = scenario.load(args.scenario)
     task = partial(campaign._task, (scn,))
     items = [(0, scn.seed + k) for k in range(args.seeds)]
-    print(f"{scn.name}: {args.seeds} seeds per configuration; load average before: "
+    print(f"{scn.name}: {args.seeds} seeds per configuration, fastest of {args.repeat}; load average before: "
           f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}, {engine.default_workers()} CPUs")
 
-    w1, r1 = timed(task, items, workers=1)
-    w2, r2 = timed(task, items, workers=2)
+    walls: dict[str, float] = {}
+    records: dict[str, dict] = {}
     with tempfile.TemporaryDirectory() as tmp, LoopbackCluster(2, Path(tmp)) as cluster:
-        wd, rd = timed(task, items, scheduler=cluster.address)
-    same = strip(r1) == strip(r2) == strip(rd)
-    n = args.seeds
-    print(f"local, 1 worker:          {n / w1:7.3f} seeds/s  ({w1:.1f} s)")
-    print(f"local, 2 workers:         {n / w2:7.3f} seeds/s  ({w2:.1f} s)  parallel efficiency {w1 / (2 * w2):.3f}")
-    print(f"Dask, 2 workers loopback: {n / wd:7.3f} seeds/s  ({wd:.1f} s)  parallel efficiency {w1 / (2 * wd):.3f}"
-          f"  (cluster start-up not counted)")
+        start = time.perf_counter()
+        client = engine.connect(cluster.address)
+        connect_s = time.perf_counter() - start
+        try:
+            for _ in range(args.repeat):
+                for name, where in (("1", {"workers": 1}), ("2", {"workers": 2}), ("dask", {"scheduler": client})):
+                    w, r = timed(task, items, **where)
+                    walls[name] = min(walls.get(name, float("inf")), w)
+                    records[name] = r
+        finally:
+            client.close()
+    same = strip(records["1"]) == strip(records["2"]) == strip(records["dask"])
+    n, w1, w2, wd = args.seeds, walls["1"], walls["2"], walls["dask"]
+    print(f"local, 1 worker:          {n / w1:7.3f} seeds/s  ({w1:.2f} s)")
+    print(f"local, 2 workers:         {n / w2:7.3f} seeds/s  ({w2:.2f} s)  parallel efficiency {w1 / (2 * w2):.3f}")
+    print(f"Dask, 2 workers loopback: {n / wd:7.3f} seeds/s  ({wd:.2f} s)  parallel efficiency {w1 / (2 * wd):.3f}"
+          f"  (connecting took {connect_s:.2f} s, not counted)")
     print(f"per-seed records identical across the three: {same}")
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 

@@ -9,7 +9,9 @@ the same whichever process or host computed it, in whatever order.
   needs no scheduler.
 - ``scheduler="tcp://host:8786"``: the tasks go to that Dask cluster (``dask scheduler`` and ``dask
   worker`` processes on any hosts that can import this package). Dask re-runs the task of a worker
-  that dies on another worker, so a lost worker costs only its tasks in flight.
+  that dies on another worker, so a lost worker costs only its tasks in flight. A connected
+  ``distributed.Client`` (from :func:`connect`) may stand for the address: it is then the caller's
+  to close, so several maps share one connection.
 
 Items are sent in batches of ``batch`` so that cheap items (a single fit) do not drown in per-task
 overhead; results are still yielded one item at a time, as ``(item, result)``.
@@ -44,7 +46,7 @@ def default_workers() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
-def imap_unordered(fn: Callable[[Any], Any], items: Iterable[Any], *, scheduler: str | None = None,
+def imap_unordered(fn: Callable[[Any], Any], items: Iterable[Any], *, scheduler=None,
                    workers: int | None = None, batch: int = 1,
                    connect_timeout: float = CONNECT_TIMEOUT) -> Iterator[tuple[Any, Any]]:
     """``(item, fn(item))`` for every item, in completion order. ``fn`` must be picklable by reference
@@ -54,8 +56,9 @@ def imap_unordered(fn: Callable[[Any], Any], items: Iterable[Any], *, scheduler:
         return iter(())
     groups = batches(items, batch)
     if scheduler is not None:
-        client = connect(scheduler, connect_timeout)
-        return _dask(client, fn, groups)
+        if isinstance(scheduler, str):
+            return _dask(connect(scheduler, connect_timeout), fn, groups, close=True)
+        return _dask(scheduler, fn, groups, close=False)
     workers = max(1, min(workers or default_workers(), len(groups)))
     if workers == 1:
         return ((item, fn(item)) for item in items)
@@ -99,7 +102,7 @@ def _reachable(address: str, timeout: float) -> None:
                              f"({exc.strerror or type(exc).__name__})") from None
 
 
-def _dask(client, fn, groups) -> Iterator[tuple[Any, Any]]:
+def _dask(client, fn, groups, close: bool) -> Iterator[tuple[Any, Any]]:
     from distributed import as_completed
 
     try:
@@ -112,7 +115,8 @@ def _dask(client, fn, groups) -> Iterator[tuple[Any, Any]]:
             future.release()
             yield from zip(group, results)
     finally:
-        client.close()
+        if close:
+            client.close()
 
 
 def _pool(fn, groups, workers: int) -> Iterator[tuple[Any, Any]]:

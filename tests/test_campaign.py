@@ -7,6 +7,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import operator
 import os
 import random
 import signal
@@ -94,6 +95,16 @@ def test_dask_cluster_same_records_and_a_killed_worker_loses_nothing(reference, 
         got = json.loads(res.stdout)
         got.pop("time_per_fit_ms")
         assert got == montecarlo.run(scenario.load(mc), 60)[0].as_dict()
+
+        # A connected client may stand for the address: several maps share it, and it stays open.
+        client = engine.connect(cluster.address)
+        try:
+            for _ in range(2):
+                assert sorted(engine.imap_unordered(operator.neg, range(5), scheduler=client)) == \
+                    [(x, -x) for x in range(5)]
+            assert client.status == "running"
+        finally:
+            client.close()
 
         proc = subprocess.Popen(roost_cmd() + ["campaign", str(SHORT), "--runs", str(RUNS), "--out", str(out),
                                                "--scheduler", cluster.address, "--json"],
