@@ -8,8 +8,7 @@ local tangent plane at the origin (no flat-earth approximation), so a round trip
 millimetre within 10 km.
 
 Every GPS fix and aircraft sample crosses the wire as geodetic integers, so the conversions are
-compiled by numba (cached beside this file); their source is also run as plain Python by the tests,
-which check that both give the same bits.
+scalar arithmetic (math, no numpy calls): a fix's round trip through the wire costs a few µs.
 """
 
 from __future__ import annotations
@@ -18,7 +17,6 @@ import math
 from dataclasses import dataclass
 from functools import cached_property
 
-import numba
 import numpy as np
 
 # WGS-84
@@ -39,7 +37,6 @@ def seed_to_ned(v) -> np.ndarray:
 ned_to_seed = seed_to_ned  # the flip is its own inverse
 
 
-@numba.njit(cache=True)
 def _geodetic_to_ecef(lat, lon, alt):
     phi, lam = math.radians(lat), math.radians(lon)
     sp, cp = math.sin(phi), math.cos(phi)
@@ -47,7 +44,6 @@ def _geodetic_to_ecef(lat, lon, alt):
     return (n + alt) * cp * math.cos(lam), (n + alt) * cp * math.sin(lam), (n * (1.0 - _E2) + alt) * sp
 
 
-@numba.njit(cache=True)
 def _ecef_to_geodetic(x, y, z):
     # Bowring's initial value, then Newton-free fixed-point refinement: converges to < 1e-12 rad in 3 steps.
     lon = math.atan2(y, x)
@@ -63,21 +59,18 @@ def _ecef_to_geodetic(x, y, z):
     return math.degrees(lat), math.degrees(lon), alt
 
 
-@numba.njit(cache=True)
-def _ned_to_geodetic(origin, rot, n, e, d):
-    """origin + rotᵀ (n, e, d), in ECEF, to geodetic: rot's rows are the NED axes in ECEF."""
-    x = origin[0] + ((rot[0, 0] * n + rot[1, 0] * e) + rot[2, 0] * d)
-    y = origin[1] + ((rot[0, 1] * n + rot[1, 1] * e) + rot[2, 1] * d)
-    z = origin[2] + ((rot[0, 2] * n + rot[1, 2] * e) + rot[2, 2] * d)
-    return _ecef_to_geodetic(x, y, z)
+def _ned_to_ecef(origin, rot, n, e, d):
+    """origin + rotᵀ (n, e, d): rot's rows are the NED axes in ECEF."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot
+    return (origin[0] + ((r00 * n + r10 * e) + r20 * d), origin[1] + ((r01 * n + r11 * e) + r21 * d),
+            origin[2] + ((r02 * n + r12 * e) + r22 * d))
 
 
-@numba.njit(cache=True)
-def _geodetic_to_ned(origin, rot, lat, lon, alt):
-    x, y, z = _geodetic_to_ecef(lat, lon, alt)
+def _ecef_to_ned(origin, rot, x, y, z):
+    """rot (ecef − origin)."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot
     dx, dy, dz = x - origin[0], y - origin[1], z - origin[2]
-    return ((rot[0, 0] * dx + rot[0, 1] * dy) + rot[0, 2] * dz, (rot[1, 0] * dx + rot[1, 1] * dy) + rot[1, 2] * dz,
-            (rot[2, 0] * dx + rot[2, 1] * dy) + rot[2, 2] * dz)
+    return (r00 * dx + r01 * dy) + r02 * dz, (r10 * dx + r11 * dy) + r12 * dz, (r20 * dx + r21 * dy) + r22 * dz
 
 
 @dataclass(frozen=True)
@@ -93,6 +86,11 @@ class LocalFrame:
         return np.array(_geodetic_to_ecef(self.lat, self.lon, self.alt))
 
     @cached_property
+    def _scalars(self) -> tuple:
+        """The origin and the rotation as Python floats, for the scalar conversions."""
+        return tuple(self._origin_ecef.tolist()), tuple(tuple(r) for r in self._rotation.tolist())
+
+    @cached_property
     def _rotation(self) -> np.ndarray:
         # Rows: north, east, down unit vectors in ECEF.
         phi, lam = math.radians(self.lat), math.radians(self.lon)
@@ -101,17 +99,17 @@ class LocalFrame:
 
     def ned_to_geodetic(self, ned) -> tuple[float, float, float]:
         n, e, d = (float(c) for c in ned)
-        return _ned_to_geodetic(self._origin_ecef, self._rotation, n, e, d)
+        return _ecef_to_geodetic(*_ned_to_ecef(*self._scalars, n, e, d))
 
     def geodetic_to_ned(self, lat: float, lon: float, alt: float) -> np.ndarray:
-        return np.array(_geodetic_to_ned(self._origin_ecef, self._rotation, float(lat), float(lon), float(alt)))
+        return np.array(_ecef_to_ned(*self._scalars, *_geodetic_to_ecef(lat, lon, alt)))
 
     def seed_to_geodetic(self, xyz) -> tuple[float, float, float]:
         x, y, z = (float(c) for c in xyz)
-        return _ned_to_geodetic(self._origin_ecef, self._rotation, x, y, -z)
+        return _ecef_to_geodetic(*_ned_to_ecef(*self._scalars, x, y, -z))
 
     def geodetic_to_seed(self, lat: float, lon: float, alt: float) -> np.ndarray:
-        n, e, d = _geodetic_to_ned(self._origin_ecef, self._rotation, float(lat), float(lon), float(alt))
+        n, e, d = _ecef_to_ned(*self._scalars, *_geodetic_to_ecef(lat, lon, alt))
         return np.array([n, e, -d])
 
 

@@ -22,7 +22,6 @@ from __future__ import annotations
 import math
 from typing import Protocol
 
-import numba
 import numpy as np
 
 from roost import circle, loiter
@@ -73,7 +72,7 @@ class CirclePath(LevelPath):
     def pads_at(self, ts: np.ndarray, offset: float) -> np.ndarray:
         """``pad_at`` at many times as rows [position; velocity], compiled: the judge's per-period call."""
         out = np.empty((len(ts), 6))
-        _circle_pads(self._c_array, np.asarray(ts, dtype=float), float(offset), out)
+        _compiled(_circle_pads)(self._c_array, np.asarray(ts, dtype=float), float(offset), out)
         return out
 
     def kinematics(self, t):
@@ -107,7 +106,19 @@ class LoiterPath(LevelPath):
         return out
 
 
-@numba.njit(cache=True)
+_COMPILED: dict = {}
+
+
+def _compiled(fn):
+    """``fn`` compiled by numba (cached on disk beside this file). numba is imported at the first call,
+    not with the module: the aircraft simulator reads its paths here and never needs the judge's kernels."""
+    got = _COMPILED.get(fn)
+    if got is None:
+        import numba
+        got = _COMPILED[fn] = numba.njit(cache=True)(fn)
+    return got
+
+
 def _circle_pads(c, ts, offset, out):
     """CirclePath.pad_at's arithmetic, row by row."""
     x0, y0, z0, psi0, v, rho, w, s0, c0 = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]

@@ -31,16 +31,12 @@ def test_north_is_north_and_up_is_up():
         abs(f.seed_to_geodetic((0.0, 0.0, 10.0))[2] - f.alt - 10.0) < 1e-6
 
 
-def test_the_compiled_conversions_are_their_source_run_as_python_bit_for_bit():
-    """numba compiles the conversions; the same source run by the interpreter gives the same bits,
-    and the tangent-plane step is the rotation matrix's product to rounding."""
+def test_the_scalar_tangent_plane_step_is_the_rotation_matrix_product_to_rounding():
     f = frames.LocalFrame(47.397742, 8.545594, 488.0)
     o, R = f._origin_ecef, f._rotation
     rng = np.random.default_rng(4)
-    for n, e, d in rng.normal(0, 3000, (300, 3)):
-        geo = f.ned_to_geodetic((n, e, d))
-        assert geo == frames._ned_to_geodetic.py_func(o, R, n, e, d)
-        np.testing.assert_allclose(geo, frames._ecef_to_geodetic.py_func(*(o + R.T @ [n, e, d])), rtol=0, atol=1e-9)
-        back = f.geodetic_to_ned(*geo)
-        assert tuple(back) == frames._geodetic_to_ned.py_func(o, R, *geo)
-        np.testing.assert_allclose(back, R @ (np.array(frames._geodetic_to_ecef.py_func(*geo)) - o), rtol=0, atol=1e-8)
+    for ned in rng.normal(0, 3000, (300, 3)):
+        geo = f.ned_to_geodetic(ned)
+        np.testing.assert_allclose(geo, frames._ecef_to_geodetic(*(o + R.T @ ned)), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(f.geodetic_to_ned(*geo), R @ (np.array(frames._geodetic_to_ecef(*geo)) - o),
+                                   rtol=0, atol=1e-8)
