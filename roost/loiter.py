@@ -166,6 +166,12 @@ class Path:
     def kinematics(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self.model.kinematics(self.q, t)
 
+    def rows_at(self, ts) -> np.ndarray:
+        """[position; velocity] at many times, shape (len(ts), 6), as state_at gives them one by one."""
+        if self.model.name == "circle":
+            return np.array([np.concatenate(circle.state_at(self.q, t)[:2]) for t in np.asarray(ts, float)])
+        return self._table.rows_at(ts)
+
     @property
     def _table(self) -> "Table":
         table = self.__dict__.get("_tab")
@@ -214,3 +220,21 @@ class Table:
         y = c0 + s * (c1 + s * (c2 + s * c3))
         acc = (c1[3:] + s * (2.0 * c2[3:] + 3.0 * s * c3[3:])) / self.h
         return y[:3], y[3:], acc
+
+    def rows_at(self, ts) -> np.ndarray:
+        """[position; velocity] at many times, shape (len(ts), 6): state_at's arithmetic elementwise,
+        bit for bit (the judge asks for a control period's physics steps at once)."""
+        ts = np.asarray(ts, dtype=float)
+        j = np.floor(ts / self.chunk)
+        u = (ts - j * self.chunk) / self.h
+        k = np.minimum(u.astype(int), self._per - 1)
+        s = (u - k)[:, None]
+        if j.min() == j.max():          # a control period lies in one chunk but every 60 s
+            c = self._coefficients(int(j[0]))[k]
+        else:
+            c = np.empty((len(ts), 4, 6))
+            for jj in np.unique(j):
+                at = j == jj
+                c[at] = self._coefficients(int(jj))[k[at]]
+        c0, c1, c2, c3 = c[:, 0], c[:, 1], c[:, 2], c[:, 3]
+        return c0 + s * (c1 + s * (c2 + s * c3))

@@ -14,11 +14,10 @@ Gauss–Markov as the simulator's wind (sitl.wind),
 
 so that E[d(t) d(t+s)] = σ² e^{−|s|/τ}. Both models are discretised by the same roost.lti.
 
-The simulator steps the true drone four times per control tick, so :func:`propagate` (and
-``PointMass.step``, one step of it) is compiled by numba: plain loops over Φ, Γ and the noise's
-Cholesky factor, cached on disk in ``__pycache__`` beside this file (the first process after a change
-compiles it, about a second). Its sums run in index order, so they agree with a matrix product to
-rounding, not necessarily to the last bit.
+The simulator steps the true drone four times per control tick, so ``PointMass.propagate`` (and
+``step``, one step of it) is a compiled kernel (roost.jit): plain loops over Φ, Γ and the noise's
+Cholesky factor. Its sums run in index order, so they agree with a matrix product to rounding, not
+necessarily to the last bit.
 """
 
 from __future__ import annotations
@@ -26,10 +25,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import lru_cache
 
-import numba
 import numpy as np
 
-from roost import lti
+from roost import jit, lti
 
 I3 = np.eye(3)
 Z3 = np.zeros((3, 3))
@@ -172,7 +170,7 @@ _NO_CHOL = np.zeros((6, 6))
 _NO_NOISE = np.zeros((0, 6))
 
 
-@numba.njit(cache=True)
+@jit.kernel
 def _propagate(phi, gamma, chol, x, u, noise, out):
     """out[0] = x, out[k+1] = (Φ out[k] + Γ u[k]) + L noise[k]: u of one row is held over every step;
     without noise rows the last term is left out."""

@@ -24,7 +24,7 @@ from typing import Protocol
 
 import numpy as np
 
-from roost import circle, loiter
+from roost import circle, jit, loiter
 
 
 class AircraftPath(Protocol):
@@ -72,7 +72,7 @@ class CirclePath(LevelPath):
     def pads_at(self, ts: np.ndarray, offset: float) -> np.ndarray:
         """``pad_at`` at many times as rows [position; velocity], compiled: the judge's per-period call."""
         out = np.empty((len(ts), 6))
-        _compiled(_circle_pads)(self._c_array, np.asarray(ts, dtype=float), float(offset), out)
+        _circle_pads(self._c_array, np.asarray(ts, dtype=float), float(offset), out)
         return out
 
     def kinematics(self, t):
@@ -96,6 +96,11 @@ class LoiterPath(LevelPath):
     def state_at(self, t: float):
         return self._path.state_at(t)
 
+    def pads_at(self, ts: np.ndarray, offset: float) -> np.ndarray:
+        rows = self._path.rows_at(ts)
+        rows[:, 2] += offset
+        return rows
+
     def kinematics(self, t):
         return self._path.kinematics(t)
 
@@ -106,19 +111,7 @@ class LoiterPath(LevelPath):
         return out
 
 
-_COMPILED: dict = {}
-
-
-def _compiled(fn):
-    """``fn`` compiled by numba (cached on disk beside this file). numba is imported at the first call,
-    not with the module: the aircraft simulator reads its paths here and never needs the judge's kernels."""
-    got = _COMPILED.get(fn)
-    if got is None:
-        import numba
-        got = _COMPILED[fn] = numba.njit(cache=True)(fn)
-    return got
-
-
+@jit.kernel
 def _circle_pads(c, ts, offset, out):
     """CirclePath.pad_at's arithmetic, row by row."""
     x0, y0, z0, psi0, v, rho, w, s0, c0 = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]

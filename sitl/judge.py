@@ -15,9 +15,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
+from roost import jit
 from sitl.aircraft_path import AircraftPath, from_scenario
 
 LANDED, MISSED, TIMEOUT = "landed", "missed", "timeout"
@@ -111,7 +111,7 @@ def pad_track(path: AircraftPath, ts: np.ndarray, offset: float) -> np.ndarray:
     return out
 
 
-@numba.njit(cache=True)
+@jit.kernel
 def _candidate(xs, pads, start, footprint):
     """The first step k ≥ start whose end states may hold a verdict, or −1: a downward crossing of the
     surface (r_z from > 0 to ≤ 0), or an end further than BELOW_LIMIT under it within (a hair more

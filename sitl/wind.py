@@ -44,6 +44,16 @@ class WindField:
     def advance(self, h: float) -> None:
         self.gust = gust_step(self.gust, h, self.std, self.tau, self._rng.standard_normal(3))
 
+    def steps(self, h: float, n: int) -> np.ndarray:
+        """The air's velocity over the next n physics steps of h, row k held over step k, and the wind
+        advanced past them: the same numbers as n × (velocity, advance(h)), the draws taken at once."""
+        draws = self._rng.standard_normal((n, 3))
+        out = np.empty((n, 3))
+        for k in range(n):
+            out[k] = self.mean + self.gust
+            self.gust = gust_step(self.gust, h, self.std, self.tau, draws[k])
+        return out
+
 
 def drag_acceleration(drag: float, wind_velocity: np.ndarray) -> np.ndarray:
     """The wind's share of the drag −C_d (v − v_wind): the acceleration C_d v_wind, m/s²."""

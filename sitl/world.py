@@ -164,12 +164,8 @@ class DroneWorld:
         (the same numbers, in the same order, as one draw per physics step)."""
         n, h = self.substeps, self.physics_dt
         noise = self._process.standard_normal((n, 6))
-        if self.wind is not None:      # the gust is held over each physics step, drawn step by step
-            gusts = np.empty((n, 3))
-            for i in range(n):
-                gusts[i] = wind.drag_acceleration(self.model.drag, self.wind.velocity)
-                self.wind.advance(h)
-            u = u + gusts
+        if self.wind is not None:      # the gust is held over each physics step
+            u = u + wind.drag_acceleration(self.model.drag, self.wind.steps(h, n))
         xs = self.model.propagate(self.x, u, h, noise, n)
         ts = (self.tick + self._period_steps) * h    # from the integer count, as self.t
         k, v = self.judge.scan(ts, xs)

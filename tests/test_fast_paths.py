@@ -1,5 +1,6 @@
 """The per-control-period fast paths compute what the plain code computes: the circle's scalar and
-compiled pads against roost.circle (bit for bit), the compiled point-mass propagation against the
+compiled pads against roost.circle and a loiter's pads at many times against one by one (bit for
+bit), a period of wind against its steps one by one, the compiled point-mass propagation against the
 matrix products of its Φ, Γ and noise factor (to rounding), and a world's compiled period (one
 propagation, one judge scan, the noise drawn once per period) against the plain step-by-step flight
 judged step by step by a fresh judge."""
@@ -8,7 +9,8 @@ import numpy as np
 
 from roost import circle, scenario
 from roost.pointmass import PointMass, _step_matrices
-from sitl.aircraft_path import CirclePath
+from sitl import wind
+from sitl.aircraft_path import CirclePath, from_scenario
 from sitl.judge import Judge
 from sitl.world import DroneWorld
 from tests.conftest import SCENARIOS
@@ -27,6 +29,26 @@ def test_circle_path_equals_roost_circle_bit_for_bit():
             pad, pad_vel = path.pad_at(t, 4.0)
             assert np.array_equal(pad, pos + [0, 0, 4.0]) and np.array_equal(pad_vel, vel)
             assert np.array_equal(row, np.r_[pad, pad_vel])
+
+
+def test_loiter_pads_at_many_times_are_pad_at_one_by_one_bit_for_bit():
+    for name in ("wind_orbit", "wind_drift"):
+        path = from_scenario(scenario.load(SCENARIOS / f"{name}.yaml"), 3)
+        ts = np.r_[np.sort(np.random.default_rng(1).uniform(0, 300, 400)), 59.995, 60.0, 60.005]  # across a chunk
+        for t, row in zip(ts, path.pads_at(ts, 4.0)):
+            assert np.array_equal(row, np.r_[path.pad_at(t, 4.0)])
+
+
+def test_a_period_of_wind_is_its_steps_one_by_one_bit_for_bit():
+    scn = scenario.load(SCENARIOS / "wind_orbit.yaml")
+    a = wind.WindField(scn.wind, np.random.default_rng(9))
+    b = wind.WindField(scn.wind, np.random.default_rng(9))
+    for _ in range(5):
+        rows = a.steps(0.005, 4)
+        for row in rows:
+            assert np.array_equal(row, b.velocity)
+            b.advance(0.005)
+    assert np.array_equal(a.gust, b.gust)
 
 
 def _plain_step(model, x, u, dt, noise):

@@ -150,6 +150,18 @@ def test_pad_velocity_is_the_derivative_of_the_pad(which, request):
         assert np.linalg.norm(pad - p) == pytest.approx(off, rel=1e-9)
 
 
+def test_the_compiled_pads_are_their_source_run_as_python(windy):
+    """The judge's per-period pads: the compiled kernel gives what its own source gives uncompiled."""
+    scn, f = windy
+    p = f.path
+    ts = np.array(list(_inside(p, 200, 3)))
+    got = p.pads_at(ts, scn.aircraft.pad_offset)
+    want = np.empty_like(got)
+    jpath._pads.py_func(p.t0, p.h, p.n, p._pos, p._att, ts, scn.aircraft.pad_offset, want)
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(np.r_[p.pad_at(ts[7], scn.aircraft.pad_offset)], got[7])
+
+
 @pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")    # jsbsim hands out numpy.matrix
 def test_pad_rides_on_the_body_up_axis_of_jsbsim():
     """Against JSBSim's own rotation matrix and body rates: the pad is offset × (body up axis) and

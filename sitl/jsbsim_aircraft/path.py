@@ -20,7 +20,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from roost import circle, jsbsim_loiter, orbit, rng
+from roost import circle, jit, jsbsim_loiter, orbit, rng
 from roost.scenario import Scenario
 from sitl.jsbsim_aircraft import autopilot as ap
 from sitl.jsbsim_aircraft.fdm import Airframe, steady_bank
@@ -91,19 +91,47 @@ class TabulatedPath:
         return self._many(self._att, t, 2)[:, 1]
 
     def pad_at(self, t: float, offset: float):
-        i, s = self._locate(float(t))
-        b = self._basis(s)
-        pv = b[:2] @ self._pos[i]
-        (phi, theta, psi), (dphi, dtheta, dpsi) = b[:2] @ self._att[i]
+        pv = self.pads_at(np.array([float(t)]), offset)[0]
+        return pv[:3], pv[3:]
+
+    def pads_at(self, ts: np.ndarray, offset: float) -> np.ndarray:
+        """The pad's [position; velocity] at many times, shape (len(ts), 6): the judge's per-period call."""
+        out = np.empty((len(ts), 6))
+        _pads(self.t0, self.h, self.n, self._pos, self._att, np.asarray(ts, dtype=float), float(offset), out)
+        return out
+
+
+@jit.kernel
+def _pads(t0, h, n, pos, att, ts, offset, out):
+    """TabulatedPath's pad, row by row: the Hermite basis of the step (position and its derivative)
+    applied to the position and attitude tables, then the body's up axis and its rate."""
+    for r in range(ts.shape[0]):
+        u = (ts[r] - t0) / h
+        i = min(max(int(math.floor(u)), 0), n - 2)
+        s = u - i
+        b0, b1, b2, b3 = 1.0, s, s * s, s * s * s                       # position row of the basis
+        d1, d2, d3 = 1.0 / h, 2.0 * s / h, 3.0 * s * s / h              # its derivative (d0 = 0)
+        p = np.empty(3)
+        v = np.empty(3)
+        e = np.empty(3)
+        de = np.empty(3)
+        for j in range(3):
+            p[j] = b0 * pos[i, 0, j] + b1 * pos[i, 1, j] + b2 * pos[i, 2, j] + b3 * pos[i, 3, j]
+            v[j] = 0.0 * pos[i, 0, j] + d1 * pos[i, 1, j] + d2 * pos[i, 2, j] + d3 * pos[i, 3, j]
+            e[j] = b0 * att[i, 0, j] + b1 * att[i, 1, j] + b2 * att[i, 2, j] + b3 * att[i, 3, j]
+            de[j] = 0.0 * att[i, 0, j] + d1 * att[i, 1, j] + d2 * att[i, 2, j] + d3 * att[i, 3, j]
+        phi, theta, psi = e[0], e[1], e[2]
+        dphi, dtheta, dpsi = de[0], de[1], de[2]
         cf, sf, ct, st, cp, sp = (math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta),
                                   math.cos(psi), math.sin(psi))
         # The body's up axis in the seed frame (minus the body z axis, NED, with z flipped)...
-        up = np.array([-(cf * st * cp + sf * sp), -(cf * st * sp - sf * cp), cf * ct])
+        up0, up1, up2 = -(cf * st * cp + sf * sp), -(cf * st * sp - sf * cp), cf * ct
         # ...and its rate of change through the Euler angles: ω × up.
-        d_up = np.array([(sf * st * cp - cf * sp) * dphi - cf * ct * cp * dtheta + (cf * st * sp - sf * cp) * dpsi,
-                         (sf * st * sp + cf * cp) * dphi - cf * ct * sp * dtheta - (cf * st * cp + sf * sp) * dpsi,
-                         -sf * ct * dphi - cf * st * dtheta])
-        return pv[0] + offset * up, pv[1] + offset * d_up
+        du0 = (sf * st * cp - cf * sp) * dphi - cf * ct * cp * dtheta + (cf * st * sp - sf * cp) * dpsi
+        du1 = (sf * st * sp + cf * cp) * dphi - cf * ct * sp * dtheta - (cf * st * cp + sf * sp) * dpsi
+        du2 = -sf * ct * dphi - cf * st * dtheta
+        out[r, 0], out[r, 1], out[r, 2] = p[0] + offset * up0, p[1] + offset * up1, p[2] + offset * up2
+        out[r, 3], out[r, 4], out[r, 5] = v[0] + offset * du0, v[1] + offset * du1, v[2] + offset * du2
 
 
 class Flight:
