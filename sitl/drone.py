@@ -140,6 +140,9 @@ class Drone:
         self.args = args
         self.frame = local_frame(self.scn.origin)
         self.world = DroneWorld(self.scn, seed)
+        # One control period of a throwaway world, so that the compiled kernels are loaded (or
+        # compiled) now, not in the first period of the flight, which a wall clock may be pacing.
+        DroneWorld(self.scn, seed).advance()
         self.schedule = AircraftSim(self.scn, seed)
         self.inputs = InputSchedule(self.scn, seed, 1.0 / self.scn.sim.control_rate_hz, STATUS_PERIOD)
         self.ahead = lockstep.Ahead()
