@@ -135,3 +135,61 @@ def test_long_run_sampled_filter_reaches_the_steady_states():
     Rc = kalman.continuous_measurement_density(R_EPS, RATE)
     residual = model.A @ P_inf + P_inf @ model.A.T + model.Qc - P_inf @ model.C.T @ np.linalg.solve(Rc, model.C @ P_inf)
     assert np.abs(residual).max() < 1e-10
+
+
+def _random_filter_step(n, rng_):
+    """A random model step and filter state of n states: Φ, Γ, Q_d, R (SPD) and x, P (SPD)."""
+    A = rng_.standard_normal((n, n))
+    P = A @ A.T + n * np.eye(n)
+    B = rng_.standard_normal((n, n))
+    qd = 0.1 * (B @ B.T)
+    Rh = rng_.standard_normal((3, 3))
+    R = Rh @ Rh.T + np.eye(3)
+    return (np.eye(n) + 0.1 * rng_.standard_normal((n, n)), rng_.standard_normal((n, 3)), qd, R,
+            rng_.standard_normal(n), P)
+
+
+@pytest.mark.parametrize("n", [6, 9])
+def test_predict_kernel_is_the_matrix_formula(n):
+    g = np.random.default_rng(n)
+    for _ in range(20):
+        phi, gamma, qd, _, x, P = _random_filter_step(n, g)
+        u = g.standard_normal(3)
+        d = type("D", (), {"phi": phi, "gamma": gamma, "qd": qd})
+        xk, Pk = x.copy(), P.copy()
+        kalman.predict_kernel(xk, Pk, kalman.transition(d), u)
+        P_ref = phi @ P @ phi.T + qd
+        np.testing.assert_allclose(xk, phi @ x + gamma @ u, rtol=1e-12, atol=1e-13)
+        np.testing.assert_allclose(Pk, 0.5 * (P_ref + P_ref.T), rtol=1e-12, atol=1e-13)
+        assert np.array_equal(Pk, Pk.T)
+
+
+@pytest.mark.parametrize("n", [6, 9])
+def test_update_kernel_is_the_joseph_form(n):
+    g = np.random.default_rng(10 + n)
+    C = np.hstack([np.eye(3), np.zeros((3, n - 3))])
+    for _ in range(20):
+        _, _, _, R, x, P = _random_filter_step(n, g)
+        y = x[:3] + g.standard_normal(3)
+        xk, Pk = x.copy(), P.copy()
+        nis = kalman.update_kernel(xk, Pk, R, y)
+        nu = y - C @ x
+        S = C @ P @ C.T + R
+        K = P @ C.T @ np.linalg.inv(S)
+        IKC = np.eye(n) - K @ C
+        P_ref = IKC @ P @ IKC.T + K @ R @ K.T
+        np.testing.assert_allclose(xk, x + K @ nu, rtol=1e-12, atol=1e-13)
+        np.testing.assert_allclose(Pk, 0.5 * (P_ref + P_ref.T), rtol=1e-12, atol=1e-13)
+        assert np.array_equal(Pk, Pk.T)
+        assert nis == pytest.approx(nu @ np.linalg.solve(S, nu), rel=1e-12)
+
+
+def test_the_filter_steps_in_place_and_keeps_each_steps_matrices():
+    model = PointMass(0.1, 0.05)
+    kf = kalman.KalmanFilter.from_initial(model, R_EPS, [13, 12, 112], [1, 0, 0], PR0, PV0)
+    x, P = kf.x, kf.P
+    kf.predict(np.array([0.1, 0.0, 0.0]), 0.02)
+    kf.update(np.array([13.0, 12.0, 112.0]))
+    assert kf.x is x and kf.P is P
+    d = model.discrete(0.02)
+    assert np.array_equal(kf._transitions[0.02], np.hstack([d.phi, d.gamma, d.qd]))
