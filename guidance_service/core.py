@@ -150,7 +150,7 @@ class GuidanceCore:
 
     def on_gps(self, t: float, r) -> None:
         r = np.asarray(r, float)
-        if r.shape != (3,) or not np.all(np.isfinite(r)) or t < self.t_kf - 1e-9:
+        if r.shape != (3,) or not all(map(math.isfinite, r.tolist())) or t < self.t_kf - 1e-9:
             return   # stale or malformed fixes never move the filter backwards
         self._predict_to(t)
         self.last_nis = self.kf.update(r)
@@ -185,22 +185,22 @@ class GuidanceCore:
             self.lander.path = self.fit   # a late sample refined the estimate: follow it
         if self.estimates_disturbance:   # the contact gate reads the filter's velocity covariance
             self.lander.velocity_cov = self.kf.P[3:6, 3:6]
-        u = self.lander.command(t, self.kf.x[:6])
-        d = self.disturbance
+        x = self.kf.x.tolist()     # the law runs on floats (guidance_service.guidance)
+        u = self.lander.setpoint(t, x[:6])
+        d = self.disturbance.tolist()
         if self.estimates_disturbance:
             # The filter's d̂ is the rest of the air's push (gusts, the fitted wind's error): fed forward
             # with C_d w, so the lander and the LQR see still air. d is a state of the filter's own
             # model, so its input stays the still-air equivalent u + C_d w.
-            u = guidance.saturate(u - d - self.kf.x[6:], self.cfg.accel_limit)
-            self.u_model = u + d
-        elif d.any():
+            u = guidance.saturate3(u[0] - d[0] - x[6], u[1] - d[1] - x[7], u[2] - d[2] - x[8], self.cfg.accel_limit)
+        elif d[0] or d[1] or d[2]:
             # The lander plans in still air; the wind adds C_d w through the drag, so command u − C_d w
             # and let the filter see the still-air equivalent of what was really sent.
-            u = guidance.saturate(u - d, self.cfg.accel_limit)
-            self.u_model = u + d
+            u = guidance.saturate3(u[0] - d[0], u[1] - d[1], u[2] - d[2], self.cfg.accel_limit)
         else:
-            self.u_model = u
-        self.u = u
+            d = None
+        self.u = np.array(u)
+        self.u_model = self.u if d is None else np.array([u[0] + d[0], u[1] + d[1], u[2] + d[2]])
         return self.u
 
     # --- internals -----------------------------------------------------------------------------------
@@ -212,8 +212,8 @@ class GuidanceCore:
         off = 0.0
         if self.lander.phase == landing.DESCENT and self.lander.path is not None:
             pad, vel, _ = self.lander.path.state_at(t)
-            off = max(float(np.linalg.norm(self.kf.x[:2] - pad[:2])),
-                      float(np.linalg.norm(self.kf.x[3:5] - vel[:2])) * OFF_PAD_TIME)
+            x0, x1, _, v0, v1 = self.kf.x[:5].tolist()
+            off = max(math.hypot(x0 - pad[0], x1 - pad[1]), math.hypot(v0 - vel[0], v1 - vel[1]) * OFF_PAD_TIME)
         worst = max(sigma, off)
         if not self.waiting and worst > self.cfg.sigma_max:
             self.waiting = True

@@ -6,9 +6,15 @@ u0 makes the landing point's own motion a solution of the drone's dynamics (so a
 X_l stays on it); F places the error dynamics δẊ = (A + BF) δX. F comes from LQR by default
 (``lqr_gain``); ``pole_gain`` places the seed's poles for comparison. F here is the gain with the
 sign of the seed's law (A + BF Hurwitz), i.e. F = −K for the usual u = −Kx.
+
+The law runs every control tick: ``law`` and ``saturate3`` compute it on Python floats (numpy's
+per-call overhead on 3- and 6-vectors was most of its cost), and the array functions ``command`` and
+``saturate`` are those same formulas on arrays.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from scipy.linalg import solve_continuous_are
@@ -59,12 +65,28 @@ def feedforward(vel_l: np.ndarray, acc_l: np.ndarray, drag: float) -> np.ndarray
     return np.asarray(acc_l, float) + drag * np.asarray(vel_l, float)
 
 
+def saturate3(u0: float, u1: float, u2: float, limit: float) -> tuple[float, float, float]:
+    """Scale (u0, u1, u2) onto the ball |u| ≤ limit (keeps its direction)."""
+    n = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    if n <= limit:
+        return u0, u1, u2
+    k = limit / n
+    return u0 * k, u1 * k, u2 * k
+
+
 def saturate(u: np.ndarray, limit: float) -> np.ndarray:
-    """Scale u onto the ball |u| ≤ limit (keeps its direction)."""
-    n = float(np.linalg.norm(u))
-    return u if n <= limit else u * (limit / n)
+    """``saturate3`` on a 3-vector."""
+    return np.array(saturate3(*np.asarray(u, float).tolist(), limit))
+
+
+def law(xhat, x_ref, u_ref, F_rows, limit: float) -> tuple[float, float, float]:
+    """u = sat(u_ref + F (X̂ − X_ref)) on floats: X̂, X_ref sequences of 6, u_ref of 3, F as its rows."""
+    e0, e1, e2, e3, e4, e5 = (a - b for a, b in zip(xhat, x_ref))
+    u = [r + (f[0] * e0 + f[1] * e1 + f[2] * e2 + f[3] * e3 + f[4] * e4 + f[5] * e5) for r, f in zip(u_ref, F_rows)]
+    return saturate3(u[0], u[1], u[2], limit)
 
 
 def command(xhat: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, F: np.ndarray, limit: float) -> np.ndarray:
-    """u = sat(u_ref + F (X̂ − X_ref))."""
-    return saturate(np.asarray(u_ref, float) + F @ (np.asarray(xhat, float) - np.asarray(x_ref, float)), limit)
+    """u = sat(u_ref + F (X̂ − X_ref)): ``law`` on arrays."""
+    return np.array(law(np.asarray(xhat, float).tolist(), np.asarray(x_ref, float).tolist(),
+                        np.asarray(u_ref, float).tolist(), np.asarray(F, float).tolist(), limit))

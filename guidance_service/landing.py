@@ -14,12 +14,16 @@ re-weighted least norm; its first iterate is the minimum-energy transfer). T is 
 (searched) whose peak stays below ``plan_margin`` × accel_limit, leaving the rest to the feedback.
 The result is close to bang-bang, about a third shorter than the minimum-energy transfer under the
 same bound. Every matrix is kron(2×2 per axis, I₃), so exponentials are closed forms. The command at
-every tick is the law of guidance.py, u = sat(u_ref + F (X̂ − X_ref)).
+every tick is the law of guidance.py, u = sat(u_ref + F (X̂ − X_ref)), computed on Python floats
+(``Lander.setpoint``, ``Plan.reference``): at the control rate numpy's per-call overhead on 3- and
+6-vectors cost more than the arithmetic.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -50,23 +54,17 @@ class LandingConfig:
 # --- per-axis closed forms for a = [[0, 1], [0, −c]], b = [0, 1] -----------------------------------
 
 
-def _phi2(c: float, tau) -> np.ndarray:
-    """e^{aτ}, shape (len(τ), 2, 2)."""
-    tau = np.atleast_1d(np.asarray(tau, float))
-    out = np.zeros((tau.size, 2, 2))
-    out[:, 0, 0] = 1.0
-    out[:, 0, 1] = tau if c == 0 else -np.expm1(-c * tau) / c
-    out[:, 1, 1] = np.exp(-c * tau)
-    return out
-
-
-def _gamma2(c: float, tau) -> np.ndarray:
-    """∫₀^τ e^{as} b ds: the response to a unit step of w held for τ, shape (len(τ), 2)."""
-    tau = np.atleast_1d(np.asarray(tau, float))
+def _phi_gamma(c: float, s: float) -> tuple[float, float, float, float]:
+    """(φ01, φ11, γ0, γ1) of e^{as} = [[1, φ01], [0, φ11]] and of ∫₀^s e^{aσ} b dσ = (γ0, γ1), the
+    response to a unit step of w held for s."""
     if c == 0:
-        return np.stack([tau ** 2 / 2, tau], axis=1)
-    g = -np.expm1(-c * tau) / c
-    return np.stack([(tau - g) / c, g], axis=1)
+        return s, 1.0, s * s / 2, s
+    g = -math.expm1(-c * s) / c
+    return g, math.exp(-c * s), (s - g) / c, g
+
+
+def _floats(a) -> list:
+    return a.tolist() if type(a) is np.ndarray else [float(c) for c in a]
 
 
 def _axes(x6: np.ndarray) -> np.ndarray:
@@ -109,11 +107,26 @@ class Plan:
         k, _ = self._segment(tau)
         return self.w[k]
 
+    @cached_property
+    def _rows(self) -> tuple[list, list]:
+        return self.nodes.tolist(), self.w.tolist()
+
+    def reference(self, tau: float) -> tuple[list, list]:
+        """(δ_ref(τ) as [r; v], w(τ)) on floats, for one τ: the per-tick path of ``state`` and ``control``."""
+        nodes, w = self._rows
+        K = len(w)
+        h = self.horizon / K
+        tau = min(max(tau, 0.0), self.horizon)
+        k = min(int(tau / h), K - 1)
+        p, e, g0, g1 = _phi_gamma(self.drag, tau - k * h)
+        (r0, v0), (r1, v1), (r2, v2) = nodes[k]
+        a0, a1, a2 = w[k]
+        return [r0 + v0 * p + a0 * g0, r1 + v1 * p + a1 * g0, r2 + v2 * p + a2 * g0,
+                v0 * e + a0 * g1, v1 * e + a1 * g1, v2 * e + a2 * g1], w[k]
+
     def state(self, tau: float) -> np.ndarray:
         """δ_ref(τ) as [r; v] (6,)."""
-        (k,), (s,) = self._segment(tau)
-        per_axis = self.nodes[k] @ _phi2(self.drag, s)[0].T + np.outer(self.w[k], _gamma2(self.drag, s)[0])
-        return np.concatenate([per_axis[:, 0], per_axis[:, 1]])
+        return np.array(self.reference(tau)[0])
 
 
 def plan_transfer(t0: float, delta0: np.ndarray, target: np.ndarray, horizon: float, drag: float,
@@ -130,8 +143,8 @@ def plan_transfer(t0: float, delta0: np.ndarray, target: np.ndarray, horizon: fl
     h = horizon / K
     minimax = u0 is not None
     u0 = np.zeros((K, 3)) if u0 is None else np.asarray(u0, float)
-    phi = _phi2(drag, h)[0]
-    gam = _gamma2(drag, h)[0]
+    p, e, g0, g1 = _phi_gamma(drag, h)
+    phi, gam = np.array([[1.0, p], [0.0, e]]), np.array([g0, g1])
     # M[k] = Φ^{K−1−k} Γ: how w on segment k moves the final state (the same for every axis).
     M = np.empty((K, 2))
     m = gam.copy()
@@ -178,6 +191,7 @@ class Lander:
     def __init__(self, cfg: LandingConfig, F: np.ndarray, hold_point: np.ndarray):
         self.cfg = cfg
         self.F = np.asarray(F, float)
+        self._F_rows = self.F.tolist()
         self.hold_point = np.asarray(hold_point, float)
         self.phase = HOLD
         self.plan: Plan | None = None
@@ -196,10 +210,15 @@ class Lander:
 
     def hover_reference(self, path, t: float, height: float, sink: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """(X_h(t), u0(t)) of the point ``height`` above the predicted pad, sinking at ``sink``."""
-        pos, vel, acc = path.state_at(t)
-        pos = pos + np.array([0.0, 0.0, self.cfg.pad_offset + height])
-        vel = vel + np.array([0.0, 0.0, -sink])
-        return np.concatenate([pos, vel]), guidance.feedforward(vel, acc, self.cfg.drag)
+        x, u0 = self._hover(path, t, height, sink)
+        return np.array(x), np.array(u0)
+
+    def _hover(self, path, t: float, height: float, sink: float = 0.0) -> tuple[list, list]:
+        """``hover_reference`` on floats; u0 = r̈ + C_d ṙ (guidance.feedforward)."""
+        (p0, p1, p2), (v0, v1, v2), (a0, a1, a2) = map(_floats, path.state_at(t))
+        v2 = v2 + -sink
+        c = self.cfg.drag
+        return [p0, p1, p2 + (self.cfg.pad_offset + height), v0, v1, v2], [a0 + c * v0, a1 + c * v1, a2 + c * v2]
 
     # --- planning --------------------------------------------------------------------------------
 
@@ -243,24 +262,29 @@ class Lander:
     # --- the command at a control tick -----------------------------------------------------------
 
     def command(self, t: float, xhat: np.ndarray) -> np.ndarray:
+        """u at time t for the estimate X̂ = [r̂; v̂] (``setpoint`` as an array)."""
+        return np.array(self.setpoint(t, np.asarray(xhat, float).tolist()))
+
+    def setpoint(self, t: float, xhat: list) -> tuple[float, float, float]:
+        """u at time t for X̂ given as 6 floats, on floats: the per-tick path."""
         cfg = self.cfg
         if self.phase == HOLD or self.path is None:
-            x_ref = np.concatenate([self.hold_point, np.zeros(3)])
-            return guidance.command(xhat, x_ref, np.zeros(3), self.F, cfg.accel_limit)
+            return guidance.law(xhat, self.hold_point.tolist() + [0.0, 0.0, 0.0], (0.0, 0.0, 0.0), self._F_rows,
+                                cfg.accel_limit)
         if self.phase == DONE:
-            return np.zeros(3)
+            return 0.0, 0.0, 0.0
         if self.phase == RENDEZVOUS and t >= self.plan.t_end:
             # Descend from where the drone is, not from where the plan wanted it: a lag left by the
             # transfer would otherwise be caught up vertically, i.e. by sinking faster than planned.
-            xh, _ = self.hover_reference(self.path, t, 0.0)
+            xh, _ = self._hover(self.path, t, 0.0)
             self.phase, self.t_descent = DESCENT, t
-            self.h_descent = float(np.clip(xhat[2] - xh[2], 0.0, 2.0 * cfg.approach_height))
+            self.h_descent = min(max(xhat[2] - xh[2], 0.0), 2.0 * cfg.approach_height)
         if self.phase == RENDEZVOUS:
-            tau = t - self.plan.t0
-            xh, u0 = self.hover_reference(self.path, t, cfg.approach_height)
-            x_ref = xh + self.plan.state(tau)
+            xh, u0 = self._hover(self.path, t, cfg.approach_height)
+            delta, w = self.plan.reference(t - self.plan.t0)
+            x_ref = [a + b for a, b in zip(xh, delta)]
             x_ref[2] += self.clearance
-            u_ref = u0 + self.plan.control(tau)[0]
+            u_ref = [a + b for a, b in zip(u0, w)]
         else:
             height = self.h_descent - self._sink * (t - self.t_descent)
             sink = self._sink
@@ -278,8 +302,8 @@ class Lander:
             elif self.velocity_cov is not None and height <= cfg.gate_height:
                 sink = self._final_sink(t, xhat)
                 self.h_descent, self.t_descent, self._sink = height, t, sink
-            x_ref, u_ref = self.hover_reference(self.path, t, height, sink=sink)
-        return guidance.command(xhat, x_ref, u_ref, self.F, cfg.accel_limit)
+            x_ref, u_ref = self._hover(self.path, t, height, sink=sink)
+        return guidance.law(xhat, x_ref, u_ref, self._F_rows, cfg.accel_limit)
 
     def _final_sink(self, t: float, xhat: np.ndarray) -> float:
         """The sink of the final metre, from the risk that the contact is too fast

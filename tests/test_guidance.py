@@ -108,3 +108,18 @@ def test_saturate_keeps_direction_and_bounds_norm():
     np.testing.assert_allclose(np.linalg.norm(s), 6.5)
     np.testing.assert_allclose(s / np.linalg.norm(s), u / np.linalg.norm(u))
     np.testing.assert_array_equal(guidance.saturate(u, 20.0), u)
+
+
+def test_the_law_on_floats_is_the_matrix_formula():
+    g = np.random.default_rng(7)
+    F = guidance.lqr_gain(PointMass(0.1, 0.05))
+    for limit in (8.0, 0.5):   # inside the ball and on it
+        for _ in range(50):
+            xhat, x_ref, u_ref = g.normal(0, 3, 6), g.normal(0, 3, 6), g.normal(0, 1, 3)
+            u = u_ref + F @ (xhat - x_ref)
+            n = np.linalg.norm(u)
+            expected = u if n <= limit else u * (limit / n)
+            got = guidance.law(xhat.tolist(), x_ref.tolist(), u_ref.tolist(), F.tolist(), limit)
+            np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-14)
+            np.testing.assert_array_equal(guidance.command(xhat, x_ref, u_ref, F, limit), got)
+            np.testing.assert_array_equal(guidance.saturate(u, limit), guidance.saturate3(*u, limit))

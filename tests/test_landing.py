@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy.linalg import expm
 
 from guidance_service import guidance, landing
 from roost import circle, loiter, scenario
@@ -90,3 +91,36 @@ def test_noise_free_landing_touches_down_on_the_pad_slowly(setup):
     assert abs(np.linalg.norm(x[3:] - vel) - cfg.descent_rate) < 0.05
     assert t - 140.0 < 35.0 and umax <= cfg.accel_limit + 1e-9
     assert L.phase == landing.DESCENT
+
+
+def test_the_reference_on_floats_is_the_plans_state_and_control():
+    """Plan.reference (the per-tick path) against the matrix exponential of the per-axis model and the
+    array path's segments, at random τ (and outside [0, T], where both hold the ends)."""
+    g = np.random.default_rng(5)
+    d0 = np.array([-480.0, 30.0, 6.0, -20.0, 12.0, 0.0])
+    for drag in (0.0, 0.1):
+        p = landing.plan_transfer(3.0, d0, np.zeros(6), 25.0, drag, u0=np.tile([1.0, -2.0, 0.5], (80, 1)))
+        a = np.array([[0.0, 1.0], [0.0, -drag]])
+        for tau in np.r_[g.uniform(0.0, 25.0, 40), -1.0, 0.0, 25.0, 30.0]:
+            delta, w = p.reference(tau)
+            assert w == p.control(tau)[0].tolist()
+            k = min(int(np.clip(tau, 0, 25.0) / (25.0 / 80)), 79)
+            s = np.clip(tau, 0, 25.0) - k * 25.0 / 80
+            aug = np.zeros((3, 3))
+            aug[:2, :2], aug[1, 2] = a, 1.0    # [[a, b], [0, 0]]: e^{aug s} holds e^{as} and the step response
+            E = expm(aug * s)
+            per_axis = p.nodes[k] @ E[:2, :2].T + np.outer(p.w[k], E[:2, 2])
+            np.testing.assert_allclose(delta, np.r_[per_axis[:, 0], per_axis[:, 1]], rtol=1e-10, atol=1e-9)
+            np.testing.assert_array_equal(p.state(tau), delta)
+
+
+def test_the_hover_reference_feeds_forward_the_pads_motion(setup):
+    s, model, cfg = setup
+    L = landing.Lander(cfg, guidance.lqr_gain(model), s.drone.position)
+    path = loiter.path("circle", s.aircraft.q)
+    for t in (0.0, 37.3, 140.0):
+        x, u0 = L.hover_reference(path, t, 1.5, sink=0.4)
+        pos, vel, acc = path.state_at(t)
+        vel = vel + [0.0, 0.0, -0.4]
+        np.testing.assert_array_equal(x, np.r_[pos + [0.0, 0.0, cfg.pad_offset + 1.5], vel])
+        np.testing.assert_array_equal(u0, guidance.feedforward(vel, acc, cfg.drag))
