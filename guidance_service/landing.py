@@ -25,7 +25,9 @@ import math
 from dataclasses import dataclass
 from functools import cached_property
 
+import numba
 import numpy as np
+from numba.extending import register_jitable as jitable
 
 from guidance_service import contact, guidance
 
@@ -139,35 +141,77 @@ def plan_transfer(t0: float, delta0: np.ndarray, target: np.ndarray, horizon: fl
     segment by its own |u|. The first iterate is the minimum-energy transfer.
     """
     d0, dT = _axes(np.asarray(delta0, float)), _axes(np.asarray(target, float))
-    K = segments
-    h = horizon / K
     minimax = u0 is not None
-    u0 = np.zeros((K, 3)) if u0 is None else np.asarray(u0, float)
-    p, e, g0, g1 = _phi_gamma(drag, h)
-    phi, gam = np.array([[1.0, p], [0.0, e]]), np.array([g0, g1])
+    u0 = np.zeros((segments, 3)) if u0 is None else np.ascontiguousarray(u0, dtype=float)
+    p, e, g0, g1 = _phi_gamma(drag, horizon / segments)
+    w, nodes = _lawson(np.array([[1.0, p], [0.0, e]]), np.array([g0, g1]), d0, dT, u0,
+                       iterations if minimax else 1)
+    return Plan(t0=float(t0), horizon=float(horizon), w=w, nodes=nodes, drag=float(drag))
+
+
+@numba.njit(cache=True)
+def _lawson(phi, gam, d0, dT, u0, iterations):
+    """plan_transfer's iteration, compiled (the horizon search runs it some thirty times): per axis
+    (2, 2) Φ and (2,) Γ of one segment, δ0 and δ_T as (3, 2), u0 (K, 3). Returns w (K, 3) and the
+    nodes (K + 1, 3, 2)."""
+    K = u0.shape[0]
     # M[k] = Φ^{K−1−k} Γ: how w on segment k moves the final state (the same for every axis).
     M = np.empty((K, 2))
-    m = gam.copy()
+    m0, m1 = gam[0], gam[1]
+    P = np.eye(2)   # Φ^K, built alongside
     for k in range(K - 1, -1, -1):
-        M[k] = m
-        m = phi @ m
-    phiK = np.linalg.matrix_power(phi, K)
+        M[k, 0], M[k, 1] = m0, m1
+        m0, m1 = phi[0, 0] * m0 + phi[0, 1] * m1, phi[1, 0] * m0 + phi[1, 1] * m1
+        P = _mul2(phi, P)
     # With z = u0 + w (the total command): Mᵀ z = (δ_T − Φ^K δ0) + Mᵀ u0 =: E, per axis.
-    E = (dT - d0 @ phiK.T).T + M.T @ u0                    # (2, 3)
+    E = np.empty((2, 3))
+    for a in range(3):
+        for r in range(2):
+            mu = 0.0
+            for k in range(K):
+                mu += M[k, r] * u0[k, a]
+            E[r, a] = (dT[a, r] - (d0[a, 0] * P[r, 0] + d0[a, 1] * P[r, 1])) + mu
     rho = np.full(K, 1.0 / K)
     z = np.zeros((K, 3))
-    for _ in range(iterations if minimax else 1):
-        Minv = M / rho[:, None]                              # R⁻¹ M
-        z = Minv @ np.linalg.solve(M.T @ Minv, E)            # argmin Σ ρ_k |z_k|² s.t. Mᵀ z = E
-        mag = np.linalg.norm(z, axis=1)
-        rho = rho * np.maximum(mag, 1e-12)
-        rho /= rho.sum()
+    Minv = np.empty((K, 2))
+    for _ in range(iterations):
+        # argmin Σ ρ_k |z_k|² s.t. Mᵀ z = E: z = R⁻¹M (Mᵀ R⁻¹ M)⁻¹ E, the 2 × 2 Gram matrix inverted in closed form
+        g00 = g01 = g11 = 0.0
+        for k in range(K):
+            Minv[k, 0], Minv[k, 1] = M[k, 0] / rho[k], M[k, 1] / rho[k]
+            g00 += M[k, 0] * Minv[k, 0]
+            g01 += M[k, 0] * Minv[k, 1]
+            g11 += M[k, 1] * Minv[k, 1]
+        det = g00 * g11 - g01 * g01
+        total = 0.0
+        for a in range(3):
+            l0 = (g11 * E[0, a] - g01 * E[1, a]) / det
+            l1 = (g00 * E[1, a] - g01 * E[0, a]) / det
+            for k in range(K):
+                z[k, a] = Minv[k, 0] * l0 + Minv[k, 1] * l1
+        for k in range(K):   # re-weight each segment by its own |z|
+            rho[k] *= max(math.sqrt(z[k, 0] * z[k, 0] + z[k, 1] * z[k, 1] + z[k, 2] * z[k, 2]), 1e-12)
+            total += rho[k]
+        for k in range(K):
+            rho[k] /= total
     w = z - u0
     nodes = np.empty((K + 1, 3, 2))
     nodes[0] = d0
     for k in range(K):
-        nodes[k + 1] = nodes[k] @ phi.T + np.outer(w[k], gam)
-    return Plan(t0=float(t0), horizon=float(horizon), w=w, nodes=nodes, drag=float(drag))
+        for a in range(3):
+            r, v = nodes[k, a, 0], nodes[k, a, 1]
+            nodes[k + 1, a, 0] = (phi[0, 0] * r + phi[0, 1] * v) + w[k, a] * gam[0]
+            nodes[k + 1, a, 1] = (phi[1, 0] * r + phi[1, 1] * v) + w[k, a] * gam[1]
+    return w, nodes
+
+
+@jitable
+def _mul2(A, B):
+    out = np.empty((2, 2))
+    for i in range(2):
+        for j in range(2):
+            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j]
+    return out
 
 
 def peak_command(plan: Plan, path, samples: int = 161) -> float:

@@ -124,3 +124,39 @@ def test_the_hover_reference_feeds_forward_the_pads_motion(setup):
         vel = vel + [0.0, 0.0, -0.4]
         np.testing.assert_array_equal(x, np.r_[pos + [0.0, 0.0, cfg.pad_offset + 1.5], vel])
         np.testing.assert_array_equal(u0, guidance.feedforward(vel, acc, cfg.drag))
+
+
+def _lawson_numpy(d0, dT, horizon, drag, u0, K=80, iterations=60):
+    """plan_transfer's iteration as numpy matrix formulas: the compiled kernel's reference."""
+    a = np.array([[0.0, 1.0], [0.0, -drag]])
+    aug = np.zeros((3, 3))
+    aug[:2, :2], aug[1, 2] = a, 1.0
+    E1 = expm(aug * horizon / K)
+    phi, gam = E1[:2, :2], E1[:2, 2]
+    M = np.array([np.linalg.matrix_power(phi, K - 1 - k) @ gam for k in range(K)])
+    E = (dT - d0 @ np.linalg.matrix_power(phi, K).T).T + M.T @ u0
+    rho = np.full(K, 1.0 / K)
+    for _ in range(iterations):
+        Minv = M / rho[:, None]
+        z = Minv @ np.linalg.solve(M.T @ Minv, E)
+        rho = rho * np.maximum(np.linalg.norm(z, axis=1), 1e-12)
+        rho /= rho.sum()
+    w = z - u0
+    nodes = [d0]
+    for k in range(K):
+        nodes.append(nodes[-1] @ phi.T + np.outer(w[k], gam))
+    return w, np.array(nodes)
+
+
+@pytest.mark.parametrize("drag", [0.0, 0.1, 0.7])
+def test_the_compiled_lawson_iteration_is_the_matrix_formulas(drag):
+    g = np.random.default_rng(int(10 * drag))
+    for _ in range(5):
+        d0, dT = g.normal(0, 50, 6), g.normal(0, 2, 6)
+        T = g.uniform(4.0, 60.0)
+        u0 = g.normal(0, 2, (80, 3))
+        p = landing.plan_transfer(0.0, d0, dT, T, drag, u0)
+        w, nodes = _lawson_numpy(landing._axes(d0), landing._axes(dT), T, drag, u0)
+        scale = np.abs(w).max()
+        np.testing.assert_allclose(p.w, w, rtol=1e-12, atol=1e-13 * scale)
+        np.testing.assert_allclose(p.nodes, nodes, rtol=1e-12, atol=1e-13 * np.abs(nodes).max())
