@@ -81,9 +81,13 @@ def saturate(u: np.ndarray, limit: float) -> np.ndarray:
 
 def law(xhat, x_ref, u_ref, F_rows, limit: float) -> tuple[float, float, float]:
     """u = sat(u_ref + F (X̂ − X_ref)) on floats: X̂, X_ref sequences of 6, u_ref of 3, F as its rows."""
-    e0, e1, e2, e3, e4, e5 = (a - b for a, b in zip(xhat, x_ref))
-    u = [r + (f[0] * e0 + f[1] * e1 + f[2] * e2 + f[3] * e3 + f[4] * e4 + f[5] * e5) for r, f in zip(u_ref, F_rows)]
-    return saturate3(u[0], u[1], u[2], limit)
+    x0, x1, x2, x3, x4, x5 = xhat
+    r0, r1, r2, r3, r4, r5 = x_ref
+    e0, e1, e2, e3, e4, e5 = x0 - r0, x1 - r1, x2 - r2, x3 - r3, x4 - r4, x5 - r5
+    f, g, h = F_rows
+    return saturate3(u_ref[0] + (f[0] * e0 + f[1] * e1 + f[2] * e2 + f[3] * e3 + f[4] * e4 + f[5] * e5),
+                     u_ref[1] + (g[0] * e0 + g[1] * e1 + g[2] * e2 + g[3] * e3 + g[4] * e4 + g[5] * e5),
+                     u_ref[2] + (h[0] * e0 + h[1] * e1 + h[2] * e2 + h[3] * e3 + h[4] * e4 + h[5] * e5), limit)
 
 
 def command(xhat: np.ndarray, x_ref: np.ndarray, u_ref: np.ndarray, F: np.ndarray, limit: float) -> np.ndarray:
