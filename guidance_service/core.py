@@ -26,12 +26,13 @@ way: after a restart or a failsafe the drone may be far behind the pad.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from guidance_service import consistency, estimation, guidance, landing, loiter_fit
+from guidance_service import consistency, estimation, guidance, kalman, landing, loiter_fit
 from guidance_service.error_analysis import predicted_miss_sigma
 from guidance_service.kalman import KalmanFilter
 from roost.pointmass import DisturbedPointMass, PointMass
@@ -95,8 +96,15 @@ class Event:
     text: str
 
 
+@functools.cache
+def _warm_up() -> None:
+    kalman.warm_up()
+    landing.warm_up()
+
+
 class GuidanceCore:
     def __init__(self, cfg: GuidanceConfig):
+        _warm_up()   # the compiled kernels, once per process: before the first tick, not in it
         self.cfg = cfg
         self.model = PointMass(cfg.drag, cfg.accel_noise_density)   # the plan's and the LQR's: still air
         dist = cfg.disturbance

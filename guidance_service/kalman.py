@@ -188,6 +188,16 @@ def update_kernel(x, P, R, y):
     return v0 * w0 + v1 * w1 + v2 * w2
 
 
+def warm_up() -> None:
+    """Run both kernels once on scratch arrays, so that they are compiled (or loaded from the disk
+    cache) now and not in the first control tick: the first call in a process costs about 0.2 s with
+    the cache and seconds without, and the drone flies on without a setpoint after 0.5 s."""
+    n = 6
+    x, P = np.zeros(n), np.eye(n)
+    predict_kernel(x, P, np.hstack([np.eye(n), np.zeros((n, 3)), np.zeros((n, n))]), np.zeros(3))
+    update_kernel(x, P, np.eye(3), np.zeros(3))
+
+
 @dataclass
 class KalmanFilter:
     """Sampled-data filter: exact prediction between fixes, Joseph-form update at each fix.

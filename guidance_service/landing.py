@@ -27,7 +27,6 @@ from functools import cached_property
 
 import numba
 import numpy as np
-from numba.extending import register_jitable as jitable
 
 from guidance_service import contact, guidance
 
@@ -149,6 +148,11 @@ def plan_transfer(t0: float, delta0: np.ndarray, target: np.ndarray, horizon: fl
     return Plan(t0=float(t0), horizon=float(horizon), w=w, nodes=nodes, drag=float(drag))
 
 
+def warm_up() -> None:
+    """Compile (or load) the planner's kernel before the landing needs it: as kalman.warm_up."""
+    plan_transfer(0.0, np.ones(6), np.zeros(6), 10.0, 0.1, np.zeros((80, 3)))
+
+
 @numba.njit(cache=True)
 def _lawson(phi, gam, d0, dT, u0, iterations):
     """plan_transfer's iteration, compiled (the horizon search runs it some thirty times): per axis
@@ -158,11 +162,12 @@ def _lawson(phi, gam, d0, dT, u0, iterations):
     # M[k] = Φ^{K−1−k} Γ: how w on segment k moves the final state (the same for every axis).
     M = np.empty((K, 2))
     m0, m1 = gam[0], gam[1]
-    P = np.eye(2)   # Φ^K, built alongside
+    p00, p01, p10, p11 = 1.0, 0.0, 0.0, 1.0   # Φ^K, built alongside
     for k in range(K - 1, -1, -1):
         M[k, 0], M[k, 1] = m0, m1
         m0, m1 = phi[0, 0] * m0 + phi[0, 1] * m1, phi[1, 0] * m0 + phi[1, 1] * m1
-        P = _mul2(phi, P)
+        p00, p01, p10, p11 = (phi[0, 0] * p00 + phi[0, 1] * p10, phi[0, 0] * p01 + phi[0, 1] * p11,
+                              phi[1, 0] * p00 + phi[1, 1] * p10, phi[1, 0] * p01 + phi[1, 1] * p11)
     # With z = u0 + w (the total command): Mᵀ z = (δ_T − Φ^K δ0) + Mᵀ u0 =: E, per axis.
     E = np.empty((2, 3))
     for a in range(3):
@@ -170,8 +175,11 @@ def _lawson(phi, gam, d0, dT, u0, iterations):
             mu = 0.0
             for k in range(K):
                 mu += M[k, r] * u0[k, a]
-            E[r, a] = (dT[a, r] - (d0[a, 0] * P[r, 0] + d0[a, 1] * P[r, 1])) + mu
-    rho = np.full(K, 1.0 / K)
+            pr0, pr1 = (p00, p01) if r == 0 else (p10, p11)
+            E[r, a] = (dT[a, r] - (d0[a, 0] * pr0 + d0[a, 1] * pr1)) + mu
+    rho = np.empty(K)
+    for k in range(K):
+        rho[k] = 1.0 / K
     z = np.zeros((K, 3))
     Minv = np.empty((K, 2))
     for _ in range(iterations):
@@ -194,24 +202,17 @@ def _lawson(phi, gam, d0, dT, u0, iterations):
             total += rho[k]
         for k in range(K):
             rho[k] /= total
-    w = z - u0
+    w = np.empty((K, 3))
     nodes = np.empty((K + 1, 3, 2))
-    nodes[0] = d0
+    for a in range(3):
+        nodes[0, a, 0], nodes[0, a, 1] = d0[a, 0], d0[a, 1]
     for k in range(K):
         for a in range(3):
+            w[k, a] = z[k, a] - u0[k, a]
             r, v = nodes[k, a, 0], nodes[k, a, 1]
             nodes[k + 1, a, 0] = (phi[0, 0] * r + phi[0, 1] * v) + w[k, a] * gam[0]
             nodes[k + 1, a, 1] = (phi[1, 0] * r + phi[1, 1] * v) + w[k, a] * gam[1]
     return w, nodes
-
-
-@jitable
-def _mul2(A, B):
-    out = np.empty((2, 2))
-    for i in range(2):
-        for j in range(2):
-            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j]
-    return out
 
 
 def peak_command(plan: Plan, path, samples: int = 161) -> float:
