@@ -68,14 +68,15 @@ class Service:
         self.frame = local_frame(self.scn.origin)
         self.core = GuidanceCore(GuidanceConfig.from_scenario(self.scn))
         resumed = journal.read(args.journal) if args.journal else None
-        if resumed is not None and journal.restore(self.core, resumed):
-            print(f"{PROG}: resumed from {args.journal}: {len(resumed['samples'])} samples, "
-                  f"state at t={self.core.resumed_from}", file=sys.stderr, flush=True)
+        restored = resumed is not None and journal.restore(self.core, resumed)
         last_stamp = ((resumed or {}).get("state") or {}).get("signing_timestamp") or 0
         # Each peer's datagrams first, on a socket of their own: a flood cannot starve the lockstep.
         self.aircraft = GuardedSocket(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID, peer="aircraft",
                                       bind=proc.endpoint(args, "guidance_udp"),
                                       senders={(wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID)})
+        if restored:   # announced once the aircraft's port is bound: what is sent to it from now on is heard
+            print(f"{PROG}: resumed from {args.journal}: {len(resumed['samples'])} samples, "
+                  f"state at t={self.core.resumed_from}", file=sys.stderr, flush=True)
         # With a fleet key only the aircraft's signed broadcasts reach the core: forged, replayed and
         # unsigned ones are counted by kind on the aircraft link, and do not count as hearing it.
         self.fleet = signing.enable(self.aircraft.mav, signing.fleet_key_from(None, self.scn.link.fleet_key_file),
