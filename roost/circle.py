@@ -215,7 +215,7 @@ def kinematics(q, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def state_at(q, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Position, velocity and acceleration at one time, each shape (3,): the scalar fast path of
     :func:`kinematics` for per-step loops (the judge, the guidance tick)."""
-    x0, y0, z0, psi0, v, rho = (float(a) for a in q)
+    x0, y0, z0, psi0, v, rho = q.tolist() if isinstance(q, np.ndarray) else map(float, q)
     w = v / rho
     phi = psi0 + w * t
     s, c = math.sin(phi), math.cos(phi)
