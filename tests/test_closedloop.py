@@ -54,3 +54,21 @@ def test_campaign_statistics_over_a_few_seeds():
     assert stats["landed_fraction"] == stats["outcomes"]["landed"] / 6
     assert stats["miss_ratio"] == pytest.approx(stats["miss_rms"] / stats["predicted_sigma_rms"])
     assert stats["touchdown_after_tw"]["max"] <= 35.0
+
+
+def test_the_cores_construction_compiles_all_that_its_flight_calls():
+    """The compiled kernels are ready (compiled or loaded from the disk cache) once a core exists, for
+    the types a flight passes them: no tick compiles, whatever the filter's size."""
+    from guidance_service import kalman, landing
+    from roost.pointmass import DisturbedPointMass
+    scn = scenario.load(Path(__file__).parent / "scenarios" / "sitl_short.yaml")
+    closedloop.GuidanceCore(GuidanceConfig.from_scenario(scn))
+    kernels = (kalman.predict_kernel, kalman.update_kernel, landing._lawson)
+    compiled = [list(k.signatures) for k in kernels]
+    assert all(compiled)
+    assert closedloop.run(scn, 3).verdict.outcome == "landed"
+    kf = kalman.KalmanFilter.from_initial(DisturbedPointMass(0.1, 0.05, (10.0,) * 3, (0.2,) * 3), np.eye(3),
+                                          [0, 0, 10], [0, 0, 0], [1, 1, 1], [1, 1, 1])
+    kf.predict(np.ones(3), 0.02)
+    kf.update(np.zeros(3))
+    assert [list(k.signatures) for k in kernels] == compiled
