@@ -191,12 +191,12 @@ def _lawson(phi, gam, d0, dT, u0, iterations):
             g01 += M[k, 0] * Minv[k, 1]
             g11 += M[k, 1] * Minv[k, 1]
         det = g00 * g11 - g01 * g01
-        total = 0.0
         for a in range(3):
             l0 = (g11 * E[0, a] - g01 * E[1, a]) / det
             l1 = (g00 * E[1, a] - g01 * E[0, a]) / det
             for k in range(K):
                 z[k, a] = Minv[k, 0] * l0 + Minv[k, 1] * l1
+        total = 0.0
         for k in range(K):   # re-weight each segment by its own |z|
             rho[k] *= max(math.sqrt(z[k, 0] * z[k, 0] + z[k, 1] * z[k, 1] + z[k, 2] * z[k, 2]), 1e-12)
             total += rho[k]
