@@ -7,7 +7,10 @@ pay: :func:`kernel` defers both to the first call. The compiled code is cached o
 in ``__pycache__`` beside the kernel's module, or numba's user-wide cache when that is read-only), so
 only the first process after a change compiles.
 
-A kernel must be self-contained (plain loops and ``math`` over arrays and scalars, no call to
+Modules whose every user needs their kernels at once (the guidance service's filter and planner,
+the octocopter's loop) use ``numba.njit(cache=True)`` directly, with ``register_jitable`` helpers.
+
+A kernel here must be self-contained (plain loops and ``math`` over arrays and scalars, no call to
 another kernel): numba compiles what its globals name, and a kernel's name is this wrapper.
 ``kernel(fn).py_func`` is the plain function, for tests that run the same source uncompiled.
 """
