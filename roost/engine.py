@@ -14,7 +14,8 @@ the same whichever process or host computed it, in whatever order.
   to close, so several maps share one connection.
 
 Items are sent in batches of ``batch`` so that cheap items (a single fit) do not drown in per-task
-overhead; results are still yielded one item at a time, as ``(item, result)``.
+overhead; results are still yielded one item at a time, as ``(item, result)``. Whatever runs them
+holds its BLAS to one thread first (roost.blas): the parallelism is the workers'.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
+from roost import blas
 from roost.errors import InputError
 
 CONNECT_TIMEOUT = 3.0   # s to reach a scheduler before giving up
@@ -35,6 +37,7 @@ class SchedulerError(InputError):
 
 
 def _run_batch(fn: Callable[[Any], Any], batch: Sequence[Any]) -> list:
+    blas.one_thread()
     return [fn(item) for item in batch]
 
 
@@ -61,6 +64,7 @@ def imap_unordered(fn: Callable[[Any], Any], items: Iterable[Any], *, scheduler=
         return _dask(scheduler, fn, groups, close=False)
     workers = max(1, min(workers or default_workers(), len(groups)))
     if workers == 1:
+        blas.one_thread()
         return ((item, fn(item)) for item in items)
     return _pool(fn, groups, workers)
 

@@ -28,7 +28,7 @@ import threading
 import time
 from typing import Callable
 
-from roost import tlog, udp, wire
+from roost import blas, tlog, udp, wire
 from roost.errors import InputError
 from roost.udp import Address, format_endpoint, parse_endpoint
 
@@ -129,6 +129,7 @@ def main(prog: str, build: Callable[[], argparse.ArgumentParser], body: Callable
          argv: list[str] | None = None) -> int:
     """Parse, install the shut-down handlers, run ``body``; InputError → one stderr line, exit 2."""
     args = build().parse_args(argv)
+    blas.one_thread()   # one vehicle per process: the cores are the other processes'
     signal.signal(signal.SIGTERM, _terminate)
     start_lifeline(args.lifeline)
     try:

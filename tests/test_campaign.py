@@ -75,6 +75,17 @@ def test_engine_local_pool_gives_every_item_once():
         assert sorted(got) == [(x, x * x) for x in items]
 
 
+def _blas_threads(_):
+    import threadpoolctl
+    return max(lib["num_threads"] for lib in threadpoolctl.threadpool_info())
+
+
+def test_engine_runs_its_items_on_one_blas_thread():
+    """A campaign's parallelism is its workers': a BLAS spinning on every core would halve a pool's."""
+    for workers in (2, 1):
+        assert {n for _, n in engine.imap_unordered(_blas_threads, range(4), workers=workers)} == {1}
+
+
 def test_local_records_do_not_depend_on_worker_count(reference):
     """The per-seed record is a function of (scenario, seed): inline equals the 2-process pool."""
     plan = _plan()
