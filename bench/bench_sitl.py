@@ -24,6 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from guidance_service.core import GuidanceConfig, GuidanceCore
 from harness import closedloop
 from roost import scenario
 from sitl.world import DroneWorld
@@ -44,7 +45,10 @@ def roost_up(path: Path, out: Path) -> dict:
 
 def bench(path: Path, runs: int) -> tuple[float, float]:
     scn = scenario.load(path)
-    DroneWorld(scn, scn.seed)   # an octocopter compiles or loads its onboard loop here, not in the timed run
+    # The compiled kernels (an octocopter's onboard loop, the world's, the guidance's) are loaded or
+    # compiled here, not in the timed run: one control period of a throwaway world and guidance.
+    DroneWorld(scn, scn.seed).advance()
+    GuidanceCore(GuidanceConfig.from_scenario(scn))
     start = time.perf_counter()
     ref = closedloop.run(scn)
     base_wall = time.perf_counter() - start
