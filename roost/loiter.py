@@ -31,7 +31,7 @@ from typing import Callable
 
 import numpy as np
 
-from roost import circle, drift, orbit
+from roost import circle, drift, jit, orbit
 
 CHANNELS = ("x", "y", "z", "psi", "vx", "vy", "vz")
 MEASURED = (0, 1, 2, 3)
@@ -216,10 +216,12 @@ class Table:
         u = (t - j * self.chunk) / self.h
         k = min(int(u), self._per - 1)
         s = u - k
-        c0, c1, c2, c3 = self._coefficients(j)[k]
-        y = c0 + s * (c1 + s * (c2 + s * c3))
-        acc = (c1[3:] + s * (2.0 * c2[3:] + 3.0 * s * c3[3:])) / self.h
-        return y[:3], y[3:], acc
+        # On Python floats: the same operations, in the same order, as on the rows as arrays.
+        c0, c1, c2, c3 = self._coefficients(j)[k].tolist()
+        y = [a + s * (b + s * (c + s * d)) for a, b, c, d in zip(c0, c1, c2, c3)]
+        h = self.h
+        acc = [(b + s * (2.0 * c + 3.0 * s * d)) / h for b, c, d in zip(c1[3:], c2[3:], c3[3:])]
+        return np.array(y[:3]), np.array(y[3:]), np.array(acc)
 
     def rows_at(self, ts) -> np.ndarray:
         """[position; velocity] at many times, shape (len(ts), 6): state_at's arithmetic elementwise,
@@ -228,13 +230,22 @@ class Table:
         j = np.floor(ts / self.chunk)
         u = (ts - j * self.chunk) / self.h
         k = np.minimum(u.astype(int), self._per - 1)
-        s = (u - k)[:, None]
+        s = u - k
+        out = np.empty((len(ts), 6))
         if j.min() == j.max():          # a control period lies in one chunk but every 60 s
-            c = self._coefficients(int(j[0]))[k]
-        else:
-            c = np.empty((len(ts), 4, 6))
-            for jj in np.unique(j):
-                at = j == jj
-                c[at] = self._coefficients(int(jj))[k[at]]
-        c0, c1, c2, c3 = c[:, 0], c[:, 1], c[:, 2], c[:, 3]
-        return c0 + s * (c1 + s * (c2 + s * c3))
+            _rows(self._coefficients(int(j[0])), k, s, out)
+            return out
+        for jj in np.unique(j):
+            at = j == jj
+            rows = np.empty((int(at.sum()), 6))
+            _rows(self._coefficients(int(jj)), k[at], s[at], rows)
+            out[at] = rows
+        return out
+
+
+@jit.kernel
+def _rows(c, k, s, out):
+    """Table.state_at's position and velocity at the steps k with fractions s, from one chunk's c."""
+    for i in range(k.shape[0]):
+        for m in range(6):
+            out[i, m] = c[k[i], 0, m] + s[i] * (c[k[i], 1, m] + s[i] * (c[k[i], 2, m] + s[i] * c[k[i], 3, m]))

@@ -20,11 +20,33 @@ import math
 
 import numpy as np
 
+from roost import jit
+
+
+def _walk_coefficients(h: float, std, tau: float) -> tuple[float, np.ndarray]:
+    """(φ, σ √(1 − φ²)) of a step of length h."""
+    phi = math.exp(-h / tau)
+    return phi, np.asarray(std * math.sqrt(1.0 - phi * phi), dtype=float)
+
+
+@jit.kernel
+def _walk(g, phi, a, mean, draws, velocity):
+    """velocity[k] = mean + g_k, then g_{k+1} = φ g_k + a n_k with n_k = draws[k]; g in place."""
+    for k in range(draws.shape[0]):
+        for i in range(g.shape[0]):
+            velocity[k, i] = mean[i] + g[i]
+            g[i] = phi * g[i] + a[i] * draws[k, i]
+
 
 def gust_step(g: np.ndarray, h: float, std: np.ndarray, tau: float, n: np.ndarray) -> np.ndarray:
-    """One exact step of length h of the Gauss–Markov gust g, with the standard-normal draw n."""
-    phi = math.exp(-h / tau)
-    return phi * g + std * math.sqrt(1.0 - phi * phi) * n
+    """One exact step of length h of the Gauss–Markov gust g, with the standard-normal draw n (any
+    shapes that broadcast: an ensemble of gusts steps at once)."""
+    phi, a = _walk_coefficients(h, std, tau)
+    g, a, n = np.broadcast_arrays(np.asarray(g, dtype=float), a, np.asarray(n, dtype=float))
+    out = g.astype(float, copy=True).reshape(-1)
+    _walk(out, phi, np.ascontiguousarray(a).reshape(-1), np.zeros_like(out),
+          np.ascontiguousarray(n).reshape(1, -1), np.empty((1, out.size)))
+    return out.reshape(g.shape)
 
 
 class WindField:
@@ -49,9 +71,10 @@ class WindField:
         advanced past them: the same numbers as n × (velocity, advance(h)), the draws taken at once."""
         draws = self._rng.standard_normal((n, 3))
         out = np.empty((n, 3))
-        for k in range(n):
-            out[k] = self.mean + self.gust
-            self.gust = gust_step(self.gust, h, self.std, self.tau, draws[k])
+        phi, a = _walk_coefficients(h, self.std, self.tau)
+        gust = self.gust.copy()
+        _walk(gust, phi, np.ascontiguousarray(np.broadcast_to(a, (3,))), self.mean, draws, out)
+        self.gust = gust
         return out
 
 

@@ -39,6 +39,28 @@ def test_loiter_pads_at_many_times_are_pad_at_one_by_one_bit_for_bit():
             assert np.array_equal(row, np.r_[path.pad_at(t, 4.0)])
 
 
+def test_a_loiter_table_on_floats_is_its_rows_as_arrays_bit_for_bit():
+    path = from_scenario(scenario.load(SCENARIOS / "wind_orbit.yaml"), 3)._path
+    table = path._table
+    for t in np.random.default_rng(2).uniform(0, 300, 200):
+        j = int(np.floor(t / table.chunk))
+        u = (t - j * table.chunk) / table.h
+        k = min(int(u), table._per - 1)
+        s = u - k
+        c0, c1, c2, c3 = table._coefficients(j)[k]
+        y = c0 + s * (c1 + s * (c2 + s * c3))
+        acc = (c1[3:] + s * (2.0 * c2[3:] + 3.0 * s * c3[3:])) / table.h
+        for got, want in zip(table.state_at(t), (y[:3], y[3:], acc)):
+            assert np.array_equal(got, want)
+
+
+def test_the_gust_step_is_its_formula_bit_for_bit():
+    rng = np.random.default_rng(6)
+    g, std, n = rng.normal(0, 2, 3), np.array([2.1, 2.1, 1.5]), rng.standard_normal(3)
+    phi = np.exp(-0.005 / 10.0)
+    assert np.array_equal(wind.gust_step(g, 0.005, std, 10.0, n), phi * g + std * np.sqrt(1.0 - phi * phi) * n)
+
+
 def test_a_period_of_wind_is_its_steps_one_by_one_bit_for_bit():
     scn = scenario.load(SCENARIOS / "wind_orbit.yaml")
     a = wind.WindField(scn.wind, np.random.default_rng(9))
