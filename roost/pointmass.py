@@ -97,6 +97,7 @@ class PointMass:
             steps = len(u) if u.ndim == 2 else 1 if noise is None else len(noise)
         if noise is None or chol is None:
             chol, noise = _NO_CHOL, _NO_NOISE
+        noise = np.ascontiguousarray(noise, dtype=float)
         out = np.empty((steps + 1, 6))
         _propagate(phi, gamma, chol, np.asarray(x, dtype=float), u.reshape(-1, 3), noise, out)
         return out

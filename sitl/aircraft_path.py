@@ -11,8 +11,9 @@ simulator samples it for its broadcasts and truth topic, the judge for the pad. 
 
 ``state_at`` and ``pad_at`` are scalar fast paths; the judge asks for the pad at every physics step
 of a control period at once, through a model's compiled ``pads_at(ts, offset)`` (rows [position;
-velocity]) where it has one, else ``pad_at`` time by time. A kinematic loiter flies level with its pad straight above its reference point; a model with
-a real attitude (a flight-dynamics model) puts the pad where the banking airframe carries it.
+velocity]) where it has one, else ``pad_at`` time by time. A kinematic loiter flies level with its
+pad straight above its reference point; a model with a real attitude (a flight-dynamics model) puts
+the pad where the banking airframe carries it.
 
 :func:`from_scenario` builds the model the scenario's ``aircraft.model`` names.
 """
