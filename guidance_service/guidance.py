@@ -8,8 +8,8 @@ X_l stays on it); F places the error dynamics δẊ = (A + BF) δX. F comes from
 sign of the seed's law (A + BF Hurwitz), i.e. F = −K for the usual u = −Kx.
 
 The law runs every control tick: ``law`` and ``saturate3`` compute it on Python floats (numpy's
-per-call overhead on 3- and 6-vectors was most of its cost), and the array functions ``command`` and
-``saturate`` are those same formulas on arrays.
+per-call overhead on 3- and 6-vectors was most of its cost), and ``command`` is that same formula on
+arrays.
 """
 
 from __future__ import annotations
@@ -72,11 +72,6 @@ def saturate3(u0: float, u1: float, u2: float, limit: float) -> tuple[float, flo
         return u0, u1, u2
     k = limit / n
     return u0 * k, u1 * k, u2 * k
-
-
-def saturate(u: np.ndarray, limit: float) -> np.ndarray:
-    """``saturate3`` on a 3-vector."""
-    return np.array(saturate3(*np.asarray(u, float).tolist(), limit))
 
 
 def law(xhat, x_ref, u_ref, F_rows, limit: float) -> tuple[float, float, float]:

@@ -98,6 +98,11 @@ class PointMass:
         if noise is None or chol is None:
             chol, noise = _NO_CHOL, _NO_NOISE
         noise = np.ascontiguousarray(noise, dtype=float)
+        rows = u.reshape(-1, 3).shape[0]
+        # The kernel does not check its indices: a short u or noise would be read past its end.
+        if rows not in (1, steps) or (noise.shape[0] and noise.shape != (steps, 6)):
+            raise ValueError(f"propagate: {steps} steps need u of 1 or {steps} rows and noise of ({steps}, 6), "
+                             f"got {rows} rows and {noise.shape}")
         out = np.empty((steps + 1, 6))
         _propagate(phi, gamma, chol, np.asarray(x, dtype=float), u.reshape(-1, 3), noise, out)
         return out

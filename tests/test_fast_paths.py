@@ -6,6 +6,7 @@ propagation, one judge scan, the noise drawn once per period) against the plain 
 judged step by step by a fresh judge."""
 
 import numpy as np
+import pytest
 
 from roost import circle, scenario
 from roost.pointmass import PointMass, _step_matrices
@@ -94,6 +95,9 @@ def test_propagation_is_the_matrix_step_to_rounding():
     np.testing.assert_allclose(held[3], phi @ (phi @ (phi @ x + gamma @ us[0]) + gamma @ us[0]) + gamma @ us[0],
                                rtol=1e-14, atol=1e-12)
     np.testing.assert_array_equal(model.step(x, us[0], 0.005), held[1])
+    for bad_u, bad_noise in ((us[:2], None), (us[0], noise[:2])):   # rows the kernel would read past
+        with pytest.raises(ValueError, match="propagate: 4 steps"):
+            model.propagate(x, bad_u, 0.005, bad_noise, 4)
     np.testing.assert_array_equal(PointMass(0.35, 0.0).step(x, us[0], 0.005, noise[0]), held[1])
 
 

@@ -104,10 +104,10 @@ def test_without_feedforward_the_drone_falls_behind(scenario1):
 
 def test_saturate_keeps_direction_and_bounds_norm():
     u = np.array([3.0, -4.0, 12.0])
-    s = guidance.saturate(u, 6.5)
+    s = np.array(guidance.saturate3(*u, 6.5))
     np.testing.assert_allclose(np.linalg.norm(s), 6.5)
     np.testing.assert_allclose(s / np.linalg.norm(s), u / np.linalg.norm(u))
-    np.testing.assert_array_equal(guidance.saturate(u, 20.0), u)
+    np.testing.assert_array_equal(guidance.saturate3(*u, 20.0), u)
 
 
 def test_the_law_on_floats_is_the_matrix_formula():
@@ -122,4 +122,3 @@ def test_the_law_on_floats_is_the_matrix_formula():
             got = guidance.law(xhat.tolist(), x_ref.tolist(), u_ref.tolist(), F.tolist(), limit)
             np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-14)
             np.testing.assert_array_equal(guidance.command(xhat, x_ref, u_ref, F, limit), got)
-            np.testing.assert_array_equal(guidance.saturate(u, limit), guidance.saturate3(*u, limit))
