@@ -26,7 +26,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from harness import campaign  # noqa: E402
-from roost import engine, scenario  # noqa: E402
+from roost import scenario  # noqa: E402
+from harness import engine
 from tests.dask_support import LoopbackCluster  # noqa: E402
 
 

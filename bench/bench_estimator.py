@@ -1,6 +1,6 @@
 """Per-fit time and accuracy of our estimator against scipy.optimize.least_squares(method="lm").
 
-Both sides read the same history CSV files with the same reader (roost.historyio.read) and start
+Both sides read the same history CSV files with the same reader (harness.historyio.read) and start
 from the same initial guess (ours computes it inside estimation.fit; scipy's side calls
 estimation.initial_guess, the same computation); scipy gets the same whitened, heading-wrapped
 residuals and the analytic Jacobian from roost.circle (its strongest configuration), parametrised by q
@@ -24,7 +24,8 @@ from scipy.optimize import least_squares
 
 from guidance_service import estimation
 from harness import montecarlo
-from roost import circle, historyio, scenario
+from roost import circle, scenario
+from harness import historyio
 from sitl import history
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -2,7 +2,7 @@
 
 Baseline measured in the same run, on the same scenario, seed and machine: the in-process closed loop
 (harness.closedloop.run), which does the same maths without sockets. The processes' factor is printed
-against real time (done-when: ≥ 40 for scenario 1) beside that baseline and as a ratio to it, with
+against real time (required: ≥ 40 for scenario 1) beside that baseline and as a ratio to it, with
 each process's own cost per control tick (from its stats/<process>: busy = working, not waiting;
 cpu = process CPU time including Zenoh's threads), the round trips the batched lockstep saved
 (setpoint requests per tick), and how far the verdict is from the in-process one (the lockstep is

@@ -1,4 +1,4 @@
-"""A recorded run directory, read back as arrays (seed frame, sim seconds).
+"""A recorded run directory, read back as arrays (mission frame, sim seconds).
 
 What `roost up` leaves in a run directory:
 

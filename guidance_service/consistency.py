@@ -16,7 +16,7 @@ The history is ``consistent`` unless the smaller two-sided p-value, doubled (Bon
 two), falls below ``alpha``: by construction a genuine history is flagged with probability ≤ alpha
 when the scenario's noise model is right (more often if the broadcasts are noisier than it says).
 What the guidance service can do with a flag is say so (an event, the summary): the landing still
-flies on the estimate, there is nothing better to fly on. bench/bench_forged_history.py measures
+flies on the estimate, there is nothing better to fly on. studies/forged_history.py measures
 the false-alarm rate and the detection rate against the forged loiter's offset, over seeds.
 """
 

@@ -8,10 +8,10 @@ exact feed-forward Ẋ_l = AX_l + Bu0:
     [δẊ]   [A + BF   −BF  ] [δX]   [I   0] [w]
     [X̃̇ ] = [  0     A − KC] [X̃ ] + [I  −K] [ε],    E[w wᵀ] = Q_c δ,  E[ε εᵀ] = R_c δ.
 
-(The seed writes the lower block A + GC with G = −K.) The loop is block-triangular, so its poles are
+(The worked answer writes the lower block A + GC with G = −K.) The loop is block-triangular, so its poles are
 those of A + BF and of A − KC (separation).
 
-P5b, why the seed's "P_δX = 0" is wrong. Its argument assumes Q = 0 and a steady-state gain. But with
+P5b, why the worked answer's "P_δX = 0" is wrong. Its argument assumes Q = 0 and a steady-state gain. But with
 Q = 0 the Riccati solution P(t) decays to 0 and so does the gain K(t) (guidance_service.kalman): there
 is no stabilising steady-state gain, A − K∞C = A has eigenvalues at 0, and the Lyapunov equation
 𝒜P + P𝒜ᵀ + 𝒢W𝒢ᵀ = 0 has no unique solution (𝒜 has eigenvalues λ_i + λ_j = 0), so "P_δX = 0" is one
@@ -28,7 +28,7 @@ The continuous analysis is its h → 0 limit with R_c = R_ε T.
 P5d. After comms loss the landing point is predicted from q̂; its error r_l(q) − r_l(q̂) ≈ G(t) q̃
 with G = ∂r/∂q (roost.circle.position_jacobian), so its covariance is G(t) P_q G(t)ᵀ. The part along
 the track grows about linearly, at |ρ|·σ_ω, because a wrong ω makes the predicted aircraft drift out
-of phase; the true error cannot exceed the chord between two points of the circle, 2|ρ| (the seed's
+of phase; the true error cannot exceed the chord between two points of the circle, 2|ρ| (the worked answer's
 ≈ 1000 m "bound"), and for a Gaussian phase error Δφ ~ N(0, s²) its RMS is |ρ|√(2(1 − e^{−s²/2})),
 which saturates at √2|ρ|.
 """

@@ -4,8 +4,8 @@
 
 u0 makes the landing point's own motion a solution of the drone's dynamics (so a drone exactly on
 X_l stays on it); F places the error dynamics δẊ = (A + BF) δX. F comes from LQR by default
-(``lqr_gain``); ``pole_gain`` places the seed's poles for comparison. F here is the gain with the
-sign of the seed's law (A + BF Hurwitz), i.e. F = −K for the usual u = −Kx.
+(``lqr_gain``); ``pole_gain`` places the worked answer's slow poles for comparison. F here is the gain with the
+sign of the worked answer's law (A + BF Hurwitz), i.e. F = −K for the usual u = −Kx.
 
 The law runs every control tick: ``law`` and ``saturate3`` compute it on Python floats (numpy's
 per-call overhead on 3- and 6-vectors was most of its cost), and ``command`` is that same formula on
@@ -22,7 +22,7 @@ from scipy.linalg import solve_continuous_are
 from roost.pointmass import PointMass
 
 # The worked answer's poles (its `place(A, -B, poles)`): slow, kept for comparison only.
-SEED_POLES = (-0.1, -0.3, -0.12, -0.18, -0.45, -0.2)
+SLOW_POLES = (-0.1, -0.3, -0.12, -0.18, -0.45, -0.2)
 
 
 def lqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -40,7 +40,7 @@ def lqr_gain(model: PointMass, position_weight: float = 1.0, velocity_weight: fl
     return -K
 
 
-def pole_gain(model: PointMass, poles=SEED_POLES) -> np.ndarray:
+def pole_gain(model: PointMass, poles=SLOW_POLES) -> np.ndarray:
     """F (3×6) placing the eigenvalues of A + BF at ``poles``: axis i gets the pair (poles[2i], poles[2i+1]).
 
     With three inputs a gain for six poles is not unique, and a general-purpose placer's choice among

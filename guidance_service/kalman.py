@@ -9,7 +9,7 @@ and with process noise present (Q_c ≠ 0) it converges to the stabilising solut
 equation (``steady_state``, from scipy.linalg.solve_continuous_are). With Q_c = 0 there is no such
 solution: the pair (A, Q_c^½) is not stabilisable (A's eigenvalues at 0 are untouched by noise), P(t)
 decays to 0 (for a double integrator P_rr → 4R_c/t, P_vv → 12R_c/t³) and so does the gain — the filter
-ends up trusting its model completely. That is why the seed's "P_δX = 0" is a degenerate limit, not an
+ends up trusting its model completely. That is why the worked answer's "P_δX = 0" is a degenerate limit, not an
 answer.
 
 Sampled-data implementation. GPS gives r + ε_k at ``gps.rate_hz`` with E[ε_k ε_kᵀ] = R_ε (a discrete

@@ -3,7 +3,7 @@ that survives being killed, optionally over a grid of scenario values.
 
 Run k of a grid point uses seed ``point.seed + k`` (the same seeds at every point: a sweep compares
 like with like). What one run computes is :func:`run_seed`, a pure function of (scenario, seed);
-roost.engine maps it over the seeds locally or on a Dask cluster, and whatever ran it the record is
+harness.engine maps it over the seeds locally or on a Dask cluster, and whatever ran it the record is
 the same, bar its wall-clock fields (``TIMING_FIELDS``).
 
 The campaign directory:
@@ -43,9 +43,10 @@ import numpy as np
 import yaml
 
 from harness import closedloop
-from roost import engine, jsonlog, proportion, scenario, sweep
+from roost import jsonlog, scenario
+from harness import engine, proportion, sweep
 from roost.errors import InputError
-from roost.progress import Progress
+from harness.progress import Progress
 
 RESULTS, OPTIONS, SCENARIO, SUMMARY = "results.jsonl", "options.json", "scenario.yaml", "summary.json"
 TIMING_FIELDS = ("wall_time", "realtime_factor")

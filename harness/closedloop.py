@@ -24,7 +24,7 @@ from sitl.world import DroneWorld
 
 @dataclass
 class Trace:
-    """Per-tick time series of one run (seed frame)."""
+    """Per-tick time series of one run (mission frame)."""
 
     t: list = field(default_factory=list)
     x: list = field(default_factory=list)        # true drone state [r; v]

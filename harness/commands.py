@@ -10,17 +10,19 @@ import time
 
 import numpy as np
 
-from roost import engine, historyio, loiter
+from roost import loiter
+
+from harness import engine, historyio
 from roost.errors import InputError
 
 _UNITS = {"x0": "m", "y0": "m", "z0": "m", "psi0": "rad", "v": "m/s", "rho": "m", "wx": "m/s", "wy": "m/s"}
 
 
 def cmd_history(args) -> int:
-    from roost import scenario
+    from harness import scenarios
     from sitl import history
 
-    scn = scenario.load(args.scenario)
+    scn = scenarios.load(args.scenario)
     t, Y = history.measurements(scn, seed=args.seed)
     historyio.write(args.output, t, Y)
     return 0
@@ -93,9 +95,9 @@ def cmd_estimate(args) -> int:
 
 def cmd_montecarlo(args) -> int:
     from harness import montecarlo
-    from roost import scenario
+    from harness import scenarios
 
-    scn = scenario.load(args.scenario)
+    scn = scenarios.load(args.scenario)
     if args.scheduler:
         engine.connect(args.scheduler).close()      # an unreachable scheduler fails before any work
     summary, spent = montecarlo.run(scn, args.runs, clock=time.perf_counter, scheduler=args.scheduler,

@@ -30,6 +30,7 @@ from pathlib import Path
 from gcs.mcaplog import MCAP
 from gcs.recorder import TELEMETRY, Recorder
 from guidance_service.journal import JOURNAL_NAME
+from harness import scenarios
 from roost import proc, scenario, signing
 from roost.bus import Bus, open_router
 from roost.errors import InputError
@@ -268,7 +269,7 @@ def cmd_up(args) -> int:
         raise InputError("--realtime: --speedup must be a number (the wall clock paces the world), got max")
     if without and not realtime:
         raise InputError("--without guidance: needs --realtime (the lockstep needs its guidance service)")
-    scn = scenario.load(args.scenario)
+    scn = scenarios.load(args.scenario)
     faults = FaultSpec.parse(args.link_faults) if getattr(args, "link_faults", None) else None
     seed = scn.seed if args.seed is None else int(args.seed)
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")

@@ -29,7 +29,8 @@ import numpy as np
 from scipy import stats
 
 from guidance_service import estimation, loiter_fit
-from roost import circle, engine, loiter
+from roost import circle, loiter
+from harness import engine
 from roost.scenario import Scenario
 from sitl import history
 
@@ -168,7 +169,7 @@ def run(scn: Scenario, runs: int, clock: Callable[[], float] | None = None, *,
         scheduler: str | None = None, workers: int | None = 1, model: str | None = None,
         select: bool = False) -> tuple[Summary, float]:
     """The estimator over ``runs`` fresh histories of ``scn``: (summary, seconds spent in the fits;
-    NaN without a ``clock``). ``scheduler``/``workers``: where the runs go (roost.engine); the
+    NaN without a ``clock``). ``scheduler``/``workers``: where the runs go (harness.engine); the
     summary is the same wherever they ran."""
     model = model or default_model(scn)
     q_true = true_parameters(scn, model)

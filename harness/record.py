@@ -18,7 +18,8 @@ from pathlib import Path
 
 from gcs.recorder import TELEMETRY, Recorder
 from harness import launch
-from roost import proc, scenario, signing
+from harness import scenarios
+from roost import proc, signing
 from roost.bus import Bus, open_client
 from roost.errors import InputError
 
@@ -34,7 +35,7 @@ def _scenario_arg(args) -> str:
 
 def cmd_init_run(args) -> int:
     path = _scenario_arg(args)
-    scenario.load(path)                                 # bad input fails here, before any service starts
+    scenarios.load(path)                                 # bad input fails here, before any service starts
     launch.prepare_run_dir(Path(args.run_dir), path)
     if args.key_dir:
         key_dir = Path(args.key_dir)
@@ -65,7 +66,7 @@ def _stop(signum, frame):
 
 def cmd_record(args) -> int:
     path = _scenario_arg(args)
-    scn = scenario.load(path)
+    scn = scenarios.load(path)
     seed = args.seed if args.seed is not None else proc.env_or("seed")
     try:
         seed = scn.seed if seed is None else int(seed)

@@ -26,7 +26,7 @@ SCENARIOS = ("scenario1", "scenario2", "scenario3")
 _SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 _UNITS = {"x0": "m", "y0": "m", "z0": "m", "psi0": "rad", "v": "m/s", "rho": "m"}
 _SYMBOL = {"x0": "x₀", "y0": "y₀", "z0": "z₀", "psi0": "ψ₀", "v": "v", "rho": "ρ"}
-P5_DURATION = 300.0          # s, as in the seed's simulation
+P5_DURATION = 300.0          # s, as in the worked answer's simulation
 P5_SETTLED = 50.0            # s: statistics of the steady error are taken after this
 HORIZON = np.geomspace(1.0, 1e6, 61)
 
@@ -91,7 +91,7 @@ def _estimates(runs: int) -> dict[str, Estimate]:
 
 def _p2(est: dict[str, Estimate], out: Path, runs: int) -> list[str]:
     L = ["## Problem 2 — the three scenarios", "",
-         "The seed's data files are lost, so the histories are simulated (`sitl/history.py`) from the true "
+         "The problem set's data files are lost, so the histories are simulated (`sitl/history.py`) from the true "
          "circle chosen in `scenarios/*.yaml` with each scenario's seed; the noise is as in the problem. "
          "The estimate is the maximum-likelihood fit of `guidance_service/estimation.py` (Gauss–Newton from "
          "an algebraic initial guess, no hand-picked start). Errors are q̃ = q − q̂ as in the problem.", "",
@@ -188,7 +188,7 @@ class Loop:
     P_inf: np.ndarray
     K_inf: np.ndarray
     F: np.ndarray
-    F_seed: np.ndarray
+    F_slow: np.ndarray
 
 
 def _loop(scn: scenario.Scenario) -> Loop:
@@ -197,7 +197,7 @@ def _loop(scn: scenario.Scenario) -> Loop:
     R_c = kalman.continuous_measurement_density(d.gps.noise_cov, d.gps.rate_hz)
     P_inf, K_inf = kalman.steady_state(model, R_c)
     return Loop(scn=scn, model=model, R_c=R_c, P_inf=P_inf, K_inf=K_inf, F=guidance.lqr_gain(model),
-                F_seed=guidance.pole_gain(model))
+                F_slow=guidance.pole_gain(model))
 
 
 def _p3(lp: Loop) -> list[str]:
@@ -223,7 +223,7 @@ def _p3(lp: Loop) -> list[str]:
     pc, pp, pq = np.diag(lp.P_inf), np.diag(P_prior), np.diag(P_post)
     L += ["Implementation (`guidance_service/kalman.py`): the filter runs sampled, predicting with the exact "
           "Φ = e^{AT}, Γ = ∫e^{As}ds B and the Van Loan Q_d = ∫e^{As}Q_c e^{Aᵀs}ds (`roost/lti.py`), not the "
-          "seed's Φ = I + AT without noise, and updating at each fix in Joseph form. Its steady state (discrete "
+          "worked answer's Φ = I + AT without noise, and updating at each fix in Joseph form. Its steady state (discrete "
           "Riccati equation) against the continuous design:", "",
           "| | P∞ continuous | P⁻ before a fix | P⁺ after a fix | (P⁻ + P⁺)/2 ÷ P∞ |", "|---|---|---|---|---|"]
     for j, lab in enumerate(("σ²(x)", "σ²(y)", "σ²(z)", "σ²(vx)", "σ²(vy)", "σ²(vz)")):
@@ -238,7 +238,7 @@ def _p3(lp: Loop) -> list[str]:
     ts = np.array([0.0, 1.0, 10.0, 100.0, 300.0])
     Pq = kalman.riccati(quiet, lp.R_c, P0, ts)
     Pn = kalman.riccati(m, lp.R_c, P0, ts)
-    L += ["Zero process noise (the seed's assumption, Q = 0): the Riccati equation has no stabilising steady "
+    L += ["Zero process noise (the worked answer's assumption, Q = 0): the Riccati equation has no stabilising steady "
           "state (`steady_state` raises `NoSteadyState`). P(t) decays to 0 — the filter ends up trusting its "
           "model and ignoring the GPS — and so does the gain. For a double integrator the closed forms are "
           "P_rr → 4R_c/t, P_vv → 12R_c/t³, K_r → 4/t, K_v → 6/t² (tested in `tests/test_kalman.py`); with the "
@@ -282,12 +282,12 @@ def _p4(lp: Loop) -> list[str]:
          "F is the LQR gain for Q = I, R = I (`guidance_service/guidance.py`): per axis "
          f"u = u0 − {g(kp)}·δr − {g(kv)}·δv, closed-loop poles {_poles(m.A + m.B @ lp.F)}. "
          "For comparison the worked answer's poles (−0.1, −0.3, −0.12, −0.18, −0.45, −0.2) give "
-         f"F = ", "", matrix(lp.F_seed), "",
-         f"(slow: its slowest pole is a {g(1 / min(abs(p) for p in guidance.SEED_POLES), 3)} s time constant).", "",
+         f"F = ", "", matrix(lp.F_slow), "",
+         f"(slow: its slowest pole is a {g(1 / min(abs(p) for p in guidance.SLOW_POLES), 3)} s time constant).", "",
          "(b) With the estimate X̂ in the law, u = u0 + F(X̂ − X_l) = u0 + F(δX − X̃), X̃ = X − X̂, and the "
          "continuous filter of Problem 3, the guidance and estimation errors obey", "",
          "    d/dt [δX; X̃] = [[A + BF, −BF], [0, A − KC]] [δX; X̃] + [[I, 0], [I, −K]] [w; ε]", "",
-         "(`guidance_service/error_analysis.py`; the seed writes A + GC with G = −K). The system is "
+         "(`guidance_service/error_analysis.py`; the worked answer writes A + GC with G = −K). The system is "
          "block-triangular, so its poles are those of the guidance loop and of the filter (separation): "
          f"{_poles(es.A)}.", ""]
     # F and K∞ act axis by axis (isotropic weights, diagonal R_ε), so one axis shows all the numbers.
@@ -358,13 +358,13 @@ def _p5(lp: Loop, est: dict[str, Estimate], out: Path, runs: int) -> list[str]:
                                     sample_every=2.0, seed=scn.seed + 1)
     r_c = np.diag(mc.P)[:6] / np.diag(P)[:6]
     r_s = np.diag(mcs.P)[:6] / np.diag(Ps)[:6]
-    P_seed = ea.guidance_covariance(m, lp.F_seed, lp.R_c)
+    P_seed = ea.guidance_covariance(m, lp.F_slow, lp.R_c)
     labels = ("δx", "δy", "δz", "δvx", "δvy", "δvz")
     L += ["### P5b — steady-state covariance of the guidance error", "",
           "With the steady-state gain K∞ the error system of P4b is Hurwitz and its covariance is the unique "
           "solution of 𝒜P + P𝒜ᵀ + 𝒢 diag(Q_c, R_c) 𝒢ᵀ = 0 (`scipy.linalg.solve_continuous_lyapunov`). Its "
           "guidance block, m² and m²/s²:", "", "P_δX =", "", matrix(P[:6, :6]), "",
-          "The seed's answer P_δX = 0 follows from assuming Q = 0 *and* a steady-state gain, which contradict "
+          "The worked answer's answer P_δX = 0 follows from assuming Q = 0 *and* a steady-state gain, which contradict "
           "each other: with Q = 0 the gain decays to 0 (Problem 3), A − KC → A has eigenvalues at 0, and the "
           "Lyapunov equation is singular (infinitely many solutions, 0 among them), so it says nothing. With "
           "any process noise the gain exists and P_δX is the non-zero matrix above; its estimation block X̃ "
@@ -378,12 +378,12 @@ def _p5(lp: Loop, est: dict[str, Estimate], out: Path, runs: int) -> list[str]:
                  f"{g(mcs.P[j, j])} | {g(r_s[j], 3)} |")
     worst = max(np.abs(r_c - 1).max(), np.abs(r_s - 1).max())
     L += ["", f"Largest relative difference on the diagonal: {g(100 * worst, 2)} % "
-          f"({'within' if worst <= 0.10 else 'NOT within'} the 10 % of the done-when; the Monte Carlo's own "
+          f"({'within' if worst <= 0.10 else 'NOT within'} the 10 % asked for; the Monte Carlo's own "
           f"sampling error is about {g(100 * math.sqrt(2 / mc.samples), 2)} %). Largest |u| in the Monte Carlo: "
           f"{g(max(mc.max_accel, mcs.max_accel), 3)} m/s² < {g(d.accel_limit)}: the saturation never acts, so "
           "the linear analysis applies. The sampled loop that flies differs from the continuous analysis by "
           f"{g(100 * np.abs(np.diag(Ps)[:6] / np.diag(P)[:6] - 1).max(), 2)} % at most.", "",
-          f"With the seed's slow poles instead of LQR the same analysis gives σ²(δx, δy, δz) = "
+          f"With the worked answer's slow poles instead of LQR the same analysis gives σ²(δx, δy, δz) = "
           f"{vector(np.diag(P_seed)[:3], 3)} m²: a slow loop lets the noise drive the drone "
           f"{g(math.sqrt(P_seed[0, 0] / P[0, 0]), 3)}× further from the pad.", ""]
 
@@ -441,7 +441,7 @@ def _p5(lp: Loop, est: dict[str, Estimate], out: Path, runs: int) -> list[str]:
     at_land = {n: ea.predicted_miss_sigma(est[n].fit.q, est[n].fit.cov, t_land) for n in envs}
     t_pads = {n: _crossing(est[n].fit.q, est[n].fit.cov, est[n].scn.aircraft.pad_radius) for n in envs}
     L += ["",
-          "Bounded, but the useful answer is not the bound. The seed's ≈ 1000 m is the geometric bound 2|ρ|: "
+          "Bounded, but the useful answer is not the bound. The worked answer's ≈ 1000 m is the geometric bound 2|ρ|: "
           "two points on (nearly) the same circle are never further apart than its diameter, so the error "
           "cannot grow forever. What matters for landing is how fast it grows: the along-track part of "
           "G P_q Gᵀ grows about linearly at |ρ|σ_ω because an error in ω = v/ρ makes the predicted aircraft "

@@ -1,4 +1,4 @@
-"""Seed 000, Problem 5: the drone tracking the landing point of a circle from t = 0 (P5a with the true
+"""Problem 5: the drone tracking the landing point of a circle from t = 0 (P5a with the true
 circle, P5c with the estimated one). Pure and deterministic from the seed.
 
 A fixed-step simulation of the drone (roost.pointmass with its process noise, exact steps at the

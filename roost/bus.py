@@ -6,7 +6,7 @@ Keys live under ``roost/<run>/``; payloads are JSON objects with a ``t`` field (
 |----------------------|-------------------|----------------------------------------------------------------|
 | clock                | drone SITL        | tick (control tick index)                                      |
 | aircraft/ack         | aircraft          | tick: its broadcasts due at that tick have been sent           |
-| truth/aircraft       | aircraft          | position [x,y,z], velocity, psi (seed frame)                   |
+| truth/aircraft       | aircraft          | position [x,y,z], velocity, psi (mission frame)                   |
 | truth/drone          | drone SITL        | position, velocity, u (the acceleration flown), failsafe, battery |
 | guidance/estimate    | guidance service  | q {x0..rho}, cov 6×6, iterations, converged, residual_rms, samples |
 | guidance/nav         | guidance service  | x [r; v], P 6×6, position_sigma                                |

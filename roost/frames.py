@@ -1,6 +1,6 @@
-"""Frames, in one place: seed frame ↔ NED ↔ WGS-84 geodetic (docs/problem.md, "Frames and models").
+"""Frames, in one place: mission frame ↔ NED ↔ WGS-84 geodetic (docs/problem.md, "Frames and models").
 
-Seed frame: x north, y east, z up. NED: north, east, down. So x, y (and the heading ψ, from north
+Mission frame: x north, y east, z up. NED: north, east, down. So x, y (and the heading ψ, from north
 towards east) are the same in both; only z flips: z_NED = −z_seed.
 
 Geodetic: the scenario's origin is the NED origin. Points are converted exactly through ECEF and the

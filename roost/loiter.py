@@ -3,7 +3,7 @@ and the scheduled circle (below).
 
 Each model maps its parameters q (at t = 0) and times t to the channels
 
-    [x, y, z, ψ, v_x, v_y, v_z, a]      (seed frame; ψ the yaw, unwrapped; v the ground velocity)
+    [x, y, z, ψ, v_x, v_y, v_z, a]      (mission frame; ψ the yaw, unwrapped; v the ground velocity)
 
 and their derivatives by q. ``a`` is the model's own phase angle (the yaw for the circle and the
 drift, the course for the orbit): with the position it is the state of the flow, so that the state

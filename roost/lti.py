@@ -2,7 +2,7 @@
 
 The drone's point-mass model (docs/problem.md) is LTI; the simulator and the filter must discretise
 it the same, exact way: Φ = e^{AT}, Γ = ∫₀ᵀ e^{As} ds B for a zero-order-hold input, and the process
-noise covariance Q_d = ∫₀ᵀ e^{As} Q_c e^{Aᵀs} ds by Van Loan's method — not Φ = I + AT (the seed's
+noise covariance Q_d = ∫₀ᵀ e^{As} Q_c e^{Aᵀs} ds by Van Loan's method — not Φ = I + AT (the worked answer's
 Euler step), which is only first-order accurate and mis-states the noise.
 """
 

@@ -2,7 +2,7 @@
 
     ṙ = v,  v̇ = u − C_d v + w,   Y = r + ε
 
-State X = [r; v] in the seed frame. w is white acceleration noise of spectral density q² per axis
+State X = [r; v] in the mission frame. w is white acceleration noise of spectral density q² per axis
 (``accel_noise_density`` = q, m/s²/√Hz): it stands for gusts and model error. The simulator draws
 w from the very covariance the filter assumes, so a consistent filter is a testable claim (NEES).
 

@@ -18,6 +18,7 @@ from typing import Any, Callable
 import numpy as np
 import yaml
 
+from roost import jsbsim_section
 from roost.errors import InputError
 
 
@@ -54,7 +55,7 @@ class Aircraft:
     # whose ground track drifts with the mean wind; speed is the airspeed) or "jsbsim" (a JSBSim
     # airframe under our loiter autopilot holds the orbit's ground circle, section ``jsbsim``).
     model: str = "circle"
-    # With model jsbsim: its section ``aircraft.jsbsim`` (roost.jsbsim_loiter), defaults filled in.
+    # With model jsbsim: its section ``aircraft.jsbsim`` (roost.jsbsim_section), defaults filled in.
     jsbsim: Any = None
 
     @property
@@ -93,7 +94,7 @@ class History:
     t_comms_loss: float
     samples: int
     noise_std: NoiseStd
-    # Optional, not in the seed: each sample time moved by U(-jitter, +jitter) × the nominal spacing,
+    # Optional, not in the problem set: each sample time moved by U(-jitter, +jitter) × the nominal spacing,
     # for testing the estimator on uneven sampling. 0 gives the evenly spaced history.
     jitter: float = 0.0
 
@@ -107,7 +108,7 @@ class InitialCov:
 @dataclass(frozen=True)
 class Gps:
     rate_hz: float
-    noise_cov: np.ndarray  # R_ε, 3×3, m², seed frame
+    noise_cov: np.ndarray  # R_ε, 3×3, m², mission frame
     # Optional: sim-time windows [start, end) with no fix (GPS dropout).
     dropouts: tuple[tuple[float, float], ...] = ()
 
@@ -150,7 +151,7 @@ class Link:
 
 @dataclass(frozen=True)
 class Wind:
-    # Optional: the air's velocity, seed frame, m/s = mean + gust. The gust is a first-order
+    # Optional: the air's velocity, mission frame, m/s = mean + gust. The gust is a first-order
     # Gauss–Markov process per axis (stationary std ``gust_std``, correlation time ``gust_tau``), drawn
     # from the run's "wind" stream. The drone feels it through its drag, C_d (v_wind − v): the
     # acceleration C_d v_wind on the point mass, the force m C_d v_wind on the octocopter (sitl.wind).
@@ -378,7 +379,7 @@ def parse(raw: Any, source: str = "<memory>", *, record: list | None = None) -> 
                      doc="every random draw of the run derives from it (named streams, roost.rng); --seed overrides it")
 
     o = r.mapping(top["origin"], "origin", {"lat", "lon", "alt"},
-                  doc="WGS-84 point that is the seed frame's origin (and the NED origin of every MAVLink position)")
+                  doc="WGS-84 point that is the mission frame's origin (and the NED origin of every MAVLink position)")
     origin = Origin(
         lat=r.number(o["lat"], "origin.lat", _between(-89.0, 89.0), unit="deg", doc="latitude"),
         lon=r.number(o["lon"], "origin.lon", _between(-180.0, 180.0), unit="deg", doc="longitude"),
@@ -390,7 +391,7 @@ def parse(raw: Any, source: str = "<memory>", *, record: list | None = None) -> 
                   {"model", "jsbsim"},
                   doc="the truth of the loitering aircraft: only the aircraft simulator and the judge read it")
     aircraft = Aircraft(
-        x0=r.number(a["x0"], "aircraft.x0", unit="m", doc="x (north) of the aircraft at t = 0, seed frame"),
+        x0=r.number(a["x0"], "aircraft.x0", unit="m", doc="x (north) of the aircraft at t = 0, mission frame"),
         y0=r.number(a["y0"], "aircraft.y0", unit="m", doc="y (east) of the aircraft at t = 0"),
         z0=r.number(a["z0"], "aircraft.z0", unit="m", doc="height (up) of the loiter above the origin"),
         psi0=r.number(a["psi0"], "aircraft.psi0", _between(-4 * math.pi, 4 * math.pi), unit="rad",
@@ -515,9 +516,8 @@ def parse(raw: Any, source: str = "<memory>", *, record: list | None = None) -> 
     if "jsbsim" in a and aircraft.model != "jsbsim":
         r.fail("aircraft.jsbsim", f"only with aircraft.model jsbsim, got model {aircraft.model!r}")
     if aircraft.model == "jsbsim":
-        from roost import jsbsim_loiter
-        aircraft = replace(aircraft, jsbsim=jsbsim_loiter.parse(
-            r, a.get("jsbsim"), aircraft, np.zeros(3) if wind is None else wind.mean, origin.alt))
+        aircraft = replace(aircraft, jsbsim=_jsbsim(r, a.get("jsbsim"), aircraft,
+                                                    np.zeros(3) if wind is None else wind.mean))
     g = r.mapping(top.get("guidance", {}), "guidance", set(), {"estimator", "wind_compensation", "disturbance"},
                   doc="the guidance service's choices")
     guidance = Guidance(estimator=r.string(g.get("estimator", "auto"), "guidance.estimator", ESTIMATORS,
@@ -545,7 +545,7 @@ def _wind(r: _Reader, raw: Any) -> Wind:
                         doc="stationary standard deviation of the gust, per axis (0: constant wind)")
     if "gust_tau" not in w and gust_std.any():
         r.fail("wind.gust_tau", "missing (needed when wind.gust_std is non-zero)")
-    return Wind(mean=r.vector(w["mean"], "wind.mean", 3, speed_ok, unit="m/s", doc="mean wind, seed frame"),
+    return Wind(mean=r.vector(w["mean"], "wind.mean", 3, speed_ok, unit="m/s", doc="mean wind, mission frame"),
                 gust_std=gust_std,
                 gust_tau=r.number(w.get("gust_tau", 1.0), "wind.gust_tau", _positive, unit="s",
                                   doc="correlation time of the gust; needed when gust_std is non-zero"))
@@ -587,7 +587,7 @@ def _link(r: _Reader, raw: Any, source: str) -> Link:
 
 def _covariance(r: _Reader, raw: Any, key: str) -> np.ndarray:
     r.note(key, "3×3 list of lists", raw, unit="m²", allowed="symmetric, positive definite",
-           doc="R_ε, the covariance of the GPS fix's noise, seed frame")
+           doc="R_ε, the covariance of the GPS fix's noise, mission frame")
     if not isinstance(raw, (list, tuple)) or len(raw) != 3:
         r.fail(key, f"must be a 3×3 list of lists, got {_show(raw)}")
     m = np.array([r.vector(row, f"{key}[{i}]", 3) for i, row in enumerate(raw)])
@@ -596,6 +596,52 @@ def _covariance(r: _Reader, raw: Any, key: str) -> np.ndarray:
     if np.linalg.eigvalsh(m).min() <= 0:
         r.fail(key, "must be positive definite")
     return m
+
+
+def _jsbsim(r: _Reader, raw: Any, aircraft: Aircraft, wind_mean) -> jsbsim_section.JsbsimLoiter:
+    """Validate ``aircraft.jsbsim`` and the bank its loiter needs; the airframe's own limits (stall,
+    top level speed) need its flight model and are checked by sitl/jsbsim_aircraft/airframe.py."""
+    js = jsbsim_section
+    key = "aircraft.jsbsim"
+    raw = {} if raw is None else raw
+    m = r.mapping(raw, key, set(), {"aircraft", "turbulence", "max_bank", "hold"},
+                  doc="the JSBSim airframe under our loiter autopilot (aircraft.model jsbsim only)")
+    try:
+        names = js.available()
+    except js.MissingPackage as exc:
+        r.fail(key, str(exc))
+    name = m.get("aircraft", js.DEFAULT_AIRCRAFT)
+    r.note(f"{key}.aircraft", "string", name, allowed="an aircraft the jsbsim package ships",
+           doc="the JSBSim aircraft model; its lift curve sets the stall check")
+    if not isinstance(name, str) or name not in names:
+        r.fail(f"{key}.aircraft", f"unknown aircraft {name!r}; the jsbsim package ships: {', '.join(names)}")
+    spec = js.JsbsimLoiter(
+        aircraft=name,
+        turbulence=r.string(m.get("turbulence", "none"), f"{key}.turbulence", tuple(js.TURBULENCE),
+                            doc="MIL-F-8785C turbulence severity"),
+        max_bank=r.number(m.get("max_bank", 30.0), f"{key}.max_bank",
+                          rule(f"in (0, {js.MAX_BANK_LIMIT:g}]", lambda v: 0 < v <= js.MAX_BANK_LIMIT), unit="deg",
+                          doc="the autopilot's bank limit; the loiter's steady bank must fit within a share of it"),
+        hold=r.string(m.get("hold", "airspeed"), f"{key}.hold", js.HOLDS,
+                      doc="what the autopilot holds along the circle: airspeed (aircraft.speed is the airspeed; "
+                          "the ground speed varies in wind) or schedule (aircraft.speed is the ground speed; "
+                          "it flies where the circle model of the same keys puts it at t, the airspeed varies)"),
+    )
+    v = aircraft.speed
+    w = math.hypot(float(wind_mean[0]), float(wind_mean[1]))
+    if spec.hold == "schedule":
+        bank = math.degrees(float(js.schedule_needs(v, wind_mean, aircraft.radius)[3].max()))
+        needs = f"a {bank:.1f}° bank on schedule (V_g² / (g |ρ| cos κ) with V_g = {v:g} m/s, |w| = {w:g} m/s)"
+    else:
+        if not v > w:
+            r.fail("aircraft.speed", f"airspeed must exceed the mean wind speed ({w:g} m/s) with model jsbsim, got {v:g}")
+        bank = math.degrees(js.steady_bank(v, w, aircraft.radius))
+        needs = (f"a {bank:.1f}° bank downwind ((v + |w|)² / (g |ρ|) with v = {v:g} m/s, "
+                 f"|w| = {w:g} m/s)")
+    if bank > js.BANK_SHARE * spec.max_bank:
+        r.fail("aircraft.radius", f"the loiter needs {needs}, more than {js.BANK_SHARE:g} × aircraft.jsbsim.max_bank "
+                                  f"({spec.max_bank:g}°), got {aircraft.radius:g}")
+    return spec
 
 
 def _windows(r: _Reader, raw: Any, key: str) -> tuple[tuple[float, float], ...]:

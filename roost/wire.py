@@ -43,7 +43,7 @@ def time_ms(t: float) -> int:
 
 
 def position_fields(frame: LocalFrame, xyz_seed) -> tuple[int, int, int]:
-    """Seed-frame position → (lat 1e-7°, lon 1e-7°, alt mm)."""
+    """Mission-frame position → (lat 1e-7°, lon 1e-7°, alt mm)."""
     lat, lon, alt = frame.seed_to_geodetic(xyz_seed)
     return int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0))
 
@@ -64,7 +64,7 @@ def heading_from_cdeg(cdeg: int) -> float:
 
 
 def accel_ned_float32(u_seed) -> np.ndarray:
-    """The seed-frame command as the three float32 NED fields afx, afy, afz (afz = −u_z)."""
+    """The mission-frame command as the three float32 NED fields afx, afy, afz (afz = −u_z)."""
     return seed_to_ned(np.asarray(u_seed, float)).astype(np.float32)
 
 
@@ -88,7 +88,7 @@ def quantize_aircraft_sample(frame: LocalFrame, t: float, y) -> tuple[float, np.
 
 
 def velocity_cms(vel_seed) -> tuple[int, int, int]:
-    """Seed-frame velocity, m/s → GLOBAL_POSITION_INT's NED vx, vy, vz (cm/s, int16, saturated)."""
+    """Mission-frame velocity, m/s → GLOBAL_POSITION_INT's NED vx, vy, vz (cm/s, int16, saturated)."""
     return tuple(int(round(max(-32767.0, min(32767.0, c * 100.0)))) for c in seed_to_ned(vel_seed))
 
 
@@ -98,7 +98,7 @@ def quantize_velocity(vel_seed) -> np.ndarray:
 
 def quantize_accel(u_seed) -> np.ndarray:
     """The command as the guidance service's setpoint carries it: each component a float32. The NED
-    flip on the way (afz = −u_z) is exact, so rounding the seed-frame components is the same bit for
+    flip on the way (afz = −u_z) is exact, so rounding the mission-frame components is the same bit for
     bit (tests/test_sitl_wire.py decodes the wire's), at a sixth of the cost: it runs every tick."""
     return np.asarray(u_seed, float).astype(np.float32).astype(float)
 
@@ -274,7 +274,7 @@ def sys_status(percent: float):
 
 
 def decode_setpoint(msg, target: tuple[int, int] = (DRONE_SYSID, DRONE_COMPID)) -> tuple[float, np.ndarray]:
-    """(sim time of the tick it answers, u in the seed frame) of a guidance setpoint, or Reject."""
+    """(sim time of the tick it answers, u in the mission frame) of a guidance setpoint, or Reject."""
     expect_sender(msg, GUIDANCE_SYSID, GUIDANCE_COMPID)
     if (msg.target_system, msg.target_component) != target:
         raise Reject("wrong_target", f"{msg.target_system}/{msg.target_component}")
@@ -299,7 +299,7 @@ def decode_aircraft_sample(frame: LocalFrame, msg) -> tuple[float, np.ndarray]:
 
 
 def decode_gps(frame: LocalFrame, msg) -> tuple[float, np.ndarray]:
-    """(fix time, position in the seed frame) of the drone's GPS_RAW_INT, or Reject."""
+    """(fix time, position in the mission frame) of the drone's GPS_RAW_INT, or Reject."""
     expect_sender(msg, DRONE_SYSID, DRONE_COMPID)
     if msg.fix_type < mavlink.GPS_FIX_TYPE_3D_FIX:
         raise Reject("no_fix")

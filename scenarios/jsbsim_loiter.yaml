@@ -4,7 +4,7 @@ name: jsbsim_loiter
 seed: 1                        # every random draw of the run derives from it
 origin: {lat: 42.2936, lon: -83.7166, alt: 250.0}
 aircraft:                       # truth: only the aircraft simulator and the judge read it
-  x0: 500.0                     # m, seed frame (x north, y east, z up): the start on the circle
+  x0: 500.0                     # m, mission frame (x north, y east, z up): the start on the circle
   y0: 0.0
   z0: 100.0                     # the altitude the autopilot holds
   psi0: 1.5707963               # rad, the ground course at the start, from north towards east

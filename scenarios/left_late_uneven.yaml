@@ -1,11 +1,11 @@
-# Estimator test case (not in the seed): a LEFT-turning loiter (radius -400 m) whose history starts
+# Estimator test case (not in the problem set): a LEFT-turning loiter (radius -400 m) whose history starts
 # late (t = 400..530 s, so q at t = 0 is a 465 s extrapolation), with headings that wrap through ±π
 # (the aircraft turns 7.2 rad over the history) and unevenly spaced samples (jitter 0.4 of the spacing).
 name: left_late_uneven
 seed: 11                       # every random draw of the run derives from it
 origin: {lat: 42.2936, lon: -83.7166, alt: 250.0}
 aircraft:                       # truth: only the aircraft simulator and the judge read it
-  x0: -120.0                    # m, seed frame (x north, y east, z up)
+  x0: -120.0                    # m, mission frame (x north, y east, z up)
   y0: 340.0
   z0: 100.0
   psi0: 3.0                     # rad, from north towards east

@@ -1,11 +1,11 @@
 # Scenario 1 flown by the octocopter (docs/octocopter.md) instead of the point mass.
-# Seed 000, Problem 2, scenario 1: σ = (2.7, 2.7, 1.2, 0.02), N = 50.
+# Problem 2, scenario 1: σ = (2.7, 2.7, 1.2, 0.02), N = 50.
 # The true circle below is this project's choice (docs/problem.md, Problem 2).
 name: octocopter1
 seed: 1                        # every random draw of the run derives from it
 origin: {lat: 42.2936, lon: -83.7166, alt: 250.0}
 aircraft:                       # truth: only the aircraft simulator and the judge read it
-  x0: 500.0                     # m, seed frame (x north, y east, z up)
+  x0: 500.0                     # m, mission frame (x north, y east, z up)
   y0: 0.0
   z0: 100.0
   psi0: 1.5707963               # rad, from north towards east

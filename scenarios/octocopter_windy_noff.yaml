@@ -1,12 +1,12 @@
 # Scenario 1 flown by the octocopter in wind (mean plus Gauss-Markov gusts, sitl/wind.py),
 # WITHOUT feed-forward (the comparison).
-# Seed 000, Problem 2, scenario 1: σ = (2.7, 2.7, 1.2, 0.02), N = 50.
+# Problem 2, scenario 1: σ = (2.7, 2.7, 1.2, 0.02), N = 50.
 # The true circle below is this project's choice (docs/problem.md, Problem 2).
 name: octocopter_windy_noff
 seed: 1                        # every random draw of the run derives from it
 origin: {lat: 42.2936, lon: -83.7166, alt: 250.0}
 aircraft:                       # truth: only the aircraft simulator and the judge read it
-  x0: 500.0                     # m, seed frame (x north, y east, z up)
+  x0: 500.0                     # m, mission frame (x north, y east, z up)
   y0: 0.0
   z0: 100.0
   psi0: 1.5707963               # rad, from north towards east
@@ -31,7 +31,7 @@ drone:
   octocopter:
     wrench_feedforward: false   # subtract the observer's force estimate from the thrust vector
   gps: {rate_hz: 10.0, noise_cov: [[1, 0, 0], [0, 1, 0], [0, 0, 0.8]]}   # R_ε, m²
-wind:                           # the air's velocity, seed frame: mean + gust (docs/scenario.md, docs/octocopter.md)
+wind:                           # the air's velocity, mission frame: mean + gust (docs/scenario.md, docs/octocopter.md)
   mean: [8.0, -6.0, 0.0]        # m/s: 10 m/s blowing towards 323° (from the south-east)
   gust_std: [2.0, 2.0, 0.5]     # m/s per axis, stationary std of the gust
   gust_tau: 3.0                 # s, correlation time

@@ -4,7 +4,7 @@ name: wind_orbit
 seed: 1                        # every random draw of the run derives from it
 origin: {lat: 42.2936, lon: -83.7166, alt: 250.0}
 aircraft:                       # truth: only the aircraft simulator and the judge read it
-  x0: 500.0                     # m, seed frame (x north, y east, z up)
+  x0: 500.0                     # m, mission frame (x north, y east, z up)
   y0: 0.0
   z0: 100.0
   psi0: 1.5707963               # rad, from north towards east
@@ -28,7 +28,7 @@ drone:
   accel_limit: 8.0              # m/s², bound on |u|
   accel_noise_density: 0.05     # m/s²/√Hz per axis
   gps: {rate_hz: 10.0, noise_cov: [[1, 0, 0], [0, 1, 0], [0, 0, 0.8]]}   # R_ε, m²
-wind:                           # the air mass of the whole scenario, seed frame, m/s
+wind:                           # the air mass of the whole scenario, mission frame, m/s
   mean: [-4.242641, 4.242641, 0.0]  # 6 m/s blowing towards the south-east (from the north-west)
   gust_std: [1.0, 1.0, 0.3]     # m/s per axis: Gauss-Markov gusts on the drone
   gust_tau: 3.0                 # s

@@ -3,7 +3,7 @@
 The aircraft's flight does not depend on the drone, so a model is a path in time. The aircraft
 simulator samples it for its broadcasts and truth topic, the judge for the pad. A model provides
 
-    state_at(t)        -> position, ground velocity, acceleration at one time, each (3,), seed frame
+    state_at(t)        -> position, ground velocity, acceleration at one time, each (3,), mission frame
     kinematics(t)      -> the same at many times, each (N, 3)
     attitude(t)        -> (N, 3) roll, pitch, yaw in rad (yaw unwrapped: continuous in t)
     pad_at(t, offset)  -> position and velocity (3,) of the point ``offset`` m along the body's up

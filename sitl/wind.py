@@ -1,6 +1,6 @@
 """The wind the true drone flies in (scenario section ``wind``, docs/scenario.md): pure, seeded, no I/O.
 
-The air's velocity (seed frame, m/s) is a constant mean plus a gust, per axis a first-order
+The air's velocity (mission frame, m/s) is a constant mean plus a gust, per axis a first-order
 Gauss–Markov process of stationary standard deviation σ and correlation time τ,
 
     ġ = −g/τ + √(2/τ) σ η,   E[g(t) g(t+s)] = σ² e^{−|s|/τ},

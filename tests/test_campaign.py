@@ -18,9 +18,10 @@ from pathlib import Path
 import pytest
 
 from harness import campaign, montecarlo
-from roost import engine, jsonlog, proportion, scenario, sweep, udp
+from roost import jsonlog, scenario, udp
+from harness import engine, proportion, sweep
 from roost.errors import InputError
-from roost.progress import Progress
+from harness.progress import Progress
 from tests.conftest import roost_cmd
 from tests.dask_support import LoopbackCluster
 from tests.sitl_support import SITL_SCENARIOS

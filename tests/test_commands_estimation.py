@@ -9,7 +9,8 @@ import pytest
 
 from guidance_service import estimation
 from harness import cli, montecarlo
-from roost import circle, historyio, scenario
+from roost import circle, scenario
+from harness import historyio
 from sitl import history
 from tests.conftest import SCENARIOS, roost_cmd
 

@@ -55,7 +55,7 @@ def _xhat(height, velocity):
     return np.r_[0.0, 0.0, height, velocity]
 
 
-def test_without_the_covariance_the_descent_is_todays():
+def test_without_the_covariance_the_descent_is_the_plain_one():
     lander = _descending(0.8, None)
     u = lander.command(0.2, _xhat(0.7, [0.4, 0.0, -0.9]))
     x_ref = np.r_[0.0, 0.0, 0.8 - 0.5 * 0.2, 0.0, 0.0, -0.5]
@@ -105,7 +105,8 @@ def test_in_strong_gusts_the_final_metre_rule_slows_the_contacts(monkeypatch):
 
     from guidance_service.core import GuidanceConfig
     from harness import closedloop
-    from roost import scenario, sweep
+    from roost import scenario
+    from harness import sweep
     from tests.conftest import SCENARIOS
 
     raw = yaml.safe_load((SCENARIOS.parent / "tests" / "scenarios" / "sitl_short.yaml").read_text())

@@ -1,6 +1,6 @@
 """The drone filter's Gauss–Markov disturbance state (guidance.disturbance): its discretisation against
 the continuous model and the simulator's own gust step, its consistency by seeded Monte Carlo on the
-true gust model (sitl.wind), the scenario key, bit-for-bit today's flight without it, and what it does
+true gust model (sitl.wind), the scenario key, bit-for-bit the plain flight without it, and what it does
 to the drone's navigation and tracking in gusts, in closed loop."""
 
 import dataclasses
@@ -15,7 +15,8 @@ from scipy.stats import chi2
 from guidance_service import journal, kalman
 from guidance_service.core import GuidanceConfig, GuidanceCore
 from harness import closedloop
-from roost import rng, scenario, sweep
+from roost import rng, scenario
+from harness import sweep
 from roost.pointmass import DisturbedPointMass, PointMass
 from sitl import wind
 from tests.conftest import SCENARIOS
@@ -103,7 +104,7 @@ def test_the_disturbance_filter_is_consistent_on_the_true_gust_model():
 
 
 def test_the_six_state_filter_is_overconfident_in_the_same_gusts():
-    """The same truth, today's filter: its [r; v] NEES far above its bound (the test has power)."""
+    """The same truth, the 6-state filter: its [r; v] NEES far above its bound (the test has power)."""
     runs = 20
     nees, _ = _gust_monte_carlo(PointMass(DRAG, Q), runs, 40.0, seed=3000)
     _, hi = chi2.ppf([0.025, 0.975], 6 * runs) / runs
@@ -138,7 +139,7 @@ def test_the_key_round_trips_and_reaches_the_filter():
     assert set(core.nav_message(0.0)) >= {"disturbance", "disturbance_cov"} and len(core.nav_message(0.0)["x"]) == 6
 
 
-def test_all_zero_accel_std_is_todays_flight_bit_for_bit():
+def test_all_zero_accel_std_is_the_plain_flight_bit_for_bit():
     raw = yaml.safe_load(SHORT.read_text())
     raw["wind"] = {"mean": [0.0, 0.0, 0.0], "gust_std": [2.1, 2.1, 1.5], "gust_tau": 10.0}
     plain = scenario.parse(raw, "s.yaml")

@@ -39,7 +39,7 @@ def test_error_system_is_triangular_with_separated_poles_and_filter_block_p_inf(
     assert np.abs(residual).max() < 1e-12
     # The X̃ block of the Lyapunov solution is the Riccati solution P∞: the same filter, two routes.
     np.testing.assert_allclose(P[6:, 6:], P_inf, rtol=1e-8, atol=1e-12)
-    # Process noise present: P_δX is not zero (the seed's answer), and larger than the filter's own P∞.
+    # Process noise present: P_δX is not zero (the worked answer's answer), and larger than the filter's own P∞.
     P_dx = ea.guidance_covariance(model, F, R_c)
     assert np.all(np.diag(P_dx) > np.diag(P_inf))
 
@@ -56,7 +56,7 @@ def test_zero_process_noise_has_no_steady_state_covariance(loop):
 
 def test_p5b_lyapunov_matches_monte_carlo_of_the_continuous_loop(loop):
     """Fine-step (5 ms) simulation of truth + continuous filter with K∞ + law, tracking scenario 1's
-    landing point; 2000 paths pooled every 2 s after 20 s. Done-when: within 10 % on the diagonal."""
+    landing point; 2000 paths pooled every 2 s after 20 s. Required: within 10 % on the diagonal."""
     scn, model, F, R_c = loop
     P = ea.steady_error_system(model, F, R_c).covariance()
     _, K = kalman.steady_state(model, R_c)

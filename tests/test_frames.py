@@ -1,4 +1,4 @@
-"""Seed frame ↔ NED ↔ geodetic: the round trip loses under 1 cm within 10 km (docs/problem.md)."""
+"""Mission frame ↔ NED ↔ geodetic: the round trip loses under 1 cm within 10 km (docs/problem.md)."""
 
 import numpy as np
 

@@ -17,12 +17,12 @@ def test_lqr_and_seed_pole_gains_make_a_plus_bf_hurwitz():
     assert np.linalg.eigvals(model.A + model.B @ F).real.max() < -0.5
     Fp = guidance.pole_gain(model)
     poles = np.sort(np.linalg.eigvals(model.A + model.B @ Fp).real)
-    np.testing.assert_allclose(poles, np.sort(guidance.SEED_POLES), atol=1e-8)
+    np.testing.assert_allclose(poles, np.sort(guidance.SLOW_POLES), atol=1e-8)
     # one pair per axis, in the order given: the gain is then unique, whatever placer would have chosen
     for i in range(3):
         block = (model.A + model.B @ Fp)[np.ix_([i, 3 + i], [i, 3 + i])]
         np.testing.assert_allclose(np.sort(np.linalg.eigvals(block).real),
-                                   np.sort(guidance.SEED_POLES[2 * i:2 * i + 2]), atol=1e-12)
+                                   np.sort(guidance.SLOW_POLES[2 * i:2 * i + 2]), atol=1e-12)
     coupling = Fp.copy()
     coupling[:, :3] -= np.diag(np.diag(Fp[:, :3]))
     coupling[:, 3:] -= np.diag(np.diag(Fp[:, 3:]))
@@ -38,7 +38,7 @@ def test_lqr_cost_equals_simulated_cost():
     np.testing.assert_allclose(np.sort_complex(E), np.sort_complex(np.linalg.eigvals(Acl)))
     x0 = np.array([3.0, -1.0, 2.0, 0.5, 0.0, -1.0])
     np.testing.assert_allclose(_cost(Acl, -K, Q, R, x0, 60.0), x0 @ S @ x0, rtol=1e-4)
-    # Any other stabilising gain costs more: the seed's slow poles do.
+    # Any other stabilising gain costs more: the worked answer's slow poles do.
     Fp = guidance.pole_gain(model)
     assert _cost(model.A + model.B @ Fp, Fp, Q, R, x0, 200.0) > 1.1 * x0 @ S @ x0
 
@@ -62,11 +62,11 @@ def _landing_point(scn, t):
     return np.concatenate([pos, vel], axis=1), acc
 
 
-@pytest.mark.parametrize("gain", ["none", "lqr", "seed_poles"])
+@pytest.mark.parametrize("gain", ["none", "lqr", "slow_poles"])
 def test_feedforward_keeps_a_noise_free_drone_on_the_landing_point(scenario1, gain):
     d = scenario1.drone
     model = PointMass(d.drag, 0.0)
-    F = {"none": np.zeros((3, 6)), "lqr": guidance.lqr_gain(model), "seed_poles": guidance.pole_gain(model)}[gain]
+    F = {"none": np.zeros((3, 6)), "lqr": guidance.lqr_gain(model), "slow_poles": guidance.pole_gain(model)}[gain]
 
     offset = np.array([0.0, 0.0, scenario1.aircraft.pad_offset])
 

@@ -12,7 +12,9 @@ import yaml
 
 jsbsim = pytest.importorskip("jsbsim")
 
-from roost import jsbsim_loiter, scenario  # noqa: E402
+from harness import scenarios  # noqa: E402
+from roost import jsbsim_section, scenario  # noqa: E402
+from sitl.jsbsim_aircraft import airframe  # noqa: E402
 from sitl.jsbsim_aircraft import path as jpath  # noqa: E402
 from sitl.jsbsim_aircraft.fdm import Airframe  # noqa: E402
 from tests.conftest import SCENARIOS, roost_cmd  # noqa: E402
@@ -182,7 +184,7 @@ def test_pad_rides_on_the_body_up_axis_of_jsbsim():
     assert np.allclose(pad - row[0:3], 4.0 * up, atol=1e-3)
     assert abs(state.roll) > math.radians(10)
     omega_ned = tl2b.T @ np.array([state.p, state.q, state.r])
-    v_ned = np.cross(omega_ned, 4.0 * up_ned)            # in NED: the seed frame (z up) is left-handed
+    v_ned = np.cross(omega_ned, 4.0 * up_ned)            # in NED: the mission frame (z up) is left-handed
     assert np.allclose(vel, [v_ned[0], v_ned[1], -v_ned[2]], atol=1e-3)
     assert np.linalg.norm(vel) > 0.1
 
@@ -191,7 +193,7 @@ def test_pad_rides_on_the_body_up_axis_of_jsbsim():
 
 def _error(raw) -> str:
     with pytest.raises(scenario.ScenarioError) as exc:
-        scenario.parse(raw, "x.yaml")
+        scenarios.parse(raw, "x.yaml")
     text = str(exc.value)
     assert text.startswith("x.yaml: ") and "\n" not in text
     return text
@@ -213,10 +215,26 @@ def test_airspeed_below_stall(name, speed):
     assert f"aircraft.speed: airspeed under 1.2 × the stall speed of {name}" in _error(raw)
 
 
+def test_loading_a_scenario_runs_no_flight_model(monkeypatch):
+    """The loader names the airframe and checks its bank; only the commands' loader asks the model."""
+    def no_model(name):
+        raise AssertionError(f"a flight model of {name} was run")
+    monkeypatch.setattr(airframe, "new_fdm", no_model)
+    for name in ("jsbsim_loiter", "jsbsim_windy", "jsbsim_windy_scheduled"):
+        assert scenario.load(SCENARIOS / f"{name}.yaml").aircraft.jsbsim is not None
+    raw = _raw()
+    raw["aircraft"]["jsbsim"]["aircraft"] = "c172p"
+    raw["aircraft"]["speed"] = 24.0
+    scenario.parse(raw, "x.yaml")                    # a stalling airframe passes the file's schema...
+    airframe.stall_speed.cache_clear()
+    with pytest.raises(scenario.ScenarioError, match="a flight model of c172p was run"):
+        scenarios.parse(raw, "x.yaml")               # ...and the commands' loader measures it
+
+
 def test_stall_speeds_from_the_models():
     # Light aircraft at 350 m: the J-3 Cub stalls near 16 m/s (31 kt), the Cessna 172 near 24 m/s (47 kt).
-    assert jsbsim_loiter.stall_speed("J3Cub", 350.0, 250.0) == pytest.approx(16.1, abs=0.5)
-    assert jsbsim_loiter.stall_speed("c172p", 350.0, 250.0) == pytest.approx(24.4, abs=0.8)
+    assert airframe.stall_speed("J3Cub", 350.0, 250.0) == pytest.approx(16.1, abs=0.5)
+    assert airframe.stall_speed("c172p", 350.0, 250.0) == pytest.approx(24.4, abs=0.8)
 
 
 def test_radius_needing_too_much_bank():
@@ -245,11 +263,11 @@ def test_section_needs_model_jsbsim():
 
 def test_package_missing(monkeypatch):
     monkeypatch.setitem(__import__("sys").modules, "jsbsim", None)    # import jsbsim → ImportError
-    jsbsim_loiter.available.cache_clear()
+    jsbsim_section.available.cache_clear()
     try:
         text = _error(_raw())
     finally:
-        jsbsim_loiter.available.cache_clear()
+        jsbsim_section.available.cache_clear()
     assert "aircraft.jsbsim: needs the jsbsim package (pip install jsbsim)" in text
 
 
@@ -343,8 +361,8 @@ def test_default_hold_is_the_airspeed_hold_bit_for_bit():
 
 def test_level_speed_is_measured_by_trimming():
     # The JSBSim J-3 Cub trims level up to 46.3 m/s at full throttle, 100 m above 250 m terrain.
-    assert jsbsim_loiter.max_level_speed("J3Cub", 350.0, 250.0) == pytest.approx(46.3, abs=0.5)
-    assert jsbsim_loiter.level_trim("J3Cub", 350.0, 250.0, 50.0) is None
+    assert airframe.max_level_speed("J3Cub", 350.0, 250.0) == pytest.approx(46.3, abs=0.5)
+    assert airframe.level_trim("J3Cub", 350.0, 250.0, 50.0) is None
 
 
 @pytest.mark.parametrize("edit,message", [

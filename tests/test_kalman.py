@@ -59,7 +59,7 @@ def test_sampled_filter_is_consistent_with_process_noise():
 
 
 def test_nees_test_rejects_a_filter_that_ignores_process_noise():
-    """The same test has power: a filter that assumes Q = 0 (the seed's) is overconfident."""
+    """The same test has power: a filter that assumes Q = 0 (the worked answer's) is overconfident."""
     runs, steps = 40, 300
     nees, _ = _monte_carlo(PointMass(0.1, 0.05), runs, steps, seed=2000, filter_model=PointMass(0.1, 0.0))
     _, hi = chi2.ppf([0.025, 0.975], 6 * runs) / runs
@@ -86,7 +86,7 @@ def test_zero_process_noise_covariance_and_gain_decay_at_the_closed_form_rates()
         K = P[j] @ model.C.T @ np.linalg.inv(Rc)
         np.testing.assert_allclose(np.diag(K[:3]) * tj, 4.0, rtol=0.02)
         np.testing.assert_allclose(np.diag(K[3:]) * tj ** 2, 6.0, rtol=0.02)
-    # With drag (the seed's C_d = 0.1) it still decays: position like R_c/t once the velocity is pinned.
+    # With drag (the problem's C_d = 0.1) it still decays: position like R_c/t once the velocity is pinned.
     Pd = kalman.riccati(PointMass(0.1, 0.0), Rc, np.diag(np.concatenate([PR0, PV0])), t)
     np.testing.assert_allclose(np.diag(Pd[-1])[:3] * t[-1] / rc, 1.0, rtol=0.1)
     assert np.all(np.diff([np.trace(p) for p in Pd]) < 0)

@@ -56,3 +56,65 @@ def test_the_checker_sees_an_upward_import(tmp_path):
     bad = tmp_path / "bad.py"
     bad.write_text("import math\n\ndef f():\n    from sitl.world import DroneWorld\n    import harness.cli\n")
     assert [name for _, name in _imported(bad)] == ["math", "sitl", "harness"]
+
+
+# --- each room holds what its name says ----------------------------------------------------------
+
+def _module_name(path):
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _graph():
+    """Module → the project's modules it imports (``from pkg import mod`` counts as ``pkg.mod``)."""
+    modules = {_module_name(p): p for pkg in (BASE, *MIDDLE, TOP) for p in _modules(pkg)}
+    graph = {}
+    for name, path in modules.items():
+        deps = set()
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            if isinstance(node, ast.Import):
+                deps |= {a.name for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                deps |= {f"{node.module}.{a.name}" for a in node.names} | {node.module}
+        graph[name] = {d for d in deps if d in modules and d != name}
+    return graph
+
+
+def test_the_house_has_no_import_circle():
+    graph, state, circles = _graph(), {}, []
+
+    def visit(node, stack):
+        state[node] = "open"
+        for dep in sorted(graph[node]):
+            if state.get(dep) == "open":
+                circles.append(" -> ".join(stack[stack.index(dep):] + [dep]))
+            elif dep not in state:
+                visit(dep, stack + [dep])
+        state[node] = "done"
+
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, [node])
+    assert circles == []
+
+
+def test_the_shared_base_holds_only_what_two_rooms_share():
+    """A module of roost/ is used, directly or through other roost/ modules, by at least two of
+    sitl/, guidance_service/, gcs/ and harness/; what one room alone uses lives in that room."""
+    graph = _graph()
+    users = {m: set() for m in graph if m.split(".")[0] == BASE and m != BASE}
+    for m, deps in graph.items():
+        room = m.split(".")[0]
+        if room != BASE:
+            for d in deps & users.keys():
+                users[d].add(room)
+    changed = True
+    while changed:       # what a shared module needs is shared by its users
+        changed = False
+        for m in users:
+            for d in graph[m] & users.keys():
+                if not users[m] <= users[d]:
+                    users[d] |= users[m]
+                    changed = True
+    lonely = {m: sorted(r) for m, r in users.items() if len(r) < 2}
+    assert lonely == {}, f"roost/ modules that fewer than two rooms use: {lonely}"

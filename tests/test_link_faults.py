@@ -2,7 +2,7 @@
 
 In-process (harness.faultloop: the processes' protocol on a virtual wall clock through the relay's
 FaultQueue) for a few seeds, and one real `roost up --link-faults` run through the UDP relays. The
-20-seed figure of the done-when is printed by bench/bench_link_faults.py."""
+20-seed figure is printed by studies/link_faults.py."""
 
 from __future__ import annotations
 

@@ -60,7 +60,7 @@ def test_euler_product_converges_to_exact_at_first_order():
             pk = step @ pk
         errors.append([np.abs(phi - d.phi).max(), np.abs(gamma - d.gamma).max(), np.abs(qd - d.qd).max()])
     errors = np.array(errors)
-    # Ten times finer steps, ten times smaller error: the seed's Φ = I + AT is first order.
+    # Ten times finer steps, ten times smaller error: the worked answer's Φ = I + AT is first order.
     np.testing.assert_allclose(errors[0] / errors[1], 10.0, rtol=0.05)
     assert errors[1].max() < 1e-3
 

@@ -12,7 +12,7 @@ S45 = math.sin(math.radians(45))
 
 
 def _source_001(T, Q, l):
-    """Source 001, Q1: the torques written out rotor by rotor (T, Q indexed 1..8 as T[0..7])."""
+    """The octocopter problem, Q1: the torques written out rotor by rotor (T, Q indexed 1..8 as T[0..7])."""
     T1, T2, T3, T4, T5, T6, T7, T8 = T
     Q1, Q2, Q3, Q4, Q5, Q6, Q7, Q8 = Q
     tx = l * (-S45 * T2 - T3 - S45 * T4 + S45 * T6 + T7 + S45 * T8)

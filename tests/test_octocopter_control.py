@@ -60,7 +60,7 @@ def _pointmass_velocity(u, cd, t):
 
 
 def test_vehicle_follows_the_point_mass_model_in_the_seed_frame():
-    # The guidance plans with v̇ = u − C_d v in the seed frame (z up); the octocopter must realise it,
+    # The guidance plans with v̇ = u − C_d v in the mission frame (z up); the octocopter must realise it,
     # up to the setpoint filter's and attitude loop's lag (≈ 0.1 s of u).
     cd, u = 0.1, np.array([1.0, -0.5, 0.8])
     v = Octocopter(DEFAULTS, drag=cd)

@@ -35,7 +35,7 @@ def _scn(raw, **wind_section):
 
 def _short(scn):
     # 40 s of history at scenario 1's noise predicts a 5 m miss; quieter broadcasts (as in
-    # bench/octocopter_mission.py) bring it to the pad's scale, so the test is about the vehicle.
+    # studies/octocopter_mission.py) bring it to the pad's scale, so the test is about the vehicle.
     quiet = scenario.NoiseStd(x=1.0, y=1.0, z=0.5, psi=0.01)
     return dataclasses.replace(
         scn, history=dataclasses.replace(scn.history, t_comms_loss=40.0, noise_std=quiet),

@@ -10,7 +10,8 @@ import pytest
 
 from guidance_service import estimation, loiter_fit
 from harness import closedloop, montecarlo
-from roost import historyio, scenario
+from roost import scenario
+from harness import historyio
 from sitl import aircraft_path, history
 from tests.conftest import SCENARIOS
 
@@ -41,7 +42,7 @@ def test_scenario_errors_name_the_key(edit, message):
         scenario.parse(raw, "w.yaml")
 
 
-def test_calm_air_and_the_circle_model_are_todays_aircraft():
+def test_calm_air_and_the_circle_model_fly_the_plain_circle():
     scn = scenario.load(SCENARIOS / "scenario1.yaml")
     assert scn.aircraft.model == "circle" and scn.guidance.estimator == "auto"
     path = aircraft_path.from_scenario(scn)
@@ -79,7 +80,7 @@ def test_auto_picks_the_aircrafts_model_in_wind_and_the_circle_in_calm_air(model
     assert picks.count("circle") == 40     # a wind model only on very strong evidence
 
 
-def test_circle_through_loiter_fit_is_todays_estimator():
+def test_circle_through_loiter_fit_is_the_circle_estimator():
     scn = scenario.load(SCENARIOS / "scenario2.yaml")
     t, Y = history.measurements(scn, seed=5)
     a = estimation.fit(t, Y, scn.history.noise_std.vector)

@@ -2,7 +2,7 @@
 
 It holds a ground-fixed circle (centre c, radius R, direction λ = +1 clockwise seen from above,
 −1 anticlockwise), an altitude and an airspeed, in whatever wind blows, from the state a real
-autopilot has (position, ground velocity, airspeed, attitude, body rates). Seed frame: x north,
+autopilot has (position, ground velocity, airspeed, attitude, body rates). Mission frame: x north,
 y east, z up; angles as roll φ, pitch θ, yaw ψ (from north towards east).
 
 Lateral guidance, a vector field to the circle (the course the aircraft should fly at each point):

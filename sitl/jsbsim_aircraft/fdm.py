@@ -1,4 +1,4 @@
-"""One JSBSim airframe flying in the scenario's air, seen in the seed frame (x north, y east, z up).
+"""One JSBSim airframe flying in the scenario's air, seen in the mission frame (x north, y east, z up).
 
 JSBSim integrates on the WGS-84 Earth; positions and ground velocities are read in ECEF and turned
 into the scenario's local tangent frame exactly (roost.frames), attitude is JSBSim's Euler angles
@@ -17,7 +17,8 @@ import numpy as np
 
 from roost.errors import InputError
 from roost.frames import local_frame
-from roost.jsbsim_loiter import FT, JsbsimLoiter, new_fdm
+from roost.jsbsim_section import FT, JsbsimLoiter
+from sitl.jsbsim_aircraft.airframe import new_fdm
 from sitl.jsbsim_aircraft.autopilot import G, Controls, State, Trim
 
 TURB_DRYDEN = 3          # atmosphere/turb-type: MIL-F-8785C / MIL-HDBK-1797 Dryden
@@ -55,7 +56,7 @@ class Airframe:
     # --- start -------------------------------------------------------------------------------------
 
     def start(self, position, course: float, airspeed: float, bank: float) -> Trim:
-        """Put the aircraft at ``position`` (seed frame) on ground course ``course`` at ``airspeed`` in the
+        """Put the aircraft at ``position`` (mission frame) on ground course ``course`` at ``airspeed`` in the
         mean wind, banked ``bank`` (rad, a steady turn), and trim it there; returns the trim."""
         fdm = self.fdm
         wn, we, wu = self.wind
@@ -117,7 +118,7 @@ class Airframe:
 
     def read(self) -> tuple[State, np.ndarray]:
         """The autopilot's state and the record row (position, ground velocity, roll/pitch/yaw and their
-        rates of change, seed frame)."""
+        rates of change, mission frame)."""
         v = [n.get_double_value() for n in self._read]
         ned = self._rot @ (np.array(v[0:3]) * FT - self._origin)
         vned = self._rot @ (np.array(v[3:6]) * FT)
@@ -135,7 +136,7 @@ class Airframe:
         self.fdm.run()
 
     def total_wind(self) -> np.ndarray:
-        """Mean plus turbulence at the aircraft now, seed frame, m/s."""
+        """Mean plus turbulence at the aircraft now, mission frame, m/s."""
         f = self.fdm
         return np.array([f["atmosphere/total-wind-north-fps"], f["atmosphere/total-wind-east-fps"],
                          -f["atmosphere/total-wind-down-fps"]]) * FT

@@ -20,7 +20,8 @@ from collections import OrderedDict
 
 import numpy as np
 
-from roost import circle, jit, jsbsim_loiter, orbit, rng
+from roost import circle, jit, orbit, rng
+from sitl.jsbsim_aircraft import airframe
 from roost.scenario import Scenario
 from sitl.jsbsim_aircraft import autopilot as ap
 from sitl.jsbsim_aircraft.fdm import Airframe, steady_bank
@@ -124,7 +125,7 @@ def _pads(t0, h, n, pos, att, ts, offset, out):
         dphi, dtheta, dpsi = de[0], de[1], de[2]
         cf, sf, ct, st, cp, sp = (math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta),
                                   math.cos(psi), math.sin(psi))
-        # The body's up axis in the seed frame (minus the body z axis, NED, with z flipped)...
+        # The body's up axis in the mission frame (minus the body z axis, NED, with z flipped)...
         up0, up1, up2 = -(cf * st * cp + sf * sp), -(cf * st * sp - sf * cp), cf * ct
         # ...and its rate of change through the Euler angles: ω × up.
         du0 = (sf * st * cp - cf * sp) * dphi - cf * ct * cp * dtheta + (cf * st * sp - sf * cp) * dpsi
@@ -169,11 +170,11 @@ def fly(scn: Scenario, seed: int, duration: float | None = None, record_wind: bo
     schedule = None
     if spec.hold == "schedule":
         alt, terrain = scn.origin.alt + a.z0, scn.origin.alt
-        vs = jsbsim_loiter.stall_speed(spec.aircraft, alt, terrain)
-        vmax = jsbsim_loiter.max_level_speed(spec.aircraft, alt, terrain)
+        vs = airframe.stall_speed(spec.aircraft, alt, terrain)
+        vmax = airframe.max_level_speed(spec.aircraft, alt, terrain)
         schedule = ap.Schedule(theta0=math.atan2(a.y0 - loiter.cy, a.x0 - loiter.cx), ground_speed=a.speed,
                                stall_speed=vs, max_airspeed=vmax,
-                               trims=jsbsim_loiter.level_trims(spec.aircraft, alt, terrain, 1.1 * vs, vmax))
+                               trims=airframe.level_trims(spec.aircraft, alt, terrain, 1.1 * vs, vmax))
     pilot = ap.Autopilot(loiter, trim, schedule=schedule, schedule_gains=schedule_gains or ap.ScheduleGains())
     duration = scn.sim.duration + TAIL if duration is None else duration
     steps = int(math.ceil(duration / frame.dt)) + 1

@@ -3,7 +3,7 @@
 Body frame FRD (x forward along arm 1, y right, z down). Rotor i sits on the arm at angle α_i from
 body x towards body y, at distance l_i, and pushes with T_i = c_T ω_i² along −z_body. Its moment
 arm gives τ = r × F = (−l sin α · T, l cos α · T, 0), and its reaction torque is s_i c_Q ω_i² about
-z_body, with s_i = ±1 its spin sign. Source 001's default: α_i = (i − 1)·45°, s = (−1, +1, −1, …):
+z_body, with s_i = ±1 its spin sign. The octocopter problem's default: α_i = (i − 1)·45°, s = (−1, +1, −1, …):
 
     τx = l (−s45 T2 − T3 − s45 T4 + s45 T6 + T7 + s45 T8)
     τy = l (T1 + s45 T2 − s45 T4 − T5 − s45 T6 + s45 T8)

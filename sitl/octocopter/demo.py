@@ -1,4 +1,4 @@
-"""Source 001's wrench-estimator experiment (Q4), re-created in simulation: `roost wrench-demo`.
+"""The octocopter problem's wrench-estimator experiment (Q4), re-created in simulation: `roost wrench-demo`.
 
 The octocopter problem's vehicle (docs/problem.md): nominal (believed) mass 1.5 kg, true mass 1.25 kg, inertia
 diag(1.2416, 1.2416, 2.4832) kg·m² (both), a constant external force of 0.5 N along world x and y

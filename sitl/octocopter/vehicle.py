@@ -1,4 +1,4 @@
-"""The octocopter as the drone SITL steps it: a 1 kHz onboard loop behind a seed-frame API.
+"""The octocopter as the drone SITL steps it: a 1 kHz onboard loop behind a mission-frame API.
 
 Each inner period: setpoint filter → controller (believing the nominal mass/inertia) → saturation-
 aware allocation → first-order motors → rigid body (RK4 on SO(3), rotor speeds exact within the
@@ -6,7 +6,7 @@ step, ground effect per rotor over the landing surface) → wrench observer, run
 of :mod:`sitl.octocopter.loop` on state arrays this class owns (``s``, ``omega``, the filter's and
 the observer's). Internally everything is
 world NED / body FRD (see :mod:`sitl.octocopter`); this class is the one place that converts from and
-to the seed frame (x north, y east, z up), via :func:`roost.frames.seed_to_ned`.
+to the mission frame (x north, y east, z up), via :func:`roost.frames.seed_to_ned`.
 
     v = Octocopter(params, drag=0.1)
     v.reset(position=[13, 12, 112], velocity=[0, 0, 0])
@@ -83,10 +83,10 @@ class Octocopter:
         # Compile or load the loop now, so that its first-call cost never lands in a lockstep tick.
         self._run(0, 0, _ZERO, _ZERO, None)
 
-    # ---- seed-frame API (the drone SITL) ------------------------------------------------------------
+    # ---- mission-frame API (the drone SITL) ------------------------------------------------------------
 
     def reset(self, position, velocity, yaw: float = 0.0):
-        """Trimmed hover at ``position``/``velocity`` (seed frame), level, heading ``yaw``."""
+        """Trimmed hover at ``position``/``velocity`` (mission frame), level, heading ``yaw``."""
         self.t = 0.0
         self.s = np.array(rigidbody.initial_state(seed_to_ned(position), seed_to_ned(velocity), quat_from_yaw(yaw)))
         w = math.sqrt(self.params.mass * rigidbody.GRAVITY / (8 * self._ct))
@@ -99,7 +99,7 @@ class Octocopter:
 
     def step(self, accel_cmd_seed, yaw_cmd: float, dt_outer: float, wind_force_seed=None, surface_height=None):
         """Run the inner loop for ``dt_outer`` s (a multiple of 1/rate_hz) holding the guidance's acceleration setpoint (seed
-        frame, m/s²) and yaw (rad). ``wind_force_seed`` (N, seed frame) acts on the body;
+        frame, m/s²) and yaw (rad). ``wind_force_seed`` (N, mission frame) acts on the body;
         ``surface_height`` (seed z of the landing surface under the drone, or None) gives ground effect."""
         a = tuple(float(x) for x in seed_to_ned(accel_cmd_seed))
         fext = _ZERO if wind_force_seed is None else tuple(float(x) for x in seed_to_ned(wind_force_seed))

@@ -180,7 +180,7 @@ class Vehicle:
     # --- flying ------------------------------------------------------------------------------------
 
     def control(self, t: float, u_lockstep: np.ndarray | None) -> tuple[np.ndarray, float] | None:
-        """(u in the seed frame, its time for the world's offboard-loss clock) to command this tick, or
+        """(u in the mission frame, its time for the world's offboard-loss clock) to command this tick, or
         None to let the world fly on (the last setpoint within COM_OF_LOSS_T, else its failsafe).
 
         ``u_lockstep``: the setpoint answering this tick (lockstep only)."""
@@ -214,7 +214,7 @@ class Vehicle:
         return ned_to_seed(control.brake_or_hold(self.hold_ned, r, v, self.gains, drag)), t
 
     def setpoint_u(self) -> np.ndarray:
-        """The seed-frame acceleration that flies the last offboard setpoint from the current state."""
+        """The mission-frame acceleration that flies the last offboard setpoint from the current state."""
         w = self.world
         if self.setpoint.accel_only:
             return ned_to_seed(self.setpoint.acceleration)

@@ -4,7 +4,7 @@ name: sitl_failsafe
 seed: 1                        # every random draw of the run derives from it
 origin: {lat: 42.2936, lon: -83.7166, alt: 250.0}
 aircraft:                       # truth: only the aircraft simulator and the judge read it
-  x0: 500.0                     # m, seed frame (x north, y east, z up)
+  x0: 500.0                     # m, mission frame (x north, y east, z up)
   y0: 0.0
   z0: 100.0
   psi0: 1.5707963               # rad, from north towards east

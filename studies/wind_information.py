@@ -2,7 +2,7 @@
 by loiter model and wind direction, with and without the broadcast velocity (docs/wind.md,
 "What the information allows").
 
-    .venv/bin/python bench/wind_information.py [--touchdown 162] [--speed 6] [--sigma-v 0.3]
+    .venv/bin/python studies/wind_information.py [--touchdown 162] [--speed 6] [--sigma-v 0.3]
 """
 
 from __future__ import annotations

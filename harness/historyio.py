@@ -1,4 +1,4 @@
-"""History files: CSV with a header naming the columns t, x, y, z, psi (seed frame, s, m, rad), and
+"""History files: CSV with a header naming the columns t, x, y, z, psi (mission frame, s, m, rad), and
 optionally vx, vy, vz (the broadcast ground velocity, m/s): then Y is (N, 7).
 
 Columns may come in any order; every other row is one sample. A bad file raises

@@ -12,7 +12,7 @@ the predicted pad's and v_ref = v_p̂ − s ẑ the descent's reference (s its s
 tick before contact, which the final metre's rule lowers, guidance_service/landing.py). Each term is split into horizontal (its norm)
 and vertical (signed, up > 0), over the runs that miss "too fast" and those that land.
 
-    .venv/bin/python bench/touchdown_split.py scenarios/jsbsim_windy_scheduled.yaml \
+    .venv/bin/python studies/touchdown_split.py scenarios/jsbsim_windy_scheduled.yaml \
         --set aircraft.jsbsim.turbulence=none --seeds 1-100
 """
 
@@ -25,7 +25,7 @@ import numpy as np
 import yaml
 
 from harness import closedloop
-from roost import sweep
+from harness import sweep
 
 TERMS = ("relative", "estimation", "tracking_seen", "sink", "pad_prediction", "tracking_true")
 # the same split of the position at contact (the miss): filter, tracking (the predicted pad is the

@@ -3,7 +3,7 @@ seeded random sim time after comms loss (detected), restarted by the launcher fr
 trial must land with the history intact and the estimate of the uninterrupted in-process run.
 The landing delay is reported against the same seed's uninterrupted run measured in this run.
 
-    .venv/bin/python bench/bench_restart.py [--trials 20] [--scenario tests/scenarios/sitl_short.yaml] [--speedup N|max]
+    .venv/bin/python studies/restart.py [--trials 20] [--scenario tests/scenarios/sitl_short.yaml] [--speedup N|max]
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@
    fleet key, heartbeats during the history only; forged without a fleet key, heartbeats on past
    the true comms loss; forged (unsigned, wrongly signed, replayed) with the fleet key.
 
-    .venv/bin/python bench/bench_forged_history.py [--scenario scenarios/scenario1.yaml] [--offset 60]
+    .venv/bin/python studies/forged_history.py [--scenario scenarios/scenario1.yaml] [--offset 60]
                                                    [--seeds 200] [--clean-seeds 2000] [--no-roost-up]
 """
 

@@ -8,7 +8,7 @@ predicted horizontal position at t_comms_loss + ``--ahead`` is compared with the
 row: the RMS horizontal error, the RMS predicted σ (√trace of the horizontal block of G P Gᵀ) and
 their ratio, and how often ``auto`` chose each model.
 
-    .venv/bin/python bench/wind_prediction.py [--histories 200] [--ahead 30] [--winds 0,3,6,10]
+    .venv/bin/python studies/wind_prediction.py [--histories 200] [--ahead 30] [--winds 0,3,6,10]
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 A key is a dotted path into the scenario file (``history.samples``, ``wind.mean``); each value is
 read as YAML (``25``, ``0.5``, ``true``, ``[1, 0, 0]``). Every grid point is the scenario file's tree
-with the values put in and is then validated by :func:`roost.scenario.parse`, the very check the
+with the values put in and is then validated by :func:`harness.scenarios.parse`, the very check the
 file itself gets, so a sweep cannot run a scenario the file could not hold; an error names the
 ``--set`` and the key.
 """
@@ -16,6 +16,7 @@ from typing import Any
 
 import yaml
 
+from harness import scenarios
 from roost import scenario
 from roost.errors import InputError
 
@@ -99,7 +100,7 @@ def grid(raw: Any, source: str, axes: list[Axis]) -> list[Point]:
             except InputError as exc:
                 raise InputError(f"--set {a.text}: {exc}") from None
         try:
-            scn = scenario.parse(tree, source)
+            scn = scenarios.parse(tree, source)
         except scenario.ScenarioError as exc:
             if not axes:
                 raise

@@ -32,9 +32,9 @@ schedule``; its calm case is that scenario without its wind):
      k=v,...`` overrides ScheduleGains) every 6 s: along-track and altitude error, airspeed command and
      airspeed, ground speed, throttle, sideslip, and the vertical wind (+ down) at the aircraft.
 
-    .venv/bin/python bench/jsbsim_loiter.py [--seeds 20] [--track-seeds 10] [--only 1,2,3,4,5] [--hold airspeed|schedule|both]
-    .venv/bin/python bench/jsbsim_loiter.py --trace 8 [--turbulence moderate] [--gains k_beta_i=0]
-    .venv/bin/python bench/jsbsim_loiter.py --figure docs/plots/jsbsim_schedule_tracking.png
+    .venv/bin/python studies/jsbsim_loiter.py [--seeds 20] [--track-seeds 10] [--only 1,2,3,4,5] [--hold airspeed|schedule|both]
+    .venv/bin/python studies/jsbsim_loiter.py --trace 8 [--turbulence moderate] [--gains k_beta_i=0]
+    .venv/bin/python studies/jsbsim_loiter.py --figure docs/plots/jsbsim_schedule_tracking.png
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ import yaml
 from guidance_service import loiter_fit
 from roost import orbit, scenario
 from sitl.history import measurements
-from roost import jsbsim_loiter
+from sitl.jsbsim_aircraft import airframe
 from sitl.jsbsim_aircraft import autopilot
 from sitl.jsbsim_aircraft import path as jpath
 from sitl.jsbsim_aircraft.fdm import Airframe
@@ -165,8 +165,8 @@ def energy_table() -> None:
     a, spec = scn.aircraft, scn.aircraft.jsbsim
     alt, terrain = scn.origin.alt + a.z0, scn.origin.alt
     print(f"\n4. The {spec.aircraft}'s energy budget at {a.z0:g} m above the ground: stall "
-          f"{jsbsim_loiter.stall_speed(spec.aircraft, alt, terrain):.1f} m/s, fastest level at full throttle "
-          f"{jsbsim_loiter.max_level_speed(spec.aircraft, alt, terrain):.1f} m/s")
+          f"{airframe.stall_speed(spec.aircraft, alt, terrain):.1f} m/s, fastest level at full throttle "
+          f"{airframe.max_level_speed(spec.aircraft, alt, terrain):.1f} m/s")
     print(f"{'airspeed m/s':>12s} {'full throttle: P_s m/s':>23s} {'dV/dt m/s²':>11s} {'idle: P_s m/s':>14s} {'dV/dt m/s²':>11s}")
     for v in (24.0, 27.0, 33.0, 39.0):
         row = []

@@ -10,7 +10,7 @@ the processes count what is still queued and stop. Printed: the clean and the fl
 against those the processes counted (read and refused by kind, plus the kernel's drops at a full
 queue, which the processes read as ``overflow``).
 
-    .venv/bin/python bench/bench_flood.py [--scenario scenarios/scenario1.yaml] [--all] [--total N]
+    .venv/bin/python studies/flood.py [--scenario scenarios/scenario1.yaml] [--all] [--total N]
 """
 
 from __future__ import annotations

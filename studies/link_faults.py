@@ -5,7 +5,7 @@ In-process (harness.faultloop: the processes' datagram protocol through the rela
 a virtual wall clock) for the seed sweep; ``--real N`` also flies N seeds as `roost up --link-faults`
 through the real UDP relays (slow: every tick pays the relay's delay in wall time).
 
-    .venv/bin/python bench/bench_link_faults.py [--seeds 20] [--faults FAULTS] [--real 0]
+    .venv/bin/python studies/link_faults.py [--seeds 20] [--faults FAULTS] [--real 0]
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ Prints, with the default vehicle of scenarios/octocopter1.yaml and no process no
      point mass, the octocopter, and the octocopter with an EXPERIMENTAL thrust law that holds the
      vertical force, f = max(−F·b3, min(−F_z / b3z, 1.5 (−F·b3))) — not the project's controller.
 
-    .venv/bin/python bench/octocopter_mission.py [--seeds 6]      # about 2 min on a shared core
+    .venv/bin/python studies/octocopter_mission.py [--seeds 6]      # about 2 min on a shared core
 """
 
 from __future__ import annotations
