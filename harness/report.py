@@ -358,7 +358,7 @@ def _p5(lp: Loop, est: dict[str, Estimate], out: Path, runs: int) -> list[str]:
                                     sample_every=2.0, seed=scn.seed + 1)
     r_c = np.diag(mc.P)[:6] / np.diag(P)[:6]
     r_s = np.diag(mcs.P)[:6] / np.diag(Ps)[:6]
-    P_seed = ea.guidance_covariance(m, lp.F_slow, lp.R_c)
+    P_slow = ea.guidance_covariance(m, lp.F_slow, lp.R_c)
     labels = ("δx", "δy", "δz", "δvx", "δvy", "δvz")
     L += ["### P5b — steady-state covariance of the guidance error", "",
           "With the steady-state gain K∞ the error system of P4b is Hurwitz and its covariance is the unique "
@@ -384,8 +384,8 @@ def _p5(lp: Loop, est: dict[str, Estimate], out: Path, runs: int) -> list[str]:
           "the linear analysis applies. The sampled loop that flies differs from the continuous analysis by "
           f"{g(100 * np.abs(np.diag(Ps)[:6] / np.diag(P)[:6] - 1).max(), 2)} % at most.", "",
           f"With the worked answer's slow poles instead of LQR the same analysis gives σ²(δx, δy, δz) = "
-          f"{vector(np.diag(P_seed)[:3], 3)} m²: a slow loop lets the noise drive the drone "
-          f"{g(math.sqrt(P_seed[0, 0] / P[0, 0]), 3)}× further from the pad.", ""]
+          f"{vector(np.diag(P_slow)[:3], 3)} m²: a slow loop lets the noise drive the drone "
+          f"{g(math.sqrt(P_slow[0, 0] / P[0, 0]), 3)}× further from the pad.", ""]
 
     # P5c
     L += ["### P5c — estimated circle", "",

@@ -1,7 +1,7 @@
 """Frames, in one place: mission frame ↔ NED ↔ WGS-84 geodetic (docs/problem.md, "Frames and models").
 
 Mission frame: x north, y east, z up. NED: north, east, down. So x, y (and the heading ψ, from north
-towards east) are the same in both; only z flips: z_NED = −z_seed.
+towards east) are the same in both; only z flips: z_NED = −z_mission.
 
 Geodetic: the scenario's origin is the NED origin. Points are converted exactly through ECEF and the
 local tangent plane at the origin (no flat-earth approximation), so a round trip loses well under a
@@ -27,14 +27,14 @@ _B = _A * (1.0 - _F)
 _EP2 = (_A * _A - _B * _B) / (_B * _B)
 
 
-def seed_to_ned(v) -> np.ndarray:
-    """(x, y, z) seed → (n, e, d); works for positions, velocities and accelerations, any leading shape."""
+def mission_to_ned(v) -> np.ndarray:
+    """(x, y, z) mission → (n, e, d); works for positions, velocities and accelerations, any leading shape."""
     a = np.array(v, dtype=float)
     a[..., 2] = -a[..., 2]
     return a
 
 
-ned_to_seed = seed_to_ned  # the flip is its own inverse
+ned_to_mission = mission_to_ned  # the flip is its own inverse
 
 
 def _geodetic_to_ecef(lat, lon, alt):
@@ -104,11 +104,11 @@ class LocalFrame:
     def geodetic_to_ned(self, lat: float, lon: float, alt: float) -> np.ndarray:
         return np.array(_ecef_to_ned(*self._scalars, *_geodetic_to_ecef(lat, lon, alt)))
 
-    def seed_to_geodetic(self, xyz) -> tuple[float, float, float]:
+    def mission_to_geodetic(self, xyz) -> tuple[float, float, float]:
         x, y, z = (float(c) for c in xyz)
         return _ecef_to_geodetic(*_ned_to_ecef(*self._scalars, x, y, -z))
 
-    def geodetic_to_seed(self, lat: float, lon: float, alt: float) -> np.ndarray:
+    def geodetic_to_mission(self, lat: float, lon: float, alt: float) -> np.ndarray:
         n, e, d = _ecef_to_ned(*self._scalars, *_geodetic_to_ecef(lat, lon, alt))
         return np.array([n, e, -d])
 

@@ -14,7 +14,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink  # the generated dialect only, not mavutil
 
 from roost import signing
-from roost.frames import LocalFrame, ned_to_seed, seed_to_ned
+from roost.frames import LocalFrame, ned_to_mission, mission_to_ned
 
 # --- identities -------------------------------------------------------------------------------------
 DRONE_SYSID, DRONE_COMPID = 1, 1
@@ -42,14 +42,14 @@ def time_ms(t: float) -> int:
     return int(round(t * 1000.0)) & 0xFFFFFFFF
 
 
-def position_fields(frame: LocalFrame, xyz_seed) -> tuple[int, int, int]:
+def position_fields(frame: LocalFrame, xyz_mission) -> tuple[int, int, int]:
     """Mission-frame position → (lat 1e-7°, lon 1e-7°, alt mm)."""
-    lat, lon, alt = frame.seed_to_geodetic(xyz_seed)
+    lat, lon, alt = frame.mission_to_geodetic(xyz_mission)
     return int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0))
 
 
 def position_from_fields(frame: LocalFrame, lat_e7: int, lon_e7: int, alt_mm: int) -> np.ndarray:
-    return frame.geodetic_to_seed(lat_e7 * 1e-7, lon_e7 * 1e-7, alt_mm * 1e-3)
+    return frame.geodetic_to_mission(lat_e7 * 1e-7, lon_e7 * 1e-7, alt_mm * 1e-3)
 
 
 def heading_cdeg(psi: float) -> int:
@@ -63,20 +63,20 @@ def heading_from_cdeg(cdeg: int) -> float:
     return a - 2 * math.pi if a > math.pi else a
 
 
-def accel_ned_float32(u_seed) -> np.ndarray:
+def accel_ned_float32(u_mission) -> np.ndarray:
     """The mission-frame command as the three float32 NED fields afx, afy, afz (afz = −u_z)."""
-    return seed_to_ned(np.asarray(u_seed, float)).astype(np.float32)
+    return mission_to_ned(np.asarray(u_mission, float)).astype(np.float32)
 
 
 def accel_from_ned(afx: float, afy: float, afz: float) -> np.ndarray:
-    return ned_to_seed(np.array([afx, afy, afz], dtype=float))
+    return ned_to_mission(np.array([afx, afy, afz], dtype=float))
 
 
 # --- the round trips the in-process closed loop applies ------------------------------------------------
 
 
-def quantize_position(frame: LocalFrame, xyz_seed) -> np.ndarray:
-    return position_from_fields(frame, *position_fields(frame, xyz_seed))
+def quantize_position(frame: LocalFrame, xyz_mission) -> np.ndarray:
+    return position_from_fields(frame, *position_fields(frame, xyz_mission))
 
 
 def quantize_aircraft_sample(frame: LocalFrame, t: float, y) -> tuple[float, np.ndarray]:
@@ -87,20 +87,20 @@ def quantize_aircraft_sample(frame: LocalFrame, t: float, y) -> tuple[float, np.
     return time_ms(t) / 1000.0, np.array([pos[0], pos[1], pos[2], heading_from_cdeg(heading_cdeg(y[3])), *vel])
 
 
-def velocity_cms(vel_seed) -> tuple[int, int, int]:
+def velocity_cms(vel_mission) -> tuple[int, int, int]:
     """Mission-frame velocity, m/s → GLOBAL_POSITION_INT's NED vx, vy, vz (cm/s, int16, saturated)."""
-    return tuple(int(round(max(-32767.0, min(32767.0, c * 100.0)))) for c in seed_to_ned(vel_seed))
+    return tuple(int(round(max(-32767.0, min(32767.0, c * 100.0)))) for c in mission_to_ned(vel_mission))
 
 
-def quantize_velocity(vel_seed) -> np.ndarray:
-    return ned_to_seed(np.array(velocity_cms(vel_seed), float) / 100.0)
+def quantize_velocity(vel_mission) -> np.ndarray:
+    return ned_to_mission(np.array(velocity_cms(vel_mission), float) / 100.0)
 
 
-def quantize_accel(u_seed) -> np.ndarray:
+def quantize_accel(u_mission) -> np.ndarray:
     """The command as the guidance service's setpoint carries it: each component a float32. The NED
     flip on the way (afz = −u_z) is exact, so rounding the mission-frame components is the same bit for
     bit (tests/test_sitl_wire.py decodes the wire's), at a sixth of the cost: it runs every tick."""
-    return np.asarray(u_seed, float).astype(np.float32).astype(float)
+    return np.asarray(u_mission, float).astype(np.float32).astype(float)
 
 
 def finite(*values: float) -> bool:
@@ -209,10 +209,10 @@ def statustexts(severity: int, text: str, ident: int = 0) -> list:
     return [mavlink.MAVLink_statustext_message(severity, c, ident, k) for k, c in enumerate(chunks)]
 
 
-def global_position(frame: LocalFrame, t: float, xyz_seed, vel_seed=(0.0, 0.0, 0.0), psi: float | None = None):
+def global_position(frame: LocalFrame, t: float, xyz_mission, vel_mission=(0.0, 0.0, 0.0), psi: float | None = None):
     """GLOBAL_POSITION_INT: lat/lon/alt (AMSL mm), relative_alt above the origin, NED velocity cm/s, hdg cdeg."""
-    lat, lon, alt = position_fields(frame, xyz_seed)
-    vn, ve, vd = velocity_cms(vel_seed)
+    lat, lon, alt = position_fields(frame, xyz_mission)
+    vn, ve, vd = velocity_cms(vel_mission)
     hdg = UNKNOWN_U16 if psi is None else heading_cdeg(psi)
     return mavlink.MAVLink_global_position_int_message(time_ms(t), lat, lon, alt, alt - int(round(frame.alt * 1000.0)),
                                                        vn, ve, vd, hdg)
@@ -222,15 +222,15 @@ def attitude(t: float, yaw: float, roll: float = 0.0, pitch: float = 0.0):
     return mavlink.MAVLink_attitude_message(time_ms(t), roll, pitch, yaw, 0.0, 0.0, 0.0)
 
 
-def local_position(t: float, x_seed):
-    n = seed_to_ned(np.asarray(x_seed[:3], float))
-    v = seed_to_ned(np.asarray(x_seed[3:6], float))
+def local_position(t: float, x_mission):
+    n = mission_to_ned(np.asarray(x_mission[:3], float))
+    v = mission_to_ned(np.asarray(x_mission[3:6], float))
     return mavlink.MAVLink_local_position_ned_message(time_ms(t), *n.tolist(), *v.tolist())
 
 
-def gps_raw(frame: LocalFrame, t: float, xyz_seed, h_acc_mm: int = 0, v_acc_mm: int = 0):
+def gps_raw(frame: LocalFrame, t: float, xyz_mission, h_acc_mm: int = 0, v_acc_mm: int = 0):
     """GPS_RAW_INT: a 3-D fix at sim time t (time_usec = sim µs); velocity, course and DOPs "unknown"."""
-    lat, lon, alt = position_fields(frame, xyz_seed)
+    lat, lon, alt = position_fields(frame, xyz_mission)
     return mavlink.MAVLink_gps_raw_int_message(int(round(t * 1e6)), mavlink.GPS_FIX_TYPE_3D_FIX, lat, lon, alt,
                                                UNKNOWN_U16, UNKNOWN_U16, UNKNOWN_U16, UNKNOWN_U16, 255,
                                                0, h_acc_mm, v_acc_mm, 0, 0, 0)
@@ -245,9 +245,9 @@ def tick_marker_ms(ms: int):
     return mavlink.MAVLink_system_time_message(0, ms)
 
 
-def setpoint(t: float, u_seed, target: tuple[int, int] = (DRONE_SYSID, DRONE_COMPID)):
+def setpoint(t: float, u_mission, target: tuple[int, int] = (DRONE_SYSID, DRONE_COMPID)):
     """SET_POSITION_TARGET_LOCAL_NED, acceleration only, answering the tick at sim time t."""
-    afx, afy, afz = (float(a) for a in accel_ned_float32(u_seed))
+    afx, afy, afz = (float(a) for a in accel_ned_float32(u_mission))
     return mavlink.MAVLink_set_position_target_local_ned_message(
         time_ms(t), target[0], target[1], mavlink.MAV_FRAME_LOCAL_NED, TYPE_MASK_ACCEL_ONLY,
         0.0, 0.0, 0.0, 0.0, 0.0, 0.0, afx, afy, afz, 0.0, 0.0)
@@ -294,7 +294,7 @@ def decode_aircraft_sample(frame: LocalFrame, msg) -> tuple[float, np.ndarray]:
     if msg.hdg > 35999:
         raise Reject("out_of_range", "hdg")
     r = _position_or_reject(frame, msg.lat, msg.lon, msg.alt)
-    v = ned_to_seed(np.array([msg.vx, msg.vy, msg.vz], float) / 100.0)
+    v = ned_to_mission(np.array([msg.vx, msg.vy, msg.vz], float) / 100.0)
     return msg.time_boot_ms / 1000.0, np.array([r[0], r[1], r[2], heading_from_cdeg(msg.hdg), *v])
 
 

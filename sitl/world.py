@@ -190,5 +190,5 @@ class DroneWorld:
         rel, _ = self.judge.relative(t, x)
         near = np.hypot(rel[0], rel[1]) <= self.judge.footprint_radius
         surface = x[2] - rel[2] - v.params.gear_height      # the pad, seen from the rotor plane
-        v.step(u, 0.0, h, wind_force_seed=m * accel, surface_height=surface if near else None)
+        v.step(u, 0.0, h, wind_force_mission=m * accel, surface_height=surface if near else None)
         return np.concatenate([v.position, v.velocity])

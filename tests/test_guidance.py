@@ -11,7 +11,7 @@ from roost import circle
 from roost.pointmass import PointMass
 
 
-def test_lqr_and_seed_pole_gains_make_a_plus_bf_hurwitz():
+def test_lqr_and_slow_pole_gains_make_a_plus_bf_hurwitz():
     model = PointMass(0.1, 0.05)
     F = guidance.lqr_gain(model)
     assert np.linalg.eigvals(model.A + model.B @ F).real.max() < -0.5

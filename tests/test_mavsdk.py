@@ -109,7 +109,7 @@ def test_mavsdk_follows_a_guided_landing_and_commands_the_drone(tmp_path, reques
         if np.isnan(x["pos"].latitude_deg):
             continue
         tr = truth[int(np.argmin(np.abs(walls - x["wall"])))]
-        r = frame.geodetic_to_seed(x["pos"].latitude_deg, x["pos"].longitude_deg, x["pos"].absolute_altitude_m)
+        r = frame.geodetic_to_mission(x["pos"].latitude_deg, x["pos"].longitude_deg, x["pos"].absolute_altitude_m)
         assert np.linalg.norm(r - np.array(tr["position"])) < 8.0
         v = np.array([x["vel"].north_m_s, x["vel"].east_m_s, -x["vel"].down_m_s])
         assert np.linalg.norm(v - np.array(tr["velocity"])) < 2.0

@@ -54,9 +54,9 @@ def test_ground_effect_lifts_the_vehicle_and_the_observer_sees_it():
     assert v.velocity[2] / 0.01 == pytest.approx(GRAVITY / 15, rel=0.02)
     for _ in range(600):  # keep the rotors one radius above the surface as the vehicle rises
         v.step(np.zeros(3), 0.0, 0.001, surface_height=v.position[2] - p.rotor_radius)
-    assert v.estimated_force_seed[2] == pytest.approx(p.mass * GRAVITY / 15, rel=0.02)
+    assert v.estimated_force_mission[2] == pytest.approx(p.mass * GRAVITY / 15, rel=0.02)
     # Without the surface nothing of that happens.
     w = Octocopter(p, drag=0.0)
     w.reset([0.0, 0.0, 10.0], [0.0, 0.0, 0.0])
     w.step(np.zeros(3), 0.0, 0.61)
-    assert abs(w.velocity[2]) < 1e-9 and abs(w.estimated_force_seed[2]) < 1e-9
+    assert abs(w.velocity[2]) < 1e-9 and abs(w.estimated_force_mission[2]) < 1e-9

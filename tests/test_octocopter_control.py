@@ -59,7 +59,7 @@ def _pointmass_velocity(u, cd, t):
     return np.asarray(u) / cd * (1 - math.exp(-cd * t))
 
 
-def test_vehicle_follows_the_point_mass_model_in_the_seed_frame():
+def test_vehicle_follows_the_point_mass_model_in_the_mission_frame():
     # The guidance plans with v̇ = u − C_d v in the mission frame (z up); the octocopter must realise it,
     # up to the setpoint filter's and attitude loop's lag (≈ 0.1 s of u).
     cd, u = 0.1, np.array([1.0, -0.5, 0.8])
@@ -78,10 +78,10 @@ def test_wind_is_estimated_and_fed_forward():
         v = Octocopter(DEFAULTS, drag=cd, feedforward=ff)
         v.reset([0.0, 0.0, 50.0], [0.0, 0.0, 0.0])
         for _ in range(200):
-            v.step(u, 0.0, 0.02, wind_force_seed=wind)
+            v.step(u, 0.0, 0.02, wind_force_mission=wind)
         runs[ff] = v
     pm = _pointmass_velocity(u, cd, 4.0)
-    assert np.allclose(runs[True].estimated_force_seed, wind, atol=0.02)
+    assert np.allclose(runs[True].estimated_force_mission, wind, atol=0.02)
     assert np.allclose(runs[True].velocity, pm, atol=0.1)
     # Without feed-forward the wind adds its acceleration w/m to the command.
     drift = runs[False].velocity - pm

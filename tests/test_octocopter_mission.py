@@ -175,7 +175,7 @@ def _tracking_error(feedforward: bool, mean=(8.0, -6.0, 0.0), seconds=4.0):
         w.advance()
         x = pm.step(x, u, w.control_dt)
     return (float(np.linalg.norm(w.x[:3] - x[:3])), float(np.linalg.norm(w.x[3:] - x[3:])),
-            w.vehicle.estimated_force_seed)
+            w.vehicle.estimated_force_mission)
 
 
 def test_feedforward_cuts_the_tracking_error_in_constant_wind():

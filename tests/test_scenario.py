@@ -17,7 +17,7 @@ def _raw():
 
 @pytest.mark.parametrize("k,sig,n", [(1, (2.7, 2.7, 1.2, 0.02), 50), (2, (3, 3, 2, 0.05), 50),
                                      (3, (2.7, 2.7, 1.2, 0.02), 150)])
-def test_standard_scenarios_are_the_seeds(k, sig, n):
+def test_standard_scenarios_are_the_problem_sets(k, sig, n):
     s = scenario.load(SCENARIOS / f"scenario{k}.yaml")
     assert s.history.samples == n
     assert np.allclose(s.history.noise_std.vector, sig)

@@ -11,7 +11,7 @@ import pytest
 from pymavlink import mavutil
 
 from roost import signing, wire
-from roost.frames import local_frame, seed_to_ned
+from roost.frames import local_frame, mission_to_ned
 from roost.scenario import load
 from sitl.vehicle import control, modes
 from sitl.vehicle.protocol import CAPABILITIES, UNSIGNED_OK, Vehicle
@@ -231,17 +231,17 @@ def test_nan_is_refused_where_used_and_ignored_where_masked():
 
 def test_global_int_setpoint_is_the_same_point_as_local(scenario1):
     v, w = _vehicle(scenario1)
-    target_seed = w.x[:3] + np.array([30.0, -20.0, 5.0])
-    lat, lon, alt = wire.position_fields(v.frame, target_seed)
+    target_mission = w.x[:3] + np.array([30.0, -20.0, 5.0])
+    lat, lon, alt = wire.position_fields(v.frame, target_mission)
     msg = _through_link(M.MAVLink_set_position_target_global_int_message(
         0, 1, 1, M.MAV_FRAME_GLOBAL_INT, IGN_VEL_ACC_YAW, lat, lon, alt / 1000.0, 0, 0, 0, 0, 0, 0, 0, 0), KEY)
     assert v.handle(msg, 0.0, GCS) == ([], None)
-    assert np.allclose(v.setpoint.position, seed_to_ned(target_seed), atol=0.02)
+    assert np.allclose(v.setpoint.position, mission_to_ned(target_mission), atol=0.02)
     rel = _through_link(M.MAVLink_set_position_target_global_int_message(
         0, 1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, IGN_VEL_ACC_YAW, lat, lon, alt / 1000.0 - v.frame.alt,
         0, 0, 0, 0, 0, 0, 0, 0), KEY)
     v.handle(rel, 0.0, GCS)
-    assert np.allclose(v.setpoint.position, seed_to_ned(target_seed), atol=0.02)
+    assert np.allclose(v.setpoint.position, mission_to_ned(target_mission), atol=0.02)
 
 
 def _fly(v, w, seconds, each=None):
@@ -260,7 +260,7 @@ def test_the_vehicle_flies_offboard_position_and_velocity_setpoints(scenario1, f
     """Free-running: a position setpoint 40 m off is reached within 1 m and held; a velocity setpoint
     is flown at that velocity (the vehicle's own controller closes the loop)."""
     v, w = _vehicle(scenario1)
-    start = seed_to_ned(w.x[:3])
+    start = mission_to_ned(w.x[:3])
     target = start + np.array([40.0, -25.0, 10.0])
     if frame_mask == "position":
         args = (IGN_VEL_ACC_YAW, *target, 0, 0, 0)
@@ -277,10 +277,10 @@ def test_the_vehicle_flies_offboard_position_and_velocity_setpoints(scenario1, f
     assert v.mode == modes.OFFBOARD and not w.failsafe
     if frame_mask == "position":
         errs = []
-        _fly(v, w, 10.0, lambda t: (stream(t), errs.append(np.linalg.norm(seed_to_ned(w.x[:3]) - target))))
+        _fly(v, w, 10.0, lambda t: (stream(t), errs.append(np.linalg.norm(mission_to_ned(w.x[:3]) - target))))
         assert max(errs) < 1.0, max(errs)
     else:
-        assert np.allclose(seed_to_ned(w.x[3:]), [2.0, -1.0, 0.0], atol=0.3)
+        assert np.allclose(mission_to_ned(w.x[3:]), [2.0, -1.0, 0.0], atol=0.3)
 
 
 def test_hold_stops_and_land_descends_at_the_land_speed(scenario1):

@@ -66,7 +66,7 @@ class Airframe:
         target = np.asarray(position, float)
         aim = target.copy()
         for _ in range(3):   # JSBSim's altitude datum is not quite ours: aim again by the offset seen
-            lat, lon, alt = self._frame.seed_to_geodetic(aim)
+            lat, lon, alt = self._frame.mission_to_geodetic(aim)
             fdm["ic/terrain-elevation-ft"] = self._terrain / FT
             fdm["ic/lat-geod-deg"] = lat
             fdm["ic/long-gc-deg"] = lon

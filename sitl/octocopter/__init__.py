@@ -4,7 +4,7 @@ Frames. The mission frame (x north, y east, z up) is left-handed, and a rigid bo
 rotation matrices are only right in a right-handed frame, so everything in this package works in
 world NED (x north, y east, z down) and body FRD (x forward along arm 1, y right, z down), as source
 001 does. The mission frame is met in exactly one place, :mod:`sitl.octocopter.vehicle`, through
-:func:`roost.frames.seed_to_ned`: x, y and the heading ψ are shared by both frames, only z flips.
+:func:`roost.frames.mission_to_ned`: x, y and the heading ψ are shared by both frames, only z flips.
 
 One module per concept: ``params`` (scenario block and defaults), ``allocation`` (rotor geometry,
 allocation matrix and its saturation-aware inverse), ``so3`` (plain-float vector, rotation and

@@ -6,11 +6,11 @@ step, ground effect per rotor over the landing surface) → wrench observer, run
 of :mod:`sitl.octocopter.loop` on state arrays this class owns (``s``, ``omega``, the filter's and
 the observer's). Internally everything is
 world NED / body FRD (see :mod:`sitl.octocopter`); this class is the one place that converts from and
-to the mission frame (x north, y east, z up), via :func:`roost.frames.seed_to_ned`.
+to the mission frame (x north, y east, z up), via :func:`roost.frames.mission_to_ned`.
 
     v = Octocopter(params, drag=0.1)
     v.reset(position=[13, 12, 112], velocity=[0, 0, 0])
-    v.step(accel_cmd_seed=np.array([1.0, 0, 0]), yaw_cmd=0.0, dt_outer=0.02, surface_height=104.0)
+    v.step(accel_cmd_mission=np.array([1.0, 0, 0]), yaw_cmd=0.0, dt_outer=0.02, surface_height=104.0)
     v.position, v.velocity, v.attitude, v.estimated_wrench
 """
 
@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from roost.frames import ned_to_seed, seed_to_ned
+from roost.frames import ned_to_mission, mission_to_ned
 from sitl.octocopter import allocation, loop, rigidbody, rotors
 from sitl.octocopter.controllers import base
 from sitl.octocopter.controllers.setpoint import SetpointFilter
@@ -88,7 +88,7 @@ class Octocopter:
     def reset(self, position, velocity, yaw: float = 0.0):
         """Trimmed hover at ``position``/``velocity`` (mission frame), level, heading ``yaw``."""
         self.t = 0.0
-        self.s = np.array(rigidbody.initial_state(seed_to_ned(position), seed_to_ned(velocity), quat_from_yaw(yaw)))
+        self.s = np.array(rigidbody.initial_state(mission_to_ned(position), mission_to_ned(velocity), quat_from_yaw(yaw)))
         w = math.sqrt(self.params.mass * rigidbody.GRAVITY / (8 * self._ct))
         self.omega = np.full(8, min(max(w, self.params.omega_min), self.params.omega_max))
         self.filter.reset(_ZERO, yaw)
@@ -97,12 +97,12 @@ class Octocopter:
         o = self.observer
         loop.start_observer(self._veh, self._rot, self.s, self.omega, o.model, o.K, o.gamma, o.q, o.known, e)
 
-    def step(self, accel_cmd_seed, yaw_cmd: float, dt_outer: float, wind_force_seed=None, surface_height=None):
+    def step(self, accel_cmd_mission, yaw_cmd: float, dt_outer: float, wind_force_mission=None, surface_height=None):
         """Run the inner loop for ``dt_outer`` s (a multiple of 1/rate_hz) holding the guidance's acceleration setpoint (seed
-        frame, m/s²) and yaw (rad). ``wind_force_seed`` (N, mission frame) acts on the body;
-        ``surface_height`` (seed z of the landing surface under the drone, or None) gives ground effect."""
-        a = tuple(float(x) for x in seed_to_ned(accel_cmd_seed))
-        fext = _ZERO if wind_force_seed is None else tuple(float(x) for x in seed_to_ned(wind_force_seed))
+        frame, m/s²) and yaw (rad). ``wind_force_mission`` (N, mission frame) acts on the body;
+        ``surface_height`` (mission-frame z of the landing surface under the drone, or None) gives ground effect."""
+        a = tuple(float(x) for x in mission_to_ned(accel_cmd_mission))
+        fext = _ZERO if wind_force_mission is None else tuple(float(x) for x in mission_to_ned(wind_force_mission))
         surf = None if surface_height is None else -float(surface_height)
         n = int(round(dt_outer / self.dt))
         if n < 1 or abs(n * self.dt - dt_outer) > 1e-9:
@@ -112,11 +112,11 @@ class Octocopter:
 
     @property
     def position(self) -> np.ndarray:
-        return ned_to_seed(self.s[0:3])
+        return ned_to_mission(self.s[0:3])
 
     @property
     def velocity(self) -> np.ndarray:
-        return ned_to_seed(self.s[3:6])
+        return ned_to_mission(self.s[3:6])
 
     @property
     def attitude(self) -> np.ndarray:
@@ -139,8 +139,8 @@ class Octocopter:
         return np.array(self.observer.force + self.observer.world_torque(R))
 
     @property
-    def estimated_force_seed(self) -> np.ndarray:
-        return ned_to_seed(self.observer.force)
+    def estimated_force_mission(self) -> np.ndarray:
+        return ned_to_mission(self.observer.force)
 
     # ---- NED inner loop (offline analyses call these directly) ---------------------------------------
 

@@ -23,7 +23,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from roost import wire
-from roost.frames import ned_to_seed, seed_to_ned
+from roost.frames import ned_to_mission, mission_to_ned
 from sitl.vehicle import control, modes
 from sitl.vehicle.params import Param, ParamTable, param_id
 
@@ -115,7 +115,7 @@ class Vehicle:
         self.landed = False
         self.gains = control.Gains()
         self.land_speed = 0.7
-        self.home_seed = np.array(world.x[:3], float)
+        self.home_mission = np.array(world.x[:3], float)
         self.params = ParamTable(vehicle_params())
         p = self.params
         p.values[p.index["MPC_ACC_MAX"]] = float(world.accel_limit)   # the scenario's, not a generic default
@@ -151,7 +151,7 @@ class Vehicle:
             self._heartbeat_now()
         self.mode = mode
         self.failsafe_hold = False
-        r = seed_to_ned(self.world.x[:3])
+        r = mission_to_ned(self.world.x[:3])
         self.hold_ned = None
         self.land_xy = r[:2].copy()
         return M.MAV_RESULT_ACCEPTED
@@ -201,25 +201,25 @@ class Vehicle:
             if not self.lockstep and not w.failsafe:
                 return self.setpoint_u(), self.t_setpoint   # the world's clock sees the loss too
             return None   # the world's failsafe flies
-        r, v = seed_to_ned(w.x[:3]), seed_to_ned(w.x[3:])
+        r, v = mission_to_ned(w.x[:3]), mission_to_ned(w.x[3:])
         drag = w.model.drag
         if self.mode == modes.OFFBOARD:
             if self.lockstep or self.setpoint is None:
                 return None
             return self.setpoint_u(), self.t_setpoint
         if self.mode == modes.LAND:
-            return ned_to_seed(control.land(self.land_xy, r, v, self.gains, drag, self.land_speed)), t
+            return ned_to_mission(control.land(self.land_xy, r, v, self.gains, drag, self.land_speed)), t
         if self.hold_ned is None and float(np.linalg.norm(v)) < 0.3:
             self.hold_ned = r.copy()
-        return ned_to_seed(control.brake_or_hold(self.hold_ned, r, v, self.gains, drag)), t
+        return ned_to_mission(control.brake_or_hold(self.hold_ned, r, v, self.gains, drag)), t
 
     def setpoint_u(self) -> np.ndarray:
         """The mission-frame acceleration that flies the last offboard setpoint from the current state."""
         w = self.world
         if self.setpoint.accel_only:
-            return ned_to_seed(self.setpoint.acceleration)
-        r, v = seed_to_ned(w.x[:3]), seed_to_ned(w.x[3:])
-        return ned_to_seed(control.track(self.setpoint, r, v, self.gains, w.model.drag))
+            return ned_to_mission(self.setpoint.acceleration)
+        r, v = mission_to_ned(w.x[:3]), mission_to_ned(w.x[3:])
+        return ned_to_mission(control.track(self.setpoint, r, v, self.gains, w.model.drag))
 
     # --- messages in -------------------------------------------------------------------------------
 
@@ -409,8 +409,8 @@ class Vehicle:
         return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, self.landed_state())
 
     def home_position(self, t: float):
-        lat, lon, alt = wire.position_fields(self.frame, self.home_seed)
-        n = seed_to_ned(self.home_seed)
+        lat, lon, alt = wire.position_fields(self.frame, self.home_mission)
+        n = mission_to_ned(self.home_mission)
         return M.MAVLink_home_position_message(lat, lon, alt, *n.tolist(), [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
                                                int(round(t * 1e6)))
 
