@@ -15,6 +15,7 @@ OUTSIDE = re.compile("|".join(["(?-i:SP" + "EC)", "\u00a7", "seed 0" + "0", "sou
 # "Seed" means the random seed and nothing else; the brief's own words stay out of the project's.
 VOCABULARY = re.compile("|".join([
     r"seed[ -]fr" + "ame", "seed_po" + "les", r"seed's (slow )?po" + "les",          # the frame, the gain
+    r"se" + r"ed_to_(ned|geodetic)|(ned|geodetic)_to_se" + "ed",                       # the frame's functions
     r"the se" + "ed's(?! history)", r"the se" + r"ed (writes|says|answer)", r"not in the se" + "ed",  # the brief
     "done" + "-when", r"(?<![a-z])to" + r"day'?s(?![a-z])"]), re.I)
 
@@ -53,7 +54,7 @@ def test_the_outside_pattern_ignores_case(line):
 
 
 @pytest.mark.parametrize("line", ["all maths in the Seed Fr" + "ame", "SEED_PO" + "LES", "the se" + "ed's poles",
-                                  "the Done" + "-When", "test_x_is_to" + "days_flight", "to" + "day's filter"])
+                                  "the Done" + "-When", "test_x_is_to" + "days_flight", "se" + "ed_to_ned(u)", "to" + "day's filter"])
 def test_the_vocabulary_pattern_catches_the_words(line):
     assert VOCABULARY.search(line)
 
