@@ -55,7 +55,7 @@ def _whitened(t, Y, fit, sigma) -> tuple[np.ndarray, np.ndarray]:
     m = loiter.get(fit.model)
     sigma = np.asarray(sigma, float)
     ch = list(loiter.MEASURED if sigma.size == 4 else loiter.MEASURED_WITH_VELOCITY)
-    w = 1.0 / loiter_fit._effective(sigma)
+    w = 1.0 / loiter_fit.effective_sigma(sigma)
     H, J = m.evaluate(np.asarray(fit.q, float), t)
     r = np.asarray(Y, float)[:, :len(ch)] - H[:, ch]
     r[:, 3] = circle.wrap_angle(r[:, 3])

@@ -17,8 +17,8 @@ Cramér–Rao bound at the estimate, (Jᵀ R⁻¹ J)⁻¹.
    a flow, so q(0) = [h(q_ref, −t_ref), v, ρ] exactly, and the covariance is carried over by that
    map's Jacobian.
 3. Convergence is measured in standard deviations of the estimate: the step's Mahalanobis length
-   √(Δᵀ A Δ) (A = Jᵀ R⁻¹ J) and the distance still to go predicted from it (see
-   :func:`_gauss_newton`), not a vector comparison.
+   √(Δᵀ A Δ) (A = Jᵀ R⁻¹ J) and the distance still to go predicted from it (the solver of
+   :mod:`guidance_service.least_squares`, which every loiter fit shares), not a vector comparison.
 
 A zero σ means "far more precise than the other channels": it is replaced by ``SIGMA_FLOOR`` × the
 smallest positive σ (by 1 when all are zero: with perfect data any equal weights give the same
@@ -29,51 +29,19 @@ from __future__ import annotations
 
 import math
 import threading
-from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lapack
 
+from guidance_service import least_squares
+from guidance_service.fit_result import LoiterFit
+from guidance_service.least_squares import MAX_ITER, EstimationError
 from roost import circle
-from roost.errors import InputError
 
-STEP_TOL = 1e-5          # converged when the distance still to go is below this many standard deviations
-MAX_ITER = 50
-ROUNDOFF = 1e-13         # ... or when no parameter moves by more than this relative amount
-FINAL_STEP = 0.05        # a last step this short (in σ) needs no Jacobian after it
+__all__ = ["EstimationError", "LoiterFit", "MAX_ITER"]   # re-exported: the names callers catch and read
+
 SIGMA_FLOOR = 1e-3       # a zero σ becomes this fraction of the smallest positive σ
 MIN_TURN_SE = 5.0        # the heading must turn at least this many standard errors over the history
 MIN_TURN_RAD = 1e-6      # ... and at least this much (for exact data, whose standard error is ~0)
-
-
-class EstimationError(InputError):
-    """A history from which the circle cannot be estimated; the message says why, on one line."""
-
-
-@dataclass(frozen=True)
-class CircleFit:
-    """The estimate q = (x0, y0, z0, ψ0, v, ρ) at t = 0 (ψ0 wrapped to (−π, π]) and its covariance.
-
-    ``residual_rms`` is per channel (x, y, z in m, ψ in rad), unweighted; ``chi2`` is the weighted
-    cost χ² at the estimate, with ``dof`` = 4N − 6 degrees of freedom.
-    """
-
-    q: np.ndarray
-    cov: np.ndarray
-    iterations: int
-    converged: bool
-    residual_rms: np.ndarray
-    chi2: float
-    dof: int
-
-    @property
-    def std(self) -> np.ndarray:
-        return np.sqrt(np.diag(self.cov))
-
-    def as_dict(self) -> dict:
-        """The JSON shape of `roost estimate --json` (README)."""
-        return {"q": dict(zip(circle.PARAMS, map(float, self.q))), "cov": self.cov.tolist(),
-                "iterations": int(self.iterations), "converged": bool(self.converged)}
 
 
 # --------------------------------------------------------------------------------------------------
@@ -81,7 +49,9 @@ class CircleFit:
 # --------------------------------------------------------------------------------------------------
 
 
-def _check_history(t, Y) -> tuple[np.ndarray, np.ndarray]:
+def check_history(t, Y) -> tuple[np.ndarray, np.ndarray]:
+    """The sample times (N,) and measurements (N, 4) [x, y, z, ψ] checked, in time order;
+    EstimationError naming the first thing wrong."""
     t = np.asarray(t, dtype=float)
     Y = np.asarray(Y, dtype=float)
     if t.ndim != 1:
@@ -205,7 +175,9 @@ def _unwrap(psi: np.ndarray, out: np.ndarray) -> np.ndarray:
     return out
 
 
-def _check_turn(omega: float, se_omega: float, span: float) -> None:
+def check_turn(omega: float, se_omega: float, span: float) -> None:
+    """EstimationError unless the heading turns by enough standard errors over the history (the turn
+    rate ω ± se_omega over ``span`` s) for the turn radius to be identifiable."""
     turn, se_turn = abs(omega) * span, se_omega * span
     if not (turn > MIN_TURN_SE * se_turn and turn > MIN_TURN_RAD):
         raise EstimationError(
@@ -213,7 +185,7 @@ def _check_turn(omega: float, se_omega: float, span: float) -> None:
             f"{MIN_TURN_SE:g} standard errors ({MIN_TURN_SE * se_turn:.3g} rad); the turn radius is not identifiable")
 
 
-def _guess_at(tau, Y, sigma_psi) -> tuple[np.ndarray, np.ndarray]:
+def guess_at(tau, Y, sigma_psi) -> tuple[np.ndarray, np.ndarray]:
     """Initial guess of the state at τ = 0 (the reference time), and the unwrapped headings.
 
     Heading: unwrapped ψ regressed on τ gives ψ(0) and ω; the straight-line check uses the smaller of
@@ -238,7 +210,7 @@ def _guess_at(tau, Y, sigma_psi) -> tuple[np.ndarray, np.ndarray]:
     np.subtract(psi_u, e, out=e)
     e -= psi_ref
     scatter = math.sqrt(float(e @ e) / (n - 2))
-    _check_turn(omega, min(sigma_psi, scatter) / math.sqrt(stt), float(tau[-1] - tau[0]))
+    check_turn(omega, min(sigma_psi, scatter) / math.sqrt(stt), float(tau[-1] - tau[0]))
     (cx, cy), R = _hyper_from_moments(n, mx, my, sxx, sxy, sxz, syy, syz, szz)
     rho = math.copysign(R, omega)
     q = np.array([cx + rho * math.sin(psi_ref), cy - rho * math.cos(psi_ref), sz / n, psi_ref,
@@ -260,16 +232,17 @@ def _shift_jacobian(q_ref: np.ndarray, dt: float) -> np.ndarray:
     return M
 
 
-def _reference_time(t: np.ndarray) -> float:
+def reference_time(t: np.ndarray) -> float:
+    """The reference time of the fits' parametrisation: the history's mean time."""
     return float(t.sum() / t.size)
 
 
 def initial_guess(t, Y, sigma_psi: float = 0.0) -> np.ndarray:
     """Initial guess of q (the state at t = 0), ψ0 wrapped. ``sigma_psi`` only sets how much turn the
     straight-line check demands."""
-    t, Y = _check_history(t, Y)
-    t_ref = _reference_time(t)
-    q = _shift(_guess_at(t - t_ref, Y, float(sigma_psi))[0], -t_ref)
+    t, Y = check_history(t, Y)
+    t_ref = reference_time(t)
+    q = _shift(guess_at(t - t_ref, Y, float(sigma_psi))[0], -t_ref)
     q[3] = circle.wrap_angle(q[3])
     return q
 
@@ -326,6 +299,11 @@ class _Problem:
             return True
         return False
 
+    def chi2_by_channel(self, q) -> np.ndarray:
+        """Σ_i r_ic² per channel (4,), of the whitened residuals at q."""
+        r = self.residual(q)
+        return (r * r).sum(axis=1)
+
     @staticmethod
     def feasible(q_new, q) -> bool:
         v_new, rho_new = q_new[4:].tolist()
@@ -355,93 +333,23 @@ def _evaluator(tau, k) -> circle.Evaluator:
     return ev
 
 
-def _solve(A, g, lam):
-    """Solve (A + λ diag A) Δ = g by Cholesky (one LAPACK posv); None if not positive definite.
-
-    Marquardt's diagonal damping is Jacobi scaling plus λ I; no explicit scaling is needed for the
-    solve itself, as Cholesky's computed solution and its breakdown test are insensitive to diagonal
-    scaling (van der Sluis; Demmel 1989)."""
-    if lam:
-        A = A + lam * np.diag(np.diag(A))
-    _, x, info = lapack.dposv(A, g, lower=0)
-    return x if info == 0 else None
-
-
-def _inverse(A) -> np.ndarray:
-    """A⁻¹ by Cholesky (unscaled, as in :func:`_solve`); EstimationError if A is not positive definite."""
-    # posv against I rather than potri: OpenBLAS threads potri, which stalls on a busy machine.
-    _, inv, info = lapack.dposv(A, _EYE6 if A.shape[0] == 6 else np.eye(A.shape[0]), lower=0)
-    if info != 0 or not np.isfinite(inv).all():
-        raise EstimationError("the information matrix is singular: the history does not determine the circle")
-    return inv
-
-
-_EYE6 = np.eye(6)
-
-
-def _gauss_newton(prob: _Problem, q: np.ndarray, max_iter: int):
-    """Minimise the cost from q: (q, A, iterations, converged).
-
-    Undamped Gauss–Newton while the cost falls, Levenberg–Marquardt damping when it does not.
-    Converged when the distance still to go, predicted from the step's Mahalanobis length m_k and the
-    observed contraction m_k / m_(k−1), is below STEP_TOL standard deviations, or when the step is at
-    the round-off level of the parameters (which matters only as σ → 0). A final step that small
-    (m_k ≤ FINAL_STEP) is taken without evaluating the Jacobian after it: A is then from the previous
-    iterate, within m_k standard deviations of the estimate, which changes the covariance by a
-    relative O(m_k σ / |q|), far below anything measurable.
-    """
-    A, g, cost = prob.evaluate(q)
-    lam, m_prev = 0.0, math.inf
-    for it in range(1, max_iter + 1):
-        step = _solve(A, g, lam)
-        if step is None:                               # not positive definite: damp harder
-            lam = max(1e-3, 10 * lam)
-            continue
-        # Mahalanobis length √(Δᵀ A Δ); undamped, A Δ = g.
-        m = math.sqrt(max(float(step @ g) if lam == 0.0 else float(step @ A @ step), 0.0))
-        to_go = m * min(1.0, m / m_prev) if m_prev < math.inf else m
-        if lam == 0.0 and m_prev < math.inf and m <= FINAL_STEP and to_go <= STEP_TOL:
-            return q + step, A, it, True
-        # For σ near 0 the σ-scaled test can sit below double precision; stop at round-off as well.
-        if not (np.abs(step) > ROUNDOFF * np.maximum(np.abs(q), 1.0)).any():
-            return q + step, A, it, True
-        q_new = q + step
-        if prob.feasible(q_new, q):
-            A_new, g_new, cost_new = prob.evaluate(q_new)
-        else:                                          # left the domain (v ≤ 0, or ρ through ∞)
-            cost_new = math.inf
-        if cost_new <= cost * (1 + 1e-12):
-            q, A, g, cost = q_new, A_new, g_new, cost_new
-            undamped = lam == 0.0
-            lam = 0.0 if lam < 1e-6 else lam / 10
-            m_prev = m
-            if undamped and to_go <= STEP_TOL:
-                return q, A, it, True
-        elif m <= STEP_TOL:                            # at the round-off floor: nothing left to gain
-            return q, A, it, True
-        else:
-            lam = max(1e-3, 10 * lam)
-            if lam > 1e12:
-                break
-    return q, A, it, False
-
-
 def fit(t, Y, sigma, q0=None, *, t_ref: float | None = None, max_iter: int = MAX_ITER,
-        strict: bool = True) -> CircleFit:
+        strict: bool = True) -> LoiterFit:
     """Maximum-likelihood circle from samples ``t`` (N,) and measurements ``Y`` (N, 4) = [x, y, z, ψ]
-    (ψ may be wrapped), with per-channel noise std ``sigma`` (4,).
+    (ψ may be wrapped), with per-channel noise std ``sigma`` (4,): a :class:`LoiterFit` of the model
+    ``circle``, with ``dof`` = 4N − 6.
 
     ``q0``: initial guess at t = 0 (default: :func:`initial_guess`). ``t_ref``: the reference time of
     the internal parametrisation (default: the history's mean time). ``strict``: raise
     :class:`EstimationError` on non-convergence (else return ``converged=False``).
     """
-    t, Y = _check_history(t, Y)
+    t, Y = check_history(t, Y)
     sigma = effective_sigma(sigma)
-    t_ref = _reference_time(t) if t_ref is None else float(t_ref)
+    t_ref = reference_time(t) if t_ref is None else float(t_ref)
     tau = t - t_ref
     prob = _Problem(tau, Y, sigma)
     if q0 is None:
-        q, psi_u = _guess_at(tau, Y, float(sigma[3]))
+        q, psi_u = guess_at(tau, Y, float(sigma[3]))
         prob.set_headings(psi_u)
     else:
         q0 = np.asarray(q0, dtype=float)
@@ -449,31 +357,35 @@ def fit(t, Y, sigma, q0=None, *, t_ref: float | None = None, max_iter: int = MAX
             raise EstimationError(f"initial guess must be 6 finite numbers with v > 0, rho != 0, got {q0}")
         q = _shift(q0, t_ref)
         prob.anchor(q)
-    iterations = 0
-    for _ in range(3):
-        q, A, it, converged = _gauss_newton(prob, q, max_iter - iterations)
-        iterations += it
-        if not (converged and prob.anchor(q)):
-            break
-    if not converged and strict:
-        raise EstimationError(f"the fit did not converge in {iterations} iterations")
+    sol = least_squares.solve(prob, q, max_iter)
+    if not sol.converged and strict:
+        raise EstimationError(f"the fit did not converge in {sol.iterations} iterations")
+    return result_at_zero("circle", sol, prob, tau, t_ref, sigma, _shift, _shift_jacobian)
 
-    cov_ref = _inverse(A)
-    v, rho = q[4:].tolist()
+
+def result_at_zero(model: str, sol: least_squares.Solution, problem, tau, t_ref: float, sigma,
+                   shift, shift_jacobian) -> LoiterFit:
+    """The fit of any loiter model (q[4], q[5] = v, ρ) at t = 0 from the solver's ``sol`` at the
+    reference time ``t_ref`` (the samples at ``tau`` = t − t_ref, noise std ``sigma`` per channel):
+    the turn checked against its standard error (:func:`check_turn`), q and the covariance mapped by
+    the flow's ``shift`` and ``shift_jacobian`` (ψ0 wrapped), the residual statistics from
+    ``problem.chi2_by_channel``."""
+    cov_ref = least_squares.covariance(sol.information)
+    q = sol.q
+    v, rho = float(q[4]), float(q[5])
     omega, span = v / rho, float(tau[-1] - tau[0])
-    (c_vv, c_vr), (_, c_rr) = cov_ref[4:, 4:].tolist()     # var ω = g C gᵀ, g = (1, −ω) / ρ
+    (c_vv, c_vr), (_, c_rr) = cov_ref[4:6, 4:6].tolist()   # var ω = g C gᵀ, g = (1, −ω) / ρ
     se_omega = math.sqrt(max((c_vv - 2 * omega * c_vr + omega * omega * c_rr) / (rho * rho), 0.0))
-    _check_turn(omega, se_omega, span)
+    check_turn(omega, se_omega, span)
 
-    M = _shift_jacobian(q, -t_ref)
-    q_out = _shift(q, -t_ref)
+    M = shift_jacobian(q, -t_ref)
+    q_out = shift(q, -t_ref)
     q_out[3] = circle.wrap_angle(q_out[3])
     cov = M @ cov_ref @ M.T
-    r = prob.residual(q)                                   # whitened
-    chi2_c = (r * r).sum(axis=1)
-    return CircleFit(q=q_out, cov=0.5 * (cov + cov.T), iterations=iterations, converged=converged,
-                     residual_rms=np.sqrt(chi2_c / t.size) * sigma, chi2=float(chi2_c.sum()),
-                     dof=4 * t.size - 6)
+    chi2_c = problem.chi2_by_channel(q)
+    n = chi2_c.size * tau.size
+    return LoiterFit(model, q_out, 0.5 * (cov + cov.T), sol.iterations, sol.converged,
+                     np.sqrt(chi2_c / tau.size) * sigma, float(chi2_c.sum()), n - q.size, n)
 
 
 def information(q, t, sigma) -> np.ndarray:
@@ -487,7 +399,7 @@ def crlb(q, t, sigma) -> np.ndarray:
     """Cramér–Rao bound (Jᵀ R⁻¹ J)⁻¹ on unbiased estimates of q (at t = 0) from samples at ``t``.
     Inverted in the reference-time parametrisation, as in :func:`fit`, and mapped back."""
     t = np.asarray(t, dtype=float)
-    t_ref = _reference_time(t)
+    t_ref = reference_time(t)
     q_ref = _shift(np.asarray(q, dtype=float), t_ref)
     M = _shift_jacobian(q_ref, -t_ref)
-    return M @ _inverse(information(q_ref, t - t_ref, sigma)) @ M.T
+    return M @ least_squares.covariance(information(q_ref, t - t_ref, sigma)) @ M.T

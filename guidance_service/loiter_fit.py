@@ -10,7 +10,8 @@ Cramér–Rao bound there, :func:`crlb` at the truth). The measured channels are
 
 As there, the fit is done for the state at a reference time inside the history (its mean time) and
 mapped exactly to t = 0 (every model is a flow: :meth:`roost.loiter.LoiterModel.shift`), by the same
-Gauss–Newton / Levenberg–Marquardt iteration and convergence test in standard deviations.
+solver (:mod:`guidance_service.least_squares`) and into the same result type
+(:class:`guidance_service.fit_result.LoiterFit`).
 
 Initialisation, from the circle's (heading regression + Hyper circle fit), no hand-picked numbers:
 
@@ -39,89 +40,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from guidance_service import estimation
-from guidance_service.estimation import EstimationError, _check_turn, _gauss_newton, _inverse
+from guidance_service import estimation, least_squares
+from guidance_service.estimation import EstimationError
+from guidance_service.fit_result import MISFIT_Z, LoiterFit, misfit_scale
 from roost import circle, loiter
+
+__all__ = ["LoiterFit", "MISFIT_Z", "misfit_scale"]   # re-exported: the fit's result is every caller's
 
 CRITERION = "BIC"
 EVIDENCE = 10.0     # a richer model needs a BIC this much lower: "very strong" evidence (Kass & Raftery 1995)
-MISFIT_Z = 3.09     # χ² beyond its 99.9 % point (this many σ of the normal): the model does not explain the data
-
-
-def misfit_scale(chi2: float, dof: int) -> float:
-    """χ²/dof if χ² is beyond its 99.9 % quantile (Wilson–Hilferty), else 1.
-
-    A fit whose residuals its model does not explain (a real aircraft shaken by turbulence, an
-    aircraft none of the models describes) has a covariance that is too small; scaling it by χ²/dof
-    (the Birge ratio squared) is the usual first-order remedy. A correct model exceeds the threshold
-    in 0.1 % of histories, so calm-air and kinematic-loiter predictions keep their σ."""
-    k = 2.0 / (9.0 * dof)
-    limit = dof * (1.0 - k + MISFIT_Z * math.sqrt(k)) ** 3
-    return chi2 / dof if chi2 > limit else 1.0
-
-
-@dataclass(frozen=True)
-class LoiterFit:
-    """The estimate of one loiter model: q at t = 0 (ψ0 wrapped), its covariance, and the fit's
-    statistics (``residual_rms`` per measured channel, unweighted; ``chi2`` with ``dof``)."""
-
-    model: str
-    q: np.ndarray
-    cov: np.ndarray
-    iterations: int
-    converged: bool
-    residual_rms: np.ndarray
-    chi2: float
-    dof: int
-    n: int                                    # scalar measurements
-
-    @property
-    def std(self) -> np.ndarray:
-        return np.sqrt(np.diag(self.cov))
-
-    @property
-    def params(self) -> tuple[str, ...]:
-        return loiter.get(self.model).params
-
-    @property
-    def misfit(self) -> float:
-        """The covariance's inflation for an unexplained misfit (:func:`misfit_scale`), ≥ 1."""
-        return misfit_scale(self.chi2, self.dof)
-
-    @property
-    def bic(self) -> float:
-        return self.chi2 + len(self.q) * math.log(self.n)
-
-    def as_dict(self) -> dict:
-        return {"model": self.model, "q": dict(zip(self.params, map(float, self.q))), "cov": self.cov.tolist(),
-                "iterations": int(self.iterations), "converged": bool(self.converged)}
-
-    # --- the prediction the guidance flies on ---------------------------------------------------
-
-    @property
-    def path(self) -> loiter.Path:
-        """The predicted path (state_at / kinematics), made once."""
-        p = self.__dict__.get("_path")
-        if p is None:
-            p = loiter.path(self.model, self.q)
-            object.__setattr__(self, "_path", p)
-        return p
-
-    def state_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Predicted position, velocity and acceleration of the aircraft at t, each (3,)."""
-        return self.path.state_at(t)
-
-    def kinematics(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self.path.kinematics(t)
-
-    def position_cov(self, t) -> np.ndarray:
-        """G(t) P Gᵀ, (N, 3, 3): the covariance of the predicted position at the times t."""
-        G = loiter.get(self.model).position_jacobian(self.q, t)
-        return G @ self.cov @ G.transpose(0, 2, 1)
-
-    @property
-    def wind(self) -> np.ndarray:
-        return loiter.get(self.model).wind(self.q)
 
 
 @dataclass(frozen=True)
@@ -166,12 +93,14 @@ def _sorted(t, Y) -> tuple[np.ndarray, np.ndarray]:
             raise EstimationError(f"measurement {int(np.argwhere(~np.isfinite(Y[:, 4:]))[0, 0])} (velocity) is not finite")
         order = np.argsort(t, kind="stable")
         t, Y = t[order], Y[order]
-    t4, Y4 = estimation._check_history(t, Y[:, :4])
+    t4, Y4 = estimation.check_history(t, Y[:, :4])
     return t4, (np.column_stack([Y4, Y[:, 4:]]) if Y.shape[1] == 7 else Y4)
 
 
-def _effective(sigma: np.ndarray) -> np.ndarray:
-    """Zero σ floored as in the circle's estimator, per group (positions/heading, velocity)."""
+def effective_sigma(sigma) -> np.ndarray:
+    """Per-channel σ (4 or 7 entries) with zeros floored as in the circle's estimator
+    (:func:`guidance_service.estimation.effective_sigma`), per group (positions and heading; velocity)."""
+    sigma = np.asarray(sigma, float)
     out = estimation.effective_sigma(sigma[:4])
     if sigma.size == 7:
         if not (np.isfinite(sigma[4:]).all() and (sigma[4:] >= 0).all()):
@@ -206,6 +135,10 @@ class _Problem:
             self.Y[off, 3] -= d - circle.wrap_angle(d)
             return True
         return False
+
+    def chi2_by_channel(self, q) -> np.ndarray:
+        r = self.residual(q)
+        return (r * r).sum(axis=0)
 
     def feasible(self, q_new, q) -> bool:
         return self.model.feasible(q_new) and float(q_new[5]) * float(q[5]) > 0
@@ -253,22 +186,20 @@ def _orbit_start(tau, Y, q6) -> np.ndarray | None:
     return np.array([cx + rho * math.sin(c), cy - rho * math.cos(c), z0, c, va, rho, wx, wy])
 
 
-def fit(t, Y, sigma, model: str = "circle", *, max_iter: int = estimation.MAX_ITER,
+def fit(t, Y, sigma, model: str = "circle", *, max_iter: int = least_squares.MAX_ITER,
         strict: bool = True) -> LoiterFit:
     """Maximum-likelihood estimate of ``model`` from the samples ``t`` (N,) and ``Y`` (N, 4 or 7) with
     per-channel noise std ``sigma`` (4: positions and heading; 7: and the velocity)."""
     t, Y = _sorted(t, Y)
     channels, sigma = _channels(Y, sigma)
     if model == "circle" and channels == loiter.MEASURED:
-        f = estimation.fit(t, Y[:, :4], sigma, max_iter=max_iter, strict=strict)
-        return LoiterFit("circle", f.q, f.cov, f.iterations, f.converged, f.residual_rms, f.chi2, f.dof,
-                         4 * np.size(t))
+        return estimation.fit(t, Y[:, :4], sigma, max_iter=max_iter, strict=strict)
     m = loiter.get(model)
     Y4 = Y[:, :4]
-    sigma = _effective(sigma)
-    t_ref = estimation._reference_time(t)
+    sigma = effective_sigma(sigma)
+    t_ref = estimation.reference_time(t)
     tau = t - t_ref
-    q6, psi_u = estimation._guess_at(tau, Y4, float(sigma[3]))
+    q6, psi_u = estimation.guess_at(tau, Y4, float(sigma[3]))
     Yu = Y.copy()
     Yu[:, 3] = psi_u
     starts = [q6] if model == "circle" else [np.r_[q6, 0.0, 0.0]]
@@ -282,35 +213,18 @@ def fit(t, Y, sigma, model: str = "circle", *, max_iter: int = estimation.MAX_IT
             continue
         prob = _Problem(m, tau, Yu, sigma, channels)
         try:
-            iterations = 0
-            for _ in range(3):
-                q, A, it, converged = _gauss_newton(prob, q, max_iter - iterations)
-                iterations += it
-                if not (converged and prob.anchor(q)):
-                    break
-            cost = float((prob.residual(q) ** 2).sum())
+            sol = least_squares.solve(prob, q, max_iter)
+            cost = float((prob.residual(sol.q) ** 2).sum())
         except (ValueError, FloatingPointError, np.linalg.LinAlgError):
             continue
-        if best is None or (converged, -cost) > (best[3], -best[4]):
-            best = (q, A, iterations, converged, cost, prob)
+        if best is None or (sol.converged, -cost) > (best[0].converged, -best[1]):
+            best = (sol, cost, prob)
     if best is None:
         raise EstimationError(f"the {model} model could not be fitted from any start")
-    q, A, iterations, converged, _, prob = best
-    if not converged and strict:
-        raise EstimationError(f"the {model} fit did not converge in {iterations} iterations")
-    cov_ref = _inverse(A)
-    v, rho = float(q[4]), float(q[5])
-    g = np.zeros(m.size)
-    g[4], g[5] = 1.0 / rho, -v / (rho * rho)              # ω = v/ρ: the air-relative (drift) or mean turn rate
-    _check_turn(v / rho, math.sqrt(max(float(g @ cov_ref @ g), 0.0)), float(tau[-1] - tau[0]))
-    M = m.shift_jacobian(q, -t_ref)
-    q_out = m.shift(q, -t_ref)
-    q_out[3] = circle.wrap_angle(q_out[3])
-    cov = M @ cov_ref @ M.T
-    r = prob.residual(q)
-    chi2_c = (r * r).sum(axis=0)
-    return LoiterFit(model, q_out, 0.5 * (cov + cov.T), iterations, converged,
-                     np.sqrt(chi2_c / t.size) * sigma, float(chi2_c.sum()), r.size - m.size, r.size)
+    sol, _, prob = best
+    if not sol.converged and strict:
+        raise EstimationError(f"the {model} fit did not converge in {sol.iterations} iterations")
+    return estimation.result_at_zero(model, sol, prob, tau, t_ref, sigma, m.shift, m.shift_jacobian)
 
 
 def select(t, Y, sigma, models=loiter.NAMES) -> Selection:
@@ -343,7 +257,7 @@ def estimate(t, Y, sigma, model: str = "auto") -> tuple[LoiterFit, Selection | N
 def information(model: str, q, t, sigma) -> np.ndarray:
     """Fisher information JᵀR⁻¹J about q (at t = 0) of samples at ``t`` (σ of 4 or 7 channels)."""
     m = loiter.get(model)
-    sigma = _effective(np.asarray(sigma, float))
+    sigma = effective_sigma(sigma)
     ch = list(loiter.MEASURED if sigma.size == 4 else loiter.MEASURED_WITH_VELOCITY)
     J = (m.evaluate(np.asarray(q, float), t)[1][:, ch, :] / sigma[None, :, None]).reshape(-1, m.size)
     return J.T @ J
@@ -353,7 +267,7 @@ def crlb(model: str, q, t, sigma) -> np.ndarray:
     """Cramér–Rao bound on unbiased estimates of q (at t = 0), inverted at the reference time."""
     m = loiter.get(model)
     t = np.asarray(t, float)
-    t_ref = estimation._reference_time(t)
+    t_ref = estimation.reference_time(t)
     q_ref = m.shift(np.asarray(q, float), t_ref)
     M = m.shift_jacobian(q_ref, -t_ref)
-    return M @ _inverse(information(model, q_ref, t - t_ref, sigma)) @ M.T
+    return M @ least_squares.covariance(information(model, q_ref, t - t_ref, sigma)) @ M.T

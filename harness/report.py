@@ -67,7 +67,7 @@ class Estimate:
     scn: scenario.Scenario
     t: np.ndarray
     Y: np.ndarray
-    fit: estimation.CircleFit
+    fit: estimation.LoiterFit
     crlb: np.ndarray
     mc: montecarlo.Summary
 
