@@ -1,34 +1,25 @@
 """`roost report`: the report of the landing problem set (docs/problem.md, Problems 2–5) with every number computed here.
 
-Writes ``report.md`` and its PNG figures into ``--out`` (default docs/report). Deterministic: every
-draw is seeded (the scenarios' seeds and named streams), so a rerun writes the same Markdown. The maths
-is called, never re-derived: guidance_service.estimation (fit), harness.montecarlo (the estimator's
-Monte Carlo), guidance_service.kalman / guidance / error_analysis, harness.tracking (P5 runs).
+Writes ``report.md`` and its PNG figures into ``--out`` (default docs/report). The numbers come as
+data from :func:`harness.report_data.compute`; this module only words them (Markdown) and draws
+them (:mod:`harness.report_figures`). Deterministic: every draw is seeded, so a rerun writes the same
+Markdown.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from guidance_service import error_analysis as ea
-from guidance_service import estimation, guidance, kalman
-from harness import montecarlo, tracking
-from roost import circle, scenario
+from harness import report_data
+from harness.report_data import HORIZON, P5_DURATION, P5_SETTLED, Estimate
+from roost import circle
 from roost.errors import InputError
-from roost.pointmass import PointMass
-from sitl import history
 
-SCENARIOS = ("scenario1", "scenario2", "scenario3")
-_SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 _UNITS = {"x0": "m", "y0": "m", "z0": "m", "psi0": "rad", "v": "m/s", "rho": "m"}
 _SYMBOL = {"x0": "x₀", "y0": "y₀", "z0": "z₀", "psi0": "ψ₀", "v": "v", "rho": "ρ"}
-P5_DURATION = 300.0          # s, as in the worked answer's simulation
-P5_SETTLED = 50.0            # s: statistics of the steady error are taken after this
-HORIZON = np.geomspace(1.0, 1e6, 61)
 
 
 def _agreement(diff: float) -> str:
@@ -58,38 +49,13 @@ def vector(v, digits: int = 4) -> str:
     return "(" + ", ".join(g(float(x), digits) for x in v) + ")"
 
 
-def _load(name: str) -> scenario.Scenario:
-    return scenario.load(_SCENARIO_DIR / f"{name}.yaml")
-
-
-@dataclass(frozen=True)
-class Estimate:
-    scn: scenario.Scenario
-    t: np.ndarray
-    Y: np.ndarray
-    fit: estimation.LoiterFit
-    crlb: np.ndarray
-    mc: montecarlo.Summary
-
-
-def _estimates(runs: int) -> dict[str, Estimate]:
-    out = {}
-    for name in SCENARIOS:
-        scn = _load(name)
-        sigma = scn.history.noise_std.vector
-        t, Y = history.measurements(scn)
-        fit = estimation.fit(t, Y, sigma)
-        summary, _ = montecarlo.run(scn, runs)
-        out[name] = Estimate(scn=scn, t=t, Y=Y, fit=fit, crlb=estimation.crlb(scn.aircraft.q, t, sigma), mc=summary)
-    return out
-
-
 # --------------------------------------------------------------------------------------------------
 # Problem 2
 # --------------------------------------------------------------------------------------------------
 
 
-def _p2(est: dict[str, Estimate], out: Path, runs: int) -> list[str]:
+def _p2(r: report_data.Report, out: Path) -> list[str]:
+    est, runs, c = r.estimates, r.runs, r.comparison
     L = ["## Problem 2 — the three scenarios", "",
          "The problem set's data files are lost, so the histories are simulated (`sitl/history.py`) from the true "
          "circle chosen in `scenarios/*.yaml` with each scenario's seed; the noise is as in the problem. "
@@ -107,8 +73,7 @@ def _p2(est: dict[str, Estimate], out: Path, runs: int) -> list[str]:
               f"converged = {e.fit.converged}, χ² = {g(e.fit.chi2)} for {e.fit.dof} degrees of freedom.", "",
               "| parameter | true q | q̂ | q̃ = q − q̂ | analytic E[q̃] | analytic σ²(q̃) (CRLB) | MC mean q̃ | MC σ²(q̃) | MC σ² ÷ CRLB |",
               "|---|---|---|---|---|---|---|---|---|"]
-        qt, qh = scn.aircraft.q, e.fit.q
-        err = -montecarlo.error(qh, qt)
+        qt, qh, err = scn.aircraft.q, e.fit.q, e.error
         for j, p in enumerate(circle.PARAMS):
             s = e.mc.params[p]
             L.append(f"| {_SYMBOL[p]} ({_UNITS[p]}) | {g(qt[j], 8)} | {g(qh[j], 8)} | {g(err[j])} | 0 | "
@@ -125,30 +90,23 @@ def _p2(est: dict[str, Estimate], out: Path, runs: int) -> list[str]:
         L += [f"![{name}: paths]({fig})", ""]
 
     L += ["### P2c — comparison", ""]
-    std = {n: np.sqrt(np.diag(e.crlb)) for n, e in est.items()}
-    r21, r31 = std["scenario2"] / std["scenario1"], std["scenario3"] / std["scenario1"]
-    n1, n3 = est["scenario1"].scn.history.samples, est["scenario3"].scn.history.samples
+    std, r21, r31, n1, n3 = c.std, c.r21, c.r31, c.n1, c.n3
     L += ["CRLB standard deviations (m, m, m, rad, m/s, m) and their ratios to scenario 1:", "",
           "| parameter | scenario 1 σ | scenario 2 σ | scenario 3 σ | 2 ÷ 1 | 3 ÷ 1 |", "|---|---|---|---|---|---|"]
     for j, p in enumerate(circle.PARAMS):
         L.append(f"| {_SYMBOL[p]} | {g(std['scenario1'][j])} | {g(std['scenario2'][j])} | {g(std['scenario3'][j])} "
                  f"| {g(r21[j], 3)} | {g(r31[j], 3)} |")
-    horiz = {n: math.sqrt(e.crlb[0, 0] + e.crlb[1, 1]) for n, e in est.items()}
-    gap = {n: float(np.linalg.norm(circle.position(e.fit.q, e.t)[:, :2] - circle.position(e.scn.aircraft.q, e.t)[:, :2],
-                                   axis=1).max()) for n, e in est.items()}
+    horiz, gap, psi_pos, var_ratio, bias_sigma = c.horiz, c.gap, c.psi_pos, c.var_ratio, c.bias_sigma
     s1, s2 = est["scenario1"].scn, est["scenario2"].scn
-    psi_pos = {n: abs(e.scn.aircraft.radius) * e.scn.history.noise_std.psi for n, e in est.items()}
-    var_ratio = np.array([[e.mc.params[p].var_ratio for p in circle.PARAMS] for e in est.values()])
-    bias_sigma = np.array([[abs(e.mc.params[p].bias_sigma) for p in circle.PARAMS] for e in est.values()])
     L += ["",
           f"- More samples on the same span (scenario 3, N = {n3}, against N = {n1}): every σ shrinks by "
           f"{g(r31.min(), 3)}–{g(r31.max(), 3)}, i.e. by about √({n1}/{n3}) = {g(math.sqrt(n1 / n3), 3)}: "
           "with independent samples the information grows linearly in N, so the standard deviation falls like "
           "1/√N.",
           f"- Noisier measurements (scenario 2): σ grows by {g(r21.min(), 3)}–{g(r21.max(), 3)}. The position "
-          f"noise rises {g(s2.history.noise_std.x / s1.history.noise_std.x, 3)}× horizontally and "
-          f"{g(s2.history.noise_std.z / s1.history.noise_std.z, 3)}× vertically, the heading noise "
-          f"{g(s2.history.noise_std.psi / s1.history.noise_std.psi, 3)}×. z₀ follows the vertical noise "
+          f"noise rises {g(c.noise_ratio_xy, 3)}× horizontally and "
+          f"{g(c.noise_ratio_z, 3)}× vertically, the heading noise "
+          f"{g(c.noise_ratio_psi, 3)}×. z₀ follows the vertical noise "
           f"({g(r21[2], 3)}×); x₀, y₀, ψ₀, v and ρ grow like the horizontal position noise, not like the heading "
           f"noise, because on this circle a heading sample is worth little: its σ times |ρ| is "
           f"{g(psi_pos['scenario1'], 3)} m (scenario 1) and {g(psi_pos['scenario2'], 3)} m (scenario 2) of "
@@ -180,29 +138,8 @@ def _figure_paths(out: Path, name: str, e: Estimate, tt: np.ndarray) -> str:
 # --------------------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class Loop:
-    scn: scenario.Scenario
-    model: PointMass
-    R_c: np.ndarray
-    P_inf: np.ndarray
-    K_inf: np.ndarray
-    F: np.ndarray
-    F_slow: np.ndarray
-
-
-def _loop(scn: scenario.Scenario) -> Loop:
-    d = scn.drone
-    model = PointMass(d.drag, d.accel_noise_density)
-    R_c = kalman.continuous_measurement_density(d.gps.noise_cov, d.gps.rate_hz)
-    P_inf, K_inf = kalman.steady_state(model, R_c)
-    return Loop(scn=scn, model=model, R_c=R_c, P_inf=P_inf, K_inf=K_inf, F=guidance.lqr_gain(model),
-                F_slow=guidance.pole_gain(model))
-
-
-def _p3(lp: Loop) -> list[str]:
-    d, m = lp.scn.drone, lp.model
-    T = 1.0 / d.gps.rate_hz
+def _p3(lp: report_data.Loop, f: report_data.Filter) -> list[str]:
+    d, T = lp.scn.drone, f.period
     L = ["## Problem 3 — the Kalman filter", "",
          "State X = [r; v], Ẋ = AX + Bu + w, Y = CX + ε with A = [[0, I], [0, −C_d I]], B = [0; I], "
          "C = [I, 0], C_d = " + g(d.drag) + " 1/s. The process noise w (gusts, model error) enters the velocity "
@@ -213,14 +150,10 @@ def _p3(lp: Loop) -> list[str]:
          "Ṗ = AP + PAᵀ + Q_c − PCᵀR_c⁻¹CP, P(0) = diag(P_r(0), P_v(0)). "
          "Its steady state (`scipy.linalg.solve_continuous_are`):", "",
          "P∞ =", "", matrix(lp.P_inf), "", "K∞ =", "", matrix(lp.K_inf), "",
-         "Filter poles (eigenvalues of A − K∞C): " + ", ".join(sorted({_complex(z) for z in np.linalg.eigvals(m.A - lp.K_inf @ m.C)})) + ".", ""]
+         "Filter poles (eigenvalues of A − K∞C): " + _poles(f.poles) + ".", ""]
 
     # What flies: the sampled-data filter, exact discretisation, and how close its steady state is.
-    dd = m.discrete(T)
-    from scipy.linalg import solve_discrete_are
-    P_prior = solve_discrete_are(dd.phi.T, m.C.T, dd.qd, d.gps.noise_cov)
-    P_post = P_prior - P_prior[:, :3] @ np.linalg.solve(P_prior[:3, :3] + d.gps.noise_cov, P_prior[:3, :])
-    pc, pp, pq = np.diag(lp.P_inf), np.diag(P_prior), np.diag(P_post)
+    pc, pp, pq = f.P_cont, f.P_prior, f.P_post
     L += ["Implementation (`guidance_service/kalman.py`): the filter runs sampled, predicting with the exact "
           "Φ = e^{AT}, Γ = ∫e^{As}ds B and the Van Loan Q_d = ∫e^{As}Q_c e^{Aᵀs}ds (`roost/lti.py`), not the "
           "worked answer's Φ = I + AT without noise, and updating at each fix in Joseph form. Its steady state (discrete "
@@ -233,11 +166,7 @@ def _p3(lp: Loop) -> list[str]:
           "so the continuous design is a good summary of the sampled filter at 10 Hz.", ""]
 
     # Zero process noise: the gain decays.
-    quiet = PointMass(d.drag, 0.0)
-    P0 = np.diag(np.concatenate([d.initial_cov.position, d.initial_cov.velocity]))
-    ts = np.array([0.0, 1.0, 10.0, 100.0, 300.0])
-    Pq = kalman.riccati(quiet, lp.R_c, P0, ts)
-    Pn = kalman.riccati(m, lp.R_c, P0, ts)
+    ts, Pq, Pn = f.times, f.P_quiet, f.P_noisy
     L += ["Zero process noise (the worked answer's assumption, Q = 0): the Riccati equation has no stabilising steady "
           "state (`steady_state` raises `NoSteadyState`). P(t) decays to 0 — the filter ends up trusting its "
           "model and ignoring the GPS — and so does the gain. For a double integrator the closed forms are "
@@ -246,10 +175,8 @@ def _p3(lp: Loop) -> list[str]:
           "at P∞:", "",
           "| t, s | σ²(x), Q = 0 | σ²(x)·t/R_c, Q = 0 | σ²(vx), Q = 0 | ‖K(t)‖, Q = 0 | σ²(x), q = "
           f"{g(d.accel_noise_density)} | ‖K(t)‖, q = {g(d.accel_noise_density)} |", "|---|---|---|---|---|---|---|"]
-    Rinv = np.linalg.inv(lp.R_c)
     for k, tk in enumerate(ts):
-        kq = np.linalg.norm(Pq[k] @ m.C.T @ Rinv, 2)
-        kn = np.linalg.norm(Pn[k] @ m.C.T @ Rinv, 2)
+        kq, kn = f.gain_quiet[k], f.gain_noisy[k]
         ratio = g(Pq[k][0, 0] * tk / lp.R_c[0, 0], 3) if tk > 0 else "—"
         # The ODE solver's absolute tolerance is 1e-12: smaller variances are not resolved.
         pvv = g(Pq[k][3, 3]) if Pq[k][3, 3] > 1e-10 else "< 1e-10"
@@ -264,14 +191,12 @@ def _complex(z: complex, digits: int = 4) -> str:
     return f"{g(z.real, digits)} ± {g(abs(z.imag), digits)}j"
 
 
-def _poles(M: np.ndarray) -> str:
-    return ", ".join(sorted({_complex(z) for z in np.linalg.eigvals(M)}))
+def _poles(eigenvalues) -> str:
+    return ", ".join(sorted({_complex(z) for z in eigenvalues}))
 
 
-def _p4(lp: Loop) -> list[str]:
-    m = lp.model
-    es = ea.error_system(m, lp.F, lp.K_inf, lp.R_c)
-    kp, kv = -lp.F[0, 0], -lp.F[0, 3]
+def _p4(lp: report_data.Loop, law: report_data.Law) -> list[str]:
+    kp, kv, coupling = law.kp, law.kv, law.coupling
     L = ["## Problem 4 — the guidance law", "",
          "(a) Feed-forward plus state feedback, u = u0(t) + F(X − X_l(t)), X_l = [r_l; ṙ_l], "
          "r_l = (x_a, y_a, z_a + z_l). The feed-forward u0 = r̈_l + C_d ṙ_l makes the landing point's own "
@@ -280,25 +205,21 @@ def _p4(lp: Loop) -> list[str]:
          "X_l stays on it to < 1e-6 m over 300 s). |u| is limited to "
          f"{g(lp.scn.drone.accel_limit)} m/s² by scaling (direction kept).", "",
          "F is the LQR gain for Q = I, R = I (`guidance_service/guidance.py`): per axis "
-         f"u = u0 − {g(kp)}·δr − {g(kv)}·δv, closed-loop poles {_poles(m.A + m.B @ lp.F)}. "
+         f"u = u0 − {g(kp)}·δr − {g(kv)}·δv, closed-loop poles {_poles(law.poles)}. "
          "For comparison the worked answer's poles (−0.1, −0.3, −0.12, −0.18, −0.45, −0.2) give "
          f"F = ", "", matrix(lp.F_slow), "",
-         f"(slow: its slowest pole is a {g(1 / min(abs(p) for p in guidance.SLOW_POLES), 3)} s time constant).", "",
+         f"(slow: its slowest pole is a {g(law.slow_time_constant, 3)} s time constant).", "",
          "(b) With the estimate X̂ in the law, u = u0 + F(X̂ − X_l) = u0 + F(δX − X̃), X̃ = X − X̂, and the "
          "continuous filter of Problem 3, the guidance and estimation errors obey", "",
          "    d/dt [δX; X̃] = [[A + BF, −BF], [0, A − KC]] [δX; X̃] + [[I, 0], [I, −K]] [w; ε]", "",
          "(`guidance_service/error_analysis.py`; the worked answer writes A + GC with G = −K). The system is "
          "block-triangular, so its poles are those of the guidance loop and of the filter (separation): "
-         f"{_poles(es.A)}.", ""]
-    # F and K∞ act axis by axis (isotropic weights, diagonal R_ε), so one axis shows all the numbers.
-    ix = [0, 3, 6, 9]
-    axis = np.arange(12) % 3
-    coupling = float(np.abs(es.A[axis[:, None] != axis[None, :]]).max())
+         f"{_poles(law.system.poles)}.", ""]
     decoupled = "so each axis is its own 4-state system" if coupling < 1e-12 else "so the axes are coupled"
     L += [f"The scenario's numbers, x axis (largest entry of 𝒜 coupling different axes: {g(coupling, 2)}, "
           f"{decoupled}), state (δx, δvx, x̃, ṽx), noise (w_vx, ε_x):", "",
-          "𝒜_x =", "", matrix(es.A[np.ix_(ix, ix)]), "",
-          "𝒢_x =", "", matrix(es.G[np.ix_(ix, [3, 6])]), ""]
+          "𝒜_x =", "", matrix(law.A_x), "",
+          "𝒢_x =", "", matrix(law.G_x), ""]
     return L
 
 
@@ -307,15 +228,10 @@ def _p4(lp: Loop) -> list[str]:
 # --------------------------------------------------------------------------------------------------
 
 
-def _settling(t: np.ndarray, dist: np.ndarray, level: float) -> float:
-    above = np.nonzero(dist > level)[0]
-    return float(t[above[-1] + 1]) if above.size and above[-1] + 1 < t.size else float(t[0] if not above.size else t[-1])
-
-
-def _p5(lp: Loop, est: dict[str, Estimate], out: Path, runs: int) -> list[str]:
+def _p5(r: report_data.Report, out: Path) -> list[str]:
     from harness import report_figures
-    scn, m = lp.scn, lp.model
-    d = scn.drone
+    lp, est, runs = r.loop, r.estimates, r.runs
+    scn, d = lp.scn, lp.scn.drone
     L = ["## Problem 5 — closed loop", "",
          f"Fixed-step simulation (`harness/tracking.py`): truth stepped exactly at {scn.sim.physics_rate_hz} Hz with "
          f"its process noise, the sampled filter on GPS at {g(d.gps.rate_hz)} Hz, the law at "
@@ -323,19 +239,12 @@ def _p5(lp: Loop, est: dict[str, Estimate], out: Path, runs: int) -> list[str]:
          "v(0) drawn from N(r̂(0), P_r(0)), N(v̂(0), P_v(0)); seed = the scenario's.", ""]
 
     # P5a
-    tr = tracking.simulate(scn, duration=P5_DURATION)
+    a = r.true_circle
+    tr, t_in, rms, saturated, overshoot, Ps = a.run, a.settled_at, a.rms, a.saturated, a.overshoot, a.P_sampled
     fig = report_figures.tracking_errors(out / "p5a_scenario1.png", "P5a — scenario 1, true circle",
                                          tr.t, tr.error, zoom_from=P5_SETTLED)
-    dist = np.linalg.norm(tr.error[:, :3], axis=1)
-    t_in = _settling(tr.t, dist, scn.aircraft.pad_radius)
-    late = tr.t >= P5_SETTLED
-    rms = np.sqrt((tr.error[late] ** 2).mean(axis=0))
-    saturated = float(np.sum(np.linalg.norm(tr.u, axis=1) >= d.accel_limit - 1e-9)) / scn.sim.control_rate_hz
-    e0 = tr.error[0, :3] / dist[0]
-    overshoot = float(max(0.0, -(tr.error[:, :3] @ e0).min()))
-    Ps = ea.sampled_covariance(m, lp.F, d.gps.noise_cov, d.gps.rate_hz, scn.sim.control_rate_hz)
     L += ["### P5a — true circle", "", f"![P5a]({fig})", "",
-          f"The drone starts {g(dist[0], 3)} m from the landing point; the command is at the limit "
+          f"The drone starts {g(a.start_distance, 3)} m from the landing point; the command is at the limit "
           f"{g(d.accel_limit)} m/s² for {g(saturated, 3)} s of the approach, the drone overshoots by "
           f"{g(overshoot, 3)} m along the initial line of sight, and it stays within the pad radius "
           f"({g(scn.aircraft.pad_radius)} m) from t = {g(t_in, 3)} s on. After {g(P5_SETTLED)} s the RMS errors are "
@@ -346,19 +255,8 @@ def _p5(lp: Loop, est: dict[str, Estimate], out: Path, runs: int) -> list[str]:
           "P5b checks it properly).", ""]
 
     # P5b
-    es = ea.error_system(m, lp.F, lp.K_inf, lp.R_c)
-    P = es.covariance()
-    h = 0.005
-    mc = ea.monte_carlo_covariance(m, lp.F, lp.K_inf * h, lp.R_c / h, h, 1, scn.aircraft.q, scn.aircraft.pad_offset,
-                                   paths=runs, duration=36.0, burn_in=20.0, sample_every=2.0, seed=scn.seed)
-    Ld = ea.discrete_gain(m, d.gps.noise_cov, 1.0 / d.gps.rate_hz)
-    mcs = ea.monte_carlo_covariance(m, lp.F, Ld, d.gps.noise_cov, 1.0 / scn.sim.control_rate_hz,
-                                    int(round(scn.sim.control_rate_hz / d.gps.rate_hz)), scn.aircraft.q,
-                                    scn.aircraft.pad_offset, paths=runs, duration=50.0, burn_in=20.0,
-                                    sample_every=2.0, seed=scn.seed + 1)
-    r_c = np.diag(mc.P)[:6] / np.diag(P)[:6]
-    r_s = np.diag(mcs.P)[:6] / np.diag(Ps)[:6]
-    P_slow = ea.guidance_covariance(m, lp.F_slow, lp.R_c)
+    b = r.steady_state
+    P, mc, mcs, r_c, r_s, P_slow = b.P, b.mc, b.mc_sampled, b.ratio, b.ratio_sampled, b.P_slow
     labels = ("δx", "δy", "δz", "δvx", "δvy", "δvz")
     L += ["### P5b — steady-state covariance of the guidance error", "",
           "With the steady-state gain K∞ the error system of P4b is Hurwitz and its covariance is the unique "
@@ -368,7 +266,7 @@ def _p5(lp: Loop, est: dict[str, Estimate], out: Path, runs: int) -> list[str]:
           "each other: with Q = 0 the gain decays to 0 (Problem 3), A − KC → A has eigenvalues at 0, and the "
           "Lyapunov equation is singular (infinitely many solutions, 0 among them), so it says nothing. With "
           "any process noise the gain exists and P_δX is the non-zero matrix above; its estimation block X̃ "
-          f"equals the Riccati P∞ of Problem 3 {_agreement(float(np.abs(P[6:, 6:] - lp.P_inf).max()))}.", "",
+          f"equals the Riccati P∞ of Problem 3 {_agreement(b.estimation_gap)}.", "",
           "Checks by Monte Carlo of the loop itself (truth, filter and law tracking scenario 1's landing point, "
           f"{runs} paths, pooled every 2 s after 20 s; `error_analysis.monte_carlo_covariance`):", "",
           "| | Lyapunov (continuous, K∞) | MC, continuous filter (5 ms steps) | ratio | discrete Lyapunov, sampled loop (10 Hz fixes, 50 Hz law) | MC, sampled loop | ratio |",
@@ -376,13 +274,13 @@ def _p5(lp: Loop, est: dict[str, Estimate], out: Path, runs: int) -> list[str]:
     for j in range(6):
         L.append(f"| σ²({labels[j]}) | {g(P[j, j])} | {g(mc.P[j, j])} | {g(r_c[j], 3)} | {g(Ps[j, j])} | "
                  f"{g(mcs.P[j, j])} | {g(r_s[j], 3)} |")
-    worst = max(np.abs(r_c - 1).max(), np.abs(r_s - 1).max())
+    worst = b.worst
     L += ["", f"Largest relative difference on the diagonal: {g(100 * worst, 2)} % "
           f"({'within' if worst <= 0.10 else 'NOT within'} the 10 % asked for; the Monte Carlo's own "
-          f"sampling error is about {g(100 * math.sqrt(2 / mc.samples), 2)} %). Largest |u| in the Monte Carlo: "
+          f"sampling error is about {g(b.sampling_error, 2)} %). Largest |u| in the Monte Carlo: "
           f"{g(max(mc.max_accel, mcs.max_accel), 3)} m/s² < {g(d.accel_limit)}: the saturation never acts, so "
           "the linear analysis applies. The sampled loop that flies differs from the continuous analysis by "
-          f"{g(100 * np.abs(np.diag(Ps)[:6] / np.diag(P)[:6] - 1).max(), 2)} % at most.", "",
+          f"{g(b.sampled_vs_continuous, 2)} % at most.", "",
           f"With the worked answer's slow poles instead of LQR the same analysis gives σ²(δx, δy, δz) = "
           f"{vector(np.diag(P_slow)[:3], 3)} m²: a slow loop lets the noise drive the drone "
           f"{g(math.sqrt(P_slow[0, 0] / P[0, 0]), 3)}× further from the pad.", ""]
@@ -392,26 +290,12 @@ def _p5(lp: Loop, est: dict[str, Estimate], out: Path, runs: int) -> list[str]:
           "The guidance now tracks the landing point of q̂ (Problem 2a, each scenario's own history); the error "
           "is measured against the true landing point. Dashed: r_l(q̂) − r_l(q), the part the estimate alone "
           "contributes.", ""]
-    observed, envs, mc_rms = {}, {}, {}
-    loop_h = float(np.sqrt(Ps[0, 0] + Ps[1, 1]))
-    rows = []
-    for name in ("scenario1", "scenario2"):
-        e = est[name]
-        trc = tracking.simulate(e.scn, e.fit.q, duration=P5_DURATION)
+    c = r.estimated
+    observed, envs, mc_rms, loop_h, rows = c.observed, c.envelopes, c.mc_rms, c.loop_sigma, c.rows
+    for name, trc in c.runs.items():
         fig = report_figures.tracking_errors(out / f"p5c_{name}.png", f"P5c — {name}, estimated circle",
                                              trc.t, trc.error, zoom_from=P5_SETTLED, predicted=trc.prediction_error[:, :3])
         L += [f"![P5c {name}]({fig})", ""]
-        keep = trc.t >= P5_SETTLED
-        sig = ea.predicted_miss_sigma(e.fit.q, e.fit.cov, trc.t[keep])
-        observed[name] = {"t": trc.t[keep], "error": np.linalg.norm(trc.error[keep, :2], axis=1),
-                          "sigma": np.sqrt(sig ** 2 + loop_h ** 2)}
-        envs[name] = ea.prediction_envelope(e.fit.q, e.fit.cov, HORIZON)
-        E = ea.monte_carlo_prediction(e.fit.q, e.fit.cov, HORIZON, runs=runs, seed=e.scn.seed)
-        mc_rms[name] = np.sqrt((E[:, :, :2] ** 2).sum(axis=2).mean(axis=0))
-        for tk in (e.scn.history.t_comms_loss, e.scn.mission.t_battery_low + 35.0, P5_DURATION):
-            k = int(np.argmin(np.abs(trc.t - tk)))
-            rows.append((name, tk, np.linalg.norm(trc.error[k, :2]), np.linalg.norm(trc.prediction_error[k, :2]),
-                         ea.predicted_miss_sigma(e.fit.q, e.fit.cov, float(trc.t[k]))))
     L += ["| scenario | t, s | observed horizontal |r − r_l|, m | |r_l(q̂) − r_l(q)|, m | predicted 1σ (P5d), m |",
           "|---|---|---|---|---|"]
     L += [f"| {n} | {g(tk)} | {g(o, 3)} | {g(p, 3)} | {g(s, 3)} |" for n, tk, o, p, s in rows]
@@ -428,18 +312,11 @@ def _p5(lp: Loop, est: dict[str, Estimate], out: Path, runs: int) -> list[str]:
           "|---|---|---|---|---|---|---|---|---|"]
     for name, env in envs.items():
         e = est[name]
-        rate = env.rate
-        t_pad = _crossing(e.fit.q, e.fit.cov, e.scn.aircraft.pad_radius)
-        t_rho = _crossing(e.fit.q, e.fit.cov, abs(e.fit.q[5]))
-        s_tw = ea.predicted_miss_sigma(e.fit.q, e.fit.cov, e.scn.mission.t_battery_low + 35.0)
+        rate, t_pad, t_rho, s_tw = env.rate, c.t_pad[name], c.t_rho[name], c.sigma_tw[name]
         L.append(f"| {name} | {g(rate / abs(e.fit.q[5]), 3)} | {g(rate, 3)} | {g(s_tw, 3)} | {g(t_pad, 3)} | "
                  f"{g(t_rho, 3)} | {g(env.bound, 4)} | {g(math.sqrt(2) * abs(e.fit.q[5]), 4)} |")
     s1, s2 = envs["scenario1"], envs["scenario2"]
-    inside = {n: float(np.mean(o["error"] <= 3 * o["sigma"])) for n, o in observed.items()}
-    worst = {n: float((o["error"] / o["sigma"]).max()) for n, o in observed.items()}
-    t_land = est["scenario1"].scn.mission.t_battery_low + 35.0
-    at_land = {n: ea.predicted_miss_sigma(est[n].fit.q, est[n].fit.cov, t_land) for n in envs}
-    t_pads = {n: _crossing(est[n].fit.q, est[n].fit.cov, est[n].scn.aircraft.pad_radius) for n in envs}
+    inside, worst, t_land, at_land, t_pads = c.inside, c.worst, c.t_land, c.at_land, c.t_pad
     L += ["",
           "Bounded, but the useful answer is not the bound. The worked answer's ≈ 1000 m is the geometric bound 2|ρ|: "
           "two points on (nearly) the same circle are never further apart than its diameter, so the error "
@@ -467,22 +344,6 @@ def _p5(lp: Loop, est: dict[str, Estimate], out: Path, runs: int) -> list[str]:
     return L
 
 
-def _crossing(q, P_q, level: float) -> float:
-    """First time at which predicted_miss_sigma reaches ``level`` (log-spaced search, then bisection)."""
-    t = np.geomspace(1.0, 1e8, 400)
-    s = ea.predicted_miss_sigma(q, P_q, t)
-    above = np.nonzero(s >= level)[0]
-    if not above.size:
-        return math.inf
-    if above[0] == 0:
-        return 0.0
-    lo, hi = t[above[0] - 1], t[above[0]]
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if ea.predicted_miss_sigma(q, P_q, mid) < level else (lo, mid)
-    return hi
-
-
 # --------------------------------------------------------------------------------------------------
 # The command
 # --------------------------------------------------------------------------------------------------
@@ -491,16 +352,20 @@ def _crossing(q, P_q, level: float) -> float:
 def build(out: Path, runs: int) -> str:
     """Compute everything, write the figures into ``out`` and return the Markdown."""
     out.mkdir(parents=True, exist_ok=True)
-    est = _estimates(runs)
-    lp = _loop(est["scenario1"].scn)
+    return render(report_data.compute(runs), out)
+
+
+def render(r: report_data.Report, out: Path) -> str:
+    """The Markdown of the computed report ``r``, its figures written into ``out``."""
+    runs = r.runs
     L = ["# Roost — the landing problem set, answered", "",
          f"Generated by `roost report --runs {runs}`; every number below is computed by `harness/report.py` from "
          "the code that flies (nothing typed in by hand). Frames and parameters as in docs/problem.md: "
          "q = (x₀, y₀, z₀, ψ₀, v, ρ), x north, y east, z up.", ""]
-    L += _p2(est, out, runs)
-    L += _p3(lp)
-    L += _p4(lp)
-    L += _p5(lp, est, out, runs)
+    L += _p2(r, out)
+    L += _p3(r.loop, r.filter)
+    L += _p4(r.loop, r.law)
+    L += _p5(r, out)
     return "\n".join(L)
 
 

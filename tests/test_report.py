@@ -3,11 +3,13 @@ committed docs/report is what the code regenerates (which also shows it is deter
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from guidance_service import error_analysis as ea
-from guidance_service import guidance, kalman
-from harness import cli, report
+from guidance_service import estimation, guidance, kalman
+from harness import cli, report, report_data
+from sitl import history
 from roost.pointmass import PointMass
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -34,6 +36,25 @@ def test_report_writes_markdown_figures_and_key_numbers(tmp_path, scenario1):
     assert report.matrix(kalman.steady_state(model, R_c)[1]) in text
     assert f"| σ²(δx) | {report.g(P[0, 0])} |" in text
     assert "`roost report --runs 20`" in text
+
+
+def test_the_numbers_come_as_data_without_the_prose(scenario1):
+    """The computation alone (no Markdown): the sampled filter's steady state brackets the continuous
+    design, the error system's poles are the law's and the filter's (separation), the axes decouple,
+    and the crossing time is where the predicted σ reaches the level."""
+    lp = report_data.loop(scenario1)
+    f = report_data.filter_(lp)
+    assert np.all(f.P_post < f.P_cont) and np.all(f.P_cont < f.P_prior)
+    assert np.all(np.diff(f.gain_quiet[1:]) < 0)                # without process noise the gain decays
+    law = report_data.law(lp)
+    assert law.coupling < 1e-12
+    both = np.sort_complex(np.r_[law.poles, f.poles])
+    np.testing.assert_allclose(np.sort_complex(law.system.poles), both, rtol=1e-9, atol=1e-12)
+    fit = estimation.fit(*history.measurements(scenario1), scenario1.history.noise_std.vector)
+    level = scenario1.aircraft.pad_radius
+    t = report_data.crossing(fit.q, fit.cov, level)
+    assert ea.predicted_miss_sigma(fit.q, fit.cov, t) == pytest.approx(level, rel=1e-9)
+    assert ea.predicted_miss_sigma(fit.q, fit.cov, t * (1 - 1e-6)) < level
 
 
 def test_bad_arguments_are_one_line_errors(tmp_path, capsys):
