@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from guidance_service import consistency, estimation, guidance, kalman, landing, loiter_fit
+from guidance_service import consistency, estimation, fit_result, guidance, kalman, landing, loiter_fit
 from guidance_service.error_analysis import predicted_miss_sigma
 from guidance_service.kalman import KalmanFilter
 from roost.pointmass import DisturbedPointMass, PointMass
@@ -121,7 +121,7 @@ class GuidanceCore:
         self.samples: dict[int, np.ndarray] = {}     # key: sample time in ms (duplicates dropped)
         self.t_last_aircraft: float | None = None
         self.t_comms_lost: float | None = None
-        self.fit: loiter_fit.LoiterFit | None = None
+        self.fit: fit_result.LoiterFit | None = None
         self.selection: loiter_fit.Selection | None = None   # every candidate's fit, with "auto"
         self.history_check: consistency.HistoryCheck | None = None   # of the history behind ``fit``
         self._fit_count = 0

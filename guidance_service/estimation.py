@@ -34,10 +34,8 @@ import numpy as np
 
 from guidance_service import least_squares
 from guidance_service.fit_result import LoiterFit
-from guidance_service.least_squares import MAX_ITER, EstimationError
+from guidance_service.least_squares import MAX_ITER, EstimationError  # EstimationError: what callers catch
 from roost import circle
-
-__all__ = ["EstimationError", "LoiterFit", "MAX_ITER"]   # re-exported: the names callers catch and read
 
 SIGMA_FLOOR = 1e-3       # a zero σ becomes this fraction of the smallest positive σ
 MIN_TURN_SE = 5.0        # the heading must turn at least this many standard errors over the history

@@ -42,10 +42,8 @@ import numpy as np
 
 from guidance_service import estimation, least_squares
 from guidance_service.estimation import EstimationError
-from guidance_service.fit_result import MISFIT_Z, LoiterFit, misfit_scale
+from guidance_service.fit_result import LoiterFit
 from roost import circle, loiter
-
-__all__ = ["LoiterFit", "MISFIT_Z", "misfit_scale"]   # re-exported: the fit's result is every caller's
 
 CRITERION = "BIC"
 EVIDENCE = 10.0     # a richer model needs a BIC this much lower: "very strong" evidence (Kass & Raftery 1995)

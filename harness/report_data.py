@@ -18,6 +18,7 @@ from scipy.linalg import solve_discrete_are
 
 from guidance_service import error_analysis as ea
 from guidance_service import estimation, guidance, kalman
+from guidance_service.fit_result import LoiterFit
 from harness import montecarlo, tracking
 from roost import circle, scenario
 from roost.pointmass import PointMass
@@ -48,7 +49,7 @@ class Estimate:
     scn: scenario.Scenario
     t: np.ndarray
     Y: np.ndarray
-    fit: estimation.LoiterFit
+    fit: LoiterFit
     crlb: np.ndarray
     mc: montecarlo.Summary
 

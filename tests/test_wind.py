@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from guidance_service import estimation, loiter_fit
+from guidance_service import estimation, fit_result, loiter_fit
 from harness import closedloop, montecarlo
 from roost import scenario
 from harness import historyio
@@ -144,8 +144,8 @@ def test_a_misfit_widens_the_prediction_only_beyond_the_chi2_tail():
     from scipy import stats
     for dof in (46, 192, 592):
         limit = stats.chi2.ppf(0.999, dof)
-        assert loiter_fit.misfit_scale(0.995 * limit, dof) == 1.0
-        assert loiter_fit.misfit_scale(1.005 * limit, dof) == pytest.approx(1.005 * limit / dof)
+        assert fit_result.misfit_scale(0.995 * limit, dof) == 1.0
+        assert fit_result.misfit_scale(1.005 * limit, dof) == pytest.approx(1.005 * limit / dof)
     # the circle fitted to an orbit in wind is such a misfit; the orbit fitted to it is not
     t, Y = history.measurements(_in_wind("orbit"), seed=4)
     sigma = np.array([2.7, 2.7, 1.2, 0.02])
