@@ -11,7 +11,7 @@ maths never sees YAML.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -114,6 +114,25 @@ class Gps:
 
 
 @dataclass(frozen=True)
+class TargetSensor:
+    # The drone's relative sensor of the pad (sitl.target_sensor, roost.target): a downward,
+    # gimbal-stabilised camera that sees a fiducial on the pad, or an omnidirectional radio beacon on
+    # it. Its frames go to the guidance as LANDING_TARGET. The guidance knows this declared model (its
+    # own sensor's spec sheet), never the truth.
+    kind: str = "camera"               # camera | beacon
+    rate_hz: float = 25.0              # Hz: measurements per second at most, taken on the control ticks
+    latency: float = 0.05              # s from the measurement to its arrival at the guidance
+    fov: float = 60.0                  # deg, full cone angle about the gimbal axis (straight down); camera
+    min_range: float = 0.5             # m
+    max_range: float = 30.0            # m
+    detection_probability: float = 0.9  # at boresight and close range; falls with range and off-axis angle
+    noise_scale: float = 1.0           # × σ = z (0.01 + 0.01 |ω|) + 0.02 m per axis; camera
+    outlier_rate: float = 0.0          # false detections per second, uniform in the field of view and range
+    range_std: float = 0.5             # m; beacon
+    bearing_std: float = 0.02          # rad, azimuth and elevation each; beacon
+
+
+@dataclass(frozen=True)
 class Drone:
     model: str
     position: np.ndarray
@@ -125,6 +144,8 @@ class Drone:
     gps: Gps
     # Raw, validated later by sitl.octocopter: only meaningful when model == "octocopter".
     octocopter: dict = field(default_factory=dict)
+    # Optional: the relative sensor of the pad; None: none (the history-only problem).
+    target_sensor: TargetSensor | None = None
 
 
 @dataclass(frozen=True)
@@ -445,7 +466,7 @@ def parse(raw: Any, source: str = "<memory>", *, record: list | None = None) -> 
 
     d = r.mapping(top["drone"], "drone",
                   {"model", "position", "velocity", "initial_cov", "drag", "accel_limit", "accel_noise_density", "gps"},
-                  {"octocopter"}, doc="the drone: its model, what it believes at t = 0, its GPS")
+                  {"octocopter", "target_sensor"}, doc="the drone: its model, what it believes at t = 0, its GPS")
     ic = r.mapping(d["initial_cov"], "drone.initial_cov", {"position", "velocity"},
                    doc="the initial estimate's covariance; the true start is drawn from it")
     g = r.mapping(d["gps"], "drone.gps", {"rate_hz", "noise_cov"}, {"dropouts"}, doc="the drone's GPS (position only)")
@@ -506,6 +527,10 @@ def parse(raw: Any, source: str = "<memory>", *, record: list | None = None) -> 
                f"must be a multiple of sim.control_rate_hz ({sim.control_rate_hz}), got {sim.physics_rate_hz}")
     if sim.duration <= mission.t_battery_low:
         r.fail("sim.duration", f"must be > mission.t_battery_low ({mission.t_battery_low}), got {sim.duration}")
+    if "target_sensor" in d:
+        drone = replace(drone, target_sensor=_target_sensor(r, d["target_sensor"], sim))
+    else:
+        _target_sensor(r, None, sim)    # documents the section all the same
 
     wind = _wind(r, top["wind"]) if "wind" in top else None
     if aircraft.model == "orbit" and wind is not None:
@@ -563,6 +588,69 @@ def _disturbance(r: _Reader, raw: Any) -> Disturbance:
                    doc="stationary standard deviation of the disturbance, per axis (for gusts felt through "
                        "the drag: drone.drag × wind.gust_std); all 0: no disturbance state")
     return Disturbance(tau=tuple(float(v) for v in tau), accel_std=tuple(float(v) for v in std))
+
+
+_SENSOR_KEYS = {"kind", "rate_hz", "latency", "fov", "min_range", "max_range", "detection_probability",
+                "noise_scale", "outlier_rate", "range_std", "bearing_std"}
+_CAMERA_ONLY, _BEACON_ONLY = ("fov", "noise_scale"), ("range_std", "bearing_std")
+
+
+def _target_sensor(r: _Reader, raw: Any, sim: Sim) -> TargetSensor | None:
+    """``drone.target_sensor``: validated into a :class:`TargetSensor`; ``raw`` None documents the keys
+    (with their defaults) and returns None."""
+    key = "drone.target_sensor"
+    doc = ("the drone's relative sensor of the pad, sent to the guidance as LANDING_TARGET "
+           "(docs/protocol.md); absent: none, the history-only problem")
+    if raw is None:
+        r.note(key, "mapping", doc=doc, keys=tuple((k, False, False) for k in sorted(_SENSOR_KEYS)))
+        m = {}
+    else:
+        m = r.mapping(raw, key, set(), _SENSOR_KEYS, doc=doc)
+    dflt = TargetSensor()
+    kind = r.string(m.get("kind", dflt.kind), f"{key}.kind", ("camera", "beacon"),
+                         doc="camera: a downward gimbal-stabilised camera seeing a fiducial on the pad; beacon: an "
+                             "omnidirectional radio beacon on the pad giving range and bearing")
+    for k in _CAMERA_ONLY if kind == "beacon" else _BEACON_ONLY:
+        if k in m:
+            r.fail(f"{key}.{k}", f"only with kind {'camera' if kind == 'beacon' else 'beacon'}, got kind {kind!r}")
+
+    def num(k: str, check, unit: str, text: str) -> float:
+        return r.number(m.get(k, getattr(dflt, k)), f"{key}.{k}", check, unit=unit, doc=text)
+
+    rate = sim.control_rate_hz
+    out = TargetSensor(
+        kind=kind,
+        rate_hz=num("rate_hz", rule("in (0, sim.control_rate_hz]", lambda v: 0 < v <= rate), "Hz",
+                    "measurements per second at most; each is taken at the first control tick at or after its "
+                    "slot k / rate_hz (a divisor of sim.control_rate_hz gives an even spacing)"),
+        latency=num("latency", _between(0.0, 2.0), "s",
+                    "from the measurement to its arrival at the guidance; the frame arrives at the first tick at or "
+                    "after measurement + latency, and carries the measurement's time"),
+        fov=num("fov", rule("in (0, 180)", lambda v: 0 < v < 180), "deg",
+                "full cone angle of the camera about its gimbal axis (stabilised, straight down); camera only"),
+        min_range=num("min_range", _between(0.0, 1000.0), "m", "closest range at which the pad is detected"),
+        max_range=num("max_range", _between(0.1, 5000.0), "m",
+                      "farthest range at which the pad is detected; > min_range"),
+        detection_probability=num("detection_probability", _between(0.0, 1.0), "",
+                                  "probability of a detection per frame at boresight and close range; it falls "
+                                  "with range and off-axis angle (sitl.target_sensor)"),
+        noise_scale=num("noise_scale", _between(0.0, 100.0), "× model",
+                        "multiplies the camera's σ = z (0.01 + 0.01 |ω|) + 0.02 m per axis (z the height above the "
+                        "pad, |ω| the body rate); camera only"),
+        outlier_rate=num("outlier_rate", rule("in [0, rate_hz]", lambda v: v >= 0), "1/s",
+                         "false detections per second, uniform in the field of view (the beacon: in the sphere) and "
+                         "the range; a frame with one reports it instead of the pad"),
+        range_std=num("range_std", _between(0.0, 100.0), "m", "σ of the beacon's range; beacon only"),
+        bearing_std=num("bearing_std", _between(0.0, 1.0), "rad",
+                        "σ of the beacon's azimuth and of its elevation; beacon only"),
+    )
+    if raw is None:
+        return None
+    if out.max_range <= out.min_range:
+        r.fail(f"{key}.max_range", f"must be > {key}.min_range ({out.min_range:g}), got {out.max_range:g}")
+    if out.outlier_rate > out.rate_hz:
+        r.fail(f"{key}.outlier_rate", f"must be in [0, rate_hz] ({out.rate_hz:g}), got {out.outlier_rate:g}")
+    return out
 
 
 def _link(r: _Reader, raw: Any, source: str) -> Link:
@@ -732,6 +820,9 @@ def to_dict(scn: Scenario) -> dict:
         out["drone"]["gps"]["dropouts"] = [list(w) for w in d.gps.dropouts]
     if d.octocopter:
         out["drone"]["octocopter"] = d.octocopter
+    if d.target_sensor is not None:
+        other = _BEACON_ONLY if d.target_sensor.kind == "camera" else _CAMERA_ONLY
+        out["drone"]["target_sensor"] = {k: v for k, v in asdict(d.target_sensor).items() if k not in other}
     link = {name: getattr(scn.link, name) for name in ("signing_key_file", "fleet_key_file")
             if getattr(scn.link, name)}
     if link:
