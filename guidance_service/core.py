@@ -132,6 +132,7 @@ class GuidanceCore:
         self.last_nis: float | None = None
         self.waiting = False                          # the σ rule above holds the descent
         self.resumed_from: float | None = None        # set by guidance_service.journal.restore
+        self.relative_fixes: list = []                # the relative sensor's fixes received (roost.target)
 
     # --- inputs --------------------------------------------------------------------------------------
 
@@ -162,6 +163,11 @@ class GuidanceCore:
             return   # stale or malformed fixes never move the filter backwards
         self._predict_to(t)
         self.last_nis = self.kf.update(r)
+
+    def on_relative_fix(self, t: float, fix) -> None:
+        """A relative fix of the pad (roost.target.RelativeFix), measured at ``fix.t``, arriving at ``t``:
+        kept, not yet used."""
+        self.relative_fixes.append(fix)
 
     def on_landed(self, t: float) -> None:
         self.lander.finish()
