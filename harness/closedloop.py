@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from guidance_service.core import GuidanceConfig, GuidanceCore
+from guidance_service.target_intake import TargetIntake, core_nav
 from roost import wire
 from roost.frames import local_frame
 from roost.scenario import Scenario
@@ -48,6 +49,8 @@ class Result:
     t_battery_low: float | None
     wall_time: float
     trace: Trace | None
+    intake: TargetIntake | None = None     # with a relative sensor: what the guidance took and refused
+    sensor: object = None                  # with one: sitl.target_sensor.TargetSensor (its truth counts)
 
     def summary(self) -> dict:
         """The outcome fields of the run summary (docs/protocol.md)."""
@@ -68,7 +71,14 @@ class Result:
             "sim_time": v.t,
             "wall_time": self.wall_time,
             "realtime_factor": v.t / self.wall_time if self.wall_time > 0 else None,
+            **({} if self.intake is None else {"target_sensor": target_counts(self.sensor, self.intake)}),
         }
+
+
+def target_counts(sensor, intake: TargetIntake) -> dict:
+    """The relative sensor's counters: slots, detections, outliers (the truth), what the guidance took."""
+    return {"slots": sensor.slots, "detections": sensor.detections, "outliers": sensor.outliers,
+            "accepted": intake.accepted, "refused": dict(intake.refused)}
 
 
 @dataclass
@@ -79,18 +89,19 @@ class Tick:
     aircraft: list                 # the aircraft's broadcasts due at t (samples and heartbeats)
     battery_low: bool              # the battery-low event fires at this tick
     fix: np.ndarray | None         # the GPS fix of this tick, if one is due
+    targets: list = field(default_factory=list)   # the relative sensor's frames arriving (sitl.target_sensor.Frame)
 
 
 def fly(world: DroneWorld, aircraft: AircraftSim, step) -> Verdict:
     """The SITL's lockstep schedule, tick by tick, until the judge's verdict.
 
-    At each control tick: the aircraft's due broadcasts, the battery event, the GPS fix (in this
-    order: the world's random streams are drawn in it), then ``step(tick)`` — the setpoint for the
+    At each control tick: the aircraft's due broadcasts, the battery event, the GPS fix, the relative
+    sensor's frames (in this order: the world's random streams are drawn in it), then ``step(tick)`` — the setpoint for the
     tick, or None when none arrived (the world's failsafe flies) — then one control period of physics.
     """
     while True:
         t = world.t
-        tick = Tick(t, list(aircraft.due(t)), world.battery_low_due(), world.gps_fix())
+        tick = Tick(t, list(aircraft.due(t)), world.battery_low_due(), world.gps_fix(), world.target_frames())
         u = step(tick)
         if u is not None:
             world.command(u, t)
@@ -99,10 +110,12 @@ def fly(world: DroneWorld, aircraft: AircraftSim, step) -> Verdict:
             return verdict
 
 
-def feed(core: GuidanceCore, frame, t: float, aircraft: list, battery_low: bool, fix) -> np.ndarray:
+def feed(core: GuidanceCore, frame, t: float, aircraft: list, battery_low: bool, fix, targets=(),
+         intake: TargetIntake | None = None) -> np.ndarray:
     """The guidance service's side of one tick, in its order: aircraft broadcasts, battery event, GPS
-    fix ``(t_fix, position)`` already on the wire's grid, then the guidance tick. Returns the setpoint
-    as it crosses the wire."""
+    fix ``(t_fix, position)`` already on the wire's grid, the relative sensor's LANDING_TARGET
+    readings (wire.landing_target_reading) through ``intake``, then the guidance tick. Returns the
+    setpoint as it crosses the wire."""
     for m in aircraft:
         if isinstance(m, Heartbeat):
             core.on_aircraft_heartbeat(t)
@@ -112,7 +125,23 @@ def feed(core: GuidanceCore, frame, t: float, aircraft: list, battery_low: bool,
         core.on_battery_low(t)
     if fix is not None:
         core.on_gps(*fix)
+    for reading in targets:
+        relative_fix(core, intake, t, reading)
     return wire.quantize_accel(core.tick(t))
+
+
+def relative_fix(core: GuidanceCore, intake: TargetIntake, t: float, reading) -> None:
+    """One LANDING_TARGET reading into the core, if the intake takes it (a refusal is counted there)."""
+    try:
+        fix = intake.accept(t, reading, core_nav(core))
+    except wire.Reject:
+        return
+    core.on_relative_fix(t, fix)
+
+
+def target_readings(frames) -> list:
+    """The sensor's frames as the guidance reads them off the wire (the same float32 rounding)."""
+    return [wire.landing_target_reading(wire.landing_target(f.t, f.r_ned, f.q, f.kind)) for f in frames]
 
 
 def run(scn: Scenario, seed: int | None = None, *, record: bool = False) -> Result:
@@ -121,6 +150,7 @@ def run(scn: Scenario, seed: int | None = None, *, record: bool = False) -> Resu
     world = DroneWorld(scn, seed)
     aircraft = AircraftSim(scn, seed)
     core = GuidanceCore(GuidanceConfig.from_scenario(scn))
+    intake = TargetIntake(scn.drone.target_sensor)
     trace = Trace() if record else None
     t_battery = []
 
@@ -128,7 +158,7 @@ def run(scn: Scenario, seed: int | None = None, *, record: bool = False) -> Resu
         if tick.battery_low:
             t_battery.append(tick.t)
         fix = None if tick.fix is None else (tick.t, wire.quantize_position(frame, tick.fix))
-        u = feed(core, frame, tick.t, tick.aircraft, tick.battery_low, fix)
+        u = feed(core, frame, tick.t, tick.aircraft, tick.battery_low, fix, target_readings(tick.targets), intake)
         if trace is not None:
             _record(trace, tick.t, world, core, u)
         return u
@@ -137,7 +167,8 @@ def run(scn: Scenario, seed: int | None = None, *, record: bool = False) -> Resu
     verdict = fly(world, aircraft, step)
     core.on_landed(verdict.t)
     return Result(scn.name, seed, verdict, core, t_battery[0] if t_battery else None,
-                  time.perf_counter() - start, trace)
+                  time.perf_counter() - start, trace, intake if scn.drone.target_sensor is not None else None,
+                  world.target_sensor)
 
 
 def _record(trace: Trace, t: float, world: DroneWorld, core: GuidanceCore, u: np.ndarray) -> None:

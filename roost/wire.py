@@ -13,7 +13,7 @@ import math
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink  # the generated dialect only, not mavutil
 
-from roost import signing
+from roost import signing, target
 from roost.frames import LocalFrame, ned_to_mission, mission_to_ned
 
 # --- identities -------------------------------------------------------------------------------------
@@ -314,3 +314,51 @@ def decode_tick(msg) -> float:
 def is_battery_low(msg) -> bool:
     expect_sender(msg, DRONE_SYSID, DRONE_COMPID)
     return msg.charge_state >= mavlink.MAV_BATTERY_CHARGE_STATE_LOW
+
+
+# --- LANDING_TARGET (the relative sensor, roost.target) -----------------------------------------------
+
+TARGET_TYPES = {target.CAMERA: mavlink.LANDING_TARGET_TYPE_VISION_FIDUCIAL,
+                target.BEACON: mavlink.LANDING_TARGET_TYPE_RADIO_BEACON}
+TARGET_FRAMES = (mavlink.MAV_FRAME_BODY_FRD, mavlink.MAV_FRAME_LOCAL_NED)
+
+
+def landing_target(t: float, r_ned, q, kind: str):
+    """LANDING_TARGET as a companion computer sends it: position_valid 1, x, y, z the pad in
+    MAV_FRAME_BODY_FRD at the body attitude ``q`` (w, x, y, z, body → NED; sent in q), time_usec the
+    measurement's own time (sim µs), angle_x = atan2(y, z) and angle_y = atan2(−x, z) (ArduPilot's
+    reading: the unit vector (−tan angle_y, tan angle_x, 1)), distance |r|. Every float is rounded
+    to float32 here, so the message and its in-process twin carry the same values."""
+    qf = np.asarray(q, float).astype(np.float32)
+    frd = target.quat_to_rot(qf.astype(float)).T @ np.asarray(r_ned, float)
+    x, y, z = (float(v) for v in frd.astype(np.float32))
+    f32 = lambda v: float(np.float32(v))   # noqa: E731
+    return mavlink.MAVLink_landing_target_message(
+        int(round(t * 1e6)), 0, mavlink.MAV_FRAME_BODY_FRD, f32(math.atan2(y, z)), f32(math.atan2(-x, z)),
+        f32(math.sqrt(x * x + y * y + z * z)), 0.0, 0.0, x, y, z, [float(v) for v in qf], TARGET_TYPES[kind], 1)
+
+
+def landing_target_reading(msg) -> tuple[float, int, np.ndarray, np.ndarray, str]:
+    """(measurement time s, frame, (x, y, z), q, kind) of a LANDING_TARGET, or Reject: position_valid
+    must be 1 (``target_not_valid``), the frame BODY_FRD or LOCAL_NED (``target_frame``), every
+    value finite (``non_finite``), within ABSURD_DISTANCE (``out_of_range``), and q a unit
+    quaternion in BODY_FRD (``target_bad_q``). The sender is not checked here (see decode_landing_target)."""
+    if msg.position_valid != 1:
+        raise Reject("target_not_valid")
+    if msg.frame not in TARGET_FRAMES:
+        raise Reject("target_frame", str(msg.frame))
+    q = np.array(msg.q, float)
+    _finite_or_reject(msg.x, msg.y, msg.z, *q.tolist())
+    xyz = np.array([msg.x, msg.y, msg.z], float)
+    if np.abs(xyz).max() > ABSURD_DISTANCE:
+        raise Reject("out_of_range", "landing target")
+    if msg.frame == mavlink.MAV_FRAME_BODY_FRD and abs(float(q @ q) - 1.0) > 1e-3:
+        raise Reject("target_bad_q")
+    kind = target.BEACON if msg.type == mavlink.LANDING_TARGET_TYPE_RADIO_BEACON else target.CAMERA
+    return msg.time_usec / 1e6, int(msg.frame), xyz, q, kind
+
+
+def decode_landing_target(msg) -> tuple[float, int, np.ndarray, np.ndarray, str]:
+    """:func:`landing_target_reading` of the drone's LANDING_TARGET (from 1/1 only)."""
+    expect_sender(msg, DRONE_SYSID, DRONE_COMPID)
+    return landing_target_reading(msg)

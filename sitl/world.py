@@ -4,6 +4,7 @@ Pure and clocked from outside, one control period at a time, so the drone SITL p
 in-process closed loop drive the very same object (the noise streams live here, not in the I/O):
 
     fix = world.gps_fix()            # None unless a fix is due at world.t
+    frames = world.target_frames()   # the relative sensor's frames arriving at world.t
     world.command(u, t_received)     # an accepted setpoint (the process checks who sent it)
     verdict = world.advance()        # physics over one control period; a Verdict ends the run
 
@@ -26,10 +27,13 @@ import math
 import numpy as np
 
 from roost import rng
+from roost.frames import mission_to_ned
+from roost.target import quat_from_euler
 from roost.pointmass import PointMass
 from roost.scenario import Scenario, ScenarioError
 from sitl import wind
 from sitl.judge import TIMEOUT, Judge, Verdict
+from sitl.target_sensor import TargetSensor, pad_normal
 
 COMMAND_HOLD = 0.5      # s of sim time a silent link keeps the last setpoint
 BRAKE_GAIN = 1.0        # 1/s: failsafe deceleration towards hover, u = −k v (bounded by accel_limit)
@@ -71,6 +75,8 @@ class DroneWorld:
         self._gps_period = 1.0 / d.gps.rate_hz
         self._next_fix = 0
         self.judge = Judge.from_scenario(scn, seed)
+        spec = d.target_sensor
+        self.target_sensor = None if spec is None else TargetSensor(spec, seed, scn.sim.control_rate_hz)
         self.u_last = np.zeros(3)
         self.t_command: float | None = None
         self.failsafe = False
@@ -96,6 +102,35 @@ class DroneWorld:
         if any(a <= self.t < b for a, b in self.scn.drone.gps.dropouts):
             return None
         return self.x[:3] + noise
+
+    def target_frames(self) -> list:
+        """The relative sensor's frames (sitl.target_sensor.Frame) that reach the guidance at this
+        tick, after it measured, if a slot falls on it, from this tick's true state; [] without one."""
+        sensor = self.target_sensor
+        if sensor is None:
+            return []
+        k = self.tick // self.substeps
+        if sensor.due(k):
+            t = self.t
+            pad, _ = self.judge.aircraft.pad_at(t, self.judge.pad_offset)
+            roll, pitch, yaw = self.judge.aircraft.attitude(t)[0]
+            q, omega = self.body_attitude()
+            sensor.tick(k, t, mission_to_ned(pad - self.x[:3]), q, omega, pad_normal(roll, pitch, yaw))
+        return sensor.arrivals(k)
+
+    def body_attitude(self) -> tuple[np.ndarray, float]:
+        """(q, |ω|): the body attitude (w, x, y, z), body FRD → NED, and the body rate, rad/s. The
+        octocopter's own. The point mass has no attitude of its own: level, its yaw along its ground
+        track (as its ATTITUDE telemetry says), |ω| that track's turn rate ψ̇ = (v_n a_e − v_e a_n) / |v_h|²
+        under the last commanded acceleration less the drag, a = u − C_d v (0 below 0.1 m/s)."""
+        if self.vehicle is not None:
+            return self.vehicle.quaternion, float(np.linalg.norm(self.vehicle.body_rates))
+        vn, ve = self.x[3], self.x[4]
+        speed = math.hypot(vn, ve)
+        if speed <= 0.1:
+            return quat_from_euler(0.0, 0.0, 0.0), 0.0
+        an, ae = (self.u_last[0] - self.model.drag * vn), (self.u_last[1] - self.model.drag * ve)
+        return quat_from_euler(0.0, 0.0, math.atan2(ve, vn)), abs(vn * ae - ve * an) / (speed * speed)
 
     def battery(self) -> float:
         """Remaining charge, %: a linear drain that reaches the low level at t_battery_low."""
