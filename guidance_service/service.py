@@ -12,7 +12,8 @@ the core's answers on the wire and on Zenoh.
   broadcasts of the tick, so draining the socket then gives exactly the messages closedloop.run feeds.
 - At the marker of sim time t: aircraft messages → core.on_aircraft_heartbeat/sample(t, ...), then
   the battery-low event (BATTERY_STATUS charge_state ≥ LOW), then the GPS fix (GPS_RAW_INT), then
-  u = core.tick(t) → SET_POSITION_TARGET_LOCAL_NED answering that tick (same time_boot_ms). A datagram
+  the relative sensor's LANDING_TARGET frames (guidance_service.target_intake: refusals counted by
+  kind on the drone link) → core.on_relative_fix(t, fix), then u = core.tick(t) → SET_POSITION_TARGET_LOCAL_NED answering that tick (same time_boot_ms). A datagram
   may carry the markers of several ticks (roost.lockstep): each is handled in turn and answered at
   once, so the drone flies one tick while we compute the next; a marker of a tick already answered
   gets the same answer again.
@@ -32,6 +33,7 @@ import time
 from guidance_service import journal
 from guidance_service.core import GuidanceConfig, GuidanceCore
 from guidance_service.offboard import OffboardLink
+from guidance_service.target_intake import TargetIntake, core_nav
 from roost import lockstep, proc, signing, wire
 from roost.bus import Bus, open_client
 from roost.frames import local_frame
@@ -111,6 +113,8 @@ class Service:
         self.t = -1.0                 # sim time of the last tick handled
         self.battery_low = False      # announced since the last tick
         self.fix = None               # (t_fix, r) received since the last tick
+        self.targets: list = []       # LANDING_TARGET readings received since the last tick
+        self.intake = TargetIntake(self.scn.drone.target_sensor)
         self.n_events = 0
         self.fit = None
         self.busy = proc.BusyClock()
@@ -140,6 +144,8 @@ class Service:
                 self._tick(t)
             elif kind == "GPS_RAW_INT":
                 self.fix = wire.decode_gps(self.frame, msg)
+            elif kind == "LANDING_TARGET":
+                self.targets.append(wire.decode_landing_target(msg))
             elif kind == "BATTERY_STATUS":
                 self.battery_low = self.battery_low or wire.is_battery_low(msg)
         except wire.Reject as r:
@@ -170,6 +176,12 @@ class Service:
         if self.fix is not None:
             self.core.on_gps(*self.fix)
             self.fix = None
+        for reading in self.targets:
+            try:
+                self.core.on_relative_fix(t, self.intake.accept(t, reading, core_nav(self.core)))
+            except wire.Reject as r:
+                self.drone.reject(r.kind)
+        self.targets = []
         u = self.core.tick(t)
         self.setpoint = wire.setpoint(t, u, self.target)
         self.answers.add(wire.time_ms(t), self.setpoint)
@@ -283,6 +295,7 @@ class Service:
                 "estimate": c.fit.as_dict() if c.fit is not None else None,
                 "history_check": c.history_check.as_dict() if c.history_check is not None else None,
                 "rejected_samples": c.rejected_samples, "setpoint_repeats": self.repeats,
+                "relative_fixes": {"accepted": self.intake.accepted, "refused": dict(self.intake.refused)},
                 "keepalive_setpoints": getattr(self, "keepalives", 0),
                 "signed": self.signer is not None, "fleet_signed": self.fleet is not None, **self.busy.as_dict()}
 

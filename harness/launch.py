@@ -206,6 +206,10 @@ def summary(scn, seed: int, run: str, verdict: dict | None, stats: dict, total_w
         "denied_unsigned": drone.get("denied_unsigned"),   # unsigned flight-affecting input refused, by kind
         "processes": {name: {k: s.get(k) for k in ("ticks", "busy_us_per_tick", "cpu_us_per_tick")}
                       for name, s in stats.items()},
+        # With a relative sensor: its slots, detections and outliers (the drone's truth) and what the
+        # guidance took and refused (its refusals are also in links, by kind).
+        **({"target_sensor": {**drone["target_sensor"], **guidance.get("relative_fixes", {})}}
+           if "target_sensor" in drone else {}),
     }
 
 

@@ -10,7 +10,9 @@ sim time t at a time:
    seed: the schedule, not the data), wait for `aircraft/ack` {tick: k}, republishing the clock while
    waiting, so the aircraft's datagrams are in the guidance service's socket before step 5;
 3. at the battery-low event, STATUSTEXT (WARNING) and BATTERY_STATUS with charge_state LOW;
-4. when a fix is due, GPS_RAW_INT (3-D fix, time_usec = sim µs, vel/cog/eph/epv unknown);
+4. when a fix is due, GPS_RAW_INT (3-D fix, time_usec = sim µs, vel/cog/eph/epv unknown), then the
+   relative sensor's frames arriving at t (drone.target_sensor; sitl.target_sensor), each a
+   LANDING_TARGET in MAV_FRAME_BODY_FRD with time_usec = its measurement's sim µs;
 5. the tick markers: SYSTEM_TIME with time_boot_ms = sim ms of t, and of each following tick up to
    the next one that brings the guidance service input (roost.lockstep, sitl.lookahead), in the same
    datagram as the fix; a tick already covered by such a request sends nothing;
@@ -281,6 +283,15 @@ class Drone:
         self._to_all(wire.statustexts(severity, text, self.n_text))
         self.bus.put("events", {"t": t, "source": "drone", "name": name, "text": text, **extra})
 
+    def _landing_target(self, t: float, f) -> object:
+        """The frame's LANDING_TARGET, and the frame with its truth (outlier or not) on
+        ``truth/target_sensor`` for the recorder (telemetry.jsonl, the MCAP) and the monitor."""
+        msg = wire.landing_target(f.t, f.r_ned, f.q, f.kind)
+        self.bus.put("truth/target_sensor", {"t": t, "t_measured": f.t, "kind": f.kind, "outlier": f.outlier,
+                                             "frame": "BODY_FRD", "xyz": [msg.x, msg.y, msg.z], "q": list(msg.q),
+                                             "r_ned": f.r_ned})
+        return msg
+
     def _telemetry(self, t: float, publish: bool, fix_msg) -> None:
         w = self.world
         if self.status.due(t):
@@ -330,11 +341,13 @@ class Drone:
             self._event(t, "battery_low", f"battery low ({w.battery():.0f}%): landing", M.MAV_SEVERITY_WARNING)
         fix = w.gps_fix()
         gps = None if fix is None else wire.gps_raw(self.frame, t, fix, self.h_acc_mm, self.v_acc_mm)
+        targets = [self._landing_target(t, f) for f in w.target_frames()]
         if self.args.realtime:
+            self.sock.send_all(targets, self.guidance, "guidance")
             self._telemetry(t, publish, gps)
             self._serve_until(self.wall0 + (t + w.control_dt) / self.args.speedup)
             return self._fly(t, None)
-        inputs = [] if gps is None else [gps]
+        inputs = ([] if gps is None else [gps]) + targets
         ms = wire.time_ms(t)
         if inputs or self.t_battery_low == t or not self.ahead.covers(ms):
             # One request for this tick and every following one without input (roost.lockstep).
@@ -415,7 +428,10 @@ class Drone:
         self._event(verdict.t, "verdict", text, severity, **{k: v[k] for k in
                                                              ("outcome", "miss_distance", "relative_speed", "reason")})
         self.sock.count_queued()
-        self.bus.put("stats/drone", {"t": verdict.t, "links": self.sock.stats(), "t_battery_low": self.t_battery_low,
+        sensor = self.world.target_sensor
+        extra = {} if sensor is None else {"target_sensor": {"slots": sensor.slots, "detections": sensor.detections,
+                                                             "outliers": sensor.outliers}}
+        self.bus.put("stats/drone", {**extra, "t": verdict.t, "links": self.sock.stats(), "t_battery_low": self.t_battery_low,
                                      "setpoints_accepted": self.setpoints_accepted, "signed": self.signer is not None,
                                      "setpoint_requests": self.setpoint_requests,
                                      "denied_unsigned": dict(self.vehicle.denied), "realtime": self.args.realtime,

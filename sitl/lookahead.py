@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from roost.proc import Every
 from roost.scenario import Scenario
+from sitl import target_sensor
 from sitl.aircraft_sim import AircraftSim
 
 
@@ -32,6 +33,9 @@ class InputSchedule:
         self._t_battery = scn.mission.t_battery_low
         self._battery_done = False
         self._status_before = False
+        spec = scn.drone.target_sensor
+        self._targets = None if spec is None else target_sensor.arrival_ticks(spec, scn.sim.control_rate_hz)
+        self._next_target = -1 if self._targets is None else next(self._targets)
         self._known: dict[int, bool] = {}
         self._next = 0
         self.due(0)
@@ -50,4 +54,7 @@ class InputSchedule:
         battery = not self._battery_done and t + 1e-9 >= self._t_battery
         self._battery_done = self._battery_done or battery
         status, self._status_before = self._status_before, self._status.due(t)
-        return aircraft or gps or battery or status
+        frame = self._next_target == k
+        while self._targets is not None and self._next_target <= k:
+            self._next_target = next(self._targets)
+        return aircraft or gps or battery or status or frame
