@@ -634,14 +634,14 @@ def _target_sensor(r: _Reader, raw: Any, sim: Sim) -> TargetSensor | None:
         detection_probability=num("detection_probability", _between(0.0, 1.0), "",
                                   "probability of a detection per frame at boresight and close range; it falls "
                                   "with range and off-axis angle (sitl.target_sensor)"),
-        noise_scale=num("noise_scale", _between(0.0, 100.0), "× model",
+        noise_scale=num("noise_scale", rule("in (0, 100]", lambda v: 0 < v <= 100), "× model",
                         "multiplies the camera's σ = z (0.01 + 0.01 |ω|) + 0.02 m per axis (z the height above the "
                         "pad, |ω| the body rate); camera only"),
         outlier_rate=num("outlier_rate", rule("in [0, rate_hz]", lambda v: v >= 0), "1/s",
                          "false detections per second, uniform in the field of view (the beacon: in the sphere) and "
                          "the range; a frame with one reports it instead of the pad"),
-        range_std=num("range_std", _between(0.0, 100.0), "m", "σ of the beacon's range; beacon only"),
-        bearing_std=num("bearing_std", _between(0.0, 1.0), "rad",
+        range_std=num("range_std", rule("in (0, 100]", lambda v: 0 < v <= 100), "m", "σ of the beacon's range; beacon only"),
+        bearing_std=num("bearing_std", rule("in (0, 1]", lambda v: 0 < v <= 1), "rad",
                         "σ of the beacon's azimuth and of its elevation; beacon only"),
     )
     if raw is None:

@@ -21,7 +21,7 @@ from tests.conftest import SCENARIOS
 from tests.sitl_support import Processes, free_env, zenoh_watch
 
 M = wire.mavlink
-SPEC = TargetSensor()
+DECLARED = TargetSensor()
 pytestmark = pytest.mark.timeout(120)
 
 
@@ -67,7 +67,7 @@ def test_the_wire_round_trip_is_float32_and_consistent():
 
 
 def test_local_ned_is_the_pads_position_less_the_guidances_own():
-    intake = TargetIntake(SPEC)
+    intake = TargetIntake(DECLARED)
     nav = (np.array([10.0, 20.0, 100.0]), np.array([1.0, 0.0, 0.0]), 0.25 * np.eye(3), 5.0)
     reading = wire.landing_target_reading(_lt(5.2, (40.0, 25.0, -90.0), frame=M.MAV_FRAME_LOCAL_NED))
     fix = intake.accept(5.2, reading, nav)
@@ -76,7 +76,7 @@ def test_local_ned_is_the_pads_position_less_the_guidances_own():
 
 
 def test_refusals_in_process_are_counted_by_kind():
-    intake = TargetIntake(SPEC)
+    intake = TargetIntake(DECLARED)
     fix = intake.accept(1.0, wire.landing_target_reading(_lt(0.96, (0.5, 0.2, 12.0))))
     assert fix.t == 0.96 and fix.kind == "camera"
     assert np.allclose(fix.cov, target.camera_cov(-12.0, 0.0, 1.0))
@@ -90,7 +90,7 @@ def test_refusals_in_process_are_counted_by_kind():
         assert e.value.kind == kind
     for kind, t_meas, t_now in (("target_stale", 0.90, 1.02), ("target_stale", 0.96, 1.02),
                                 ("target_future", 1.10, 1.02),
-                                ("target_stale", 1.01 - SPEC.latency - STALE_MARGIN - 0.02, 1.01)):
+                                ("target_stale", 1.01 - DECLARED.latency - STALE_MARGIN - 0.02, 1.01)):
         with pytest.raises(wire.Reject) as e:
             intake.accept(t_now, wire.landing_target_reading(_lt(t_meas, (0, 0, 5))))
         assert e.value.kind == kind
@@ -101,7 +101,7 @@ def test_refusals_in_process_are_counted_by_kind():
 
 
 def test_omega_is_estimated_from_the_attitude_change():
-    intake = TargetIntake(SPEC)
+    intake = TargetIntake(DECLARED)
     rate = 0.5   # rad/s of yaw
     for k in range(3):
         t = 1.0 + 0.04 * k

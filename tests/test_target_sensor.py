@@ -189,3 +189,30 @@ def test_scenario1_without_the_section_flies_as_before():
     from harness import closedloop
     v = closedloop.run(scenario.load(SCENARIOS / "scenario1.yaml")).verdict
     assert (v.outcome, v.miss_distance, v.t) == ("landed", 1.6752986197738875, 160.67669545118324)
+
+
+@pytest.mark.parametrize("section, message", [
+    ({"kind": "beacon", "fov": 40.0}, "drone.target_sensor.fov: only with kind camera, got kind 'beacon'"),
+    ({"range_std": 1.0}, "drone.target_sensor.range_std: only with kind beacon, got kind 'camera'"),
+    ({"max_range": 0.4}, "drone.target_sensor.max_range: must be > drone.target_sensor.min_range (0.5), got 0.4"),
+    ({"rate_hz": 60.0}, "drone.target_sensor.rate_hz: must be in (0, sim.control_rate_hz], got 60.0"),
+    ({"outlier_rate": 30.0}, "drone.target_sensor.outlier_rate: must be in [0, rate_hz] (25), got 30"),
+    ({"noise_scale": 0}, "drone.target_sensor.noise_scale: must be in (0, 100], got 0"),
+    ({"kind": "lidar"}, "drone.target_sensor.kind: must be one of camera, beacon, got 'lidar'"),
+    ({"fps": 30}, "drone.target_sensor.fps: unknown key"),
+])
+def test_the_section_refuses_bad_keys_with_one_line(section, message):
+    raw = scenario.read_raw(SCENARIOS / "scenario2.yaml")
+    raw["drone"]["target_sensor"] = section
+    with pytest.raises(scenario.ScenarioError) as e:
+        scenario.parse(raw, "x.yaml")
+    assert str(e.value) == f"x.yaml: {message}"
+
+
+@pytest.mark.parametrize("section", [{"kind": "camera", "fov": 30.0}, {"kind": "beacon", "range_std": 0.3}])
+def test_the_section_survives_the_run_directory_round_trip(section):
+    raw = scenario.read_raw(SCENARIOS / "scenario2.yaml")
+    raw["drone"]["target_sensor"] = section
+    scn = scenario.parse(raw)
+    again = scenario.parse(scenario.to_dict(scn))
+    assert again.drone.target_sensor == scn.drone.target_sensor
