@@ -60,6 +60,11 @@ def status_line(view: View) -> str:
                   f"res_xy={_f(None if e.residual_rms is None else math.hypot(*e.residual_rms[:2]) / math.sqrt(2), '.2f')}"]
     parts += [f"d_pad={_f(view.distance_to_pad, '.2f')}", f"miss_sigma={_f(view.predicted_miss_sigma, '.2f')}",
               f"pad_err={_f(view.pad_error, '.2f')}", f"rejected={rejected_total(view)}"]
+    ts = view.target_sensor
+    if ts is not None:
+        parts += [f"target_frames={ts.frames}", f"target_outliers={ts.outliers}",
+                  f"target_taken={ts.accepted if ts.accepted is not None else '-'}",
+                  f"target_refused={sum(ts.refused.values())}"]
     if view.verdict:
         parts.append(f"verdict={view.verdict.get('outcome') or '-'}")
     if view.stale:
@@ -107,6 +112,14 @@ def screen(view: View, endpoint: str = "") -> str:
     rows.append(f"landing    distance to predicted pad {_f(view.distance_to_pad, '.2f')} m   "
                 f"predicted miss σ {_f(view.predicted_miss_sigma, '.2f')} m   touchdown t={_f(view.touchdown_time)} s   "
                 f"pad prediction error {_f(view.pad_error, '.2f')} m")
+    ts = view.target_sensor
+    if ts is not None:
+        rows.append(f"target     {ts.frames} LANDING_TARGET frames sent ({ts.outliers} false), "
+                    f"{ts.accepted if ts.accepted is not None else '?'} taken by the guidance, "
+                    f"{sum(ts.refused.values())} refused"
+                    + (f" ({', '.join(f'{k} {n}' for k, n in sorted(ts.refused.items()))})" if ts.refused else "")
+                    + (f"   last measured t={ts.t_measured:.2f} s, {ts.age * 1000:.0f} ms before it arrived"
+                       if ts.t_measured is not None and ts.age is not None else ""))
     if view.rejected:
         rows.append("rejected   " + "   ".join(
             f"{proc} {sum(k.values())}" + (f" ({', '.join(f'{kk} {n}' for kk, n in sorted(k.items()))})" if k else "")

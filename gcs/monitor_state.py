@@ -83,6 +83,18 @@ class Estimate:
 
 
 @dataclass(frozen=True)
+class TargetSensorCounts:
+    """The relative sensor's frames: what the drone sent (truth/target_sensor) and the guidance took."""
+
+    frames: int = 0                   # LANDING_TARGET frames the drone sent
+    outliers: int = 0                 # of which false detections (the drone's truth)
+    t_measured: float | None = None   # the last frame's measurement time
+    age: float | None = None          # its arrival time minus its measurement time (the latency), s
+    accepted: int | None = None       # taken by the guidance (counters/guidance, stats/guidance)
+    refused: dict = field(default_factory=dict)   # refused by the guidance's intake, by kind
+
+
+@dataclass(frozen=True)
 class View:
     run: str | None = None
     t: float | None = None
@@ -108,6 +120,7 @@ class View:
     stale: tuple = ()                        # sources without a sample for STALE_AFTER wall s
     restarts: int = 0
     runs: tuple = ()                         # every run name seen
+    target_sensor: TargetSensorCounts | None = None   # with a relative sensor
 
     @property
     def comms(self) -> str:
@@ -186,9 +199,23 @@ class MonitorState:
             f["pad"] = (t, _vec(payload, "pad"))
         elif source == "guidance/estimate":
             f["estimate"] = _estimate(payload, t)
+        elif source == "truth/target_sensor":
+            ts = f.get("target_sensor") or TargetSensorCounts()
+            tm = _num(payload, "t_measured")
+            f["target_sensor"] = TargetSensorCounts(
+                ts.frames + 1, ts.outliers + (payload.get("outlier") is True), tm,
+                None if tm is None or t is None else t - tm, ts.accepted, ts.refused)
         elif source.startswith(("stats/", "counters/")):
             # counters/ during the run, stats/ (the final ones) at its end
             run.rejected[source.split("/", 1)[1]] = _rejected(payload)
+            fixes = payload.get("relative_fixes")
+            if isinstance(fixes, dict):
+                ts = f.get("target_sensor") or TargetSensorCounts()
+                n, refused = fixes.get("accepted"), fixes.get("refused")
+                refused = {str(k): v for k, v in refused.items() if isinstance(v, int)} if isinstance(refused, dict) else {}
+                f["target_sensor"] = TargetSensorCounts(ts.frames, ts.outliers, ts.t_measured, ts.age,
+                                                        n if isinstance(n, int) and not isinstance(n, bool) else None,
+                                                        refused)
         elif source == "events":
             ev = (t, _text(payload, "source", 20) or "?", _text(payload, "name", 40) or "?",
                   _text(payload, "text") or "")
@@ -235,7 +262,7 @@ class MonitorState:
                     predicted_miss_sigma=f.get("predicted_miss_sigma"), touchdown_time=f.get("touchdown_time"),
                     pad_error=pad_error, rejected=dict(run.rejected), verdict=f.get("verdict"),
                     events=tuple(run.events), stale=stale, restarts=run.restarts,
-                    runs=tuple(sorted(self._runs)))
+                    runs=tuple(sorted(self._runs)), target_sensor=f.get("target_sensor"))
 
 
 def _estimate(p: dict, t: float | None) -> Estimate | None:

@@ -197,7 +197,10 @@ class Service:
         if self.heartbeat.due(t):
             self.drone.send(self.hb, self.drone_addr)
             self.drone.send(self.hb, self.gcs, "gcs")
-            self.bus.put("counters/guidance", {"t": t, "links": {**self.drone.stats(), **self.aircraft.stats()}})
+            counters = {"t": t, "links": {**self.drone.stats(), **self.aircraft.stats()}}
+            if self.intake.spec is not None:
+                counters["relative_fixes"] = {"accepted": self.intake.accepted, "refused": dict(self.intake.refused)}
+            self.bus.put("counters/guidance", counters)
         core = self.core
         for ev in core.events[self.n_events:]:
             self.n_events += 1

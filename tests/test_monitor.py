@@ -171,3 +171,39 @@ def test_no_router_within_the_duration_is_exit_1(capsys):
     port = udp.free_port(kind=1)
     assert cli.main(["monitor", "--plain", "--zenoh", f"tcp/127.0.0.1:{port}", "--duration", "0.6"]) == 1
     assert "no Zenoh router" in capsys.readouterr().err
+
+
+def test_the_relative_sensors_frames_and_what_the_guidance_took(monkeypatch):
+    """Frames of a real in-process camera run, as the drone puts them on truth/target_sensor, and the
+    guidance's counters: the monitor counts them, false ones apart, and shows the latency."""
+    from harness import closedloop
+    from roost import scenario, wire
+    from tests.conftest import SCENARIOS
+    scn = scenario.load(SCENARIOS / "scenario2_camera.yaml")
+    frames = []
+    world_frames = closedloop.DroneWorld.target_frames
+
+    def spy(world):
+        got = world_frames(world)
+        frames.extend((world.t, f) for f in got)
+        return got
+
+    monkeypatch.setattr(closedloop.DroneWorld, "target_frames", spy)
+    result = closedloop.run(scn)
+    assert frames and len(frames) == result.sensor.detections + result.sensor.outliers
+    state = MonitorState()
+    for t, f in frames:
+        msg = wire.landing_target(f.t, f.r_ned, f.q, f.kind)
+        _feed(state, "truth/target_sensor", {"t": t, "t_measured": f.t, "kind": f.kind, "outlier": f.outlier,
+                                             "frame": "BODY_FRD", "xyz": [msg.x, msg.y, msg.z], "q": list(msg.q),
+                                             "r_ned": f.r_ned})
+    _feed(state, "counters/guidance", {"t": frames[-1][0], "links": {"drone": {"sent": 1, "received": 1,
+                                                                               "rejected": {"target_stale": 2}}},
+                                       "relative_fixes": {"accepted": result.intake.accepted,
+                                                          "refused": {"target_stale": 2}}})
+    ts = state.view(100.0).target_sensor
+    assert (ts.frames, ts.outliers, ts.accepted) == (len(frames), result.sensor.outliers, result.intake.accepted)
+    assert ts.age == pytest.approx(math.ceil(scn.drone.target_sensor.latency * 50 - 1e-9) / 50, abs=1e-9)
+    tok = _tokens(status_line(state.view(100.0)))
+    assert tok["target_frames"] == str(len(frames)) and tok["target_refused"] == "2"
+    assert f"{len(frames)} LANDING_TARGET frames sent" in screen(state.view(100.0))
