@@ -7,7 +7,7 @@ guidance_service/service.py), not a simplification of it:
 
 - aircraft → guidance: each broadcast due at the tick (the drone has the aircraft's ack before it
   goes on, so these leave first); the guidance service reads them when a tick marker arrives;
-- drone → guidance: [GPS fix +] tick marker in one datagram; the battery state every second of sim
+- drone → guidance: [GPS fix +] [the relative sensor's LANDING_TARGET frames +] tick marker in one datagram; the battery state every second of sim
   time (and at the event); the marker again every ``MARKER_RETRY`` of wall time until the setpoint
   for the tick arrives or ``command_timeout`` passes (then the world's failsafe flies);
 - guidance → drone: the setpoint answering a tick; a repeated marker for the tick it has already
@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from guidance_service.core import GuidanceConfig, GuidanceCore
+from guidance_service.target_intake import TargetIntake
 from harness import closedloop
 from harness.relay import FaultQueue, FaultSpec
 from roost import rng, wire
@@ -61,13 +62,14 @@ class Result:
 class _Guidance:
     """The service's side of the protocol around a GuidanceCore (what service.py does with sockets)."""
 
-    def __init__(self, core: GuidanceCore, frame):
-        self.core, self.frame = core, frame
+    def __init__(self, core: GuidanceCore, frame, intake: TargetIntake):
+        self.core, self.frame, self.intake = core, frame, intake
         self.t = -1.0
         self.answer: np.ndarray | None = None
         self.aircraft: list = []
         self.battery_low = False
         self.fix = None
+        self.targets: list = []                     # LANDING_TARGET readings since the last tick
         self.samples_delivered: list[float] = []   # every aircraft sample time handed to the core, copies too
 
     def on_datagram(self, item) -> tuple[float, np.ndarray] | None:
@@ -75,17 +77,20 @@ class _Guidance:
         if kind == "battery":
             self.battery_low = self.battery_low or item[1]
             return None
-        _, t, fix = item
+        _, t, fix, targets = item
         if fix is not None:
             self.fix = (t, wire.quantize_position(self.frame, fix))
+        if t > self.t:   # a copy or a late one: the signed link refuses it as replayed (its frames too)
+            self.targets += targets
         if t == self.t and self.answer is not None:
             return t, self.answer
         if t < self.t:
             return None
         self.t = t
         self.samples_delivered += [m.t for m in self.aircraft if not isinstance(m, Heartbeat)]
-        self.answer = closedloop.feed(self.core, self.frame, t, self.aircraft, self.battery_low, self.fix)
-        self.aircraft, self.battery_low, self.fix = [], False, None
+        self.answer = closedloop.feed(self.core, self.frame, t, self.aircraft, self.battery_low, self.fix,
+                                      self.targets, self.intake)
+        self.aircraft, self.battery_low, self.fix, self.targets = [], False, None, []
         return t, self.answer
 
 
@@ -99,7 +104,7 @@ def run(scn: Scenario, faults: FaultSpec, seed: int | None = None, *, command_ti
     world = DroneWorld(scn, seed)
     aircraft = AircraftSim(scn, seed)
     core = GuidanceCore(GuidanceConfig.from_scenario(scn))
-    guidance = _Guidance(core, frame)
+    guidance = _Guidance(core, frame, TargetIntake(scn.drone.target_sensor))
     air, up, down = (FaultQueue(faults, rng.stream(seed, f"faults.{name}"))
                      for name in ("aircraft", "drone_to_guidance", "guidance_to_drone"))
     w = 0.0
@@ -117,7 +122,7 @@ def run(scn: Scenario, faults: FaultSpec, seed: int | None = None, *, command_ti
         if tick.battery_low:
             low = True
             up.push(w, ("battery", True))
-        up.push(w, ("tick", t, tick.fix))
+        up.push(w, ("tick", t, tick.fix, closedloop.target_readings(tick.targets)))
         if t + 1e-9 >= next_status:
             up.push(w, ("battery", low))
             while next_status <= t + 1e-9:
@@ -138,7 +143,7 @@ def run(scn: Scenario, faults: FaultSpec, seed: int | None = None, *, command_ti
             if u is not None or w >= deadline:
                 break
             if w >= retry:
-                up.push(w, ("tick", t, None))
+                up.push(w, ("tick", t, None, []))
                 retry = w + MARKER_RETRY
             due = [d for d in (air.next_due(), up.next_due(), down.next_due()) if d is not None and d > w]
             w = min([retry, deadline] + due)

@@ -40,3 +40,15 @@ def test_a_camera_run_through_roost_up_is_the_in_process_run_bit_for_bit(tmp_pat
     with open(up.run_dir / "telemetry.mcap", "rb") as fh:
         topics = [ch.topic for _s, ch, _m in make_reader(fh).iter_messages()]
     assert sum(t.endswith("truth/target_sensor") for t in topics) == counts["accepted"]
+
+
+def test_over_fault_free_links_the_frames_and_the_landing_are_the_closed_loops():
+    """harness.faultloop (the lockstep datagram by datagram) carries the frames like the processes:
+    with no faults, the same fixes reach the core and the same landing follows."""
+    from harness import faultloop
+    from harness.relay import FaultSpec
+    scn = scenario.load(CAMERA)
+    ref, got = closedloop.run(scn), faultloop.run(scn, FaultSpec())
+    assert got.verdict == ref.verdict
+    assert [(f.t, f.r.tolist()) for f in got.core.relative_fixes] == [(f.t, f.r.tolist()) for f in ref.core.relative_fixes]
+    assert len(ref.core.relative_fixes) == ref.sensor.detections + ref.sensor.outliers > 0
