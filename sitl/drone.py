@@ -68,6 +68,8 @@ STATUS_PERIOD = 1.0      # s of sim time: heartbeat, SYS_STATUS, BATTERY_STATUS
 ACK_RETRY = 0.05         # s of wall time between clock republications while waiting for the aircraft
 LOST_ACK_WAIT = 0.01     # s of wall time per due tick once the aircraft has not acked (an ack takes ~1 ms)
 MAX_BEHIND = 0.05        # s of wall time a free-running world may fall behind its clock before it slips
+REACH_SPEED = 50.0       # m/s beyond the drone's present speed: the lookahead's bound on where it can be
+REACH_MARGIN = 20.0      # m more, on top of the sensor's max_range
 MARKER_RETRY = 0.004     # s of wall time between repeats of the tick marker while waiting for its setpoint
 M = wire.mavlink
 
@@ -146,7 +148,8 @@ class Drone:
         # compiled) now, not in the first period of the flight, which a wall clock may be pacing.
         DroneWorld(self.scn, seed).advance()
         self.schedule = AircraftSim(self.scn, seed)
-        self.inputs = InputSchedule(self.scn, seed, 1.0 / self.scn.sim.control_rate_hz, STATUS_PERIOD)
+        self.inputs = InputSchedule(self.scn, seed, 1.0 / self.scn.sim.control_rate_hz, STATUS_PERIOD,
+                                    self._pad_in_reach)
         self.ahead = lockstep.Ahead()
         self.gcs = proc.endpoint(args, "gcs_udp")
         # The guidance service's datagrams first, on a socket of their own: a flood cannot starve the
@@ -179,6 +182,18 @@ class Drone:
         self.was_failsafe = False
         self._waited = 0.0   # wall s spent blocked on the aircraft and the guidance service (not busy)
         self.slipped = 0.0   # free-running: wall s the clock slipped behind the wall clock
+
+    def _pad_in_reach(self, m: int) -> bool:
+        """Whether the relative sensor may see the pad at tick m: the true pad at m against the drone
+        now, allowing the drone REACH_SPEED m/s more than its present speed, and REACH_MARGIN m, for
+        the time between. Far beyond anything a multirotor does in the lockstep's ≤ 0.5 s ahead (plus
+        the latency), so a frame never arrives at a tick the schedule called empty."""
+        w = self.world
+        t_m = m / self.scn.sim.control_rate_hz
+        pad, _ = w.judge.aircraft.pad_at(t_m, w.judge.pad_offset)
+        reach = self.scn.drone.target_sensor.max_range + REACH_MARGIN
+        reach += (float(np.linalg.norm(w.x[3:])) + REACH_SPEED) * abs(t_m - w.t)
+        return float(np.linalg.norm(pad - w.x[:3])) <= reach
 
     # --- messages in -------------------------------------------------------------------------------
 

@@ -23,9 +23,11 @@ class InputSchedule:
     ``status_period``: the drone's heartbeat/battery-status period; that datagram goes out after the
     tick's markers, so the guidance service reads it with the next tick's, which is the tick flagged.
     Its own cursors run ahead of the drone's; answers are kept, so asking twice is harmless.
+    ``in_reach(m)``: whether the pad may be within the relative sensor's range at tick m (None:
+    always; see sitl.target_sensor.FrameSchedule).
     """
 
-    def __init__(self, scn: Scenario, seed: int, dt: float, status_period: float):
+    def __init__(self, scn: Scenario, seed: int, dt: float, status_period: float, in_reach=None):
         self.dt = dt
         self._aircraft = AircraftSim(scn, seed)
         self._gps = Every(1.0 / scn.drone.gps.rate_hz)
@@ -34,8 +36,8 @@ class InputSchedule:
         self._battery_done = False
         self._status_before = False
         spec = scn.drone.target_sensor
-        self._targets = None if spec is None else target_sensor.arrival_ticks(spec, scn.sim.control_rate_hz)
-        self._next_target = -1 if self._targets is None else next(self._targets)
+        self._targets = None if spec is None else target_sensor.FrameSchedule(
+            spec, seed, scn.sim.control_rate_hz, in_reach or (lambda _m: True))
         self._known: dict[int, bool] = {}
         self._next = 0
         self.due(0)
@@ -54,7 +56,5 @@ class InputSchedule:
         battery = not self._battery_done and t + 1e-9 >= self._t_battery
         self._battery_done = self._battery_done or battery
         status, self._status_before = self._status_before, self._status.due(t)
-        frame = self._next_target == k
-        while self._targets is not None and self._next_target <= k:
-            self._next_target = next(self._targets)
+        frame = self._targets is not None and self._targets.may_arrive(k)
         return aircraft or gps or battery or status or frame

@@ -82,6 +82,31 @@ def arrival_ticks(spec: Spec, control_rate_hz: int):
         j += 1
 
 
+class FrameSchedule:
+    """Which ticks may bring a frame, for the lockstep (sitl.lookahead): slot j's arrival tick a_j,
+    when the slot may detect anything. It may if it draws a false detection — the outlier stream
+    replayed here, the same draws in the same order as :class:`TargetSensor` — or if
+    ``in_reach(m_j)``: the pad may be within max_range at the slot's tick (the caller bounds what
+    the drone can do in between). Ask :meth:`may_arrive` about ticks in increasing order."""
+
+    def __init__(self, spec: Spec, seed: int, control_rate_hz: int, in_reach):
+        self.spec, self.rate, self.in_reach = spec, control_rate_hz, in_reach
+        self._outlier = rng.stream(seed, "drone.target_sensor.outlier")
+        self._p_outlier = spec.outlier_rate / spec.rate_hz
+        self._slot = 0
+
+    def may_arrive(self, k: int) -> bool:
+        while True:
+            m = measure_tick(self._slot, self.spec, self.rate)
+            a = arrival_tick(m, self.spec, self.rate)
+            if a > k:
+                return False
+            self._slot += 1
+            outlier = self._outlier.random(4)[0] < self._p_outlier
+            if a == k:
+                return outlier or self.in_reach(m)
+
+
 def pad_normal(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """The aircraft body's up axis (the pad's normal), NED, from its 3-2-1 Euler angles."""
     return -target.quat_to_rot(target.quat_from_euler(roll, pitch, yaw))[:, 2]

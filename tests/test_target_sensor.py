@@ -216,3 +216,22 @@ def test_the_section_survives_the_run_directory_round_trip(section):
     scn = scenario.parse(raw)
     again = scenario.parse(scenario.to_dict(scn))
     assert again.drone.target_sensor == scn.drone.target_sensor
+
+
+def test_the_lockstep_schedule_flags_every_tick_a_frame_arrives_at():
+    """FrameSchedule replays the outlier draws: with the pad out of reach it flags exactly the ticks the
+    false detections arrive at; with it in reach, every slot's arrival tick."""
+    spec = replace(CAMERA, rate_hz=25.0, latency=0.05, outlier_rate=3.0)
+    sensor = ts.TargetSensor(spec, 11, 50)
+    arrived = set()
+    for k in range(2000):
+        sensor.tick(k, k / 50.0, np.array([0.0, 0.0, -10.0]), Q_LEVEL, 0.0, UP)   # out of view: only outliers
+        arrived |= {k for _f in sensor.arrivals(k)}
+    far = ts.FrameSchedule(spec, 11, 50, lambda _m: False)
+    assert {k for k in range(2000) if far.may_arrive(k)} == arrived and len(arrived) > 100
+    near = ts.FrameSchedule(spec, 11, 50, lambda _m: True)
+    gen = ts.arrival_ticks(spec, 50)
+    expected = set()
+    while len(expected) < 1000:
+        expected.add(next(gen))
+    assert {k for k in range(2000) if near.may_arrive(k)} == {k for k in expected if k < 2000}
