@@ -7,14 +7,13 @@ from __future__ import annotations
 import math
 import socket
 import time
-from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from guidance_service.target_intake import STALE_MARGIN, TargetIntake
 from harness.closedloop import target_readings
-from roost import scenario, signing, target, udp, wire
+from roost import signing, target, udp, wire
 from roost.scenario import TargetSensor
 from sitl.target_sensor import Frame
 from tests.conftest import SCENARIOS

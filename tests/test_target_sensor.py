@@ -161,26 +161,31 @@ def test_latency_and_schedule(rate, latency):
 
 
 def test_streams_are_named_and_the_world_flies_the_same_with_the_sensor():
+    """The sensor draws from its own streams: the world's truth is the same with and without it, and
+    the same seed gives the same frames (outliers on, so there are frames far from the pad too)."""
     scn = scenario.load(SCENARIOS / "scenario2_camera.yaml")
+    scn = replace(scn, drone=replace(scn.drone, target_sensor=replace(scn.drone.target_sensor, outlier_rate=5.0)))
     bare = replace(scn, drone=replace(scn.drone, target_sensor=None))
+
+    def fly(world, n=300):
+        frames = []
+        for _ in range(n):
+            world.gps_fix()
+            frames += world.target_frames()
+            world.command(np.array([0.3, -0.2, 0.1]))
+            world.advance()
+        return frames
+
     a, b = DroneWorld(scn, 5), DroneWorld(bare, 5)
-    for _ in range(300):
-        a.gps_fix(), b.gps_fix()
-        frames = a.target_frames()
-        assert b.target_frames() == []
-        for f in frames:
-            assert not f.outlier
-        a.command(np.array([0.3, -0.2, 0.1])), b.command(np.array([0.3, -0.2, 0.1]))
-        a.advance(), b.advance()
-        assert np.array_equal(a.x, b.x)
+    first = fly(a)
+    assert fly(b) == [] and np.array_equal(a.x, b.x) and a.t == b.t
+    assert a.target_sensor.slots == 150 and len(first) == a.target_sensor.outliers > 10
     again = DroneWorld(scn, 5)
-    replay = []
-    for _ in range(300):
-        again.gps_fix()
-        replay += again.target_frames()
-        again.command(np.array([0.3, -0.2, 0.1]))
-        again.advance()
-    assert again.target_sensor.slots == a.target_sensor.slots == 150
+    replay = fly(again)
+    assert [(f.t, f.r_ned.tolist(), f.arrival_tick) for f in replay] == \
+           [(f.t, f.r_ned.tolist(), f.arrival_tick) for f in first]
+    other = fly(DroneWorld(scn, 6))
+    assert [f.r_ned.tolist() for f in other] != [f.r_ned.tolist() for f in first]
 
 
 def test_scenario1_without_the_section_flies_as_before():
