@@ -1,30 +1,44 @@
-# Roost in containers (docs/protocol.md, "Processes"): the upstream Zenoh router and our services, one image.
+# Roost in containers (docs/compose.md): the upstream Zenoh router and our services from one image.
 #
-#   docker-compose up --build --exit-code-from recorder          # scenario 1 in real time
+#   docker-compose up --build --exit-code-from recorder        # scenario 1 in real time
 #   ROOST_SCENARIO=scenarios/scenario2.yaml ROOST_SPEEDUP=max docker-compose up --exit-code-from recorder
+#   docker-compose down
 #
-# As safe as `roost up`: the one-shot `init` service writes a fresh signing key for the command link
-# (guidance ↔ drone) into the named volume `roost-keys` and readies the run directory; the drone and
-# the guidance service read the key from there (ROOST_SIGNING_KEY_FILE), so the link is signed and
-# the drone refuses unsigned setpoints. It writes the fleet key too (ROOST_FLEET_KEY_FILE): the
-# aircraft signs its broadcasts and the guidance service keeps only signed history. The run directory ./runs/<run>/ (ROOST_RUNS to move it) gets
-# scenario.yaml, one .tlog per process, the guidance journal, telemetry.jsonl/.mcap and summary.json
-# (written by the `recorder` service at the verdict). The guidance service is restarted on failure and
-# resumes from its journal, as under `roost up`.
+# The exit status is the recorder's, as `roost up`'s: 0 landed, 1 missed or timeout, 2 bad input.
+# `--exit-code-from` stops every service as soon as one exits, so no service here is one-shot: the
+# recorder starts first (`roost record --key-dir`), checks the scenario, writes this run's keys and
+# readies the run directory, and once it records writes /keys/ready; the guidance service, the
+# aircraft and the drone wait for that file (ROOST_START_AFTER), and after their run they stay
+# (ROOST_HOLD_UNTIL) until the recorder has written summary.json and exited. compose's depends_on
+# conditions are not used for this: where a service they wait for has exited (bad input), `up`
+# stops with compose's own error instead of the recorder's status.
+#
+# As safe as `roost up`: the keys live in the volume `run-keys`, a tmpfs that exists while the run's
+# containers do (never on disk, empty at each run). The command link (guidance ↔ drone) is signed
+# with the fresh key (ROOST_SIGNING_KEY_FILE), so the drone refuses unsigned setpoints; the aircraft
+# signs its broadcasts with the fleet key (ROOST_FLEET_KEY_FILE) and the guidance service keeps only
+# signed history. ./runs/<ROOST_RUN>/ (ROOST_RUNS to move it) gets scenario.yaml, one .tlog per
+# process, the guidance journal, telemetry.jsonl/.mcap and summary.json. The guidance service is
+# restarted on failure and resumes from its journal, as under `roost up`.
 #
 # Every endpoint is a ROOST_* variable (README, "Running a scenario"). Inside the compose network the
 # service names are the hosts; ground-station traffic goes to the Docker host's UDP 14550, where
-# MAVProxy or QGroundControl listen. tests/test_sitl_compose.py runs these very commands as local
-# processes, so this file cannot rot.
+# MAVProxy or QGroundControl listen. Where Docker Hub cannot be reached, docker/base-from-debian
+# makes the base image and docker/compose.local-router.yml runs the router from our own image.
+# tests/test_compose_real.py runs this file in Docker, tests/test_sitl_compose.py its commands as
+# local processes.
 version: "3.8"
 
 x-roost: &roost
-  build: .
+  build: &build
+    context: .
+    args:
+      BASE: ${ROOST_BASE:-python:3.11-slim}
   image: roost:latest
   working_dir: /roost
   volumes:
     - ./scenarios:/roost/scenarios:ro
-    - roost-keys:/keys:ro
+    - run-keys:/keys:ro
     - ${ROOST_RUNS:-./runs}:/roost/runs
   environment: &env
     ROOST_SCENARIO: ${ROOST_SCENARIO:-scenarios/scenario1.yaml}
@@ -37,40 +51,35 @@ x-roost: &roost
     ROOST_GCS_UDP: ${ROOST_GCS_UDP:-host.docker.internal:14550}
     ROOST_SIGNING_KEY_FILE: /keys/signing.key
     ROOST_FLEET_KEY_FILE: /keys/fleet.key
+    ROOST_START_AFTER: /keys/ready
+    ROOST_HOLD_UNTIL: /roost/runs/${ROOST_RUN:-compose}/summary.json
   extra_hosts:
     - "host.docker.internal:host-gateway"
-  depends_on:
-    zenoh:
-      condition: service_started
-    init:
-      condition: service_completed_successfully
+  depends_on: [recorder]   # the order compose starts them in; the files above do the waiting
 
 services:
   zenoh:
     image: eclipse/zenoh:${ZENOH_VERSION:-1.10.2}   # the version of the eclipse-zenoh Python package
-    ports:
-      - "7447:7447"
-
-  init:
-    build: .
-    image: roost:latest
-    working_dir: /roost
+    command: ["-c", "/etc/zenoh/router.json5"]
     volumes:
-      - ./scenarios:/roost/scenarios:ro
-      - roost-keys:/keys
-      - ${ROOST_RUNS:-./runs}:/roost/runs
-    environment: *env
-    command: ["roost", "init-run", "--key-dir", "/keys", "--run-dir", "/roost/runs/${ROOST_RUN:-compose}"]
-    restart: "no"
+      - ./docker/zenoh-router.json5:/etc/zenoh/router.json5:ro
+    # No published port: the bus has no authentication yet. docker/compose.watch.yml publishes it on
+    # the Docker host's loopback, for `roost monitor` there.
 
   recorder:
     <<: *roost
-    command: ["roost", "record", "--run-dir", "/roost/runs/${ROOST_RUN:-compose}"]
+    command: ["roost", "record", "--key-dir", "/keys", "--ready", "/keys/ready",
+              "--run-dir", "/roost/runs/${ROOST_RUN:-compose}"]
+    volumes:
+      - ./scenarios:/roost/scenarios:ro
+      - run-keys:/keys
+      - ${ROOST_RUNS:-./runs}:/roost/runs
     healthcheck:
-      test: ["CMD", "roost", "health", "--file", "/roost/runs/${ROOST_RUN:-compose}/telemetry.jsonl"]
-      interval: 2s
+      test: ["CMD", "roost", "health", "--file", "/keys/ready"]
+      interval: 1s
       timeout: 5s
-      retries: 15
+      retries: 60
+    depends_on: [zenoh]
 
   guidance:
     <<: *roost
@@ -79,9 +88,9 @@ services:
     restart: on-failure:5
     healthcheck:
       test: ["CMD", "roost", "health", "--udp", "14560"]
-      interval: 2s
+      interval: 1s
       timeout: 5s
-      retries: 15
+      retries: 60
 
   aircraft:
     <<: *roost
@@ -92,24 +101,14 @@ services:
     command: ["roost-drone", "--tlog", "/roost/runs/${ROOST_RUN:-compose}/drone.tlog"]
     healthcheck:
       test: ["CMD", "roost", "health", "--udp", "14540"]
-      interval: 2s
+      interval: 1s
       timeout: 5s
-      retries: 15
-    depends_on:
-      zenoh:
-        condition: service_started
-      init:
-        condition: service_completed_successfully
-      recorder:
-        condition: service_healthy
-      guidance:
-        condition: service_healthy
-      aircraft:
-        condition: service_started
+      retries: 60
 
   gcs:
     <<: *roost
-    command: ["roost", "monitor", "--plain", "--zenoh", "tcp/zenoh:7447", "--run", "${ROOST_RUN:-compose}"]
+    command: ["roost", "monitor", "--plain", "--run", "${ROOST_RUN:-compose}"]
+    depends_on: [zenoh]
 
   # A Dask cluster from the same image, for `roost campaign --scheduler` (README, "Campaigns on a
   # cluster"); started only with the profile, e.g. four worker containers, one process per core each:
@@ -118,7 +117,7 @@ services:
   #   .venv/bin/roost campaign scenarios/scenario1.yaml --runs 1000 --scheduler tcp://localhost:8786
   scheduler:
     image: roost:latest
-    build: .
+    build: *build
     profiles: ["cluster"]
     command: ["dask", "scheduler", "--host", "0.0.0.0", "--port", "8786", "--no-dashboard"]
     ports:
@@ -126,7 +125,7 @@ services:
 
   worker:
     image: roost:latest
-    build: .
+    build: *build
     profiles: ["cluster"]
     # One single-threaded process per core: a run is pure Python, so threads would share one core.
     # --preload: each worker imports Roost as it starts, not inside its first run.
@@ -136,4 +135,5 @@ services:
       - scheduler
 
 volumes:
-  roost-keys:
+  run-keys:   # tmpfs: mounted while a container uses it, gone (with the keys) when the last one stops
+    driver_opts: {type: tmpfs, device: tmpfs, o: "size=64k,mode=0700"}

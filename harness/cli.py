@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.metadata
+import os
 import sys
 
 from roost.errors import InputError
@@ -97,10 +98,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--free-ports", action="store_true",
                    help="give every link not named above a free port (runs and tests that coexist)")
 
-    p = sub.add_parser("init-run", help="prepare a run for docker-compose: a fresh link key, a clean run directory")
+    p = sub.add_parser("init-run", help="prepare a run by hand (`record --key-dir` does it under docker-compose): "
+                                        "fresh keys, a clean run directory")
     p.add_argument("scenario", nargs="?", help="scenario file (env ROOST_SCENARIO)")
     p.add_argument("--run-dir", required=True, metavar="DIR")
-    p.add_argument("--key-dir", metavar="DIR", help="write a fresh signing key to DIR/signing.key (mode 0600)")
+    p.add_argument("--key-dir", metavar="DIR",
+                   help="write fresh keys to DIR/signing.key and DIR/fleet.key (mode 0600)")
 
     p = sub.add_parser("record", help="attach to a running scenario: telemetry, verdict, summary.json")
     p.add_argument("scenario", nargs="?", help="scenario file (env ROOST_SCENARIO)")
@@ -109,6 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run", help="run name of the Zenoh keys (env ROOST_RUN; default the scenario's name)")
     p.add_argument("--zenoh", metavar="ENDPOINT", help="router endpoint (env ROOST_ZENOH)")
     p.add_argument("--timeout", type=float, metavar="S", help="wall seconds to wait for the verdict (default: no limit)")
+    p.add_argument("--key-dir", metavar="DIR",
+                   help="first prepare the run as init-run does: fresh keys in DIR, a clean run directory")
+    p.add_argument("--ready", metavar="FILE", help="write FILE once recording (the container's healthcheck)")
 
     p = sub.add_parser("health", help="container healthcheck: exit 0 when every condition holds")
     p.add_argument("--udp", type=int, action="append", default=[], metavar="PORT", help="a socket is bound to UDP PORT")
@@ -157,7 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=_positive_int, default=2000, help="Monte Carlo runs per table")
 
     p = sub.add_parser("monitor", help="live ground-station monitor of a running scenario")
-    p.add_argument("--zenoh", metavar="ENDPOINT", default="tcp/127.0.0.1:7447")
+    p.add_argument("--zenoh", metavar="ENDPOINT", default=os.environ.get("ROOST_ZENOH") or "tcp/127.0.0.1:7447",
+                   help="router endpoint (env ROOST_ZENOH, default tcp/127.0.0.1:7447)")
     p.add_argument("--run", default="*", help="run name to attach to (default: any)")
     p.add_argument("--plain", action="store_true", help="plain text even on a terminal")
     p.add_argument("--duration", type=float, help="stop after this many wall seconds")

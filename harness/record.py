@@ -1,12 +1,15 @@
-"""A run without the launcher (docker-compose): `roost init-run` prepares it, `roost record` records it.
+"""A run without the launcher (docker-compose): `roost record` prepares it and records it.
 
 `roost up` does both inside the launcher. Under docker-compose the processes are separate
-containers, so a one-shot `init-run` writes fresh keys for the command link and for the aircraft's
-broadcasts (the fleet key) and readies the run directory (the same preparation as `roost up`'s),
-and `record` attaches to the router like a
-ground station: it records every Zenoh sample of the run (telemetry.jsonl, telemetry.mcap), waits for
-the drone's verdict and the processes' final stats, and writes summary.json — the same summary as
-`roost up`'s, from the same functions.
+containers. The recorder comes first: with ``--key-dir`` it writes fresh keys for the command link
+and for the aircraft's broadcasts (the fleet key) and readies the run directory (the same
+preparation as `roost up`'s; `roost init-run` does only this). It then attaches to the router like
+a ground station, records every Zenoh sample of the run (telemetry.jsonl, telemetry.mcap), writes
+``--ready FILE`` (its healthcheck: the other services start once it is healthy, so they read this
+run's keys), waits for the drone's verdict and the processes' final stats, writes summary.json —
+the same summary as `roost up`'s, from the same functions — and exits with the verdict's status
+(0 landed, 1 missed or timeout, 2 bad input), which `docker-compose up --exit-code-from recorder`
+returns.
 """
 
 from __future__ import annotations
@@ -33,19 +36,25 @@ def _scenario_arg(args) -> str:
     return path
 
 
+def _prepare(scenario_path: str, run_dir: Path, key_dir: str | None) -> None:
+    """The run directory readied and, given ``key_dir``, a fresh key per run in it for the command link
+    and one for the aircraft's broadcasts, as `roost up` makes. Every per-run secret is made here."""
+    launch.prepare_run_dir(run_dir, scenario_path)
+    if key_dir:
+        key_dir = Path(key_dir)
+        try:
+            key_dir.mkdir(parents=True, exist_ok=True)
+            key = signing.write_new_key(key_dir)
+            fleet = signing.write_new_key(key_dir, signing.FLEET_KEY_FILE_NAME)
+        except OSError as exc:
+            raise InputError(f"--key-dir {key_dir}: cannot write the key: {exc.strerror or exc}") from None
+        print(f"roost: signing key {key}, fleet key {fleet}, run directory {run_dir}", flush=True)
+
+
 def cmd_init_run(args) -> int:
     path = _scenario_arg(args)
     scenarios.load(path)                                 # bad input fails here, before any service starts
-    launch.prepare_run_dir(Path(args.run_dir), path)
-    if args.key_dir:
-        key_dir = Path(args.key_dir)
-        try:
-            key_dir.mkdir(parents=True, exist_ok=True)
-            key = signing.write_new_key(key_dir)        # a fresh key per run, as `roost up` makes
-            fleet = signing.write_new_key(key_dir, signing.FLEET_KEY_FILE_NAME)   # and the aircraft's
-        except OSError as exc:
-            raise InputError(f"--key-dir {key_dir}: cannot write the key: {exc.strerror or exc}") from None
-        print(f"roost init-run: signing key {key}, fleet key {fleet}, run directory {args.run_dir}")
+    _prepare(path, Path(args.run_dir), args.key_dir)
     return 0
 
 
@@ -58,6 +67,14 @@ def _connect(endpoint: str):
             if time.monotonic() > deadline:
                 raise InputError(f"--zenoh {endpoint}: no router: {exc}") from None
             time.sleep(0.5)
+
+
+def _write_ready(path: Path) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text("recording\n")
+    except OSError as exc:
+        raise InputError(f"--ready {path}: cannot write: {exc.strerror or exc}") from None
 
 
 def _stop(signum, frame):
@@ -76,15 +93,19 @@ def cmd_record(args) -> int:
     zenoh = args.zenoh or proc.env_or("zenoh", proc.DEFAULTS["zenoh"])
     speedup = proc.env_or("speedup", "max")
     run_dir = Path(args.run_dir)
+    if args.key_dir:
+        _prepare(path, run_dir, args.key_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     session = _connect(zenoh)
     bus = Bus(session, run)
     collector = launch.Collector(bus)
     recorder = Recorder(session, run, run_dir / TELEMETRY)
+    print(f"roost record: recording roost/{run}/** into {run_dir}", flush=True)
+    if args.ready:
+        _write_ready(Path(args.ready))
     previous = signal.signal(signal.SIGTERM, _stop)
     start = time.perf_counter()
     try:
-        print(f"roost record: recording roost/{run}/** into {run_dir}", flush=True)
         collector.done.wait(args.timeout)
         deadline = time.monotonic() + launch.STATS_WAIT
         while time.monotonic() < deadline and not {"drone", "guidance", "aircraft"} <= set(collector.stats):

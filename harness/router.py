@@ -1,13 +1,19 @@
 """`roost-router`: an embedded Zenoh router (a Python session in router mode), for runs without Docker.
 
 `roost up` hosts the router in its own process; this script is for starting the processes by hand
-(or from docker-compose's commands, see tests/test_sitl_compose.py) without `zenohd`.
+(or from docker-compose's commands, see tests/test_sitl_compose.py) without `zenohd`. With
+``--config FILE`` it runs a zenohd configuration file (JSON5) as it is, listening on ``--zenoh``
+instead of the file's endpoints (as `zenohd -c FILE -l ENDPOINT` does): docker/compose.local-router.yml
+runs docker-compose's own router configuration this way, where the eclipse/zenoh image cannot be pulled.
 """
 
 from __future__ import annotations
 
+import json
 import signal
 import sys
+
+import zenoh
 
 from roost import proc
 from roost.bus import open_router
@@ -17,12 +23,27 @@ PROG = "roost-router"
 
 
 def build_parser():
-    return proc.parser(PROG, "an embedded Zenoh router listening on --zenoh", scenario=False)
+    p = proc.parser(PROG, "an embedded Zenoh router listening on --zenoh", scenario=False)
+    p.add_argument("--config", metavar="FILE", help="a zenohd configuration file (JSON5) to run, listening on --zenoh")
+    return p
+
+
+def _config(path: str, endpoint: str) -> zenoh.Config:
+    """The zenohd configuration file at ``path``, listening on ``endpoint`` instead of its own endpoints."""
+    try:
+        cfg = zenoh.Config.from_file(path)
+    except Exception as exc:   # zenoh's own error type: unreadable file, bad JSON5, unknown key
+        raise InputError(f"--config {path}: {str(exc).split(' at /')[0]}") from None   # not its source line
+    if json.loads(cfg.get_json("mode")) != "router":
+        raise InputError(f"--config {path}: mode must be \"router\", got {cfg.get_json('mode')}")
+    cfg.insert_json5("listen/endpoints", json.dumps([endpoint]))
+    return cfg
 
 
 def run(args) -> int:
+    cfg = _config(args.config, args.zenoh) if args.config else None
     try:
-        session = open_router(args.zenoh)
+        session = zenoh.open(cfg) if cfg is not None else open_router(args.zenoh)
     except Exception as exc:   # zenoh raises its own error type for a bad or taken endpoint
         raise InputError(f"cannot listen on Zenoh endpoint {args.zenoh}: {exc}") from None
     print(f"{PROG}: listening on {args.zenoh}", flush=True)

@@ -125,6 +125,37 @@ def start_lifeline(fd: int | None) -> None:
         threading.Thread(target=_watch_lifeline, args=(fd,), daemon=True).start()
 
 
+# docker-compose.yml orders its services through two files instead of compose's depends_on
+# conditions, which stop `up` with compose's own error (not the recorder's status) when a service
+# they wait for has exited, e.g. on bad input.
+START_ENV, START_WAIT = "ROOST_START_AFTER", 300.0   # wall s
+HOLD_ENV, HOLD_GRACE = "ROOST_HOLD_UNTIL", 30.0      # wall s a held process stays once the file exists
+
+
+def wait_to_start(poll: float = 0.1) -> None:
+    """Before its run, wait until the file ROOST_START_AFTER names exists: the recorder writes it once
+    this run's keys are in place and it records."""
+    path = os.environ.get(START_ENV, "")
+    deadline = time.monotonic() + START_WAIT
+    while path and not os.path.exists(path):
+        if time.monotonic() > deadline:
+            raise InputError(f"{START_ENV}: {path} did not appear within {START_WAIT:.0f} s (no recorder?)")
+        time.sleep(poll)
+
+
+def hold(poll: float = 0.2) -> None:
+    """After its run, stay until the file ROOST_HOLD_UNTIL names exists, then HOLD_GRACE s more (SIGTERM
+    ends it sooner). docker-compose.yml names the recorder's summary.json: `up --exit-code-from
+    recorder` stops every service as soon as any one exits, so the recorder, which carries the verdict,
+    must be the first. A process that fails (an exception, bad input) does not wait."""
+    path = os.environ.get(HOLD_ENV, "")
+    if not path:
+        return
+    while not os.path.exists(path):
+        time.sleep(poll)
+    time.sleep(HOLD_GRACE)
+
+
 def main(prog: str, build: Callable[[], argparse.ArgumentParser], body: Callable[[argparse.Namespace], int],
          argv: list[str] | None = None) -> int:
     """Parse, install the shut-down handlers, run ``body``; InputError → one stderr line, exit 2."""
@@ -133,8 +164,11 @@ def main(prog: str, build: Callable[[], argparse.ArgumentParser], body: Callable
     signal.signal(signal.SIGTERM, _terminate)
     start_lifeline(args.lifeline)
     try:
+        wait_to_start()
         udp.log_to(tlog.open_writer(getattr(args, "tlog", None)))
-        return int(_profiled(prog, body, args) or 0)
+        code = int(_profiled(prog, body, args) or 0)
+        hold()
+        return code
     except InputError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2

@@ -131,11 +131,16 @@ def passphrase_key(passphrase: str) -> bytes:
 
 
 def write_new_key(directory: str | Path, name: str = KEY_FILE_NAME) -> Path:
-    """A fresh random key in ``directory/name``, readable by its owner only."""
+    """A fresh random key in ``directory/name``, readable by its owner only.
+
+    Written beside and renamed over the old one, so a process reading the key (a container that
+    starts or restarts meanwhile) sees the old key or the new one, never a part."""
     path = Path(directory) / name
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    tmp = path.with_name(f".{name}.{os.getpid()}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "w") as f:
         f.write(secrets.token_hex(KEY_BYTES) + "\n")
+    os.replace(tmp, path)
     return path
 
 

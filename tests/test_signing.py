@@ -127,6 +127,19 @@ def test_generated_key_is_private_and_random(tmp_path):
     assert len(k1) == 32 and k1 != k2 and os.path.basename(a) == signing.KEY_FILE_NAME
 
 
+def test_a_new_key_replaces_the_old_file_whole_and_private(tmp_path):
+    """Each run's fresh key (the compose recorder rewrites it in a shared volume) is a new file renamed
+    over the old one: private even where the old file was readable by all, and nothing left beside it."""
+    old = tmp_path / signing.KEY_FILE_NAME
+    old.write_text("00" * 32 + "\n")
+    old.chmod(0o644)
+    inode = old.stat().st_ino
+    path = signing.write_new_key(tmp_path)
+    assert path == old and path.stat().st_mode & 0o077 == 0 and path.stat().st_ino != inode
+    assert signing.read_key(path) != bytes(32)
+    assert [p.name for p in tmp_path.iterdir()] == [signing.KEY_FILE_NAME]
+
+
 def test_scenario_names_a_key_file_relative_to_itself(tmp_path):
     import yaml
 

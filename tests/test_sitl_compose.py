@@ -2,12 +2,12 @@
 key volume, the run directory, the guidance restart and the healthchecks, and its services' own
 commands fly scenario 1 signed, leaving a full run directory.
 
-There is no Docker engine on the test machines. So the file is checked through `docker-compose config`
-(skipped when docker-compose is not installed; .ci/run installs Debian's), and each of our services'
-`command` is started as a local process, in compose's dependency order (a one-shot service to its
-exit, a service with a healthcheck until its check passes), with the compose environment, every
-volume mapped to a local directory, its endpoints pointed at 127.0.0.1 free ports and an embedded
-router (`roost-router`) standing in for the zenoh image."""
+tests/test_compose_real.py runs the file in Docker where an engine can start. Here the file is
+checked through `docker-compose config` (skipped when docker-compose is not installed; .ci/run
+installs Debian's), and each of our services' `command` is started as a local process, in compose's
+order, with the compose environment, every volume mapped to a local directory, its endpoints pointed
+at 127.0.0.1 free ports and an embedded router (`roost-router`) standing in for the zenoh image; as
+`up --exit-code-from recorder` does, the others are stopped once the recorder exits."""
 
 from __future__ import annotations
 
@@ -17,7 +17,6 @@ import re
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -28,8 +27,8 @@ from tests.conftest import ROOT
 from tests.sitl_support import kill_all, send_while
 
 COMPOSE = ROOT / "docker-compose.yml"
-OURS = ("init", "recorder", "guidance", "aircraft", "drone", "gcs")
-START_ORDER = ("init", "recorder", "guidance", "aircraft", "drone", "gcs")
+OURS = ("recorder", "guidance", "aircraft", "drone", "gcs")
+START_ORDER = ("recorder", "guidance", "aircraft", "drone", "gcs")
 
 
 def _compose() -> dict:
@@ -63,23 +62,30 @@ def test_compose_declares_the_router_and_our_services_from_one_image():
 def test_docker_compose_config_shows_the_key_volume_the_run_volume_restart_and_healthchecks():
     cfg = _docker_compose_config()
     services = cfg["services"]
-    assert "roost-keys" in cfg["volumes"]
+    # the keys live in a tmpfs volume: never on disk, empty at each run
+    assert cfg["volumes"]["run-keys"]["driver_opts"]["type"] == "tmpfs"
 
     def mounts(name):
         return {v.split(":")[1]: v.split(":")[0] for v in services[name]["volumes"]}
 
-    # the one-shot key service writes the key into the named volume; both ends of the link read it
-    assert mounts("init")["/keys"] == "roost-keys" and not services["init"]["volumes"][1].endswith(":ro")
+    # the recorder writes this run's keys into the volume, then the file the others start after
+    rec = services["recorder"]["command"]
+    assert rec[:2] == ["roost", "record"]
+    key_dir, ready = rec[rec.index("--key-dir") + 1], rec[rec.index("--ready") + 1]
+    assert mounts("recorder")[key_dir] == "run-keys" and not services["recorder"]["volumes"][1].endswith(":ro")
+    assert services["recorder"]["healthcheck"]["test"] == ["CMD", "roost", "health", "--file", ready]
     key = services["drone"]["environment"]["ROOST_SIGNING_KEY_FILE"]
-    assert "--key-dir" in services["init"]["command"]
-    key_dir = services["init"]["command"][services["init"]["command"].index("--key-dir") + 1]
     assert key == f"{key_dir}/signing.key"
-    for name in ("guidance", "drone"):
-        assert services[name]["environment"]["ROOST_SIGNING_KEY_FILE"] == key
-        assert mounts(name)[key_dir] == "roost-keys"
-        assert services[name]["depends_on"]["init"]["condition"] == "service_completed_successfully"
-    # one run directory, on the host, holding every process's flight log, the journal and the summary
     run_dir = "/roost/runs/compose"
+    for name in ("guidance", "aircraft", "drone"):
+        env = services[name]["environment"]
+        assert env["ROOST_SIGNING_KEY_FILE"] == key and env["ROOST_FLEET_KEY_FILE"] == f"{key_dir}/fleet.key"
+        assert mounts(name)[key_dir] == "run-keys"
+        # ordered through the recorder's files, not compose's conditions (bad input must exit 2)
+        assert env["ROOST_START_AFTER"] == ready and env["ROOST_HOLD_UNTIL"] == f"{run_dir}/summary.json"
+    assert not any(isinstance(dep, dict) and "condition" in dep
+                   for svc in services.values() for dep in (svc.get("depends_on") or {}).values())
+    # one run directory, on the host, holding every process's flight log, the journal and the summary
     for name in ("recorder", "guidance", "aircraft", "drone"):
         assert mounts(name)["/roost/runs"].endswith("/runs")
         argv = services[name]["command"]
@@ -87,13 +93,13 @@ def test_docker_compose_config_shows_the_key_volume_the_run_volume_restart_and_h
         if name != "recorder":
             assert argv[argv.index("--tlog") + 1] == f"{run_dir}/{name}.tlog"
     assert "--journal" in services["guidance"]["command"]
-    assert services["recorder"]["command"][:2] == ["roost", "record"]
     # supervised as under `roost up`, and checked
     assert services["guidance"]["restart"].startswith("on-failure")
     for name in ("recorder", "guidance", "drone"):
         assert services[name]["healthcheck"]["test"][:3] == ["CMD", "roost", "health"]
-    assert services["drone"]["depends_on"]["guidance"]["condition"] == "service_healthy"
-    assert services["drone"]["depends_on"]["recorder"]["condition"] == "service_healthy"
+    # the router gets the configuration file the tests run
+    assert services["zenoh"]["command"] == ["-c", "/etc/zenoh/router.json5"]
+    assert mounts("zenoh")["/etc/zenoh/router.json5"].endswith("docker/zenoh-router.json5")
 
 
 def _bin(name: str) -> str:
@@ -126,14 +132,6 @@ class _Local:
         return text
 
 
-def _wait_healthy(check: list[str], env: dict, proc: subprocess.Popen, timeout: float = 30.0) -> None:
-    deadline = time.monotonic() + timeout
-    while subprocess.run(check, env=env, cwd=ROOT, capture_output=True).returncode != 0:
-        assert proc.poll() is None, f"{check} never passed; the service exited {proc.returncode}"
-        assert time.monotonic() < deadline, f"{check} never passed"
-        time.sleep(0.2)
-
-
 def test_the_compose_commands_fly_scenario1_signed_to_a_full_run_directory(tmp_path):
     services = _compose()["services"]
     zenoh = f"tcp/127.0.0.1:{udp.free_port(kind=1)}"
@@ -148,32 +146,31 @@ def test_the_compose_commands_fly_scenario1_signed_to_a_full_run_directory(tmp_p
                               stderr=subprocess.DEVNULL, start_new_session=True)
     forging = True
     try:
-        for name in START_ORDER:
+        for name in START_ORDER:   # each starts at once; ours wait for the recorder's file themselves
             svc = services[name]
             env = {k: v for k, v in os.environ.items() if not k.startswith("ROOST_")}
             env.update({k: fs.value(v, svc) for k, v in svc["environment"].items()})
             env.update({k: v for k, v in local.items() if k != "ROOST_RUNS"})   # endpoints to 127.0.0.1, our run
             argv = [fs.value(a, svc) for a in svc["command"]]
             argv[0] = _bin(argv[0])
-            procs[name] = p = subprocess.Popen(argv, env=env, cwd=ROOT, stdout=subprocess.PIPE,
-                                               stderr=subprocess.STDOUT, start_new_session=True)
-            if name == "init":   # one-shot: the others start after it succeeded
-                assert p.wait(timeout=60) == 0, p.stdout.read().decode(errors="replace")
-            elif "healthcheck" in svc:
-                _wait_healthy([_bin("roost")] + [fs.value(a, svc) for a in svc["healthcheck"]["test"][2:]], env, p)
+            procs[name] = subprocess.Popen(argv, env=env, cwd=ROOT, stdout=subprocess.PIPE,
+                                           stderr=subprocess.STDOUT, start_new_session=True)
         # an attacker's unsigned setpoints at the drone, all run long
         forged = wire.setpoint(0.0, [5.0, 0.0, 0.0]).pack(wire.new_mav(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID))
         sender = send_while(lambda: forging, local["ROOST_DRONE_UDP"], [forged], period=0.2)
-        rc = procs["drone"].wait(timeout=120)
+        rc = procs["recorder"].wait(timeout=180)
         forging = False
         sender.join()
-        out = {name: "" for name in procs}
-        for name in ("drone", "guidance", "aircraft", "recorder"):
-            assert procs[name].wait(timeout=30) in (0,), (name, procs[name].stdout.read().decode(errors="replace"))
+        # the others stay after their run until the recorder has exited: compose then stops them
+        alive = [name for name in ("guidance", "aircraft", "drone", "gcs") if procs[name].poll() is None]
+        for name in alive:
+            procs[name].terminate()
+        out = {}
+        for name in ("recorder", "drone", "guidance", "aircraft"):
+            procs[name].wait(timeout=30)
             out[name] = procs[name].stdout.read().decode(errors="replace")
-        assert rc == 0, out["drone"][-2000:]
-        if procs["gcs"].poll() not in (None, 0):
-            pytest.fail(procs["gcs"].stdout.read().decode(errors="replace")[-2000:])
+        assert rc == 0, out
+        assert set(alive) == {"guidance", "aircraft", "drone", "gcs"}, out
     finally:
         forging = False
         for p in [*procs.values(), router]:
@@ -184,10 +181,10 @@ def test_the_compose_commands_fly_scenario1_signed_to_a_full_run_directory(tmp_p
     # signed: neither end of the link warns that it is unsigned, and the drone refused the forgeries
     assert "unsigned" not in out["drone"] and "unsigned" not in out["guidance"], (out["drone"], out["guidance"])
     run_dir = tmp_path / "runs" / run
-    assert (tmp_path / "roost-keys" / "signing.key").stat().st_mode & 0o077 == 0
+    assert (tmp_path / "run-keys" / "signing.key").stat().st_mode & 0o077 == 0
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["outcome"] == "landed" and summary["run"] == run
-    assert summary["broadcasts_signed"] is True   # the fleet key from the init service
+    assert summary["broadcasts_signed"] is True   # the fleet key the recorder wrote
     rejected = summary["links"]["drone"]["guidance"]["rejected"]
     # unsigned, or (roost.intake) refused from its bytes as the guidance service's ids from another address
     refused = rejected.get("unsigned", 0) + rejected.get("wrong_address", 0)
