@@ -164,6 +164,7 @@ def _concurrently(*jobs) -> None:
         th.join()
 
 
+@pytest.mark.timeout(2 * RUN_TIMEOUT)   # the image's build included; a loaded machine is slow
 def test_compose_up_exits_with_the_verdict_lands_as_roost_up_signed_and_down_leaves_nothing(engine, tmp_path):
     """Scenario 1 under compose with an attacker at the drone's port, then `roost up` of it in the same
     image; then a scenario that misses (exit 1) beside a scenario file that does not exist (exit 2)."""

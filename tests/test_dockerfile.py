@@ -46,3 +46,46 @@ def test_every_console_script_lives_in_a_copied_package():
     scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
     copied = _copied()
     assert {target.split(":")[0].split(".")[0] for target in scripts.values()} <= copied
+
+
+def _instructions() -> list[tuple[str, str]]:
+    """(INSTRUCTION, its text) of the Dockerfile, continuation lines joined."""
+    text = (ROOT / "Dockerfile").read_text().replace("\\\n", " ")
+    out = []
+    for line in text.splitlines():
+        words = line.strip().split(None, 1)
+        if words and not words[0].startswith("#"):
+            out.append((words[0].upper(), words[1] if len(words) > 1 else ""))
+    return out
+
+
+def test_the_base_is_python_slim_unless_told_and_the_debian_base_has_what_the_build_runs():
+    ins = _instructions()
+    assert ins[0] == ("ARG", "BASE=python:3.11-slim") and ins[1] == ("FROM", "${BASE}")
+    # docker/base-from-debian's packages: what the build runs on a base without python:3.11-slim's
+    script = (ROOT / "docker" / "base-from-debian").read_text()
+    included = set(script.split("--include=")[1].split()[0].split(","))
+    runs = " ".join(text for kind, text in ins if kind == "RUN")
+    assert {"python3", "python3-venv", "python3-pip", "ca-certificates"} <= included
+    assert "python3 -m venv" in runs and "update-ca-certificates" in runs and "bookworm" in script
+
+
+def test_the_venv_comes_first_on_a_path_that_holds_both_bases_python():
+    """An imported base has no PATH to extend, so the Dockerfile spells it out: the venv first, then
+    python:3.11-slim's /usr/local/bin and Debian's /usr/bin (where each base's python3 lives)."""
+    env = " ".join(text for kind, text in _instructions() if kind == "ENV")
+    path = next(w for w in env.split() if w.startswith("PATH=")).split("=", 1)[1].split(":")
+    venv = next(w for w in env.split() if w.startswith("VIRTUAL_ENV=")).split("=", 1)[1]
+    assert path[0] == f"{venv}/bin" and {"/usr/local/bin", "/usr/bin", "/bin"} <= set(path)
+    assert "$" not in ":".join(path)
+
+
+def test_pip_in_the_image_trusts_the_bundle_the_extra_certificates_join():
+    ins = _instructions()
+    kinds = [kind for kind, _ in ins]
+    copy = next(i for i, (kind, text) in enumerate(ins) if kind == "COPY" and "docker/ca-certificates/" in text)
+    assert ins[copy][1].split()[-1] == "/usr/local/share/ca-certificates/roost/"   # update-ca-certificates reads it
+    env = next(i for i, (kind, text) in enumerate(ins) if kind == "ENV" and "PIP_CERT=" in text)
+    first_pip = next(i for i, (kind, text) in enumerate(ins) if kind == "RUN" and "pip install" in text)
+    assert copy < env < first_pip and kinds[copy + 1] == "RUN"
+    assert "PIP_CERT=/etc/ssl/certs/ca-certificates.crt" in ins[env][1]
