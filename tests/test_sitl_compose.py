@@ -6,7 +6,8 @@ tests/test_compose_real.py runs the file in Docker where an engine can start. He
 checked through `docker-compose config` (skipped when docker-compose is not installed; .ci/run
 installs Debian's), and each of our services' `command` is started as a local process, in compose's
 order, with the compose environment, every volume mapped to a local directory, its endpoints pointed
-at 127.0.0.1 free ports and an embedded router (`roost-router`) standing in for the zenoh image; as
+at 127.0.0.1 free ports and the router of docker/compose.local-router.yml (`roost-router --config`
+on the zenoh image's configuration file) standing in for the zenoh image; as
 `up --exit-code-from recorder` does, the others are stopped once the recorder exits."""
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from tests.conftest import ROOT
 from tests.sitl_support import kill_all, send_while
 
 COMPOSE = ROOT / "docker-compose.yml"
+LOCAL_ROUTER = ROOT / "docker" / "compose.local-router.yml"
 OURS = ("recorder", "guidance", "aircraft", "drone", "gcs")
 START_ORDER = ("recorder", "guidance", "aircraft", "drone", "gcs")
 
@@ -83,8 +85,9 @@ def test_docker_compose_config_shows_the_key_volume_the_run_volume_restart_and_h
         assert mounts(name)[key_dir] == "run-keys"
         # ordered through the recorder's files, not compose's conditions (bad input must exit 2)
         assert env["ROOST_START_AFTER"] == ready and env["ROOST_HOLD_UNTIL"] == f"{run_dir}/summary.json"
-    assert not any(isinstance(dep, dict) and "condition" in dep
-                   for svc in services.values() for dep in (svc.get("depends_on") or {}).values())
+    # (config spells a plain depends_on list as service_started: only the order of the start)
+    assert {dep["condition"] for svc in services.values()
+            for dep in (svc.get("depends_on") or {}).values()} == {"service_started"}
     # one run directory, on the host, holding every process's flight log, the journal and the summary
     for name in ("recorder", "guidance", "aircraft", "drone"):
         assert mounts(name)["/roost/runs"].endswith("/runs")
@@ -118,7 +121,8 @@ class _Local:
         for vol in svc.get("volumes", []):
             src, dst = _interpolate(vol, self.env).split(":")[:2]
             local = (ROOT / src) if src.startswith(".") else Path(src) if src.startswith("/") else self.tmp / src
-            local.mkdir(parents=True, exist_ok=True)
+            if not local.exists():   # a named volume, or a directory the run makes
+                local.mkdir(parents=True)
             out.append((dst, str(local.resolve())))
         return sorted(out, key=lambda m: -len(m[0]))   # the longest container path first
 
@@ -142,7 +146,11 @@ def test_the_compose_commands_fly_scenario1_signed_to_a_full_run_directory(tmp_p
              "ROOST_RUN": run, "ROOST_SPEEDUP": "max", "ROOST_RUNS": str(tmp_path / "runs")}
     fs = _Local(tmp_path, local, {"14560": str(guidance_port), "14540": str(drone_port)})
     procs: dict[str, subprocess.Popen] = {}
-    router = subprocess.Popen([_bin("roost-router"), "--zenoh", zenoh], stdout=subprocess.DEVNULL,
+    # the router as docker/compose.local-router.yml runs it, on the configuration file the zenoh image gets
+    zenoh_svc = {**services["zenoh"], **yaml.safe_load(LOCAL_ROUTER.read_text())["services"]["zenoh"]}
+    argv = [fs.value(a, zenoh_svc) for a in zenoh_svc["command"]]
+    assert argv[argv.index("--config") + 1] == str(ROOT / "docker" / "zenoh-router.json5")
+    router = subprocess.Popen([_bin(argv[0]), *argv[1:], "--zenoh", zenoh], stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL, start_new_session=True)
     forging = True
     try:
