@@ -15,7 +15,7 @@ import socket
 from collections import Counter
 from dataclasses import dataclass, field
 
-from roost import wire
+from roost import mavcodec, wire
 from roost.errors import InputError
 
 Address = tuple[str, int]
@@ -103,7 +103,7 @@ class MavSocket:
             return
         frames = []
         for m in msgs:
-            frames.append(m.pack(self.mav))
+            frames.append(mavcodec.pack(m, self.mav))
             self.mav.seq = (self.mav.seq + 1) % 256
         if frames:
             self._out(b"".join(frames), len(frames), addr, peer or self.peer)
@@ -113,7 +113,7 @@ class MavSocket:
         broadcast is one transmission: a copy heard at one receiver is a replay at any other."""
         frames = []
         for m in msgs:
-            frames.append(m.pack(self.mav))
+            frames.append(mavcodec.pack(m, self.mav))
             self.mav.seq = (self.mav.seq + 1) % 256
         data = b"".join(frames)
         for addr, peer in targets:

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink  # the generated dialect only, not mavutil
 
-from roost import signing, target
+from roost import mavcodec, signing, target
 from roost.frames import LocalFrame, ned_to_mission, mission_to_ned
 
 # --- identities -------------------------------------------------------------------------------------
@@ -149,7 +149,9 @@ def parse_datagram(mav: "mavlink.MAVLink", data: bytes) -> tuple[list, list[str]
     mav.buf_index = 0
     mav.expected_length = mavlink.HEADER_LEN_V1 + 2
     try:
-        parsed = mav.parse_buffer(bytes(data)) or []
+        parsed = mavcodec.parse(mav, data)   # the per-tick messages at the cost of their bytes
+        if parsed is None:
+            parsed = mav.parse_buffer(bytes(data)) or []
     except Exception:   # robust parsing should not raise; a hostile datagram must never kill the process
         return [], ["unparsable"]
     rejects = ["truncated"] if mav.buf_len() > 0 else []
