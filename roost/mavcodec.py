@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import struct
+from operator import attrgetter, itemgetter
 
 from fastcrc.crc16 import mcrf4xx   # X.25 (MCRF4XX) CRC-16: MAVLink's checksum
 from pymavlink.dialects.v20 import common as mavlink
@@ -53,13 +54,20 @@ class _Layout:
         # The constructor's arguments (definition order) as (offset, length) in the unpacked tuple.
         starts = [sum(lengths[:i]) for i in range(len(lengths))]
         self.args = [(starts[o], lengths[o]) for o in cls.orders]
+        self.fields = attrgetter(*names)
+        self.in_order = itemgetter(*(i for i, _ in self.args))
+        # The attributes the constructor sets besides the fields (header, buffers, type name...): a
+        # message is made by filling in a blank instance, which is the constructor's work without
+        # its Python call per attribute. tests/test_mavcodec.py compares the objects attribute by attribute.
+        sample = cls(*[0 if n == 1 else [0] * n for _, n in self.args])
+        self.fieldnames = list(cls.fieldnames)
+        self.base = {k: v for k, v in vars(sample).items() if k not in self.fieldnames}
 
     def payload(self, msg) -> bytes:
         if self.plain:
-            return self.struct.pack(*[getattr(msg, n) for n, _ in self.wire_fields])
+            return self.struct.pack(*self.fields(msg))
         values = []
-        for name, n in self.wire_fields:
-            v = getattr(msg, name)
+        for (_, n), v in zip(self.wire_fields, self.fields(msg)):
             if n == 1:
                 values.append(v)
             else:
@@ -71,9 +79,12 @@ class _Layout:
         if len(body) < self.size:
             body = bytes(body) + bytes(self.size - len(body))
         t = self.struct.unpack_from(body)
-        if self.plain:
-            return self.cls(*[t[i] for i, _ in self.args])
-        return self.cls(*[t[i] if n == 1 else list(t[i:i + n]) for i, n in self.args])
+        values = self.in_order(t) if self.plain else [t[i] if n == 1 else list(t[i:i + n]) for i, n in self.args]
+        m = object.__new__(self.cls)
+        d = m.__dict__
+        d.update(self.base)
+        d.update(zip(self.fieldnames, values))
+        return m
 
 
 LAYOUTS: dict[int, _Layout] = {

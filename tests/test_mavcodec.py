@@ -67,8 +67,10 @@ def _pymavlink_parse(mav, data: bytes):
 def _same_message(a, b) -> None:
     assert type(a) is type(b)
     assert a.to_dict() == b.to_dict() or repr(a.to_dict()) == repr(b.to_dict())   # NaN ≠ NaN, same repr
-    for attr in ("_msgbuf", "_payload", "_crc", "_signed", "_link_id"):
-        assert getattr(a, attr) == getattr(b, attr), attr
+    assert list(vars(a)) == list(vars(b))   # the same attributes, in the same order
+    for attr, value in vars(b).items():
+        if attr != "_header" and attr not in b.get_fieldnames():
+            assert getattr(a, attr) == value, attr
     assert vars(a._header) == vars(b._header)
 
 

@@ -1,0 +1,64 @@
+"""Where a process's time goes per control tick, from the profiles `ROOST_PROFILE_DIR` writes.
+
+Each function's own time (cProfile's tottime) is put in one bin: the MAVLink codec (pymavlink's pack,
+parse and decode, roost.mavcodec, struct, the CRC), signing (SHA-256, roost.signing), socket calls
+(sendto, recvfrom, select), Zenoh (roost.bus, its JSON, the zenoh session's calls), and the rest
+(the maths, the lockstep, the glue). Divided by the drone's control ticks (the run's summary).
+
+    ROOST_PROFILE_CPU=1 ROOST_PROFILE_DIR=DIR roost up scenarios/scenario1.yaml --speedup max \\
+        --free-ports --summary DIR/summary.json
+    .venv/bin/python bench/profile_split.py DIR
+
+With ROOST_PROFILE_CPU the clock is the process's CPU time, so the waits of a loaded machine are
+not in it; the profiler's own cost per call is, and it weighs most on what makes many small calls.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pstats
+from pathlib import Path
+
+BINS = ("codec", "signing", "socket", "zenoh", "rest")
+
+
+def bin_of(filename: str, name: str) -> str:
+    where = f"{filename}:{name}".lower()
+    if any(w in where for w in ("sha256", "_hashlib", "hmac", "roost/signing.py", "sign_packet", "check_signature",
+                                "mavcodec.py:signature", "mavcodec.py:_keyed_sha256")):
+        return "signing"
+    if any(w in where for w in ("pymavlink", "mavcodec.py", "_struct", "fastcrc", "mcrf4xx")):
+        return "codec"
+    if any(w in where for w in ("socket", "select", "sendto", "recvfrom")):
+        return "socket"
+    if any(w in where for w in ("zenoh", "roost/bus.py", "json", "builtins.publisher", "builtins.session")):
+        return "zenoh"
+    return "rest"
+
+
+def split(prof: Path) -> dict[str, float]:
+    """Seconds of own time per bin, and 'total'."""
+    out = dict.fromkeys(BINS, 0.0)
+    for (filename, _line, name), (_cc, _nc, tottime, _ct, _callers) in pstats.Stats(str(prof)).stats.items():
+        out[bin_of(filename, name)] += tottime
+    out["total"] = sum(out.values())
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("dir", type=Path, help="the ROOST_PROFILE_DIR of one run (and its summary.json)")
+    ap.add_argument("--summary", type=Path, help="the run's --summary file (default DIR/summary.json)")
+    args = ap.parse_args()
+    summary = json.loads((args.summary or args.dir / "summary.json").read_text())
+    ticks = summary["processes"]["drone"]["ticks"]
+    print(f"µs per control tick ({ticks} ticks); own time of each function, binned")
+    print(f"{'process':<10}" + "".join(f"{b:>9}" for b in (*BINS, "total")))
+    for prof in sorted(args.dir.glob("*.prof")):
+        s = split(prof)
+        print(f"{prof.stem.removeprefix('roost-'):<10}" + "".join(f"{1e6 * s[b] / ticks:9.0f}" for b in (*BINS, "total")))
+
+
+if __name__ == "__main__":
+    main()
