@@ -3,20 +3,20 @@
 Each function's own time (cProfile's tottime) is put in one bin: the MAVLink codec (pymavlink's pack,
 parse and decode, roost.mavcodec, struct, the CRC), signing (SHA-256, roost.signing), socket calls
 (sendto, recvfrom, select), Zenoh (roost.bus, its JSON, the zenoh session's calls), and the rest
-(the maths, the lockstep, the glue). Divided by the drone's control ticks (the run's summary).
+(the maths, the lockstep, the glue). Divided by the drone's control ticks (the calls of its tick
+in its profile, so a run stopped early is still read right).
 
-    ROOST_PROFILE_CPU=1 ROOST_PROFILE_DIR=DIR roost up scenarios/scenario1.yaml --speedup max \\
-        --free-ports --summary DIR/summary.json
+    ROOST_PROFILE_CPU=1 ROOST_PROFILE_DIR=DIR roost up scenarios/scenario1.yaml --speedup max --free-ports
     .venv/bin/python bench/profile_split.py DIR
 
-With ROOST_PROFILE_CPU the clock is the process's CPU time, so the waits of a loaded machine are
-not in it; the profiler's own cost per call is, and it weighs most on what makes many small calls.
+With ROOST_PROFILE_CPU the clock is the main thread's CPU time, so neither the waits of a loaded
+machine nor Zenoh's own threads are in it; the profiler's own cost per call is, and it weighs most
+on what makes many small calls.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import pstats
 from pathlib import Path
 
@@ -46,13 +46,19 @@ def split(prof: Path) -> dict[str, float]:
     return out
 
 
+def ticks_of(drone_prof: Path) -> int:
+    """The control ticks the drone flew: the calls of its lockstep tick."""
+    for (filename, _line, name), (_cc, calls, *_rest) in pstats.Stats(str(drone_prof)).stats.items():
+        if filename.endswith("sitl/drone.py") and name == "tick":
+            return calls
+    raise SystemExit(f"{drone_prof}: no call of sitl/drone.py's tick in it")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("dir", type=Path, help="the ROOST_PROFILE_DIR of one run (and its summary.json)")
-    ap.add_argument("--summary", type=Path, help="the run's --summary file (default DIR/summary.json)")
+    ap.add_argument("dir", type=Path, help="the ROOST_PROFILE_DIR of one run")
     args = ap.parse_args()
-    summary = json.loads((args.summary or args.dir / "summary.json").read_text())
-    ticks = summary["processes"]["drone"]["ticks"]
+    ticks = ticks_of(args.dir / "roost-drone.prof")
     print(f"µs per control tick ({ticks} ticks); own time of each function, binned")
     print(f"{'process':<10}" + "".join(f"{b:>9}" for b in (*BINS, "total")))
     for prof in sorted(args.dir.glob("*.prof")):

@@ -184,7 +184,9 @@ def _profiled(prog: str, body: Callable[[argparse.Namespace], int], args: argpar
         return body(args)
     import cProfile
 
-    profile = cProfile.Profile(time.process_time) if os.environ.get("ROOST_PROFILE_CPU") else cProfile.Profile()
+    # ROOST_PROFILE_CPU: the main thread's CPU time. Not the process's: Zenoh's own threads would be
+    # charged to whichever Python function was running, and a loaded machine's waits are in wall time.
+    profile = cProfile.Profile(time.thread_time) if os.environ.get("ROOST_PROFILE_CPU") else cProfile.Profile()
     try:
         return profile.runcall(body, args)
     finally:
