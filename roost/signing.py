@@ -39,6 +39,7 @@ from collections import deque
 from pathlib import Path
 from typing import Callable
 
+from roost import mavcodec
 from roost.errors import InputError
 
 KEY_BYTES = 32
@@ -186,7 +187,7 @@ class Signer:
 
     def _check(self, msgbuf, src_system: int, src_component: int) -> bool:
         s = self.mav.signing
-        expected = hashlib.sha256(self.key + bytes(msgbuf[:-6])).digest()[:6]
+        expected = mavcodec.signature(self.key, memoryview(msgbuf)[:-6])
         if not hmac.compare_digest(expected, bytes(msgbuf[-6:])):
             self._pending = BAD_SIGNATURE
             return False
