@@ -3,7 +3,8 @@
 Each function's own time (cProfile's tottime) is put in one bin: the MAVLink codec (pymavlink's pack,
 parse and decode, roost.mavcodec, struct, the CRC), signing (SHA-256, roost.signing), socket calls
 (sendto, recvfrom, select), Zenoh (roost.bus, its JSON, the zenoh session's calls), and the rest
-(the maths, the lockstep, the glue). Divided by the drone's control ticks (the calls of its tick
+(the maths, the lockstep, the glue: the rest of the process's loop, start-up left out). Divided
+by the drone's control ticks (the calls of its tick
 in its profile, so a run stopped early is still read right).
 
     ROOST_PROFILE_CPU=1 ROOST_PROFILE_DIR=DIR roost up scenarios/scenario1.yaml --speedup max --free-ports
@@ -37,12 +38,22 @@ def bin_of(filename: str, name: str) -> str:
     return "rest"
 
 
+LOOPS = {"roost-drone": "sitl/drone.py", "roost-guidance": "guidance_service/service.py",
+         "roost-aircraft": "sitl/aircraft.py"}
+
+
 def split(prof: Path) -> dict[str, float]:
-    """Seconds of own time per bin, and 'total'."""
+    """Seconds of own time per bin; 'rest' is what else the process's loop took (its ``run``'s
+    cumulative time, so start-up, imports and compiled kernels loading are not in it)."""
     out = dict.fromkeys(BINS, 0.0)
-    for (filename, _line, name), (_cc, _nc, tottime, _ct, _callers) in pstats.Stats(str(prof)).stats.items():
+    loops = []
+    for (filename, _line, name), (_cc, _nc, tottime, cumtime, _callers) in pstats.Stats(str(prof)).stats.items():
         out[bin_of(filename, name)] += tottime
-    out["total"] = sum(out.values())
+        if name == "run" and filename.endswith(LOOPS.get(prof.stem, "?")):
+            loops.append(cumtime)
+    measured = sum(out[b] for b in BINS if b != "rest")
+    out["total"] = min(loops) if loops else measured + out["rest"]   # the innermost run: the loop itself
+    out["rest"] = out["total"] - measured
     return out
 
 
