@@ -127,30 +127,49 @@ def sampled_error_map(model: PointMass, F: np.ndarray, L: np.ndarray, R_m: np.nd
     prediction with the same Φ, Γ), then a fix y = r + ε, E[εεᵀ] = R_m, fused with constant gain L.
 
     Per control step δX' = (Φ + ΓF)δX − ΓF X̃ + w, X̃' = ΦX̃ + w; at the fix X̃ ← (I − LC)X̃ − Lε.
+    ``model`` may carry states beyond [r; v] (DisturbedPointMass: the push d); F (3 × n) then acts on
+    all n of them (F̄ = [F, −I] feeds the estimated push back, :func:`contact_covariance`).
     """
     d = model.discrete(h)
-    I6, Z = np.eye(6), np.zeros((6, 6))
+    n = d.phi.shape[0]
+    In, Z = np.eye(n), np.zeros((n, n))
     step = np.block([[d.phi + d.gamma @ F, -d.gamma @ F], [Z, d.phi]])
-    Ein = np.vstack([I6, I6])
-    M = np.eye(12)
-    Q = np.zeros((12, 12))
+    Ein = np.vstack([In, In])
+    M = np.eye(2 * n)
+    Q = np.zeros((2 * n, 2 * n))
     for _ in range(substeps):
         M = step @ M
         Q = step @ Q @ step.T + Ein @ d.qd @ Ein.T
-    U = np.eye(12)
-    U[6:, 6:] -= L @ model.C
-    Lin = np.vstack([np.zeros((6, 3)), -L])
+    U = np.eye(2 * n)
+    U[n:, n:] -= L @ model.C
+    Lin = np.vstack([np.zeros((n, 3)), -L])
     return SampledErrorMap(M=U @ M, Q=U @ Q @ U.T + Lin @ R_m @ Lin.T)
 
 
 def sampled_covariance(model: PointMass, F: np.ndarray, R_eps: np.ndarray, rate_hz: float,
                        control_rate_hz: float) -> np.ndarray:
-    """Steady-state covariance (12×12) of [δX; X̃] just after a fix, for the sampled filter with its
+    """Steady-state covariance (2n × 2n) of [δX; X̃] just after a fix, for the sampled filter with its
     steady-state gain, GPS at ``rate_hz`` and the law held over 1/``control_rate_hz``."""
     substeps = _substeps(rate_hz, control_rate_hz)
     period = 1.0 / rate_hz
     L = discrete_gain(model, R_eps, period)
     return sampled_error_map(model, F, L, R_eps, period / substeps, substeps).covariance()
+
+
+def contact_covariance(model, F: np.ndarray, R_eps: np.ndarray, rate_hz: float,
+                       control_rate_hz: float) -> np.ndarray:
+    """The drone's own position error at contact, 3×3: the covariance of r − r_l (true drone minus
+    the predicted pad it rides) in the steady sampled loop, which is the filter's error and the
+    tracking lag it and the process noise leave. ``model`` is the filter's (PointMass, or
+    DisturbedPointMass whose estimated push the law cancels: u = u0 + F(X̂ − X_l) − d̂), F the 3×6 law.
+    It is the truth's too: the scenario's gusts are the Gauss–Markov push the filter models."""
+    n = model.A.shape[0]
+    Fbar = F if n == 6 else np.hstack([F, -np.eye(3)])
+    # the law is held over the control period nearest to a whole fraction of the GPS period
+    substeps = max(1, int(round(control_rate_hz / rate_hz)))
+    period = 1.0 / rate_hz
+    L = discrete_gain(model, R_eps, period)
+    return sampled_error_map(model, Fbar, L, R_eps, period / substeps, substeps).covariance()[:3, :3]
 
 
 def _substeps(rate_hz: float, control_rate_hz: float) -> int:
@@ -167,8 +186,8 @@ def _substeps(rate_hz: float, control_rate_hz: float) -> int:
 
 @dataclass(frozen=True)
 class MonteCarloCovariance:
-    P: np.ndarray        # 12×12 sample covariance of [δX; X̃]
-    mean: np.ndarray     # 12 sample mean
+    P: np.ndarray        # 2n × 2n sample covariance of [δX; X̃] (n = 6, or 9 with the push d)
+    mean: np.ndarray     # 2n sample mean
     samples: int         # paths × sample times pooled
     max_accel: float     # largest |u| commanded (the analysis is linear: it must stay below the limit)
 
@@ -182,10 +201,13 @@ def monte_carlo_covariance(model: PointMass, F: np.ndarray, L: np.ndarray, R_m: 
     The truth steps exactly (Φ, Γ, Van Loan Q_d of roost.pointmass) with u held over h; the filter
     predicts with the same Φ, Γ and fuses r + ε (E[εεᵀ] = R_m) every ``substeps`` steps with gain L.
     The continuous filter of the P5b analysis is the case substeps = 1, L = K∞h, R_m = R_c/h with a
-    small h; the sampled filter that flies is L = K_d, R_m = R_ε.
+    small h; the sampled filter that flies is L = K_d, R_m = R_ε. A model with more states than [r; v]
+    (DisturbedPointMass) simulates its truth (the push d) with the same exact step, F (3 × n) acting on
+    all of them; the landing point's extra states are 0.
     """
     d = model.discrete(h)
-    chol_w = np.linalg.cholesky(d.qd) if model.accel_noise_density > 0 else np.zeros((6, 6))
+    n = d.phi.shape[0]
+    chol_w = np.linalg.cholesky(d.qd) if np.any(d.qd) else np.zeros((n, n))
     chol_e = np.linalg.cholesky(R_m)
     gen = rng.stream(seed, "error_analysis.monte_carlo")
     n_steps = int(round(duration / h))
@@ -196,7 +218,7 @@ def monte_carlo_covariance(model: PointMass, F: np.ndarray, L: np.ndarray, R_m: 
     t = np.arange(n_steps + 1) * h
     pos, vel, acc = circle.kinematics(q, t)
     pos = pos + np.array([0.0, 0.0, pad_offset])
-    xl = np.concatenate([pos, vel], axis=1)
+    xl = np.concatenate([pos, vel, np.zeros((t.size, n - 6))], axis=1)
     u0 = acc + model.drag * vel    # guidance.feedforward, vectorised over t
 
     x = np.tile(xl[0], (paths, 1))
@@ -206,7 +228,7 @@ def monte_carlo_covariance(model: PointMass, F: np.ndarray, L: np.ndarray, R_m: 
     for k in range(n_steps):
         u = u0[k] + (xhat - xl[k]) @ F.T
         max_u = max(max_u, float(np.sqrt((u * u).sum(axis=1)).max()))
-        x = x @ d.phi.T + u @ d.gamma.T + gen.standard_normal((paths, 6)) @ chol_w.T
+        x = x @ d.phi.T + u @ d.gamma.T + gen.standard_normal((paths, n)) @ chol_w.T
         xhat = xhat @ d.phi.T + u @ d.gamma.T
         if (k + 1) % fix_period == 0:
             y = x[:, :3] + gen.standard_normal((paths, 3)) @ chol_e.T

@@ -7,8 +7,10 @@ import pytest
 
 from guidance_service import error_analysis as ea
 from guidance_service import guidance, kalman
+from tests.conftest import SCENARIOS
 from roost import circle
-from roost.pointmass import PointMass
+from roost import scenario
+from roost.pointmass import DisturbedPointMass, PointMass
 
 
 @pytest.fixture
@@ -120,3 +122,25 @@ def test_along_track_grows_at_rho_sigma_omega_then_saturates_at_the_geometric_bo
     # Two points of (nearly) the same circle are never further apart than its diameter.
     assert dist.max() <= 1.01 * env.bound
     assert dist.max() > 0.99 * env.bound
+
+
+def test_contact_covariance_matches_monte_carlo_with_the_gusts_push():
+    """The drone's own error at contact (filter + tracking lag) with the disturbance state: the
+    discrete Lyapunov answer against a Monte Carlo of the loop whose truth carries the Gauss–Markov
+    push the filter models (jsbsim_windy_scheduled's: C_d × 2.1, 2.1, 1.5 m/s, τ 10 s); 1000 paths
+    pooled every 2 s after 30 s. The steady-wind campaign measured 0.48 m for the filter's part."""
+    scn = scenario.load(SCENARIOS / "jsbsim_windy_scheduled.yaml")
+    d, dist = scn.drone, scn.guidance.disturbance
+    model = DisturbedPointMass(d.drag, d.accel_noise_density, dist.tau, dist.accel_std)
+    F = guidance.lqr_gain(PointMass(d.drag, d.accel_noise_density))
+    P = ea.contact_covariance(model, F, d.gps.noise_cov, d.gps.rate_hz, scn.sim.control_rate_hz)
+    L = ea.discrete_gain(model, d.gps.noise_cov, 1.0 / d.gps.rate_hz)
+    mc = ea.monte_carlo_covariance(model, np.hstack([F, -np.eye(3)]), L, d.gps.noise_cov,
+                                   1.0 / scn.sim.control_rate_hz, 5, scn.aircraft.q, scn.aircraft.pad_offset,
+                                   paths=1000, duration=90.0, burn_in=30.0, sample_every=2.0, seed=14)
+    ratio = np.diag(mc.P)[:3] / np.diag(P)
+    assert np.all(np.abs(ratio - 1) < 0.10), ratio
+    # the gusts' push makes it about twice scenario 1's (white process noise only)
+    calm = ea.contact_covariance(PointMass(d.drag, d.accel_noise_density), F, d.gps.noise_cov, d.gps.rate_hz,
+                                 scn.sim.control_rate_hz)
+    assert np.trace(P[:2, :2]) > 3.0 * np.trace(calm[:2, :2])
