@@ -32,8 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from guidance_service import consistency, estimation, fit_result, guidance, kalman, landing, loiter_fit
-from guidance_service.error_analysis import predicted_miss_sigma
+from guidance_service import consistency, error_analysis, estimation, fit_result, guidance, kalman, landing, loiter_fit, unmodelled
 from guidance_service.kalman import KalmanFilter
 from roost.pointmass import DisturbedPointMass, PointMass
 from roost.scenario import Disturbance, Scenario
@@ -68,6 +67,8 @@ class GuidanceConfig:
     estimator: str = "auto"          # the loiter model fitted to the history (guidance_service.loiter_fit)
     wind_compensation: str = "aircraft"   # "aircraft": the wind of the aircraft's fit is the drone's too
     disturbance: Disturbance | None = None   # the filter's Gauss–Markov disturbance state (None or all 0: none)
+    gps_rate_hz: float = 10.0        # the drone's own GPS and control rates: its position error at contact
+    control_rate_hz: float = 50.0
 
     @classmethod
     def from_scenario(cls, scn: Scenario) -> "GuidanceConfig":
@@ -85,8 +86,17 @@ class GuidanceConfig:
                                           max_touchdown_speed=scn.mission.max_touchdown_speed),
             sigma_max=SIGMA_PAD_FRACTION * scn.aircraft.pad_radius,
             estimator=scn.guidance.estimator, wind_compensation=scn.guidance.wind_compensation,
-            disturbance=scn.guidance.disturbance,
+            disturbance=scn.guidance.disturbance, gps_rate_hz=d.gps.rate_hz, control_rate_hz=scn.sim.control_rate_hz,
         )
+
+
+def _contact_cov(model, F: np.ndarray, cfg: GuidanceConfig) -> np.ndarray:
+    """error_analysis.contact_covariance of the filter's model, the law and the GPS; 0 where the loop
+    has no steady state (no process noise: the filter's error and the tracking lag both die out)."""
+    try:
+        return error_analysis.contact_covariance(model, F, cfg.gps_cov, cfg.gps_rate_hz, cfg.control_rate_hz)
+    except (kalman.NoSteadyState, np.linalg.LinAlgError, ValueError):
+        return np.zeros((3, 3))
 
 
 @dataclass
@@ -118,12 +128,15 @@ class GuidanceCore:
         self.disturbance = np.zeros(3)                # C_d w, the wind's acceleration through the drag
         F = guidance.lqr_gain(self.model)
         self.lander = landing.Lander(cfg.landing, F, cfg.r0)
+        self.contact_cov = _contact_cov(self.kf.model, F, cfg)   # the drone's own error at contact, 3×3
         self.samples: dict[int, np.ndarray] = {}     # key: sample time in ms (duplicates dropped)
         self.t_last_aircraft: float | None = None
         self.t_comms_lost: float | None = None
         self.fit: fit_result.LoiterFit | None = None
         self.selection: loiter_fit.Selection | None = None   # every candidate's fit, with "auto"
         self.history_check: consistency.HistoryCheck | None = None   # of the history behind ``fit``
+        self.wander: unmodelled.Wander | None = None   # the motion the fit's misfit reveals (None: none)
+        self._history_times = np.zeros(0)             # the sample times behind ``fit``
         self._fit_count = 0
         self.t_battery_low: float | None = None
         self.predicted_sigma: float | None = None
@@ -190,9 +203,7 @@ class GuidanceCore:
             if self.fit is not None:
                 plan = self.lander.start_landing(t, self.kf.x[:6], self.fit)
                 td = self.lander.planned_touchdown
-                # an unexplained misfit (χ² far beyond its dof) widens the prediction by its Birge ratio
-                self.predicted_sigma = predicted_miss_sigma(self.fit.q, self.fit.cov, td, self.fit.model) * \
-                    math.sqrt(self.fit.misfit)
+                self.predicted_sigma = self.miss_sigma(td)
                 self._event(t, "landing", f"rendezvous planned: T={plan.horizon:.1f} s, touchdown at "
                                           f"t={td:.1f} s, predicted miss sigma {self.predicted_sigma:.2f} m")
         elif self.fit is not None and self.lander.path is not None and self.lander.path is not self.fit:
@@ -240,6 +251,13 @@ class GuidanceCore:
         self.lander.wait_height = self.cfg.landing.approach_height + self.cfg.wait_margin * sigma
         self.lander.clearance = max(0.0, self.cfg.wait_margin * sigma - self.cfg.landing.approach_height)
 
+    def miss_sigma(self, t: float) -> float:
+        """The RMS horizontal miss predicted for a touchdown at t: √trace of the horizontal blocks of
+        the predicted pad's covariance (the fit's parameters and the unmodelled motion its misfit
+        reveals, guidance_service.unmodelled) and of the drone's own error at contact (``contact_cov``)."""
+        P = unmodelled.prediction_covariance(self._history_times, self.fit, self.cfg.noise_std, self.wander, t)
+        return math.sqrt(max(float(P[0, 0] + P[1, 1] + self.contact_cov[0, 0] + self.contact_cov[1, 1]), 0.0))
+
     def refit(self, t: float) -> None:
         """Estimate the circle from the history as it stands (used when resuming from the journal)."""
         self._estimate(t)
@@ -274,6 +292,8 @@ class GuidanceCore:
                 self.kf.x[6:] -= wind - self.disturbance
             self.disturbance = wind
         self.history_check = consistency.check(ts, Y, self.fit, self.cfg.noise_std)
+        self.wander = unmodelled.estimate(ts, Y, self.fit, self.cfg.noise_std)
+        self._history_times = ts
         if not self.history_check.consistent:
             self._event(t, "history_inconsistent", f"the history is not one loiter (p={self.history_check.p_value:.1e}:"
                                                    f" chi2 {self.history_check.chi2:.0f} on {self.history_check.dof}"
@@ -283,8 +303,11 @@ class GuidanceCore:
                 f"v={f.q[4]:.2f}+-{s[4]:.2f} m/s")
         if f.q.size == 8:
             text += f", wind=({f.q[6]:.2f}, {f.q[7]:.2f})+-({s[6]:.2f}, {s[7]:.2f}) m/s"
-        if f.misfit > 1.0:
-            text += f"; chi2/dof {f.chi2 / f.dof:.1f}: the model does not explain the history, sigma widened"
+        if self.wander is not None:
+            w = self.wander
+            text += (f"; chi2/dof {f.chi2 / f.dof:.1f}: the model does not explain the history, unmodelled motion "
+                     f"along {w.std[0]:.1f} m (tau {w.tau[0]:.0f} s), across {w.std[1]:.1f} m (tau {w.tau[1]:.0f} s)"
+                     f" in the predicted sigma")
         if self.selection is not None:
             text += " (" + ", ".join(f"{k} chi2={v.chi2:.0f}" for k, v in self.selection.fits.items()) + \
                 f"; {loiter_fit.CRITERION} chose {f.model})"
