@@ -78,14 +78,17 @@ def test_propagation_with_the_true_wander_matches_the_error(scenario1):
 
 def test_estimated_wander_gives_an_honest_sigma(scenario1):
     """The whole chain (REML estimate from the residuals, then the propagation): 200 histories, RMS
-    error ÷ RMS σ within ±3 sampling σ of 1; every history is flagged as misfit and the along-track
-    wander's std is recovered to 15 % in RMS."""
+    error ÷ RMS σ within ±3 sampling σ of 1; every history is flagged as misfit, the along-track
+    wander's std is recovered to 15 % in the median and its correlation time within a factor 2 (a
+    history of 130 s holds only a few correlation times of a 20 s wander: τ is the loose one)."""
     err, sig, est = _campaign(scenario1, WANDER, 200, seed=12)
     assert all(w is not None for w in est)
     band = 3.0 / math.sqrt(2 * err.size)
     assert abs(_rms(err) / _rms(sig) - 1.0) < band
-    along = np.array([w.std[0] for w in est])
-    assert _rms(along) == pytest.approx(WANDER.std[0], rel=0.15)
+    along = np.median([w.std[0] for w in est])
+    assert along == pytest.approx(WANDER.std[0], rel=0.15)
+    tau = np.median([w.tau[0] for w in est])
+    assert WANDER.tau[0] / 2 < tau < 2 * WANDER.tau[0]
 
 
 def test_calm_histories_keep_the_fits_own_sigma(scenario1):
