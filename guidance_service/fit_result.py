@@ -17,9 +17,11 @@ def misfit_scale(chi2: float, dof: int) -> float:
     """χ²/dof if χ² is beyond its 99.9 % quantile (Wilson–Hilferty), else 1.
 
     A fit whose residuals its model does not explain (a real aircraft shaken by turbulence, an
-    aircraft none of the models describes) has a covariance that is too small; scaling it by χ²/dof
-    (the Birge ratio squared) is the usual first-order remedy. A correct model exceeds the threshold
-    in 0.1 % of histories, so calm-air and kinematic-loiter predictions keep their σ."""
+    aircraft none of the models describes) has a covariance that is too small. Scaling it by χ²/dof
+    (the Birge ratio squared) is the first-order remedy for white excess residuals; the guidance's
+    predicted σ models the excess as the wander it is instead (guidance_service.unmodelled), and uses
+    this test as its gate. A correct model exceeds the threshold in 0.1 % of histories, so calm-air and
+    kinematic-loiter predictions keep their σ."""
     k = 2.0 / (9.0 * dof)
     limit = dof * (1.0 - k + MISFIT_Z * math.sqrt(k)) ** 3
     return chi2 / dof if chi2 > limit else 1.0

@@ -8,6 +8,9 @@ aircraft, fits the scenario's estimator, and compares the predicted pad at a tou
 after t_w with the true pad (the airframe's, banked), against the pad part of the guidance's predicted
 σ (guidance_service.unmodelled: the fit's parameters and the unmodelled motion its misfit reveals)
 and against the fit's own σ widened by the Birge ratio √(χ²/dof) (what the guidance reported before).
+Beside the ratio of the RMS (its 95 % bootstrap interval over the seeds), per seed: the median of
+error ÷ σ (0.67–0.83 for a Gaussian error, along-track-only to isotropic) and the fraction within 2σ
+(0.95–0.86), which a heavy tail moves less than it moves the RMS.
 The drone's own error at contact (``error_analysis.contact_covariance``) is printed beside it.
 
     .venv/bin/python studies/miss_sigma.py scenarios/jsbsim_windy_scheduled.yaml --seeds 1-30
@@ -78,7 +81,9 @@ def main(argv=None) -> int:
     print(f"pad prediction error RMS {rms(err):.2f} m (median {np.median(err):.2f}, max {err.max():.2f})")
     for name, s in (("predicted sigma (with the unmodelled motion)", sig), ("Birge-widened sigma (before)", birge)):
         r, a, b = _ratio(err, s)
-        print(f"{name}: RMS {rms(s):.2f} m, error / sigma {r:.2f} [95 % bootstrap {a:.2f}, {b:.2f}]")
+        z = err / s
+        print(f"{name}: RMS {rms(s):.2f} m, error / sigma {r:.2f} [95 % bootstrap {a:.2f}, {b:.2f}]; "
+              f"per seed: median {np.median(z):.2f}, within 2 sigma {np.mean(z < 2.0):.2f}")
     print(f"drone's own error at contact: {math.sqrt(contact[0, 0] + contact[1, 1]):.2f} m RMS horizontal")
     return 0
 
