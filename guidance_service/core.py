@@ -292,7 +292,11 @@ class GuidanceCore:
                 self.kf.x[6:] -= wind - self.disturbance
             self.disturbance = wind
         self.history_check = consistency.check(ts, Y, self.fit, self.cfg.noise_std)
-        self.wander = unmodelled.estimate(ts, Y, self.fit, self.cfg.noise_std)
+        try:
+            self.wander = unmodelled.estimate(ts, Y, self.fit, self.cfg.noise_std)
+        except (np.linalg.LinAlgError, ValueError) as exc:   # a report must never stop the service
+            self.wander = None
+            self._event(t, "wander_failed", f"unmodelled motion not estimated ({exc}): predicted sigma without it")
         self._history_times = ts
         if not self.history_check.consistent:
             self._event(t, "history_inconsistent", f"the history is not one loiter (p={self.history_check.p_value:.1e}:"
