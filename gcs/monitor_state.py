@@ -216,7 +216,7 @@ class MonitorState:
                 f["target_sensor"] = TargetSensorCounts(ts.frames, ts.outliers, ts.t_measured, ts.age,
                                                         n if isinstance(n, int) and not isinstance(n, bool) else None,
                                                         refused)
-        elif source == "events":
+        elif source == "events" or source.startswith("events/"):
             ev = (t, _text(payload, "source", 20) or "?", _text(payload, "name", 40) or "?",
                   _text(payload, "text") or "")
             run.events.append(ev)

@@ -89,5 +89,6 @@ def read(path: str | Path) -> dict[str, list[dict]]:
         if parts is None:
             continue
         payload = dict(rec["payload"], _wall=rec.get("wall"))
-        out[parts[1]].append(payload)
+        # events/<process> (the guidance service's) join the drone's events, in recorded order
+        out["events" if parts[1].startswith("events/") else parts[1]].append(payload)
     return dict(out)

@@ -103,7 +103,7 @@ class Service:
         self.answers = lockstep.Answers()   # recent answers by tick, repeated if the drone asks again
         self.repeats = 0
         self.gcs = proc.endpoint(args, "gcs_udp")
-        self.bus = Bus(open_client(args.zenoh), run_name)
+        self.bus = Bus(open_client(args.zenoh, "guidance"), run_name)
         self.verdict = threading.Event()
         self.t_verdict: float | None = None
         self.bus.subscribe("events", self._on_event)
@@ -208,7 +208,7 @@ class Service:
             texts = wire.statustexts(severity, ev.text, self.n_events)
             self.drone.send_all(texts, self.drone_addr)
             self.drone.send_all(texts, self.gcs, "gcs")
-            self.bus.put("events", {"t": ev.t, "source": "guidance", "name": ev.name, "text": ev.text})
+            self.bus.put("events/guidance", {"t": ev.t, "source": "guidance", "name": ev.name, "text": ev.text})
         if core.fit is not None and core.fit is not self.fit:
             self.fit = core.fit
             self.bus.put("guidance/estimate", core.estimate_message(t))

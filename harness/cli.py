@@ -103,7 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", nargs="?", help="scenario file (env ROOST_SCENARIO)")
     p.add_argument("--run-dir", required=True, metavar="DIR")
     p.add_argument("--key-dir", metavar="DIR",
-                   help="write fresh keys to DIR/signing.key and DIR/fleet.key (mode 0600)")
+                   help="write fresh keys to DIR/signing.key and DIR/fleet.key, and the bus credentials to DIR/bus/ (mode 0600)")
+    p.add_argument("--run", help="run name the bus's access control is for (env ROOST_RUN; default any run)")
 
     p = sub.add_parser("record", help="attach to a running scenario: telemetry, verdict, summary.json")
     p.add_argument("scenario", nargs="?", help="scenario file (env ROOST_SCENARIO)")

@@ -32,7 +32,8 @@ from gcs.recorder import TELEMETRY, Recorder
 from guidance_service.journal import JOURNAL_NAME
 from harness import scenarios
 from roost import proc, scenario, signing
-from roost.bus import Bus, open_router
+from roost import bus as zbus
+from roost.bus import Bus, key, open_router
 from roost.errors import InputError
 from harness.relay import FaultSpec, UdpRelay
 from roost.udp import free_port, parse_endpoint
@@ -43,6 +44,7 @@ PROCESSES = {"guidance": ("roost-guidance", "guidance_service.service"),
              "drone": ("roost-drone", "sitl.drone")}
 STATS_WAIT = 5.0     # wall s to wait for every process's stats after the verdict
 STOP_WAIT = 3.0      # wall s between SIGTERM and SIGKILL
+BUS_DIR = "bus"      # RUN_DIR/bus/: the run's bus credentials (roost.bus.write_credentials), mode 0600
 MAX_RESTARTS = 5     # times the guidance service is restarted (from its journal) if it dies mid-run
 
 
@@ -153,13 +155,14 @@ class Collector:
         self.stats: dict[str, dict] = {}
         self.done = threading.Event()
         self._lock = threading.Lock()
-        bus.subscribe("events", self._on_event)
+        self._verdict_key = key(bus.run, "events")   # the drone's: only its user may put it (roost.bus)
+        bus.subscribe("events/**", self._on_event)   # the drone's events and events/<process>
         bus.subscribe("stats/*", self._on_stats)
 
-    def _on_event(self, _key: str, payload: dict) -> None:
+    def _on_event(self, key_expr: str, payload: dict) -> None:
         with self._lock:
             self.events.append(payload)
-            if payload.get("name") == "verdict" and payload.get("source") == "drone":
+            if payload.get("name") == "verdict" and key_expr == self._verdict_key:
                 self.verdict = payload
                 self.done.set()
 
@@ -288,8 +291,11 @@ def cmd_up(args) -> int:
         env[signing.ENV_KEY_FILE] = str(signing.write_new_key(run_dir).resolve())   # a fresh key per run
     if not signing.fleet_key_off(env) and signing.fleet_key_from(env, scn.link.fleet_key_file) is None:
         env[signing.FLEET_ENV_KEY_FILE] = str(signing.write_new_key(run_dir, signing.FLEET_KEY_FILE_NAME).resolve())
+    # Per-run bus credentials: the router takes only these users, each putting only its own keys.
+    credentials = zbus.write_credentials(run_dir / BUS_DIR, run)
+    env[zbus.CREDENTIALS_ENV] = str(credentials.resolve())
     try:
-        router = open_router(ep.zenoh)
+        router = open_router(ep.zenoh, credentials, run)
     except Exception as exc:   # zenoh's own error type: a taken or malformed endpoint
         raise InputError(f"--zenoh {ep.zenoh}: cannot listen: {exc}") from None
     bus = Bus(router, run)
@@ -321,7 +327,7 @@ def cmd_up(args) -> int:
             group.start(name, argvs[name], env)
         if getattr(args, "monitor", False):
             group.start("monitor", script("roost", "harness.cli") + ["monitor", "--zenoh", ep.zenoh, "--run", run],
-                        console=True)
+                        env, console=True)
         def restart(name: str) -> bool:
             # Supervision: a guidance service that dies mid-run comes back from its journal; the
             # drone's failsafe holds the vehicle meanwhile. Anything else dying ends the run.

@@ -23,7 +23,7 @@ from gcs.recorder import TELEMETRY, Recorder
 from harness import launch
 from harness import scenarios
 from roost import proc, signing
-from roost.bus import Bus, open_client
+from roost.bus import ROUTER_CONFIG, Bus, open_client, write_credentials
 from roost.errors import InputError
 
 CONNECT_WAIT = 30.0   # wall s to wait for the router (it may start after us)
@@ -36,9 +36,10 @@ def _scenario_arg(args) -> str:
     return path
 
 
-def _prepare(scenario_path: str, run_dir: Path, key_dir: str | None) -> None:
+def _prepare(scenario_path: str, run_dir: Path, key_dir: str | None, run: str = "*") -> None:
     """The run directory readied and, given ``key_dir``, a fresh key per run in it for the command link
-    and one for the aircraft's broadcasts, as `roost up` makes. Every per-run secret is made here."""
+    and one for the aircraft's broadcasts, as `roost up` makes, and the bus credentials of run ``run``
+    in ``key_dir/bus/`` (roost.bus.write_credentials). Every per-run secret is made here."""
     launch.prepare_run_dir(run_dir, scenario_path)
     if key_dir:
         key_dir = Path(key_dir)
@@ -46,15 +47,18 @@ def _prepare(scenario_path: str, run_dir: Path, key_dir: str | None) -> None:
             key_dir.mkdir(parents=True, exist_ok=True)
             key = signing.write_new_key(key_dir)
             fleet = signing.write_new_key(key_dir, signing.FLEET_KEY_FILE_NAME)
+            # and the bus's: one login per process, the router's dictionary and its zenohd.json5
+            creds = write_credentials(key_dir / launch.BUS_DIR, run)
         except OSError as exc:
             raise InputError(f"--key-dir {key_dir}: cannot write the key: {exc.strerror or exc}") from None
-        print(f"roost: signing key {key}, fleet key {fleet}, run directory {run_dir}", flush=True)
+        print(f"roost: signing key {key}, fleet key {fleet}, bus credentials {creds} (zenohd -c "
+              f"{creds / ROUTER_CONFIG}), run directory {run_dir}", flush=True)
 
 
 def cmd_init_run(args) -> int:
     path = _scenario_arg(args)
     scenarios.load(path)                                 # bad input fails here, before any service starts
-    _prepare(path, Path(args.run_dir), args.key_dir)
+    _prepare(path, Path(args.run_dir), args.key_dir, args.run or proc.env_or("run") or "*")
     return 0
 
 
@@ -94,7 +98,7 @@ def cmd_record(args) -> int:
     speedup = proc.env_or("speedup", "max")
     run_dir = Path(args.run_dir)
     if args.key_dir:
-        _prepare(path, run_dir, args.key_dir)
+        _prepare(path, run_dir, args.key_dir, run)
     run_dir.mkdir(parents=True, exist_ok=True)
     session = _connect(zenoh)
     bus = Bus(session, run)

@@ -42,8 +42,9 @@ def _config(path: str, endpoint: str) -> zenoh.Config:
 
 def run(args) -> int:
     cfg = _config(args.config, args.zenoh) if args.config else None
+    # With ROOST_BUS_CREDENTIALS the router takes only that run's users (roost.bus), else anyone.
     try:
-        session = zenoh.open(cfg) if cfg is not None else open_router(args.zenoh)
+        session = zenoh.open(cfg) if cfg is not None else open_router(args.zenoh, run=proc.env_or("run") or "*")
     except Exception as exc:   # zenoh raises its own error type for a bad or taken endpoint
         raise InputError(f"cannot listen on Zenoh endpoint {args.zenoh}: {exc}") from None
     print(f"{PROG}: listening on {args.zenoh}", flush=True)

@@ -11,23 +11,34 @@ Keys live under ``roost/<run>/``; payloads are JSON objects with a ``t`` field (
 | guidance/estimate    | guidance service  | q {x0..rho}, cov 6×6, iterations, converged, residual_rms, samples |
 | guidance/nav         | guidance service  | x [r; v], P 6×6, position_sigma                                |
 | guidance/plan        | guidance service  | phase, predicted_miss_sigma, touchdown_time, pad, pad_velocity, distance_to_pad, t_last_aircraft, t_comms_lost, samples |
-| events               | any               | source, name, text (and for the verdict: outcome, miss_distance, relative_speed) |
+| events               | drone SITL        | source, name, text (and for the verdict: outcome, miss_distance, relative_speed) |
+| events/guidance      | guidance service  | source, name, text                                             |
 | stats/<process>      | each process      | counters (sent, received, rejected by kind) at the end of a run |
 | counters/<process>   | each process      | links: the same counters so far, every COUNTERS_PERIOD of sim time (for the monitor) |
 
 ``truth/**`` is for the judge and the ground station only; the guidance service never subscribes
 to it (a test checks its subscriptions).
+
+The bus is authenticated and authorised by Zenoh itself (docs/security.md, "The run bus"): with a
+credentials directory (:func:`write_credentials`, ``ROOST_BUS_CREDENTIALS``) the router takes only
+clients that log in with a user and password of that run (``transport/auth/usrpwd``), and its access
+control lets each user put only its own keys (:data:`PUBLISHES`): only the drone puts ``clock`` and
+the verdict's ``events``, only the aircraft ``aircraft/ack``; an ``observer`` may subscribe, not put.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import secrets
 import time
+from pathlib import Path
 from typing import Any, Callable
 
 import zenoh
 
+from roost.errors import InputError
 from roost.wire import ZENOH_ROUTER
 
 KEYS = ("clock", "aircraft/ack", "truth/aircraft", "truth/drone", "guidance/estimate", "guidance/nav",
@@ -37,6 +48,93 @@ COUNTERS_PERIOD = 1.0   # s of sim time between counters/<process>
 
 def key(run: str, name: str) -> str:
     return f"roost/{run}/{name}"
+
+
+# --- who may put what ---------------------------------------------------------------------------
+
+CREDENTIALS_ENV = "ROOST_BUS_CREDENTIALS"   # the directory of a run's bus credentials
+DICTIONARY = "bus.dict"                     # the router's user:password lines
+ROUTER_CONFIG = "zenohd.json5"              # the same router configuration, for `zenohd -c`
+# Each user's keys to put (under roost/<run>/); everyone authenticated may subscribe to the run.
+PUBLISHES = {
+    "drone": ("clock", "events", "truth/drone", "stats/drone", "counters/drone"),
+    "aircraft": ("aircraft/ack", "truth/aircraft", "stats/aircraft", "counters/aircraft"),
+    "guidance": ("guidance/**", "events/guidance", "stats/guidance", "counters/guidance"),
+    "observer": (),   # roost monitor, roost record, any web or Foxglove bridge
+}
+
+
+def _credential_file(directory: str | Path, user: str) -> Path:
+    return Path(directory) / f"{user}.bus"
+
+
+def _write_private(path: Path, text: str) -> None:
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+
+
+def access_control(run: str = "*") -> dict:
+    """The router's ``access_control`` section: deny by default; each user puts only its keys of run
+    ``run`` (``*``: any run), and receives and subscribes to the run's keys."""
+    everyone = sorted(PUBLISHES)
+    rules = [{"id": "subscribe", "messages": ["declare_subscriber"], "flows": ["ingress", "egress"],
+              "permission": "allow", "key_exprs": [key(run, "**")]},
+             {"id": "receive", "messages": ["put"], "flows": ["egress"], "permission": "allow",
+              "key_exprs": [key(run, "**")]}]
+    policies = []
+    for user in everyone:
+        # One policy per user: that user's subscriptions, what it receives, and its own keys to put.
+        mine = ["subscribe", "receive"]
+        if PUBLISHES[user]:
+            rules.append({"id": f"put_{user}", "messages": ["put"], "flows": ["ingress"], "permission": "allow",
+                          "key_exprs": [key(run, name) for name in PUBLISHES[user]]})
+            mine.append(f"put_{user}")
+        policies.append({"id": user, "rules": mine, "subjects": [user]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules,
+            "subjects": [{"id": user, "usernames": [user]} for user in everyone], "policies": policies}
+
+
+def router_settings(directory: str | Path, run: str = "*") -> dict:
+    """What the router adds to its configuration for an authenticated run: usrpwd with the run's
+    dictionary, and :func:`access_control`."""
+    return {"transport": {"auth": {"usrpwd": {"dictionary_file": str(Path(directory).resolve() / DICTIONARY)}}},
+            "access_control": access_control(run)}
+
+
+def write_credentials(directory: str | Path, run: str = "*", listen: str = "tcp/0.0.0.0:7447") -> Path:
+    """Fresh bus credentials for a run in ``directory`` (each file readable by its owner only): one
+    ``<user>.bus`` per user of :data:`PUBLISHES` (``user:password``), the router's dictionary, and
+    ``zenohd.json5``, the whole router configuration (listening on ``listen``) for `zenohd -c`."""
+    directory = Path(directory)
+    directory.mkdir(mode=0o700, parents=True, exist_ok=True)
+    lines = []
+    for user in sorted(PUBLISHES):
+        line = f"{user}:{secrets.token_hex(16)}"
+        _write_private(_credential_file(directory, user), line + "\n")
+        lines.append(line)
+    _write_private(directory / DICTIONARY, "\n".join(lines) + "\n")
+    config = {"mode": "router", "listen": {"endpoints": [listen]},
+              "scouting": {"multicast": {"enabled": False}}, **router_settings(directory, run)}
+    _write_private(directory / ROUTER_CONFIG, json.dumps(config, indent=2) + "\n")
+    return directory
+
+
+def credentials_dir(directory: str | Path | None = None) -> Path | None:
+    """``directory``, else ``ROOST_BUS_CREDENTIALS``, else None (an open bus)."""
+    found = directory or os.environ.get(CREDENTIALS_ENV) or None
+    return None if found is None else Path(found)
+
+
+def _login(directory: Path, user: str) -> dict:
+    path = _credential_file(directory, user)
+    try:
+        name, sep, password = path.read_text().strip().partition(":")
+    except OSError as exc:
+        raise InputError(f"{CREDENTIALS_ENV}: cannot read {path}: {exc.strerror or exc}") from None
+    if not sep or name != user or not password:
+        raise InputError(f"{path}: must be one line USER:PASSWORD for user {user!r}")
+    return {"user": name, "password": password}
 
 
 def _config(mode: str, endpoint: str) -> zenoh.Config:
@@ -50,14 +148,27 @@ def _config(mode: str, endpoint: str) -> zenoh.Config:
     return cfg
 
 
-def open_client(endpoint: str = ZENOH_ROUTER) -> zenoh.Session:
-    """A client session connected to the router at ``endpoint``."""
-    return zenoh.open(_config("client", endpoint))
+def open_client(endpoint: str = ZENOH_ROUTER, user: str = "observer", credentials: str | Path | None = None) -> zenoh.Session:
+    """A client session connected to the router at ``endpoint``, logged in as ``user`` when the run
+    has bus credentials (``credentials`` or ``ROOST_BUS_CREDENTIALS``)."""
+    cfg = _config("client", endpoint)
+    directory = credentials_dir(credentials)
+    if directory is not None:
+        cfg.insert_json5("transport/auth/usrpwd", json.dumps(_login(directory, user)))
+    return zenoh.open(cfg)
 
 
-def open_router(endpoint: str = ZENOH_ROUTER) -> zenoh.Session:
-    """An embedded router (what `zenohd` is in docker-compose) listening on ``endpoint``."""
-    return zenoh.open(_config("router", endpoint))
+def open_router(endpoint: str = ZENOH_ROUTER, credentials: str | Path | None = None, run: str = "*") -> zenoh.Session:
+    """An embedded router (what `zenohd` is in docker-compose) listening on ``endpoint``; with bus
+    credentials (``credentials`` or ``ROOST_BUS_CREDENTIALS``) it takes only their users, each
+    putting only its own keys of run ``run``."""
+    cfg = _config("router", endpoint)
+    directory = credentials_dir(credentials)
+    if directory is not None:
+        settings = router_settings(directory, run)
+        cfg.insert_json5("transport/auth/usrpwd", json.dumps(settings["transport"]["auth"]["usrpwd"]))
+        cfg.insert_json5("access_control", json.dumps(settings["access_control"]))
+    return zenoh.open(cfg)
 
 
 def _clean(obj: Any) -> Any:

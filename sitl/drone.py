@@ -167,7 +167,7 @@ class Drone:
         self.vehicle.add_client(self.gcs, 0.0)   # the ground-station port gets the default streams
         self.setpoints_accepted = 0
         self.setpoint_requests = 0
-        self.bus = Bus(open_client(args.zenoh), run_name)
+        self.bus = Bus(open_client(args.zenoh, "drone"), run_name)
         self.acks = AckWaiter()
         self.bus.subscribe("aircraft/ack", self.acks.on_ack)
         self.guidance: tuple[str, int] | None = None   # learnt from its packets
