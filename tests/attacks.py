@@ -124,3 +124,71 @@ def wait_for(cond, timeout: float, period: float = 0.02) -> bool:
             return True
         time.sleep(period)
     return False
+
+
+# --- the run bus ---------------------------------------------------------------------------------------
+
+FORGED_VERDICT = {"t": 1.0, "source": "drone", "name": "verdict", "text": "LANDED", "outcome": "landed",
+                  "miss_distance": 0.01, "relative_speed": 0.0, "touchdown_time": 1.0, "reason": ""}
+CONNECT_REFUSED, CONNECTED, FORGED = 0, 1, 2   # indices of forge_bus's ``counts``
+
+
+def _login(login):
+    """None (no credentials), (user, password), or the path of a credentials file (read once it exists)."""
+    if login is None or isinstance(login, tuple):
+        return login
+    try:
+        user, _sep, password = open(login).read().strip().partition(":")
+    except OSError:
+        return ...   # not written yet: try again
+    return user, password
+
+
+def forge_bus(endpoint: str, run: str, login, seconds: float, counts, stop=None) -> None:
+    """Another process: join the router at ``endpoint`` with ``login`` (retrying while refused) and, once
+    in, put a forged verdict, forged clock ticks and forged aircraft acks on run ``run`` for ``seconds``
+    of wall time or until ``stop`` is set. ``counts`` (a shared array of 3): refused connection attempts,
+    connections, forged puts."""
+    import json
+
+    import zenoh
+
+    from roost import bus
+
+    deadline = time.monotonic() + seconds
+    session = None
+    def going() -> bool:
+        return time.monotonic() < deadline and not (stop is not None and stop.is_set())
+
+    while session is None and going():
+        creds = _login(login)
+        if creds is ...:
+            time.sleep(0.05)
+            continue
+        cfg = zenoh.Config()
+        cfg.insert_json5("mode", '"client"')
+        cfg.insert_json5("connect/endpoints", json.dumps([endpoint]))
+        cfg.insert_json5("listen/endpoints", "[]")
+        cfg.insert_json5("scouting/multicast/enabled", "false")
+        if creds is not None:
+            cfg.insert_json5("transport/auth/usrpwd", json.dumps({"user": creds[0], "password": creds[1]}))
+        try:
+            session = zenoh.open(cfg)
+        except Exception:   # zenoh's own error: no router yet, or refused
+            counts[CONNECT_REFUSED] += 1
+            time.sleep(0.1)
+    if session is None:
+        return
+    counts[CONNECTED] += 1
+    k = 0
+    while going():
+        for name, payload in (("events", FORGED_VERDICT), ("clock", {"t": 1.0 + k / 50, "tick": 50 + k}),
+                              ("aircraft/ack", {"t": k / 50, "tick": k})):
+            try:
+                session.put(bus.key(run, name), bus.encode(payload))
+                counts[FORGED] += 1
+            except Exception:
+                pass
+        k = (k + 1) % 5000   # acks for every tick of the first 100 s: the lockstep must not take them
+        time.sleep(0.002)
+    session.close()
