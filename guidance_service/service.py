@@ -75,7 +75,8 @@ class Service:
         # Each peer's datagrams first, on a socket of their own: a flood cannot starve the lockstep.
         self.aircraft = GuardedSocket(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID, peer="aircraft",
                                       bind=proc.endpoint(args, "guidance_udp"),
-                                      senders={(wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID)})
+                                      senders={(wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID)},
+                                      peer_address=proc.source(args, "aircraft_src"), connect_now=True)
         if restored:   # announced once the aircraft's port is bound: what is sent to it from now on is heard
             print(f"{PROG}: resumed from {args.journal}: {len(resumed['samples'])} samples, "
                   f"state at t={self.core.resumed_from}", file=sys.stderr, flush=True)
@@ -89,6 +90,7 @@ class Service:
         # In the lockstep the drone SITL answers from the port we send to: only that address may
         # become the peer. Free-running, any offboard autopilot may answer from a port of its own.
         self.drone = GuardedSocket(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID, peer="drone",
+                                   bind=proc.source(args, "guidance_src"),
                                    senders={(wire.DRONE_SYSID, wire.DRONE_COMPID)},
                                    peer_address=None if args.realtime else self.drone_addr)
         # Past anything the killed process may have signed after its last journal record.

@@ -309,6 +309,7 @@ def cmd_up(args) -> int:
     restarts: list[float] = []   # wall s into the run at which the guidance service was restarted
     try:
         common = [str(scenario.resolve(args.scenario)), "--seed", str(seed), "--run", run, *ep.argv()]
+        _SOURCES = _sources()
         speed = "max" if args.speedup == float("inf") else repr(args.speedup)
         argvs = {}
         for name, (exe, module) in PROCESSES.items():
@@ -323,6 +324,8 @@ def cmd_up(args) -> int:
                 extra += ["--journal", str(run_dir / JOURNAL_NAME)]
             if name in relays:   # argparse keeps the last value: the sender of a faulty link talks to its relay
                 extra += [_RELAYED[name][0], relays[name].endpoint]
+            elif not relays:   # the lockstep's senders from ports of their own, known to their receivers
+                extra += [opt for opt, src, users in _SOURCES if name in users for opt in (opt, src)]
             argvs[name] = script(exe, module) + common + extra
             group.start(name, argvs[name], env)
         if getattr(args, "monitor", False):
@@ -369,6 +372,14 @@ def cmd_up(args) -> int:
     if failure:
         print(f"roost up: error: {failure}", file=sys.stderr)
     return 0 if s["outcome"] == "landed" else 1
+
+
+def _sources() -> tuple:
+    """(option, endpoint, processes given it): where the aircraft and the guidance service send their
+    lockstep datagrams from, configured so that the receiver's socket is connected to its peer before
+    the first datagram (roost.intake); a relay (--link-faults) sends from a port of its own instead."""
+    return (("--aircraft-src", f"127.0.0.1:{free_port()}", ("aircraft", "guidance")),
+            ("--guidance-src", f"127.0.0.1:{free_port()}", ("guidance", "drone")))
 
 
 # sender -> (its option naming the listener, the Endpoints field of that listener)

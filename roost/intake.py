@@ -101,13 +101,16 @@ class GuardedSocket(MavSocket):
     that may become the peer (default: ``senders``; None: any); ``peer_address``: the only address
     that may become the peer, when the peer is the endpoint we send to (a process whose address is
     known need not be learnt, and then a sender that speaks before it — even with the link's key —
-    cannot take its place); ``expect_nothing``: nobody may send (every datagram is counted
-    ``unexpected`` unread, within the budget).
+    cannot take its place); ``connect_now``: ``peer_address`` is where the peer sends from (its source
+    port is configured, not learnt), so its socket is ``connect``-ed before anything arrives: from
+    the first datagram a flood at the port queues apart from it, and no sender elsewhere, even with
+    the link's key, ever takes its place; ``expect_nothing``: nobody may send (every datagram is
+    counted ``unexpected`` unread, within the budget).
     """
 
     def __init__(self, sysid: int, compid: int, peer: str, bind: Address | None = None, *,
                  senders=None, learn_from=..., peer_address: Address | None = None,
-                 expect_nothing: bool = False, rate: float = RATE, burst: int = BURST):
+                 connect_now: bool = False, expect_nothing: bool = False, rate: float = RATE, burst: int = BURST):
         super().__init__(sysid, compid, peer, bind=bind)
         if bind is None:
             self.sock.bind(("0.0.0.0", 0))   # an explicit port now, so that a peer socket can share it
@@ -129,6 +132,8 @@ class GuardedSocket(MavSocket):
         self._peer_heard = 0.0       # wall time the peer last proved itself
         self._dropped_before = 0   # kernel drops of peer sockets already closed
         self._held: deque = deque()  # the listen queue as it was when the peer socket opened
+        if connect_now and peer_address is not None:
+            self._take_peer(self._resolve(peer_address))
 
     # --- the budget --------------------------------------------------------------------------------
 

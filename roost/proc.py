@@ -34,6 +34,7 @@ from roost.udp import Address, format_endpoint, parse_endpoint
 
 ENV = {"scenario": "ROOST_SCENARIO", "seed": "ROOST_SEED", "run": "ROOST_RUN", "zenoh": "ROOST_ZENOH",
        "guidance_udp": "ROOST_GUIDANCE_UDP", "drone_udp": "ROOST_DRONE_UDP", "gcs_udp": "ROOST_GCS_UDP",
+       "aircraft_src": "ROOST_AIRCRAFT_SRC", "guidance_src": "ROOST_GUIDANCE_SRC",
        "speedup": "ROOST_SPEEDUP", "tlog": "ROOST_TLOG", "realtime": "ROOST_REALTIME", "insecure": "ROOST_INSECURE"}
 DEFAULTS = {"zenoh": wire.ZENOH_ROUTER, "guidance_udp": format_endpoint(wire.AIRCRAFT_TO_GUIDANCE),
             "drone_udp": format_endpoint(wire.GUIDANCE_TO_DRONE), "gcs_udp": format_endpoint(wire.GROUND_STATION)}
@@ -59,6 +60,13 @@ def parser(prog: str, description: str, *, scenario: bool = True) -> argparse.Ar
         flag = "--" + name.replace("_", "-")
         p.add_argument(flag, default=env_or(name, DEFAULTS[name]), metavar="HOST:PORT",
                        help=f"where {what} (env {ENV[name]}, default {DEFAULTS[name]})")
+    # Where the senders of the lockstep's links send from: configured, the receiver connects a socket
+    # to its peer before the first datagram (roost.intake), so a flood started first cannot keep the
+    # link from coming up. Unset: an ephemeral port, learnt from the peer's first signed frame.
+    for name, what in (("aircraft_src", "the aircraft sends its broadcasts from"),
+                       ("guidance_src", "the guidance service sends to the drone from")):
+        p.add_argument("--" + name.replace("_", "-"), default=env_or(name), metavar="HOST:PORT",
+                       help=f"where {what} (env {ENV[name]}; default an ephemeral port, learnt by the receiver)")
     p.add_argument("--tlog", default=env_or("tlog"), metavar="FILE",
                    help=f"append every MAVLink packet sent and received to this .tlog (env {ENV['tlog']})")
     p.add_argument("--lifeline", type=int, help=argparse.SUPPRESS)   # fd whose EOF means "the launcher died"
@@ -92,6 +100,12 @@ def link_key(prog: str, args, scn) -> bytes | None:
 
 def endpoint(args, name: str) -> Address:
     return parse_endpoint(getattr(args, name), "--" + name.replace("_", "-"))
+
+
+def source(args, name: str) -> Address | None:
+    """A configured source endpoint (``aircraft_src``, ``guidance_src``), or None when unset."""
+    value = getattr(args, name, None)
+    return None if not value else endpoint(args, name)
 
 
 def load_scenario(args):

@@ -56,7 +56,8 @@ def run(args) -> int:
     frame = local_frame(scn.origin)
     sim = AircraftSim(scn, seed)
     guidance, gcs = proc.endpoint(args, "guidance_udp"), proc.endpoint(args, "gcs_udp")
-    sock = GuardedSocket(wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID, peer="guidance", expect_nothing=True)
+    sock = GuardedSocket(wire.AIRCRAFT_SYSID, wire.AIRCRAFT_COMPID, peer="guidance", expect_nothing=True,
+                         bind=proc.source(args, "aircraft_src"))
     signer = signing.enable(sock.mav, signing.fleet_key_from(None, scn.link.fleet_key_file), signing.AIRCRAFT_LINK_ID)
     if signer is None:
         print(f"{PROG}: warning: no fleet key ({signing.FLEET_ENV_KEY_FILE}, {signing.FLEET_ENV_KEY} or "

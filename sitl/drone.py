@@ -156,7 +156,8 @@ class Drone:
         # lockstep; ground stations and everyone else on a budget (roost.intake).
         self.sock = GuardedSocket(wire.DRONE_SYSID, wire.DRONE_COMPID, peer="guidance",
                                   bind=proc.endpoint(args, "drone_udp"),
-                                  learn_from={(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID)})
+                                  learn_from={(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID)},
+                                  peer_address=proc.source(args, "guidance_src"), connect_now=True)
         # Only signed input changes the flight (roost.signing); read-only requests pass unsigned to be
         # answered, unsigned commands to be denied. Without a key the link is open, by explicit opt-in only.
         self.signer = signing.enable(self.sock.mav, proc.link_key(PROG, args, self.scn), signing.DRONE_LINK_ID,
