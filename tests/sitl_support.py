@@ -255,6 +255,6 @@ def zenoh_watch(endpoint: str, run: str, names: tuple[str, ...]):
             time.sleep(0.2)
     b = bus.Bus(session, run)
     seen: dict[str, list] = {n: [] for n in names}
-    for n in names:
-        b.subscribe(n, lambda _k, p, n=n: seen[n].append(p))
+    for n in names:   # "events": the drone's and every process's events/<process>
+        b.subscribe("events/**" if n == "events" else n, lambda _k, p, n=n: seen[n].append(p))
     return b, seen

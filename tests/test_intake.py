@@ -203,3 +203,40 @@ def test_what_the_peer_sent_before_its_socket_opened_is_read_first_in_order():
     finally:
         tx.close()
         rx.close()
+
+
+def test_a_configured_peer_keeps_its_socket_while_silent_and_a_keyed_relay_never_takes_it():
+    """The drone knows where the guidance service sends from (--guidance-src): its socket is connected
+    to that address before anything arrives, so a flood queues apart from the first datagram; and while
+    the service is silent (a restart) longer than PEER_SILENCE, a sender elsewhere holding the link key
+    and relaying genuine frames is read on the budget, never as the peer."""
+    from roost import intake
+
+    guidance, relay = socket.socket(socket.AF_INET, socket.SOCK_DGRAM), socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    guidance.bind(("127.0.0.1", 0))
+    relay.bind(("127.0.0.1", 0))
+    rx = GuardedSocket(wire.DRONE_SYSID, wire.DRONE_COMPID, peer="guidance", bind=("127.0.0.1", udp.free_port()),
+                       learn_from={(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID)},
+                       peer_address=guidance.getsockname(), connect_now=True)
+    signing.enable(rx.mav, KEY, 1)
+    try:
+        assert rx.peer_addr == guidance.getsockname() and rx.peer_sock is not None   # before any datagram
+        sender = _signed()
+        guidance.sendto(_pack(sender, wire.heartbeat(M.MAV_TYPE_ONBOARD_CONTROLLER, 8)), rx.local)
+        assert [a for _m, a in rx.recv(1.0)] == [guidance.getsockname()]
+        time.sleep(intake.PEER_SILENCE + 0.2)   # the guidance service restarting
+        insider = _signed()
+        insider.signing.link_id = 7
+        for k in range(5):
+            relay.sendto(_pack(insider, wire.setpoint(1.0 + k / 50, [8.0, 0.0, 0.0])), rx.local)
+        got = []
+        for _ in range(5):
+            got += rx.recv(0.2)
+        assert got and {a for _m, a in got} == {relay.getsockname()}   # read, as any keyed sender's
+        assert rx.peer_addr == guidance.getsockname()                     # but the slot stays the service's
+        guidance.sendto(_pack(sender, wire.heartbeat(M.MAV_TYPE_ONBOARD_CONTROLLER, 8)), rx.local)
+        assert [a for _m, a in rx.recv(1.0)] == [guidance.getsockname()]
+    finally:
+        guidance.close()
+        relay.close()
+        rx.close()
