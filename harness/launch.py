@@ -360,6 +360,8 @@ def cmd_up(args) -> int:
     s["run_dir"] = str(run_dir)
     s["endpoints"] = asdict(ep)
     s["guidance_restarts"] = restarts
+    # The bus took only these logins, each putting only its own keys (roost.bus; docs/security.md).
+    s["bus"] = {"credentials": str(credentials), "users": sorted(zbus.PUBLISHES)}
     if relays:
         s["link_faults"] = {"spec": faults.as_text(), **{name: r.stats() for name, r in relays.items()}}
     if failure:
