@@ -99,7 +99,8 @@ def flight(tmp_path_factory):
                 time.sleep(0.05)
             mon = subprocess.Popen(roost_cmd() + ["monitor", "--plain", "--zenoh", env["ROOST_ZENOH"],
                                                   "--run", up.run, "--duration", str(MONITOR_FOR)],
-                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                   env={**env, "ROOST_BUS_CREDENTIALS": str(up.run_dir / "bus")})   # as observer
             mon_out, mon_err = mon.communicate(timeout=60)
             monitor_out = mon_out.splitlines()
             code, out, err = up.wait(120)
