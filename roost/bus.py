@@ -57,7 +57,7 @@ DICTIONARY = "bus.dict"                     # the router's user:password lines
 ROUTER_CONFIG = "zenohd.json5"              # the same router configuration, for `zenohd -c`
 # Each user's keys to put (under roost/<run>/); everyone authenticated may subscribe to the run.
 PUBLISHES = {
-    "drone": ("clock", "events", "truth/drone", "stats/drone", "counters/drone"),
+    "drone": ("clock", "events", "truth/drone", "truth/target_sensor", "stats/drone", "counters/drone"),
     "aircraft": ("aircraft/ack", "truth/aircraft", "stats/aircraft", "counters/aircraft"),
     "guidance": ("guidance/**", "events/guidance", "stats/guidance", "counters/guidance"),
     "observer": (),   # roost monitor, roost record, any web or Foxglove bridge
