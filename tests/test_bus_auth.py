@@ -121,3 +121,19 @@ def test_forged_verdicts_clocks_and_acks_on_the_bus_change_nothing(tmp_path):
     assert rc == 0 and s["outcome"] == "landed", (out, err)
     assert s["touchdown_time"] == ref.verdict.t and s["miss_distance"] == ref.verdict.miss_distance
     assert s["setpoints_accepted"] == s["processes"]["drone"]["ticks"]
+
+
+def test_every_key_a_process_puts_is_one_its_login_may_put():
+    """The access control must follow the code: a key put without its rule would be dropped by the router."""
+    import re
+
+    from tests.conftest import ROOT
+
+    files = {"drone": "sitl/drone.py", "aircraft": "sitl/aircraft.py", "guidance": "guidance_service/service.py"}
+    for user, path in files.items():
+        names = set(re.findall(r'bus\.put\("([^"]+)"', (ROOT / path).read_text()))
+        assert names, path
+        allowed = bus.PUBLISHES[user]
+        for name in names:
+            assert any(name == a or (a.endswith("/**") and name.startswith(a[:-2])) for a in allowed), (user, name)
+    assert bus.PUBLISHES["observer"] == ()
