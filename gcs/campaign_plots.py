@@ -34,7 +34,8 @@ def is_campaign(directory: str | Path) -> bool:
     return (d / OPTIONS).exists() and (d / RESULTS).exists()
 
 
-def _load(directory: Path) -> tuple[dict, list[dict]]:
+def load(directory: Path) -> tuple[dict, list[dict]]:
+    """The campaign's summary.json and its results (one record per seed); InputError if unfinished."""
     try:
         summary = json.loads((directory / SUMMARY).read_text())
     except FileNotFoundError:
@@ -204,7 +205,8 @@ def _hashable(v):
     return tuple(v) if isinstance(v, list) else v
 
 
-def _pad_radius(directory: Path) -> float | None:
+def pad_radius(directory: Path) -> float | None:
+    """The pad radius of the campaign's scenario copy, or None if unreadable."""
     import yaml
 
     try:
@@ -216,10 +218,10 @@ def _pad_radius(directory: Path) -> float | None:
 
 def plot_campaign(directory: str | Path, out: str | Path | None = None) -> list[Path]:
     directory = Path(directory)
-    summary, records = _load(directory)
+    summary, records = load(directory)
     out = Path(out) if out else directory / "plots"
     out.mkdir(parents=True, exist_ok=True)
-    pad = _pad_radius(directory)
+    pad = pad_radius(directory)
     paths = [fig_miss(summary, records, pad, out / "miss.png"),
              fig_miss_vs_sigma(summary, records, pad, out / "miss_vs_sigma.png"),
              fig_touchdown(summary, records, out / "touchdown.png")]

@@ -16,6 +16,7 @@ from roost import circle
 STALE_AFTER = 2.0        # wall s without a sample before a source is shown as stale
 RESTART_JUMP = 1.0       # sim s the clock must go back by to count as a restart of the drone SITL
 EVENTS_KEPT = 8
+TRACK_POINTS = 4000      # a track longer than this keeps every other point (its whole span, coarser)
 
 
 # --- payload readers: anything malformed is None ---------------------------------------------------------
@@ -80,6 +81,9 @@ class Estimate:
     samples: int | None
     iterations: int | None
     converged: bool | None
+    model: str | None = None          # circle | drift | orbit | schedule (None: an older publisher's circle)
+    params: tuple = ()               # every parameter of the model, in its order (q is the first six)
+    cov: tuple | None = None         # the full covariance of params, rows as tuples
 
 
 @dataclass(frozen=True)
@@ -114,6 +118,7 @@ class View:
     predicted_miss_sigma: float | None = None
     touchdown_time: float | None = None
     pad_error: float | None = None           # horizontal, predicted pad − true aircraft position
+    pad: tuple | None = None                 # the predicted pad [x, y, z] the guidance flies to
     rejected: dict = field(default_factory=dict)   # process → {kind: n}
     verdict: dict | None = None
     events: tuple = ()                       # (t, source, name, text), newest last
@@ -121,6 +126,8 @@ class View:
     restarts: int = 0
     runs: tuple = ()                         # every run name seen
     target_sensor: TargetSensorCounts | None = None   # with a relative sensor
+    tracks: dict = field(default_factory=dict)   # with track_period: name → ((t, x, y, z, ...), ...)
+    links: dict = field(default_factory=dict)    # process → peer → {sent, received, rejected}
 
     @property
     def comms(self) -> str:
@@ -147,11 +154,19 @@ class _Run:
         self.events: list = events if events is not None else []
         self.restarts = restarts
         self.last_wall = -math.inf
+        self.tracks: dict[str, list] = {}
+        self.links: dict[str, dict] = {}
 
 
 class MonitorState:
-    def __init__(self):
+    """``events_kept``: events a view shows (the newest). ``track_period``: with a number, the view
+    also carries the tracks (truth of both vehicles, the drone's estimate with its σ, the aircraft's
+    broadcasts as received), one point per ``track_period`` sim s at most."""
+
+    def __init__(self, events_kept: int = EVENTS_KEPT, track_period: float | None = None):
         self._runs: dict[str, _Run] = {}
+        self.events_kept = events_kept
+        self.track_period = track_period
 
     def update(self, key: str, payload: dict, wall: float) -> list[tuple[str, tuple]]:
         """Fold one sample in; returns the events it produced, as (run, (t, source, name, text))."""
@@ -169,6 +184,7 @@ class MonitorState:
         if source == "clock" and t is not None and run.t_clock is not None and t < run.t_clock - RESTART_JUMP:
             note = (t, "monitor", "restart", f"sim clock went back from {run.t_clock:.1f} s to {t:.1f} s")
             run = self._runs[name] = _Run(name, run.events + [note], run.restarts + 1)
+            del run.events[:-self.events_kept]
             lines.append((name, note))
         if t is not None and (run.t is None or t > run.t):
             run.t = t
@@ -180,8 +196,10 @@ class MonitorState:
         if source == "truth/aircraft":
             f["aircraft"] = Vehicle(t, _vec(payload, "position"), _vec(payload, "velocity"))
             f["aircraft_psi"] = _num(payload, "psi")
+            self._track(run, "aircraft", t, f["aircraft"].position)
         elif source == "truth/drone":
             f["drone"] = Vehicle(t, _vec(payload, "position"), _vec(payload, "velocity"))
+            self._track(run, "drone", t, f["drone"].position)
             f["battery"] = _num(payload, "battery")
             fs = payload.get("failsafe")
             f["failsafe"] = fs if isinstance(fs, bool) else None
@@ -189,6 +207,12 @@ class MonitorState:
             x = _vec(payload, "x", 6)
             f["nav"] = Vehicle(t, x[:3], x[3:]) if x else Vehicle(t)
             f["nav_sigma"] = _num(payload, "position_sigma")
+            if f["nav_sigma"] is not None:
+                self._track(run, "nav", t, f["nav"].position, (f["nav_sigma"],))
+        elif source == "guidance/history":
+            if self.track_period is not None:
+                for row in _rows(payload, "samples", 5):
+                    self._track(run, "history", row[0], row[1:4], row[4:], every=0.0)
         elif source == "guidance/plan":
             phase = _text(payload, "phase", 20)
             f["phase"] = phase
@@ -216,11 +240,12 @@ class MonitorState:
                 f["target_sensor"] = TargetSensorCounts(ts.frames, ts.outliers, ts.t_measured, ts.age,
                                                         n if isinstance(n, int) and not isinstance(n, bool) else None,
                                                         refused)
+            run.links[source.split("/", 1)[1]] = _links(payload)
         elif source == "events":
             ev = (t, _text(payload, "source", 20) or "?", _text(payload, "name", 40) or "?",
                   _text(payload, "text") or "")
             run.events.append(ev)
-            del run.events[:-EVENTS_KEPT]
+            del run.events[:-self.events_kept]
             lines.append((name, ev))
             if ev[2] == "comms_loss" and f.get("t_comms_lost") is None:
                 f["t_comms_lost"] = t
@@ -231,6 +256,18 @@ class MonitorState:
                                 "miss_distance": _num(payload, "miss_distance"),
                                 "relative_speed": _num(payload, "relative_speed")}
         return lines
+
+    def _track(self, run: _Run, name: str, t, position, extra: tuple = (), every: float | None = None) -> None:
+        if self.track_period is None or t is None or position is None:
+            return
+        rows = run.tracks.setdefault(name, [])
+        every = self.track_period if every is None else every
+        # in time order only: a point at or before the last one (a late or repeated sample) is dropped
+        if rows and (t <= rows[-1][0] or t < rows[-1][0] + every):
+            return
+        rows.append((t, *position, *extra))
+        if len(rows) > TRACK_POINTS:
+            rows[:] = rows[::2]
 
     def view(self, wall: float) -> View:
         """The run heard from most recently, as of wall time ``wall``."""
@@ -260,9 +297,11 @@ class MonitorState:
                     t_last_aircraft=f.get("t_last_aircraft"), t_comms_lost=f.get("t_comms_lost"),
                     estimate=f.get("estimate"), distance_to_pad=f.get("distance_to_pad"),
                     predicted_miss_sigma=f.get("predicted_miss_sigma"), touchdown_time=f.get("touchdown_time"),
-                    pad_error=pad_error, rejected=dict(run.rejected), verdict=f.get("verdict"),
+                    pad_error=pad_error, pad=pad, rejected=dict(run.rejected), verdict=f.get("verdict"),
                     events=tuple(run.events), stale=stale, restarts=run.restarts,
-                    runs=tuple(sorted(self._runs)), target_sensor=f.get("target_sensor"))
+                    runs=tuple(sorted(self._runs)), target_sensor=f.get("target_sensor"),
+                    tracks={k: tuple(v) for k, v in run.tracks.items()},
+                    links={k: dict(v) for k, v in run.links.items()})
 
 
 def _estimate(p: dict, t: float | None) -> Estimate | None:
@@ -280,9 +319,38 @@ def _estimate(p: dict, t: float | None) -> Estimate | None:
             sigma = tuple(math.sqrt(d) for d in diag)
     n, it = p.get("samples"), p.get("iterations")
     conv = p.get("converged")
+    model = _text(p, "model", 20)
+    params = circle.PARAMS if model in (None, "circle") else circle.PARAMS + ("wx", "wy")
+    full = _vec({"q": [q.get(k) for k in params]}, "q", len(params))
+    full_cov = None
+    if full is not None and isinstance(cov, list) and len(cov) == len(params):
+        rows = [_vec({"r": r}, "r", len(params)) for r in cov]
+        full_cov = None if any(r is None for r in rows) else tuple(rows)
     return Estimate(t, values, sigma, _vec(p, "residual_rms", 4),
                     n if isinstance(n, int) else None, it if isinstance(it, int) else None,
-                    conv if isinstance(conv, bool) else None)
+                    conv if isinstance(conv, bool) else None, model or "circle", full or (), full_cov)
+
+
+def _rows(p: dict, k: str, n: int) -> list[tuple]:
+    """The well-formed rows of width ``n`` in list ``p[k]`` (the others dropped)."""
+    v = p.get(k)
+    if not isinstance(v, list):
+        return []
+    return [r for r in (_vec({"r": row}, "r", n) for row in v[:10000]) if r is not None]
+
+
+def _links(p: dict) -> dict:
+    """Per peer link: {sent, received, rejected (the sum over kinds)} (payload: links → counters)."""
+    out: dict[str, dict] = {}
+    links = p.get("links")
+    if isinstance(links, dict):
+        for peer, c in list(links.items())[:20]:
+            if isinstance(c, dict):
+                sent, recv = (c.get(k) if isinstance(c.get(k), int) and not isinstance(c.get(k), bool) else None
+                              for k in ("sent", "received"))
+                rej = _rejected({"links": {peer: c}})
+                out[str(peer)[:40]] = {"sent": sent, "received": recv, "rejected": sum(rej.values())}
+    return out
 
 
 def _rejected(p: dict) -> dict:

@@ -70,14 +70,14 @@ def split_key(key: str) -> tuple[str, str] | None:
     return parts[1], parts[2]
 
 
-def read(path: str | Path) -> dict[str, list[dict]]:
-    """Payloads by name (``truth/drone``, ``events``, ...) in recorded order, each with its ``wall``
-    time added as ``_wall``; InputError if the file is missing."""
+def records(path: str | Path) -> list[tuple[str, dict, float]]:
+    """(key, payload, wall) of every well-formed record, in recorded order; InputError if the file
+    is missing."""
     try:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise InputError(f"{path}: cannot read the telemetry: {exc.strerror or exc}") from None
-    out: dict[str, list[dict]] = defaultdict(list)
+    out = []
     for line in text.splitlines():
         try:
             rec = json.loads(line)
@@ -85,9 +85,18 @@ def read(path: str | Path) -> dict[str, list[dict]]:
             continue          # a line cut short when the recorder was killed
         if not isinstance(rec, dict) or not isinstance(rec.get("payload"), dict):
             continue
-        parts = split_key(str(rec.get("key", "")))
-        if parts is None:
+        key = str(rec.get("key", ""))
+        if split_key(key) is None:
             continue
-        payload = dict(rec["payload"], _wall=rec.get("wall"))
-        out[parts[1]].append(payload)
+        wall = rec.get("wall")
+        out.append((key, rec["payload"], float(wall) if isinstance(wall, (int, float)) else 0.0))
+    return out
+
+
+def read(path: str | Path) -> dict[str, list[dict]]:
+    """Payloads by name (``truth/drone``, ``events``, ...) in recorded order, each with its ``wall``
+    time added as ``_wall``; InputError if the file is missing."""
+    out: dict[str, list[dict]] = defaultdict(list)
+    for key, payload, wall in records(path):
+        out[split_key(key)[1]].append(dict(payload, _wall=wall))
     return dict(out)

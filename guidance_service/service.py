@@ -24,6 +24,7 @@ the core's answers on the wire and on Zenoh.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import sys
@@ -116,6 +117,7 @@ class Service:
         self.targets: list = []       # LANDING_TARGET readings received since the last tick
         self.intake = TargetIntake(self.scn.drone.target_sensor)
         self.n_events = 0
+        self.n_history = 0      # aircraft samples already on guidance/history
         self.fit = None
         self.busy = proc.BusyClock()
         self.link = OffboardLink(self.scn.sim.control_rate_hz) if args.realtime else None
@@ -215,6 +217,11 @@ class Service:
         if self.publish.due(t):
             self.bus.put("guidance/nav", core.nav_message(t))
             self.bus.put("guidance/plan", core.plan_message(t))
+            if len(core.samples) > self.n_history:
+                # the broadcasts as received, for the ground station's plan view (new ones only)
+                new = list(itertools.islice(core.samples.items(), self.n_history, None))
+                self.n_history = len(core.samples)
+                self.bus.put("guidance/history", {"t": t, "samples": [[k / 1000.0, *y[:4].tolist()] for k, y in new]})
 
     # --- the loop ----------------------------------------------------------------------------------
 

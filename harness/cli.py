@@ -28,6 +28,7 @@ _HANDLERS = {
     "health": "harness.health:cmd_health",
     "scenario-doc": "harness.scenario_doc:cmd_scenario_doc",
     "monitor": "gcs.monitor:cmd_monitor",
+    "web": "gcs.web:cmd_web",
     "plot": "gcs.plots:cmd_plot",
     "wrench-demo": "sitl.octocopter.demo:cmd_wrench_demo",
 }
@@ -82,6 +83,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run-dir", metavar="DIR", help="run directory (default runs/<scenario>-<timestamp>/)")
     p.add_argument("--seed", type=int, help="override the scenario's seed")
     p.add_argument("--monitor", action="store_true", help="open the live monitor too")
+    p.add_argument("--web", type=int, nargs="?", const=8765, metavar="PORT",
+                   help="serve the live web page on 127.0.0.1:PORT too (default 8765; 0: a free port)")
     p.add_argument("--link-faults", metavar="FAULTS", help="inject loss/duplication/reordering/delay on links")
     p.add_argument("--zenoh", metavar="ENDPOINT", help="router endpoint (env ROOST_ZENOH; defaults: README)")
     for flag, what in (("--guidance-udp", "the guidance service listens for the aircraft"),
@@ -169,6 +172,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plain", action="store_true", help="plain text even on a terminal")
     p.add_argument("--duration", type=float, help="stop after this many wall seconds")
     p.add_argument("--lifeline", type=int, help=argparse.SUPPRESS)   # set by `roost up --monitor`
+
+    p = sub.add_parser("web", help="the ground station's page in a browser: a live run, run and campaign directories")
+    p.add_argument("dirs", nargs="*", metavar="DIR", help="run or campaign directories to open (replay)")
+    p.add_argument("--zenoh", metavar="ENDPOINT",
+                   help="attach live to this router (default tcp/127.0.0.1:7447; without DIRs only)")
+    p.add_argument("--run", default="*", help="run name to attach to (default: any)")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=8765, help="TCP port (default 8765; 0: a free one, printed)")
+    p.add_argument("--rate", type=float, default=4.0, help="live frames per wall second to each page (default 4)")
+    p.add_argument("--duration", type=float, help="stop after this many wall seconds")
+    p.add_argument("--lifeline", type=int, help=argparse.SUPPRESS)   # set by `roost up --web`
 
     p = sub.add_parser("plot", help="figures from a recorded run directory or a campaign directory")
     p.add_argument("run_dir")

@@ -19,6 +19,7 @@ import os
 import re
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -41,6 +42,7 @@ from roost.udp import free_port, parse_endpoint
 PROCESSES = {"guidance": ("roost-guidance", "guidance_service.service"),
              "aircraft": ("roost-aircraft", "sitl.aircraft"),
              "drone": ("roost-drone", "sitl.drone")}
+VIEWERS = ("monitor", "web")   # children that watch the run: their exit does not end it
 STATS_WAIT = 5.0     # wall s to wait for every process's stats after the verdict
 STOP_WAIT = 3.0      # wall s between SIGTERM and SIGKILL
 MAX_RESTARTS = 5     # times the guidance service is restarted (from its journal) if it dies mid-run
@@ -281,6 +283,11 @@ def cmd_up(args) -> int:
     run_dir = Path(args.run_dir) if args.run_dir else Path("runs") / f"{scn.name}-{stamp}"
     ep = Endpoints.choose(args.zenoh, getattr(args, "free_ports", False),
                           **{name: getattr(args, name, None) for name in ("guidance_udp", "drone_udp", "gcs_udp")})
+    web_port = getattr(args, "web", None)
+    if web_port is not None and not 0 <= web_port <= 65535:
+        raise InputError(f"--web: a TCP port 0..65535, got {web_port}")
+    if web_port == 0:
+        web_port = free_port(kind=socket.SOCK_STREAM)
     prepare_run_dir(run_dir, args.scenario)
     env = dict(os.environ)
     insecure = getattr(args, "insecure", False)
@@ -322,6 +329,10 @@ def cmd_up(args) -> int:
         if getattr(args, "monitor", False):
             group.start("monitor", script("roost", "harness.cli") + ["monitor", "--zenoh", ep.zenoh, "--run", run],
                         console=True)
+        if web_port is not None:
+            group.start("web", script("roost", "harness.cli") + ["web", "--zenoh", ep.zenoh, "--run", run,
+                                                                 "--port", str(web_port)])
+            print(f"roost up: web page at http://127.0.0.1:{web_port}/", flush=True)
         def restart(name: str) -> bool:
             # Supervision: a guidance service that dies mid-run comes back from its journal; the
             # drone's failsafe holds the vehicle meanwhile. Anything else dying ends the run.
@@ -387,7 +398,7 @@ def _wait_verdict(collector: Collector, group: Group, scn, speedup: float, resta
     deadline = time.monotonic() + limit
     while not collector.done.wait(0.1):
         for name, p in list(group.procs.items()):
-            if p.poll() is not None and name != "monitor" and not collector.done.is_set():
+            if p.poll() is not None and name not in VIEWERS and not collector.done.is_set():
                 if p.returncode != 0 and restart is not None and restart(name):
                     continue
                 collector.done.wait(1.0)   # a verdict may still be in flight from a process that just ended

@@ -11,6 +11,7 @@ Keys live under ``roost/<run>/``; payloads are JSON objects with a ``t`` field (
 | guidance/estimate    | guidance service  | q {x0..rho}, cov 6×6, iterations, converged, residual_rms, samples |
 | guidance/nav         | guidance service  | x [r; v], P 6×6, position_sigma                                |
 | guidance/plan        | guidance service  | phase, predicted_miss_sigma, touchdown_time, pad, pad_velocity, distance_to_pad, t_last_aircraft, t_comms_lost, samples |
+| guidance/history     | guidance service  | samples [[t, x, y, z, ψ], ...]: the aircraft's broadcasts received since the last one |
 | events               | any               | source, name, text (and for the verdict: outcome, miss_distance, relative_speed) |
 | stats/<process>      | each process      | counters (sent, received, rejected by kind) at the end of a run |
 | counters/<process>   | each process      | links: the same counters so far, every COUNTERS_PERIOD of sim time (for the monitor) |
@@ -31,7 +32,7 @@ import zenoh
 from roost.wire import ZENOH_ROUTER
 
 KEYS = ("clock", "aircraft/ack", "truth/aircraft", "truth/drone", "guidance/estimate", "guidance/nav",
-        "guidance/plan", "events", "stats", "counters")
+        "guidance/plan", "guidance/history", "events", "stats", "counters")
 COUNTERS_PERIOD = 1.0   # s of sim time between counters/<process>
 
 

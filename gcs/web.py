@@ -1,0 +1,234 @@
+"""`roost web`: the ground station's page in a browser, read-only, on 127.0.0.1 (docs/web.md).
+
+Live, it attaches to a run over Zenoh as `roost monitor` does (subscribe ``roost/<run>/**``, fold
+with :class:`gcs.monitor_state.MonitorState`); it also serves the run and campaign directories named
+on its command line, for replay. aiohttp serves the page, its one JavaScript file and JSON.
+
+A slow browser cannot slow the run: the Zenoh callback only appends the decoded sample to a bounded
+queue; every 1/``--rate`` wall s the event loop folds the queue, serialises one snapshot and wakes
+the clients. Each client's sender sends the newest snapshot when its previous send has drained, so
+a slow client skips frames (counted) rather than queueing them. Every route is a GET: there is no
+endpoint that changes anything.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import json
+import math
+import sys
+import threading
+import time
+from pathlib import Path
+
+from roost.errors import InputError
+
+STATIC = Path(__file__).with_name("web_static")
+QUEUE_MAX = 200_000          # samples held between two folds (the oldest dropped beyond)
+SEND_TIMEOUT = 10.0          # wall s a send may take before the client is dropped
+DEFAULT_ZENOH = "tcp/127.0.0.1:7447"
+DEFAULT_PORT = 8765
+PAGES = {"index.html": "text/html", "roost.js": "text/javascript", "roost.css": "text/css"}
+
+
+class Feed:
+    """Zenoh samples in (any thread), one serialised snapshot out (the event loop)."""
+
+    def __init__(self):
+        from gcs import web_state
+        self.state = web_state.live_state()
+        self._cache: dict = {}
+        self._pending: collections.deque = collections.deque(maxlen=QUEUE_MAX)
+        self.text = json.dumps({"run": None})
+        self.version = 0
+        self.samples = 0
+        self.frames_dropped = 0      # snapshots a client never got because it was still sending
+
+    def on_sample(self, sample) -> None:
+        """The Zenoh callback: decode and queue, nothing else (deque.append is atomic)."""
+        from roost.bus import decode
+        obj = decode(sample.payload.to_bytes())
+        if obj is not None:
+            self._pending.append((str(sample.key_expr), obj, time.time()))
+
+    def fold(self) -> bool:
+        """Fold the queued samples into the state and serialise a snapshot; False if none came."""
+        from gcs import web_state
+        n = 0
+        while self._pending:
+            key, obj, wall = self._pending.popleft()
+            self.state.update(key, obj, wall)
+            n += 1
+        if n == 0 and self.version > 0:
+            return False
+        self.samples += n
+        snap = web_state.snapshot(self.state.view(time.time()), self._cache)
+        self.text = json.dumps(snap, separators=(",", ":"), allow_nan=False, default=_none)
+        self.version += 1
+        return True
+
+
+def _none(_obj):
+    return None
+
+
+class Server:
+    def __init__(self, dirs: list[Path], live: bool, rate: float):
+        from aiohttp import web
+        self.web = web
+        self.dirs = dirs
+        self.live = live
+        self.period = 1.0 / rate
+        self.feed = Feed()
+        self._new = asyncio.Event()
+        self._cache: dict[int, str] = {}
+        self.app = web.Application()
+        self.app.add_routes([web.get("/", self.index), web.get("/static/{name}", self.static),
+                             web.get("/ws", self.ws), web.get("/api/dirs", self.api_dirs),
+                             web.get("/api/dir/{i}", self.api_dir)])
+
+    async def index(self, request):
+        return self._file("index.html")
+
+    async def static(self, request):
+        return self._file(request.match_info["name"])
+
+    def _file(self, name: str):
+        if name not in PAGES:
+            raise self.web.HTTPNotFound()
+        return self.web.Response(body=(STATIC / name).read_bytes(), content_type=PAGES[name],
+                                 headers={"Cache-Control": "no-store"})
+
+    async def api_dirs(self, request):
+        from gcs.campaign_plots import is_campaign
+        return self.web.json_response({"live": self.live, "dirs": [
+            {"i": i, "path": str(d), "kind": "campaign" if is_campaign(d) else "run"} for i, d in enumerate(self.dirs)]})
+
+    async def api_dir(self, request):
+        """A directory of the command line (by index: the page cannot name any other path)."""
+        try:
+            i = int(request.match_info["i"])
+            d = self.dirs[i]
+        except (ValueError, IndexError):
+            raise self.web.HTTPNotFound() from None
+        if i not in self._cache:
+            from gcs import web_state
+            from gcs.campaign_plots import is_campaign
+            try:
+                data = await asyncio.to_thread(web_state.campaign if is_campaign(d) else web_state.replay, d)
+            except InputError as exc:
+                return self.web.json_response({"error": str(exc)}, status=422)
+            self._cache[i] = json.dumps(data, separators=(",", ":"), default=_none)
+        return self.web.Response(text=self._cache[i], content_type="application/json")
+
+    async def ws(self, request):
+        ws = self.web.WebSocketResponse(heartbeat=10.0)
+        await ws.prepare(request)
+        sender = asyncio.create_task(self._send(ws))
+        try:
+            async for _msg in ws:      # anything a client sends is ignored: the page commands nothing
+                pass
+        finally:
+            sender.cancel()
+        return ws
+
+    async def _send(self, ws) -> None:
+        sent = 0
+        while not ws.closed:
+            if self.feed.version == sent:
+                self._new.clear()
+                await self._new.wait()
+                continue
+            self.feed.frames_dropped += max(0, self.feed.version - sent - 1) if sent else 0
+            sent = self.feed.version
+            try:
+                await asyncio.wait_for(ws.send_str(self.feed.text), SEND_TIMEOUT)
+            except (asyncio.TimeoutError, ConnectionError, RuntimeError):
+                await ws.close()
+                return
+
+    async def ticker(self) -> None:
+        while True:
+            if self.feed.fold():
+                self._new.set()
+            await asyncio.sleep(self.period)
+
+
+def _attach(endpoint: str, run: str, feed: Feed, stop: threading.Event) -> None:
+    """Open a Zenoh client (retrying until the router is up) and subscribe; runs in a thread."""
+    from roost.bus import open_client
+    while not stop.is_set():
+        try:
+            session = open_client(endpoint)
+        except Exception as exc:   # zenoh's own error type
+            if "Unable to connect" not in str(exc):
+                print(f"roost web: --zenoh {endpoint}: {str(exc)[:200]}", file=sys.stderr, flush=True)
+                return
+            stop.wait(0.5)
+            continue
+        session.declare_subscriber(f"roost/{run}/**", feed.on_sample)
+        stop.wait()
+        session.close()
+        return
+
+
+async def _serve(args, dirs: list[Path], live: bool) -> int:
+    from aiohttp import web
+    server = Server(dirs, live, args.rate)
+    stop = threading.Event()
+    if live:
+        threading.Thread(target=_attach, args=(args.zenoh, args.run, server.feed, stop), daemon=True).start()
+    runner = web.AppRunner(server.app, access_log=None)
+    await runner.setup()
+    try:
+        site = web.TCPSite(runner, args.host, args.port)
+        await site.start()
+    except OSError as exc:
+        await runner.cleanup()
+        raise InputError(f"--port {args.port}: cannot listen on {args.host}: {exc.strerror or exc}") from None
+    host, port = runner.addresses[0][:2]
+    print(f"roost web: http://{host}:{port}/", flush=True)
+    ticker = asyncio.create_task(server.ticker())
+    try:
+        if args.duration is not None:
+            await asyncio.sleep(args.duration)
+        else:
+            await asyncio.Event().wait()
+    finally:
+        ticker.cancel()
+        stop.set()
+        await runner.cleanup()
+    return 0
+
+
+def _terminate(signum, frame):
+    raise SystemExit(128 + signum)
+
+
+def cmd_web(args) -> int:
+    import signal
+    try:
+        import aiohttp  # noqa: F401
+    except ImportError:
+        raise InputError("needs aiohttp: pip install 'roost[web]'") from None
+    if not 0 <= args.port <= 65535:
+        raise InputError(f"--port: must be 0..65535, got {args.port}")
+    if not (args.rate > 0 and math.isfinite(args.rate) and args.rate <= 50):
+        raise InputError(f"--rate: must be in (0, 50] frames per second, got {args.rate}")
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+        raise InputError(f"--duration: must be > 0 seconds, got {args.duration}")
+    if not args.run or "/" in args.run:
+        raise InputError(f"--run: must be a run name or '*', got {args.run!r}")
+    dirs = [Path(d) for d in args.dirs]
+    for d in dirs:
+        from gcs.campaign_plots import is_campaign
+        from gcs.rundir import SCENARIO
+        if not d.is_dir() or not (is_campaign(d) or (d / SCENARIO).is_file()):
+            raise InputError(f"{d}: neither a run directory of roost up nor a campaign directory")
+    from roost.proc import start_lifeline
+    start_lifeline(getattr(args, "lifeline", None))
+    signal.signal(signal.SIGTERM, _terminate)
+    live = not dirs or args.zenoh is not None   # directories alone: a replay server, no Zenoh
+    args.zenoh = args.zenoh or DEFAULT_ZENOH
+    return asyncio.run(_serve(args, dirs, live))

@@ -1,0 +1,433 @@
+// Roost's ground-station page: draws what gcs/web.py sends (snapshots of gcs/web_state.py).
+// Plain canvas, no library, no network but this server. Mission frame: x north (up on the page),
+// y east (right), z up; metres and sim seconds. The values shown are also written, unrounded, as
+// data-* attributes of #values, so that a test can compare them with the bus.
+"use strict";
+
+const C = {
+  history: "#e08a00", aircraft: "#6b6f76", predicted: "#2b6cb0", band: "rgba(43,108,176,0.13)",
+  drone: "#1a7f37", nav: "#0b4f2a", pad: "#c62828", rendezvous: "#7b1fa2", grid: "#e6e8ec", text: "#1d232b",
+};
+const $ = (id) => document.getElementById(id);
+const fmt = (v, d = 1) => (v === null || v === undefined || !Number.isFinite(v) ? "-" : v.toFixed(d));
+const xyz = (p, d = 1) => (p ? p.map((c) => fmt(c, d)).join(", ") : "-");
+
+let bounds = null;          // plan view extent, grown (never shrunk) while a run is live
+let boundsRun = null;
+let replay = null;          // {frames, tracks} of a run directory
+
+// --- values ------------------------------------------------------------------------------------
+
+function setData(el, name, v) {
+  el.dataset[name] = v === null || v === undefined ? "" : String(v);
+}
+
+function showValues(f, tracks) {
+  const el = $("values");
+  $("v-run").textContent = f.run || "-";
+  $("v-t").textContent = fmt(f.t, 2) + " s";
+  $("v-phase").textContent = (f.phase || "-").toUpperCase();
+  $("v-comms").textContent = f.comms || "-";
+  const a = f.aircraft, d = f.drone, n = f.nav;
+  $("v-aircraft").textContent = a ? `${xyz(a.position)}  ${fmt(a.speed, 1)} m/s` : "-";
+  $("v-drone").textContent = d ? `${xyz(d.position)}  ${fmt(d.speed, 1)} m/s` : "-";
+  $("v-nav").textContent = n ? `${xyz(n.position)}  σ ${fmt(f.nav_sigma, 2)} m, error ${fmt(f.nav_error, 2)} m` : "-";
+  $("v-battery").textContent = f.battery === null ? "-" : `${fmt(f.battery, 0)} %` + (f.failsafe ? "  FAILSAFE" : "");
+  const e = f.estimate;
+  $("v-estimate").textContent = e
+    ? `${e.model}, ${e.samples ?? "?"} samples: ρ ${fmt(e.q[5], 1)}±${fmt(e.sigma && e.sigma[5], 1)} m, v ${fmt(e.q[4], 2)}±${fmt(e.sigma && e.sigma[4], 2)} m/s`
+    : "none yet";
+  $("v-pad").textContent = xyz(f.pad);
+  $("v-miss").textContent = `${fmt(f.distance_to_pad, 2)} m / ${fmt(f.predicted_miss_sigma, 2)} m`;
+  $("v-touchdown").textContent = f.touchdown_time === null ? "-" : `t = ${fmt(f.touchdown_time, 1)} s`;
+  $("v-pad-error").textContent = `${fmt(f.pad_error, 2)} m`;
+  setData(el, "t", f.t);
+  setData(el, "run", f.run);
+  setData(el, "phase", f.phase);
+  for (const [name, v] of [["aircraft", a], ["drone", d], ["nav", n]]) {
+    setData(el, name + "T", v && v.t);
+    ["X", "Y", "Z"].forEach((c, i) => setData(el, name + c, v && v.position[i]));
+  }
+  setData(el, "navSigma", f.nav_sigma);
+  setData(el, "predictedMissSigma", f.predicted_miss_sigma);
+  setData(el, "tCommsLost", f.t_comms_lost);
+  const pred = f.prediction || [];
+  setData(el, "predictionN", pred.length);
+  setData(el, "sigmaFirst", pred.length ? pred[0][4] : null);
+  setData(el, "sigmaLast", pred.length ? pred[pred.length - 1][4] : null);
+  for (const k of ["aircraft", "drone", "nav", "history"]) setData(el, k + "N", (tracks[k] || []).length);
+  const v = f.verdict;
+  const ve = $("verdict");
+  ve.dataset.outcome = v ? v.outcome || "" : "";
+  ve.textContent = v
+    ? `${(v.outcome || "-").toUpperCase()} at t = ${fmt(v.t, 1)} s: miss ${fmt(v.miss_distance, 2)} m, relative speed ${fmt(v.relative_speed, 2)} m/s`
+    : "no verdict yet";
+  const links = $("links");
+  links.replaceChildren();
+  for (const [proc, peers] of Object.entries(f.links || {}).sort()) {
+    for (const [peer, c] of Object.entries(peers).sort()) {
+      const tr = document.createElement("tr");
+      tr.innerHTML = `<th></th><td></td>`;
+      tr.children[0].textContent = `${proc} ↔ ${peer}`;
+      tr.children[1].textContent = `${c.sent ?? "-"} sent, ${c.received ?? "-"} received, ${c.rejected} rejected`;
+      links.appendChild(tr);
+    }
+  }
+  const ol = $("events");
+  ol.replaceChildren();
+  for (const [t, src, name, text] of f.events || []) {
+    const li = document.createElement("li");
+    li.textContent = `t=${fmt(t, 2)} ${src} ${name}: ${text}`;
+    li.dataset.name = name;
+    ol.appendChild(li);
+  }
+}
+
+// --- the plan view -------------------------------------------------------------------------------
+
+function extent(f, tracks) {
+  const xs = [], ys = [];
+  const add = (x, y) => { if (Number.isFinite(x) && Number.isFinite(y)) { xs.push(x); ys.push(y); } };
+  for (const k of ["aircraft", "drone", "history"]) for (const r of tracks[k] || []) add(r[1], r[2]);
+  for (const r of f.prediction || []) add(r[1], r[2]);
+  for (const v of [f.aircraft, f.drone]) if (v) add(v.position[0], v.position[1]);
+  if (f.pad) add(f.pad[0], f.pad[1]);
+  if (!xs.length) return null;
+  return { x0: Math.min(...xs), x1: Math.max(...xs), y0: Math.min(...ys), y1: Math.max(...ys) };
+}
+
+function grow(b, e) {
+  if (!b) return e;
+  if (!e) return b;
+  return { x0: Math.min(b.x0, e.x0), x1: Math.max(b.x1, e.x1), y0: Math.min(b.y0, e.y0), y1: Math.max(b.y1, e.y1) };
+}
+
+function projector(canvas, b) {
+  const W = canvas.width, H = canvas.height, m = 30;
+  const cx = (b.y0 + b.y1) / 2, cy = (b.x0 + b.x1) / 2;
+  const span = Math.max(b.y1 - b.y0, (b.x1 - b.x0) * (W / H), 50) * 1.08;
+  const s = (W - 2 * m) / span;
+  return { s, px: (x, y) => [W / 2 + (y - cx) * s, H / 2 - (x - cy) * s] };
+}
+
+function line(ctx, pts, color, width = 1.5, dash = []) {
+  if (pts.length < 2) return;
+  ctx.beginPath();
+  ctx.setLineDash(dash);
+  ctx.strokeStyle = color;
+  ctx.lineWidth = width;
+  pts.forEach(([u, v], i) => (i ? ctx.lineTo(u, v) : ctx.moveTo(u, v)));
+  ctx.stroke();
+  ctx.setLineDash([]);
+}
+
+function dot(ctx, u, v, r, color, fill = true) {
+  ctx.beginPath();
+  ctx.arc(u, v, r, 0, 2 * Math.PI);
+  if (fill) { ctx.fillStyle = color; ctx.fill(); } else { ctx.strokeStyle = color; ctx.stroke(); }
+}
+
+function label(ctx, text, u, v, color = C.text) {
+  ctx.fillStyle = color;
+  ctx.font = "12px system-ui, sans-serif";
+  ctx.fillText(text, u + 7, v - 6);
+}
+
+function scaleBar(ctx, P, H) {
+  const nice = [10, 20, 50, 100, 200, 500, 1000, 2000];
+  const m = nice.find((n) => n * P.s > 80) || 5000;
+  ctx.strokeStyle = C.text; ctx.lineWidth = 2;
+  ctx.beginPath(); ctx.moveTo(20, H - 18); ctx.lineTo(20 + m * P.s, H - 18); ctx.stroke();
+  ctx.fillStyle = C.text; ctx.fillText(`${m} m`, 24, H - 24);
+  ctx.fillText("N ↑  E →  (mission frame)", ctx.canvas.width - 170, H - 12);
+}
+
+function atTime(rows, t) {
+  // the row of a time-sorted track at t, linearly interpolated
+  if (!rows.length || t < rows[0][0] || t > rows[rows.length - 1][0]) return null;
+  let i = rows.findIndex((r) => r[0] >= t);
+  if (i <= 0) return rows[Math.max(i, 0)];
+  const a = rows[i - 1], b = rows[i], w = (t - a[0]) / (b[0] - a[0] || 1);
+  return a.map((x, k) => x + w * (b[k] - x));
+}
+
+function drawPlan(f, tracks) {
+  const cv = $("plan"), ctx = cv.getContext("2d");
+  ctx.clearRect(0, 0, cv.width, cv.height);
+  if (boundsRun !== f.run || replay) { bounds = null; boundsRun = f.run; }
+  bounds = grow(bounds, extent(f, replay ? replay.tracks : tracks));
+  if (!bounds) { label(ctx, "waiting for a run…", 20, 30); return; }
+  const P = projector(cv, bounds);
+  const pts = (rows) => rows.map((r) => P.px(r[1], r[2]));
+  // the predicted path and its 1σ ellipses: the band widens with the time since the last broadcast
+  const pred = f.prediction || [];
+  for (const [, x, y, , a, b, th] of pred) {
+    const [u, v] = P.px(x, y);
+    ctx.beginPath();
+    // canvas angle from the screen's x axis (east) clockwise; θ is from north towards east
+    ctx.ellipse(u, v, Math.max(a * P.s, 0.5), Math.max(b * P.s, 0.5), th - Math.PI / 2, 0, 2 * Math.PI);
+    ctx.fillStyle = C.band; ctx.fill();
+    ctx.strokeStyle = "rgba(43,108,176,0.35)"; ctx.lineWidth = 1; ctx.stroke();
+  }
+  line(ctx, pts(pred), C.predicted, 2);
+  line(ctx, pts(tracks.aircraft || []), C.aircraft, 1.2, [5, 4]);
+  for (const r of tracks.history || []) { const [u, v] = P.px(r[1], r[2]); dot(ctx, u, v, 2.2, C.history); }
+  line(ctx, pts(tracks.drone || []), C.drone, 2);
+  line(ctx, pts(tracks.nav || []), C.nav, 1, [2, 3]);
+  if (f.aircraft) {
+    const [u, v] = P.px(f.aircraft.position[0], f.aircraft.position[1]);
+    dot(ctx, u, v, 5, C.aircraft);
+    label(ctx, "aircraft: judge's truth", u, v, C.aircraft);
+  }
+  if (f.nav && f.nav_sigma !== null) {
+    const [u, v] = P.px(f.nav.position[0], f.nav.position[1]);
+    dot(ctx, u, v, Math.max(f.nav_sigma * P.s, 3), C.nav, false);
+  }
+  if (f.drone) {
+    const [u, v] = P.px(f.drone.position[0], f.drone.position[1]);
+    dot(ctx, u, v, 4, C.drone);
+    label(ctx, "drone", u, v + 16, C.drone);
+  }
+  if (f.pad) {
+    const [u, v] = P.px(f.pad[0], f.pad[1]);
+    ctx.strokeStyle = C.pad; ctx.lineWidth = 2;
+    ctx.beginPath(); ctx.moveTo(u - 6, v - 6); ctx.lineTo(u + 6, v + 6); ctx.moveTo(u + 6, v - 6); ctx.lineTo(u - 6, v + 6); ctx.stroke();
+    if (f.predicted_miss_sigma !== null) dot(ctx, u, v, Math.max(f.predicted_miss_sigma * P.s, 2), C.pad, false);
+    label(ctx, "predicted pad", u, v + 30, C.pad);
+  }
+  const rv = f.touchdown_time !== null ? atTime(pred, f.touchdown_time) : null;
+  if (rv) {
+    const [u, v] = P.px(rv[1], rv[2]);
+    ctx.fillStyle = C.rendezvous; ctx.font = "16px system-ui"; ctx.fillText("✶", u - 6, v + 6);
+    label(ctx, `rendezvous t=${fmt(f.touchdown_time, 1)} s`, u, v - 10, C.rendezvous);
+  }
+  legend(ctx, [["broadcasts received", C.history], ["aircraft, judge's truth", C.aircraft],
+    ["predicted path, 1σ ellipses", C.predicted], ["drone (truth)", C.drone], ["drone filter, 1σ", C.nav],
+    ["predicted pad, miss σ", C.pad], ["rendezvous", C.rendezvous]]);
+  scaleBar(ctx, P, cv.height);
+}
+
+function legend(ctx, items) {
+  ctx.font = "12px system-ui, sans-serif";
+  items.forEach(([text, color], i) => {
+    ctx.fillStyle = color; ctx.fillRect(12, 12 + 16 * i, 12, 10);
+    ctx.fillStyle = C.text; ctx.fillText(text, 30, 21 + 16 * i);
+  });
+}
+
+// --- altitude and events against time -------------------------------------------------------------
+
+function timeAxis(f, tracks) {
+  let t1 = f.t || 1;
+  for (const r of f.prediction || []) t1 = Math.max(t1, r[0]);
+  return [0, t1];
+}
+
+function drawAlt(f, tracks) {
+  const cv = $("alt"), ctx = cv.getContext("2d"), W = cv.width, H = cv.height, m = 36;
+  ctx.clearRect(0, 0, W, H);
+  const [t0, t1] = timeAxis(f, tracks);
+  const zs = [];
+  for (const k of ["aircraft", "drone", "history"]) for (const r of tracks[k] || []) zs.push(r[3]);
+  for (const r of f.prediction || []) zs.push(r[3] + r[7], r[3] - r[7]);
+  if (!zs.length) return;
+  const z0 = Math.min(...zs) - 2, z1 = Math.max(...zs) + 2;
+  const px = (t, z) => [m + (t - t0) / (t1 - t0 || 1) * (W - m - 8), H - 18 - (z - z0) / (z1 - z0 || 1) * (H - 30)];
+  ctx.fillStyle = C.text; ctx.font = "11px system-ui";
+  ctx.fillText(`z up (m) ${fmt(z1, 0)}`, 4, 12); ctx.fillText(fmt(z0, 0), 4, H - 20);
+  ctx.fillText(`sim t (s) ${fmt(t0, 0)} … ${fmt(t1, 0)}`, W - 130, H - 4);
+  const pred = f.prediction || [];
+  if (pred.length > 1) {
+    ctx.beginPath();
+    pred.forEach((r, i) => { const [u, v] = px(r[0], r[3] + r[7]); i ? ctx.lineTo(u, v) : ctx.moveTo(u, v); });
+    [...pred].reverse().forEach((r) => { const [u, v] = px(r[0], r[3] - r[7]); ctx.lineTo(u, v); });
+    ctx.fillStyle = C.band; ctx.fill();
+  }
+  line(ctx, pred.map((r) => px(r[0], r[3])), C.predicted, 1.5);
+  line(ctx, (tracks.aircraft || []).map((r) => px(r[0], r[3])), C.aircraft, 1.2, [5, 4]);
+  for (const r of tracks.history || []) { const [u, v] = px(r[0], r[3]); dot(ctx, u, v, 1.8, C.history); }
+  line(ctx, (tracks.drone || []).map((r) => px(r[0], r[3])), C.drone, 1.8);
+  line(ctx, (tracks.nav || []).map((r) => px(r[0], r[3])), C.nav, 1, [2, 3]);
+  for (const [t, , name] of f.events || []) {
+    if (t === null) continue;
+    const [u] = px(t, z0);
+    line(ctx, [[u, 14], [u, H - 18]], "rgba(0,0,0,0.25)", 1, [3, 3]);
+  }
+}
+
+function drawSigma(f, tracks) {
+  // the horizontal 1σ (major semi-axis) of the predicted aircraft position, and the drone filter's σ
+  const cv = $("sigma"), ctx = cv.getContext("2d"), W = cv.width, H = cv.height, m = 36;
+  ctx.clearRect(0, 0, W, H);
+  const [t0, t1] = timeAxis(f, tracks);
+  const pred = f.prediction || [], nav = tracks.nav || [];
+  const top = Math.max(1, ...pred.map((r) => r[4]), ...nav.map((r) => r[4]), f.predicted_miss_sigma || 0) * 1.1;
+  const px = (t, s) => [m + (t - t0) / (t1 - t0 || 1) * (W - m - 8), H - 16 - s / top * (H - 30)];
+  ctx.fillStyle = C.text; ctx.font = "11px system-ui";
+  ctx.fillText(`1σ (m) ${fmt(top, 1)}`, 4, 12); ctx.fillText("0", 4, H - 18);
+  line(ctx, pred.map((r) => px(r[0], r[4])), C.predicted, 2);
+  line(ctx, nav.map((r) => px(r[0], r[4])), C.nav, 1.5);
+  if (f.t_comms_lost !== null) { const [u] = px(f.t_comms_lost, 0); line(ctx, [[u, 14], [u, H - 16]], C.history, 1, [3, 3]); }
+  ctx.fillStyle = C.predicted; ctx.fillText("predicted aircraft position, horizontal 1σ (grows after comms loss)", m + 10, 14);
+  ctx.fillStyle = C.nav; ctx.fillText("drone filter position σ", m + 10, 28);
+}
+
+function drawTimeline(f, tracks) {
+  const cv = $("timeline"), ctx = cv.getContext("2d"), W = cv.width, H = cv.height, m = 36;
+  ctx.clearRect(0, 0, W, H);
+  const [t0, t1] = timeAxis(f, tracks);
+  const u = (t) => m + (t - t0) / (t1 - t0 || 1) * (W - m - 8);
+  line(ctx, [[m, H - 14], [W - 8, H - 14]], C.text, 1);
+  if (f.t !== null) line(ctx, [[u(f.t), 4], [u(f.t), H - 10]], C.drone, 2);
+  ctx.font = "11px system-ui";
+  (f.events || []).forEach(([t, , name], i) => {
+    if (t === null) return;
+    const x = u(t), color = name === "comms_loss" ? C.history : name === "verdict" ? C.pad : C.predicted;
+    dot(ctx, x, H - 14, 3.5, color);
+    ctx.fillStyle = color;
+    ctx.fillText(name, Math.min(x + 3, W - 90), 12 + (i % 3) * 13);
+  });
+}
+
+function render(f, tracks) {
+  showValues(f, tracks);
+  drawPlan(f, tracks);
+  drawAlt(f, tracks);
+  drawSigma(f, tracks);
+  drawTimeline(f, tracks);
+}
+
+// --- live ------------------------------------------------------------------------------------------
+
+let socket = null;
+
+function live() {
+  replay = null;
+  $("source").textContent = "live";
+  $("slider-row").hidden = true;
+  showRunView(true);
+  socket = new WebSocket(`ws://${location.host}/ws`);
+  socket.onopen = () => { $("conn").textContent = "live: connected"; };
+  socket.onmessage = (msg) => {
+    if (replay) return;
+    const f = JSON.parse(msg.data);
+    if (f.run === null) { $("conn").textContent = "live: waiting for a run"; return; }
+    $("conn").textContent = "live: connected";
+    render(f, f.tracks || {});
+  };
+  socket.onclose = () => { $("conn").textContent = "live: disconnected (the run has ended or the server stopped)"; };
+}
+
+// --- replay of a run directory ----------------------------------------------------------------------
+
+function cut(tracks, t) {
+  const out = {};
+  for (const [k, rows] of Object.entries(tracks)) {
+    let i = rows.length;
+    while (i > 0 && rows[i - 1][0] > t) i--;
+    out[k] = rows.slice(0, i);
+  }
+  return out;
+}
+
+function showReplay(data) {
+  replay = data;
+  $("source").textContent = `replay: ${data.run_dir}`;
+  $("conn").textContent = data.summary && data.summary.outcome ? `recorded outcome: ${data.summary.outcome}` : "";
+  const s = $("slider");
+  s.max = String(data.frames.length - 1);
+  s.value = s.max;
+  $("slider-row").hidden = false;
+  const show = () => {
+    const f = data.frames[Number(s.value)];
+    $("slider-t").textContent = `t = ${fmt(f.t, 1)} s`;
+    $("slider").dataset.t = String(f.t);
+    render(f, cut(data.tracks, f.t === null ? Infinity : f.t));
+  };
+  s.oninput = show;
+  show();
+}
+
+// --- a campaign directory ------------------------------------------------------------------------
+
+function showCampaign(data) {
+  $("source").textContent = `campaign: ${data.campaign_dir}`;
+  $("c-title").textContent = `${data.scenario}: ${data.points.length} grid point(s)` + (data.keys.length ? ` over ${data.keys.join(", ")}` : "");
+  // landed fraction with its Wilson 95 % interval, per point
+  let cv = $("c-landed"), ctx = cv.getContext("2d"), W = cv.width, H = cv.height, m = 40;
+  ctx.clearRect(0, 0, W, H);
+  const n = data.points.length, bw = (W - m - 10) / Math.max(n, 1);
+  const py = (y) => H - 40 - y * (H - 60);
+  ctx.font = "11px system-ui"; ctx.fillStyle = C.text;
+  ctx.fillText("landed fraction (Wilson 95 %)", 4, 12);
+  for (const y of [0, 0.5, 1]) { line(ctx, [[m, py(y)], [W - 10, py(y)]], C.grid, 1); ctx.fillStyle = C.text; ctx.fillText(String(y), 12, py(y) + 4); }
+  data.points.forEach((p, i) => {
+    const x = m + i * bw + bw * 0.2, w = bw * 0.6;
+    ctx.fillStyle = C.drone; ctx.fillRect(x, py(p.landed_fraction), w, py(0) - py(p.landed_fraction));
+    if (p.landed_interval) line(ctx, [[x + w / 2, py(p.landed_interval[0])], [x + w / 2, py(p.landed_interval[1])]], C.text, 2);
+    ctx.fillStyle = C.text; ctx.fillText(p.label.slice(0, 40), x, H - 24); ctx.fillText(`${fmt(p.landed_fraction, 3)} of ${p.runs}`, x, H - 10);
+  });
+  // miss against predicted σ, seed by seed
+  cv = $("c-miss"); ctx = cv.getContext("2d"); W = cv.width; H = cv.height;
+  ctx.clearRect(0, 0, W, H);
+  const pairs = data.runs.filter((r) => r[3] !== null);
+  const top = Math.max(1e-3, data.pad_radius || 0, ...pairs.map((r) => Math.max(r[2], 2 * r[3]))) * 1.05;
+  const P = (s, miss) => [m + s / top * (W - m - 10), H - 30 - miss / top * (H - 50)];
+  ctx.fillStyle = C.text; ctx.fillText("miss at contact (m) against the guidance's predicted σ (m)", 4, 12);
+  line(ctx, [P(0, 0), P(top, top)], C.predicted, 1, [4, 3]);
+  line(ctx, [P(0, 0), P(top / 2, top)], C.predicted, 1, [1, 3]);
+  if (data.pad_radius) line(ctx, [P(0, data.pad_radius), P(top, data.pad_radius)], C.pad, 1);
+  ctx.fillStyle = C.predicted; ctx.fillText("miss = σ", ...P(top * 0.85, top * 0.8)); ctx.fillText("miss = 2σ", ...P(top * 0.4, top * 0.85));
+  if (data.pad_radius) { ctx.fillStyle = C.pad; ctx.fillText(`pad radius ${data.pad_radius} m`, ...P(top * 0.7, data.pad_radius * 1.03)); }
+  for (const [, , miss, s, landed] of pairs) { const [u, v] = P(s, miss); dot(ctx, u, v, 3, landed ? C.drone : C.pad, landed); }
+  ctx.fillStyle = C.text; ctx.fillText(`${fmt(0, 0)} … ${fmt(top, 2)} m`, W - 90, H - 8);
+  const tb = $("c-points");
+  tb.innerHTML = "<tr><th>point</th><th>runs</th><th>landed</th><th>Wilson 95 %</th><th>miss RMS (m)</th><th>predicted σ RMS (m)</th></tr>";
+  for (const p of data.points) {
+    const tr = document.createElement("tr");
+    tr.dataset.landedFraction = String(p.landed_fraction);
+    [p.label, p.runs, fmt(p.landed_fraction, 3), p.landed_interval ? `${fmt(p.landed_interval[0], 3)} … ${fmt(p.landed_interval[1], 3)}` : "-",
+      fmt(p.miss_rms, 3), fmt(p.predicted_sigma_rms, 3)].forEach((v) => { const td = document.createElement("td"); td.textContent = String(v); tr.appendChild(td); });
+    tb.appendChild(tr);
+  }
+  $("campaign-view").dataset.points = String(data.points.length);
+  $("campaign-view").dataset.runs = String(data.runs.length);
+}
+
+function showRunView(run) {
+  $("run-view").hidden = !run;
+  $("campaign-view").hidden = run;
+}
+
+async function openDir(i, kind) {
+  const r = await fetch(`/api/dir/${i}`);
+  const data = await r.json();
+  if (data.error) { $("conn").textContent = data.error; return; }
+  if (kind === "campaign") { replay = null; showRunView(false); showCampaign(data); }
+  else { showRunView(true); showReplay(data); }
+}
+
+async function start() {
+  const r = await fetch("/api/dirs");
+  const info = await r.json();
+  const sel = $("dirs");
+  if (info.live) sel.add(new Option("live run", "live"));
+  for (const d of info.dirs) sel.add(new Option(`${d.kind}: ${d.path}`, `${d.i}:${d.kind}`));
+  sel.hidden = sel.options.length < 2;
+  sel.onchange = () => {
+    if (sel.value === "live") { showRunView(true); replay = null; $("slider-row").hidden = true; $("source").textContent = "live"; return; }
+    const [i, kind] = sel.value.split(":");
+    openDir(Number(i), kind);
+  };
+  const want = new URLSearchParams(location.search).get("open");
+  if (info.live) live();
+  if (want !== null) {
+    const d = info.dirs[Number(want)];
+    if (d) { sel.value = `${d.i}:${d.kind}`; openDir(d.i, d.kind); }
+  } else if (!info.live && info.dirs.length) {
+    sel.value = `0:${info.dirs[0].kind}`;
+    openDir(0, info.dirs[0].kind);
+  }
+}
+
+start();

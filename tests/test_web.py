@@ -1,0 +1,141 @@
+"""The web page, as a person would use it: headless Chromium on a live `roost up --web`, on a run
+directory (replay with the time slider), on a campaign directory. Values on the page are read from
+its data-* attributes and compared with the test's own Zenoh subscriber or the recorded files."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import urllib.error
+import urllib.request
+
+import pytest
+
+from harness import campaign
+from roost import scenario
+from tests.browser_support import chromium, data, wait_for, wait_http
+from tests.conftest import roost_cmd
+from tests.sitl_support import SITL_SCENARIOS, RoostUp, free_env, zenoh_watch
+
+SHORT = SITL_SCENARIOS / "sitl_short.yaml"     # comms loss at 30 s, battery low at 35 s, ~55 s of sim
+BUS = ("clock", "truth/drone", "truth/aircraft", "guidance/nav")
+
+
+def _url(line: str, prefix: str) -> str:
+    assert line.startswith(prefix), line
+    return line.split()[-1]
+
+
+def _matches(sample_of, v: dict, name: str, key: str) -> bool:
+    """The page's {name}T/X/Y/Z equal, exactly, the bus sample of that time (None: not received yet)."""
+    t = float(v[name + "T"])
+    p = sample_of.get(t)
+    if p is None:
+        return None
+    return [float(v[name + c]) for c in "XYZ"] == list(p[key][:3])
+
+
+def test_live_page_shows_the_bus_values_the_widening_prediction_and_the_verdict(tmp_path):
+    env = free_env()
+    with RoostUp(tmp_path, SHORT, "--web", "0", "--speedup", "2", env=env) as up, chromium() as browser:
+        url = _url(up.proc.stdout.readline().strip(), "roost up: web page at")
+        watch, seen = zenoh_watch(env["ROOST_ZENOH"], up.run, BUS)
+        assert wait_http(url), f"nothing answers at {url}"
+        browser.get(url)
+        # After comms loss the page draws the fitted loiter's prediction with its σ ellipses.
+        shown = wait_for(lambda: (v := data(browser)).get("predictionN") not in (None, "", "0") and v, 120)
+        assert shown, "no predicted path on the page within 120 s"
+        assert float(shown["sigmaLast"]) > 2 * float(shown["sigmaFirst"]) > 0   # the band widens ahead
+        assert float(shown["tCommsLost"]) >= 30.0
+        lags, equal = [], []
+        for _ in range(30):
+            v = data(browser)
+            latest = max(p["t"] for p in list(seen["clock"]))
+            lags.append(latest - float(v["t"]))
+            drone = {p["t"]: p for p in list(seen["truth/drone"])}
+            aircraft = {p["t"]: p for p in list(seen["truth/aircraft"])}
+            nav = {p["t"]: p for p in list(seen["guidance/nav"])}
+            equal.append((_matches(drone, v, "drone", "position"), _matches(aircraft, v, "aircraft", "position"),
+                          _matches(nav, v, "nav", "x"),
+                          nav.get(float(v["navT"]), {}).get("position_sigma") == float(v["navSigma"])))
+            if v.get("phase") not in ("hold", "rendezvous", "descent"):
+                break
+            wait_for(lambda: False, 0.3)
+        browser.save_screenshot(str(tmp_path / "live_mid_run.png"))
+        assert min(lags) < 1.0, f"the page's sim time lagged the bus by {min(lags):.2f} s at best"
+        compared = [e for e in equal if None not in e]
+        assert compared and all(all(e) for e in compared), equal
+        outcome = wait_for(lambda: browser.find_element("id", "verdict").get_attribute("data-outcome"), 120)
+        browser.save_screenshot(str(tmp_path / "live_verdict.png"))
+        rc, out, err = up.wait(120)
+        watch.close()
+    assert rc == 0, err
+    assert outcome == up.summary["outcome"] == "landed"
+
+
+def _serve(*args: str) -> subprocess.Popen:
+    return subprocess.Popen(roost_cmd() + ["web", *args, "--port", "0", "--duration", "120"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def test_replay_of_a_run_directory_with_the_time_slider(tmp_path):
+    env = free_env()
+    with RoostUp(tmp_path, SHORT, env=env) as up:
+        rc, _, err = up.wait(180)
+    assert rc == 0, err
+    telemetry = [json.loads(line) for line in (up.run_dir / "telemetry.jsonl").read_text().splitlines()]
+    drone = {r["payload"]["t"]: r["payload"] for r in telemetry if r["key"].endswith("/truth/drone")}
+    server = _serve(str(up.run_dir))
+    try:
+        url = _url(server.stdout.readline().strip(), "roost web:")
+        # read-only: nothing but GET
+        with pytest.raises(urllib.error.HTTPError) as exc:
+            urllib.request.urlopen(urllib.request.Request(url + "api/dir/0", method="POST"), timeout=10)
+        assert exc.value.code == 405
+        with chromium() as browser:
+            browser.get(url)
+            end = wait_for(lambda: (v := data(browser)).get("t") and v, 60)
+            assert end, "the replay did not load"
+            outcome = browser.find_element("id", "verdict").get_attribute("data-outcome")
+            assert outcome == up.summary["outcome"] == "landed"
+            assert [float(end["drone" + c]) for c in "XYZ"] == drone[float(end["droneT"])]["position"]
+            browser.save_screenshot(str(tmp_path / "replay_end.png"))
+            browser.execute_script("const s = document.getElementById('slider');"
+                                   "s.value = String(Math.floor(s.max / 2)); s.oninput();")
+            mid = data(browser)
+            browser.save_screenshot(str(tmp_path / "replay_middle.png"))
+    finally:
+        server.kill()
+        server.wait()
+    t_mid = float(mid["t"])
+    assert 0 < t_mid < float(end["t"])
+    assert int(mid["droneN"]) < int(end["droneN"])
+    assert [float(mid["drone" + c]) for c in "XYZ"] == drone[float(mid["droneT"])]["position"]
+    received = {row[0] for r in telemetry if r["key"].endswith("/guidance/history") for row in r["payload"]["samples"]}
+    assert int(end["historyN"]) == len(received) > 0
+
+
+def test_campaign_directory_shows_the_landed_fraction_per_point(tmp_path):
+    d = tmp_path / "campaign"
+    plan = campaign.Plan.build(str(SHORT), scenario.read_raw(SHORT), 2, ["mission.t_battery_low=35,40"])
+    campaign.create(plan, d)
+    campaign.execute(plan, d, workers=1, show_progress=False)
+    summary = json.loads((d / "summary.json").read_text())
+    server = _serve(str(d))
+    try:
+        url = _url(server.stdout.readline().strip(), "roost web:")
+        with chromium() as browser:
+            browser.get(url)
+            assert wait_for(lambda: data(browser, "campaign-view").get("points"), 60)
+            view = data(browser, "campaign-view")
+            rows = browser.find_elements("css selector", "#c-points tr[data-landed-fraction]")
+            shown = [float(r.get_attribute("data-landed-fraction")) for r in rows]
+            browser.save_screenshot(str(tmp_path / "campaign.png"))
+    finally:
+        server.kill()
+        server.wait()
+    assert shown == [p["landed_fraction"] for p in summary["points"]]
+    assert int(view["points"]) == 2
+    contact = sum(1 for line in (d / "results.jsonl").read_text().splitlines()
+                  if json.loads(line).get("miss_distance") is not None)
+    assert int(view["runs"]) == contact
