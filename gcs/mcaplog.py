@@ -6,6 +6,11 @@ field names and types a viewer lists before it has parsed anything). ``log_time`
 recorder received the sample (ns), ``publish_time`` the sample's sim time ``t`` (ns; 0 without one),
 so a viewer can plot against either. The file's metadata record ``roost`` names the run.
 
+Beside the JSON channels, :meth:`McapLog.add_typed` writes Foxglove's typed channels (protobuf:
+LocationFix with covariance, FrameTransforms, SceneUpdate; made by gcs.foxglove_msgs.frames from the
+same samples at the end of the run), so that Foxglove's Map and 3D panels open the file ready to view
+(docs/web.md) and the recording costs the run nothing more while it flies.
+
 The file is complete only once :meth:`McapLog.close` has written its summary; ``telemetry.jsonl``
 beside it is the record that survives a killed run.
 """
@@ -62,6 +67,27 @@ class McapLog:
         self._w.add_message(channel, log_time=int(wall * 1e9), data=data, publish_time=sim_ns, sequence=seq)
         self.messages += 1
 
+    def add_typed(self, frames) -> int:
+        """Typed channels: ``frames`` yields (wall, t, [(topic, message)]), each message a
+        foxglove-sdk message (its schema from ``get_schema()``, its bytes from ``encode()``).
+        Returns the messages written."""
+        n = 0
+        typed: dict[str, int] = {}
+        for wall, t, messages in frames:
+            for topic, msg in messages:
+                channel = typed.get(topic)
+                if channel is None:
+                    sch = type(msg).get_schema()
+                    sid = self._w.register_schema(name=sch.name, encoding=sch.encoding, data=sch.data)
+                    channel = typed[topic] = self._w.register_channel(topic=topic, message_encoding=sch.encoding,
+                                                                      schema_id=sid)
+                seq = self._seq[topic] = self._seq.get(topic, -1) + 1
+                self._w.add_message(channel, log_time=int(wall * 1e9), data=msg.encode(),
+                                    publish_time=int(max(t, 0.0) * 1e9), sequence=seq)
+                n += 1
+        self.messages += n
+        return n
+
     def close(self) -> None:
         if self._f.closed:
             return
@@ -70,10 +96,22 @@ class McapLog:
 
 
 def read(path: str | Path) -> dict[str, list[dict]]:
-    """Payloads by channel, in log order (what a viewer shows); for tests and scripts."""
+    """Payloads of the JSON channels by channel, in log order (what a viewer shows); for tests and
+    scripts (the typed channels: :func:`schemas`)."""
     from mcap.reader import make_reader
     out: dict[str, list[dict]] = {}
     with open(path, "rb") as f:
         for schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
-            out.setdefault(channel.topic, []).append(json.loads(message.data))
+            if channel.message_encoding == "json":
+                out.setdefault(channel.topic, []).append(json.loads(message.data))
     return out
+
+
+def schemas(path: str | Path) -> dict[str, tuple[str, str, int]]:
+    """topic → (schema name, schema encoding, messages) of every channel in the file's summary."""
+    from mcap.reader import make_reader
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    counts = summary.statistics.channel_message_counts if summary.statistics else {}
+    return {c.topic: (summary.schemas[c.schema_id].name, summary.schemas[c.schema_id].encoding,
+                      counts.get(cid, 0)) for cid, c in summary.channels.items()}

@@ -110,6 +110,7 @@ class View:
     failsafe: bool | None = None
     nav: Vehicle = Vehicle()
     nav_sigma: float | None = None
+    nav_cov: tuple | None = None             # the filter's 3×3 position covariance (rows), mission frame
     nav_error: float | None = None           # |r̂ − r| against the truth at the estimate's time
     t_last_aircraft: float | None = None     # last broadcast the guidance service heard
     t_comms_lost: float | None = None
@@ -207,6 +208,10 @@ class MonitorState:
             x = _vec(payload, "x", 6)
             f["nav"] = Vehicle(t, x[:3], x[3:]) if x else Vehicle(t)
             f["nav_sigma"] = _num(payload, "position_sigma")
+            P = payload.get("P")
+            rows = [_vec({"r": r[:3]}, "r") if isinstance(r, list) else None for r in P[:3]] \
+                if isinstance(P, list) and len(P) >= 3 else [None]
+            f["nav_cov"] = None if any(r is None for r in rows) else tuple(rows)
             if f["nav_sigma"] is not None:
                 self._track(run, "nav", t, f["nav"].position, (f["nav_sigma"],))
         elif source == "guidance/history":
@@ -293,7 +298,7 @@ class MonitorState:
             s for s in SOURCES if s in run.seen and wall - run.seen[s] > STALE_AFTER)
         return View(run=run.name, t=run.t, phase=f.get("phase"), aircraft=aircraft,
                     aircraft_psi=f.get("aircraft_psi"), drone=drone, battery=f.get("battery"),
-                    failsafe=f.get("failsafe"), nav=nav, nav_sigma=f.get("nav_sigma"), nav_error=nav_error,
+                    failsafe=f.get("failsafe"), nav=nav, nav_sigma=f.get("nav_sigma"), nav_cov=f.get("nav_cov"), nav_error=nav_error,
                     t_last_aircraft=f.get("t_last_aircraft"), t_comms_lost=f.get("t_comms_lost"),
                     estimate=f.get("estimate"), distance_to_pad=f.get("distance_to_pad"),
                     predicted_miss_sigma=f.get("predicted_miss_sigma"), touchdown_time=f.get("touchdown_time"),

@@ -51,7 +51,9 @@ class Recorder:
                     name = (split_key(key) or (None, key))[1]
                     self.mcap.write(name, obj, json.dumps(obj, separators=(",", ":")).encode(), wall)
 
-    def close(self) -> None:
+    def close(self, typed=None) -> None:
+        """``typed``: records → frames of typed messages (gcs.foxglove_msgs.frames), added to the
+        MCAP before it is finished."""
         try:
             self._sub.undeclare()
         except Exception:
@@ -59,6 +61,8 @@ class Recorder:
         with self._lock:
             self._f.close()
             if self.mcap is not None:
+                if typed is not None and self.records:
+                    self.mcap.add_typed(typed(records(self.path)))
                 self.mcap.close()
 
 

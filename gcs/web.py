@@ -33,13 +33,15 @@ PAGES = {"index.html": "text/html", "roost.js": "text/javascript", "roost.css": 
 
 
 class Feed:
-    """Zenoh samples in (any thread), one serialised snapshot out (the event loop)."""
+    """Zenoh samples in (any thread), one serialised snapshot out (the event loop). Also the
+    Foxglove server's (gcs.foxglove_live), which reads :attr:`state` instead of :attr:`text`."""
 
-    def __init__(self):
+    def __init__(self, serialise: bool = True):
         from gcs import web_state
         self.state = web_state.live_state()
-        self._cache: dict = {}
+        self.cache: dict = {}        # the prediction of an unchanged estimate (web_state.now)
         self._pending: collections.deque = collections.deque(maxlen=QUEUE_MAX)
+        self.serialise = serialise
         self.text = json.dumps({"run": None})
         self.version = 0
         self.samples = 0
@@ -63,8 +65,9 @@ class Feed:
         if n == 0 and self.version > 0:
             return False
         self.samples += n
-        snap = web_state.snapshot(self.state.view(time.time()), self._cache)
-        self.text = json.dumps(snap, separators=(",", ":"), allow_nan=False, default=_none)
+        if self.serialise:
+            snap = web_state.snapshot(self.state.view(time.time()), self.cache)
+            self.text = json.dumps(snap, separators=(",", ":"), allow_nan=False, default=_none)
         self.version += 1
         return True
 
@@ -155,7 +158,7 @@ class Server:
             await asyncio.sleep(self.period)
 
 
-def _attach(endpoint: str, run: str, feed: Feed, stop: threading.Event) -> None:
+def attach(endpoint: str, run: str, feed: Feed, stop: threading.Event, prog: str = "roost web") -> None:
     """Open a Zenoh client (retrying until the router is up) and subscribe; runs in a thread."""
     from roost.bus import open_client
     while not stop.is_set():
@@ -163,7 +166,7 @@ def _attach(endpoint: str, run: str, feed: Feed, stop: threading.Event) -> None:
             session = open_client(endpoint)
         except Exception as exc:   # zenoh's own error type
             if "Unable to connect" not in str(exc):
-                print(f"roost web: --zenoh {endpoint}: {str(exc)[:200]}", file=sys.stderr, flush=True)
+                print(f"{prog}: --zenoh {endpoint}: {str(exc)[:200]}", file=sys.stderr, flush=True)
                 return
             stop.wait(0.5)
             continue
@@ -178,7 +181,7 @@ async def _serve(args, dirs: list[Path], live: bool) -> int:
     server = Server(dirs, live, args.rate)
     stop = threading.Event()
     if live:
-        threading.Thread(target=_attach, args=(args.zenoh, args.run, server.feed, stop), daemon=True).start()
+        threading.Thread(target=attach, args=(args.zenoh, args.run, server.feed, stop), daemon=True).start()
     runner = web.AppRunner(server.app, access_log=None)
     await runner.setup()
     try:

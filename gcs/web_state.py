@@ -38,28 +38,44 @@ def ellipse(cov2) -> tuple[float, float, float]:
     return math.sqrt(w[1]), math.sqrt(w[0]), math.atan2(v[1, 1], v[0, 1])
 
 
-def prediction(est: Estimate, t_from: float, t_to: float) -> list[list[float]]:
-    """Rows [t, x, y, z, a, b, θ, σ_z] along the fitted model from ``t_from`` to ``t_to``; [] when the
-    estimate lacks its model's full parameters or covariance."""
-    if not est.params or est.cov is None or not t_to > t_from:
-        return []
+def predicted_at(est: Estimate, ts) -> tuple[np.ndarray, np.ndarray] | None:
+    """The fitted model's positions (N, 3) at times ``ts`` and their covariances G P Gᵀ (N, 3, 3);
+    None when the estimate lacks its model's full parameters or covariance."""
+    if not est.params or est.cov is None:
+        return None
     try:
         model = loiter.get(est.model or "circle")
     except ValueError:
-        return []
+        return None
     q, P = np.asarray(est.params, float), np.asarray(est.cov, float)
     if q.size != model.size or P.shape != (model.size, model.size) or not model.feasible(q):
+        return None
+    H, J = model.evaluate(q, np.atleast_1d(np.asarray(ts, float)))
+    G = J[:, :3]
+    return H[:, :3], np.einsum("nij,jk,nlk->nil", G, P, G)
+
+
+def prediction(est: Estimate, t_from: float, t_to: float) -> list[list[float]]:
+    """Rows [t, x, y, z, a, b, θ, σ_z] along the fitted model from ``t_from`` to ``t_to``; [] when the
+    estimate lacks its model's full parameters or covariance."""
+    if not t_to > t_from:
         return []
     n = min(PREDICTION_POINTS, int((t_to - t_from) / PREDICTION_STEP) + 2)
     ts = np.linspace(t_from, t_to, n)
-    H, J = model.evaluate(q, ts)
-    G = J[:, :3]
-    C = np.einsum("nij,jk,nlk->nil", G, P, G)
+    pc = predicted_at(est, ts)
+    if pc is None:
+        return []
+    R, C = pc
     out = []
     for i, t in enumerate(ts):
         a, b, th = ellipse(C[i, :2, :2])
-        out.append([float(t), *map(float, H[i, :3]), a, b, th, math.sqrt(max(C[i, 2, 2], 0.0))])
+        out.append([float(t), *map(float, R[i]), a, b, th, math.sqrt(max(C[i, 2, 2], 0.0))])
     return out
+
+
+def _predicted(est: Estimate | None, t: float | None) -> dict | None:
+    pc = None if est is None or t is None else predicted_at(est, [t])
+    return None if pc is None else {"t": t, "position": pc[0][0].tolist(), "cov": pc[1][0].tolist()}
 
 
 def _vehicle(v) -> dict | None:
@@ -95,6 +111,9 @@ def now(view: View, cache: dict | None = None) -> dict:
         "aircraft": _vehicle(view.aircraft), "aircraft_psi": view.aircraft_psi,
         "drone": _vehicle(view.drone), "battery": view.battery, "failsafe": view.failsafe,
         "nav": _vehicle(view.nav), "nav_sigma": view.nav_sigma, "nav_error": view.nav_error,
+        "nav_cov": None if view.nav_cov is None else [list(r) for r in view.nav_cov],
+        # the fit's prediction of the aircraft now, and of the pad at touchdown, with covariances
+        "aircraft_predicted": _predicted(e, view.t), "pad_predicted": _predicted(e, view.touchdown_time),
         "estimate": None if e is None else {
             "t": e.t, "model": e.model, "q": list(e.params or e.q), "sigma": None if e.sigma is None else list(e.sigma),
             "samples": e.samples, "converged": e.converged},

@@ -29,6 +29,7 @@ _HANDLERS = {
     "scenario-doc": "harness.scenario_doc:cmd_scenario_doc",
     "monitor": "gcs.monitor:cmd_monitor",
     "web": "gcs.web:cmd_web",
+    "foxglove": "gcs.foxglove_live:cmd_foxglove",
     "plot": "gcs.plots:cmd_plot",
     "wrench-demo": "sitl.octocopter.demo:cmd_wrench_demo",
 }
@@ -85,6 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--monitor", action="store_true", help="open the live monitor too")
     p.add_argument("--web", type=int, nargs="?", const=8765, metavar="PORT",
                    help="serve the live web page on 127.0.0.1:PORT too (default 8765; 0: a free port)")
+    p.add_argument("--foxglove", type=int, nargs="?", const=8766, metavar="PORT",
+                   help="serve the run to Foxglove on ws://127.0.0.1:PORT too (default 8766; 0: a free port)")
     p.add_argument("--link-faults", metavar="FAULTS", help="inject loss/duplication/reordering/delay on links")
     p.add_argument("--zenoh", metavar="ENDPOINT", help="router endpoint (env ROOST_ZENOH; defaults: README)")
     for flag, what in (("--guidance-udp", "the guidance service listens for the aircraft"),
@@ -183,6 +186,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=4.0, help="live frames per wall second to each page (default 4)")
     p.add_argument("--duration", type=float, help="stop after this many wall seconds")
     p.add_argument("--lifeline", type=int, help=argparse.SUPPRESS)   # set by `roost up --web`
+
+    p = sub.add_parser("foxglove", help="serve a live run to Foxglove (WebSocket, typed channels)")
+    p.add_argument("scenario", help="the run's scenario file (its origin places the map's fixes)")
+    p.add_argument("--zenoh", metavar="ENDPOINT", default="tcp/127.0.0.1:7447")
+    p.add_argument("--run", default="*", help="run name to attach to (default: any)")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=8766, help="TCP port (default 8766; 0: a free one, printed)")
+    p.add_argument("--rate", type=float, default=10.0, help="messages per topic per wall second (default 10)")
+    p.add_argument("--duration", type=float, help="stop after this many wall seconds")
+    p.add_argument("--lifeline", type=int, help=argparse.SUPPRESS)   # set by `roost up --foxglove`
 
     p = sub.add_parser("plot", help="figures from a recorded run directory or a campaign directory")
     p.add_argument("run_dir")

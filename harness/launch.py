@@ -14,6 +14,7 @@ so that runs (and tests) can coexist; otherwise the endpoints are ROOST_* or the
 from __future__ import annotations
 
 import atexit
+import functools
 import json
 import os
 import re
@@ -28,6 +29,7 @@ from dataclasses import asdict, dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
+from gcs import foxglove_msgs
 from gcs.mcaplog import MCAP
 from gcs.recorder import TELEMETRY, Recorder
 from guidance_service.journal import JOURNAL_NAME
@@ -35,6 +37,7 @@ from harness import scenarios
 from roost import proc, scenario, signing
 from roost.bus import Bus, open_router
 from roost.errors import InputError
+from roost.frames import local_frame
 from harness.relay import FaultSpec, UdpRelay
 from roost.udp import free_port, parse_endpoint
 
@@ -42,7 +45,7 @@ from roost.udp import free_port, parse_endpoint
 PROCESSES = {"guidance": ("roost-guidance", "guidance_service.service"),
              "aircraft": ("roost-aircraft", "sitl.aircraft"),
              "drone": ("roost-drone", "sitl.drone")}
-VIEWERS = ("monitor", "web")   # children that watch the run: their exit does not end it
+VIEWERS = ("monitor", "web", "foxglove")   # children that watch the run: their exit does not end it
 STATS_WAIT = 5.0     # wall s to wait for every process's stats after the verdict
 STOP_WAIT = 3.0      # wall s between SIGTERM and SIGKILL
 MAX_RESTARTS = 5     # times the guidance service is restarted (from its journal) if it dies mid-run
@@ -288,6 +291,11 @@ def cmd_up(args) -> int:
         raise InputError(f"--web: a TCP port 0..65535, got {web_port}")
     if web_port == 0:
         web_port = free_port(kind=socket.SOCK_STREAM)
+    fox_port = getattr(args, "foxglove", None)
+    if fox_port is not None and not 0 <= fox_port <= 65535:
+        raise InputError(f"--foxglove: a TCP port 0..65535, got {fox_port}")
+    if fox_port == 0:
+        fox_port = free_port(kind=socket.SOCK_STREAM)
     prepare_run_dir(run_dir, args.scenario)
     env = dict(os.environ)
     insecure = getattr(args, "insecure", False)
@@ -333,6 +341,11 @@ def cmd_up(args) -> int:
             group.start("web", script("roost", "harness.cli") + ["web", "--zenoh", ep.zenoh, "--run", run,
                                                                  "--port", str(web_port)])
             print(f"roost up: web page at http://127.0.0.1:{web_port}/", flush=True)
+        if fox_port is not None:
+            group.start("foxglove", script("roost", "harness.cli") + [
+                "foxglove", str(scenario.resolve(args.scenario)), "--zenoh", ep.zenoh, "--run", run,
+                "--port", str(fox_port)])
+            print(f"roost up: Foxglove WebSocket at ws://127.0.0.1:{fox_port}/", flush=True)
         def restart(name: str) -> bool:
             # Supervision: a guidance service that dies mid-run comes back from its journal; the
             # drone's failsafe holds the vehicle meanwhile. Anything else dying ends the run.
@@ -356,7 +369,7 @@ def cmd_up(args) -> int:
         signal.signal(signal.SIGTERM, previous)
         for relay in relays.values():
             relay.close()
-        recorder.close()
+        recorder.close(typed=functools.partial(foxglove_msgs.frames, frame=local_frame(scn.origin)))
         bus.close()
     s = summary(scn, seed, run, collector.verdict, dict(collector.stats), time.perf_counter() - start, args.speedup)
     s["run_dir"] = str(run_dir)

@@ -14,17 +14,21 @@ returns.
 
 from __future__ import annotations
 
+import functools
+
 import json
 import signal
 import time
 from pathlib import Path
 
+from gcs import foxglove_msgs
 from gcs.recorder import TELEMETRY, Recorder
 from harness import launch
 from harness import scenarios
 from roost import proc, signing
 from roost.bus import Bus, open_client
 from roost.errors import InputError
+from roost.frames import local_frame
 
 CONNECT_WAIT = 30.0   # wall s to wait for the router (it may start after us)
 
@@ -112,7 +116,7 @@ def cmd_record(args) -> int:
             time.sleep(0.05)
     finally:
         signal.signal(signal.SIGTERM, previous)
-        recorder.close()
+        recorder.close(typed=functools.partial(foxglove_msgs.frames, frame=local_frame(scn.origin)))
         bus.close()
         s = launch.summary(scn, seed, run, collector.verdict, dict(collector.stats), time.perf_counter() - start,
                            float("inf") if speedup == "max" else float(speedup))

@@ -26,10 +26,12 @@ def test_a_run_writes_the_same_samples_to_mcap_as_to_jsonl(tmp_path):
     with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
-        assert summary.statistics.message_count == sum(counts.values())
-        assert {s.encoding for s in summary.schemas.values()} == {"jsonschema"}
-        assert {c.message_encoding for c in summary.channels.values()} == {"json"}
-        by_topic = Counter(c.topic for _, c, _ in reader.iter_messages())
+        json_channels = {cid for cid, c in summary.channels.items() if c.message_encoding == "json"}
+        n_json = sum(n for cid, n in summary.statistics.channel_message_counts.items() if cid in json_channels)
+        assert n_json == sum(counts.values())
+        assert {summary.schemas[c.schema_id].encoding for cid, c in summary.channels.items()
+                if cid in json_channels} == {"jsonschema"}
+        by_topic = Counter(c.topic for _, c, _ in reader.iter_messages() if c.message_encoding == "json")
         meta = [m for m in reader.iter_metadata()]
     print(f"telemetry.jsonl {sum(counts.values())} samples, telemetry.mcap {summary.statistics.message_count} "
           f"messages on {len(summary.channels)} channels")
@@ -42,6 +44,15 @@ def test_a_run_writes_the_same_samples_to_mcap_as_to_jsonl(tmp_path):
     assert read["truth/drone"][0] == first
     schema = json.loads(next(s for s in summary.schemas.values() if s.name == "roost.truth.drone").data)
     assert set(schema["properties"]) == set(first)
+    # and Foxglove's typed channels beside them, for its Map and 3D panels
+    typed = {topic: (name, enc) for topic, (name, enc, n) in mcaplog.schemas(path).items() if n > 0 and enc != "jsonschema"}
+    assert typed == {"/aircraft/truth": ("foxglove.LocationFix", "protobuf"),
+                     "/aircraft/predicted": ("foxglove.LocationFix", "protobuf"),
+                     "/drone/truth": ("foxglove.LocationFix", "protobuf"),
+                     "/drone/estimate": ("foxglove.LocationFix", "protobuf"),
+                     "/pad/predicted": ("foxglove.LocationFix", "protobuf"),
+                     "/tf": ("foxglove.FrameTransforms", "protobuf"),
+                     "/scene": ("foxglove.SceneUpdate", "protobuf")}
 
 
 def test_schema_of_is_nullable_json_types():

@@ -268,8 +268,8 @@ function drawSigma(f, tracks) {
   line(ctx, pred.map((r) => px(r[0], r[4])), C.predicted, 2);
   line(ctx, nav.map((r) => px(r[0], r[4])), C.nav, 1.5);
   if (f.t_comms_lost !== null) { const [u] = px(f.t_comms_lost, 0); line(ctx, [[u, 14], [u, H - 16]], C.history, 1, [3, 3]); }
-  ctx.fillStyle = C.predicted; ctx.fillText("predicted aircraft position, horizontal 1σ (grows after comms loss)", m + 10, 14);
-  ctx.fillStyle = C.nav; ctx.fillText("drone filter position σ", m + 10, 28);
+  ctx.fillStyle = C.predicted; ctx.fillText("predicted aircraft position, horizontal 1σ (grows after comms loss)", m + 80, 14);
+  ctx.fillStyle = C.nav; ctx.fillText("drone filter position σ", m + 80, 28);
 }
 
 function drawTimeline(f, tracks) {

@@ -1,0 +1,77 @@
+"""`roost foxglove SCENARIO`: a run served live to Foxglove (its WebSocket protocol, by foxglove-sdk)
+on 127.0.0.1, with the typed channels of gcs.foxglove_msgs.
+
+It attaches over Zenoh like the web page (gcs.web's Feed: the Zenoh callback only queues) and,
+every 1/``--rate`` wall s, folds the queue and logs one message per topic. The SDK holds a bounded
+backlog per client and drops the oldest messages to a slow one, so a viewer cannot slow the run.
+The scenario gives the origin of the geodetic LocationFixes.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import threading
+import time
+
+from roost.errors import InputError
+
+
+def _terminate(signum, frame):
+    raise SystemExit(128 + signum)
+
+
+def channels():
+    """topic → a foxglove-sdk channel of its schema."""
+    from foxglove.channels import FrameTransformsChannel, LocationFixChannel, SceneUpdateChannel
+
+    from gcs.foxglove_msgs import LOCATION_TOPICS
+    out = {t: LocationFixChannel(t) for t in LOCATION_TOPICS}
+    out["/tf"] = FrameTransformsChannel("/tf")
+    out["/scene"] = SceneUpdateChannel("/scene")
+    return out
+
+
+def cmd_foxglove(args) -> int:
+    try:
+        import foxglove
+    except ImportError:
+        raise InputError("needs foxglove-sdk: pip install 'roost[web]'") from None
+    if not 0 <= args.port <= 65535:
+        raise InputError(f"--port: must be 0..65535, got {args.port}")
+    if not (args.rate > 0 and math.isfinite(args.rate) and args.rate <= 50):
+        raise InputError(f"--rate: must be in (0, 50] frames per second, got {args.rate}")
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+        raise InputError(f"--duration: must be > 0 seconds, got {args.duration}")
+    from gcs import foxglove_msgs, web_state
+    from gcs.web import Feed, attach
+    from roost import scenario
+    from roost.frames import local_frame
+    from roost.proc import start_lifeline
+    frame = local_frame(scenario.load(args.scenario).origin)
+    start_lifeline(getattr(args, "lifeline", None))
+    signal.signal(signal.SIGTERM, _terminate)
+    foxglove.set_log_level("WARN")
+    try:
+        server = foxglove.start_server(name="roost", host=args.host, port=args.port)
+    except Exception as exc:   # the SDK's own error type: a taken port
+        raise InputError(f"--port {args.port}: cannot listen on {args.host}: {exc}") from None
+    print(f"roost foxglove: ws://{args.host}:{server.port()}/", flush=True)
+    chans = channels()
+    feed = Feed(serialise=False)
+    stop = threading.Event()
+    threading.Thread(target=attach, args=(args.zenoh, args.run, feed, stop, "roost foxglove"), daemon=True).start()
+    end = math.inf if args.duration is None else time.monotonic() + args.duration
+    try:
+        while time.monotonic() < end:
+            if feed.fold():
+                f = web_state.now(feed.state.view(time.time()), feed.cache)
+                if f["run"] is not None:
+                    now = time.time_ns()
+                    for topic, msg in foxglove_msgs.messages(f, frame):
+                        chans[topic].log(msg, log_time=now)
+            time.sleep(1.0 / args.rate)
+    finally:
+        stop.set()
+        server.stop()
+    return 0
