@@ -56,7 +56,7 @@ def cmd_foxglove(args) -> int:
         server = foxglove.start_server(name="roost", host=args.host, port=args.port)
     except Exception as exc:   # the SDK's own error type: a taken port
         raise InputError(f"--port {args.port}: cannot listen on {args.host}: {exc}") from None
-    print(f"roost foxglove: ws://{args.host}:{server.port()}/", flush=True)
+    print(f"roost foxglove: ws://{args.host}:{server.port}/", flush=True)
     chans = channels()
     feed = Feed(serialise=False)
     stop = threading.Event()
