@@ -140,3 +140,16 @@ def test_telemetry_mcap_holds_the_typed_channels_with_their_schemas(tmp_path):
     est = decoded["/drone/estimate"][1][-1]
     assert est.position_covariance_type == 3 and est.position_covariance[0] > 0
     assert decoded["/pad/predicted"][1][-1].position_covariance[0] > 0
+
+
+def test_the_ready_made_layout_shows_the_published_topics():
+    from pathlib import Path
+    layout = json.loads((Path(__file__).parent.parent / "docs" / "web" / "foxglove_layout.json").read_text())
+    text = json.dumps(layout["configById"])
+    used = {t for t in foxglove_msgs.TOPICS if f'"{t}' in text}
+    assert used >= set(foxglove_msgs.LOCATION_TOPICS) | {"/scene"}
+    panels = set(layout["configById"])
+
+    def leaves(node):
+        return {node} if isinstance(node, str) else leaves(node["first"]) | leaves(node["second"])
+    assert leaves(layout["layout"]) == panels
