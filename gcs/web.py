@@ -1,7 +1,7 @@
 """`roost web`: the ground station's page in a browser, read-only, on 127.0.0.1 (docs/web.md).
 
-Live, it attaches to a run over Zenoh as `roost monitor` does (subscribe ``roost/<run>/**``, fold
-with :class:`gcs.monitor_state.MonitorState`); it also serves the run and campaign directories named
+Live, it attaches to a run over Zenoh as `roost monitor` does (subscribe to ``roost/<run>/...``
+but for the per-tick keys, fold with :class:`gcs.monitor_state.MonitorState`); it also serves the run and campaign directories named
 on its command line, for replay. aiohttp serves the page, its one JavaScript file and JSON.
 
 A slow browser cannot slow the run: the Zenoh callback only appends the decoded sample to a bounded
@@ -26,7 +26,11 @@ from roost.errors import InputError
 
 STATIC = Path(__file__).with_name("web_static")
 QUEUE_MAX = 200_000          # samples held between two folds (the oldest dropped beyond)
+KEYFRAME_EVERY = 10         # frames between two that carry the tracks whole
 SEND_TIMEOUT = 10.0          # wall s a send may take before the client is dropped
+# What the page draws. Not the per-tick keys (clock, aircraft/ack: two thirds of the samples at
+# 50 Hz of sim time), which would cost this process and the router most of its work for nothing.
+WATCHED = ("truth/*", "guidance/*", "events", "counters/*", "stats/*")
 DEFAULT_ZENOH = "tcp/127.0.0.1:7447"
 DEFAULT_PORT = 8765
 PAGES = {"index.html": "text/html", "roost.js": "text/javascript", "roost.css": "text/css"}
@@ -42,7 +46,8 @@ class Feed:
         self.cache: dict = {}        # the prediction of an unchanged estimate (web_state.now)
         self._pending: collections.deque = collections.deque(maxlen=QUEUE_MAX)
         self.serialise = serialise
-        self.text = json.dumps({"run": None})
+        self.text = self.full_text = json.dumps({"run": None, "full": True, "tracks": {}})
+        self._since: dict[str, float] = {}   # per track, the last time in the latest full frame
         self.version = 0
         self.samples = 0
         self.frames_dropped = 0      # snapshots a client never got because it was still sending
@@ -66,8 +71,19 @@ class Feed:
             return False
         self.samples += n
         if self.serialise:
-            snap = web_state.snapshot(self.state.view(time.time()), self.cache)
+            # Tracks whole every KEYFRAME_EVERY frames, else only their rows since that full frame:
+            # the track rows would otherwise be most of every frame's serialising and parsing.
+            view = self.state.view(time.time())
+            snap = web_state.now(view, self.cache)
+            full = self.version % KEYFRAME_EVERY == 0
+            if full:
+                self._since = {k: rows[-1][0] for k, rows in view.tracks.items() if rows}
+            snap["full"] = full
+            snap["tracks"] = {k: web_state.rounded(r for r in rows if not r[0] <= self._since.get(k, -math.inf))
+                              for k, rows in view.tracks.items()}
             self.text = json.dumps(snap, separators=(",", ":"), allow_nan=False, default=_none)
+            if full:
+                self.full_text = self.text
         self.version += 1
         return True
 
@@ -138,6 +154,11 @@ class Server:
 
     async def _send(self, ws) -> None:
         sent = 0
+        try:   # first the latest full frame: the later ones carry only the tracks' rows since it
+            await asyncio.wait_for(ws.send_str(self.feed.full_text), SEND_TIMEOUT)
+        except (asyncio.TimeoutError, ConnectionError, RuntimeError):
+            await ws.close()
+            return
         while not ws.closed:
             if self.feed.version == sent:
                 self._new.clear()
@@ -170,7 +191,8 @@ def attach(endpoint: str, run: str, feed: Feed, stop: threading.Event, prog: str
                 return
             stop.wait(0.5)
             continue
-        session.declare_subscriber(f"roost/{run}/**", feed.on_sample)
+        for name in WATCHED:
+            session.declare_subscriber(f"roost/{run}/{name}", feed.on_sample)
         stop.wait()
         session.close()
         return

@@ -85,7 +85,8 @@ def _vehicle(v) -> dict | None:
             "speed": v.speed}
 
 
-def _rounded(rows) -> list[list[float]]:
+def rounded(rows) -> list[list[float]]:
+    """Track rows with TRACK_DECIMALS decimals (what the page draws)."""
     return [[round(x, TRACK_DECIMALS) for x in r] for r in rows]
 
 
@@ -125,13 +126,6 @@ def now(view: View, cache: dict | None = None) -> dict:
     }
 
 
-def snapshot(view: View, cache: dict | None = None) -> dict:
-    """A live frame: :func:`now` and the tracks so far."""
-    out = now(view, cache)
-    out["tracks"] = {k: _rounded(v) for k, v in view.tracks.items()}
-    return out
-
-
 def live_state() -> MonitorState:
     """The monitor's state, keeping every event and the tracks (what a live page is fed with)."""
     return MonitorState(events_kept=10_000, track_period=TRACK_PERIOD)
@@ -158,9 +152,9 @@ def replay(run_dir: str | Path) -> dict:
             next_t = t + REPLAY_STEP
     final = state.view(wall)
     frames.append(now(final, cache))
-    tracks = {k: _rounded(v) for k, v in final.tracks.items()}
+    tracks = {k: rounded(v) for k, v in final.tracks.items()}
     if "history" not in tracks and len(run.history_t):
-        tracks["history"] = _rounded([[t, *y[:4]] for t, y in zip(run.history_t.tolist(), run.history_y.tolist())])
+        tracks["history"] = rounded([[t, *y[:4]] for t, y in zip(run.history_t.tolist(), run.history_y.tolist())])
     return {"run_dir": str(run_dir), "scenario": run.scenario.name, "frames": frames, "tracks": tracks,
             "summary": {k: run.summary.get(k) for k in ("outcome", "reason", "miss_distance", "touchdown_time",
                                                        "predicted_miss_sigma", "realtime_factor")}}

@@ -300,6 +300,19 @@ function render(f, tracks) {
 // --- live ------------------------------------------------------------------------------------------
 
 let socket = null;
+let liveTracks = {};
+
+function merge(f) {
+  // a full frame replaces the tracks; the others carry the rows since the latest full one
+  if (f.full) { liveTracks = f.tracks || {}; return; }
+  for (const [k, rows] of Object.entries(f.tracks || {})) {
+    if (!rows.length) continue;
+    const have = liveTracks[k] || [];
+    let i = have.length;
+    while (i > 0 && have[i - 1][0] >= rows[0][0]) i--;
+    liveTracks[k] = have.slice(0, i).concat(rows);
+  }
+}
 
 function live() {
   replay = null;
@@ -311,9 +324,10 @@ function live() {
   socket.onmessage = (msg) => {
     if (replay) return;
     const f = JSON.parse(msg.data);
-    if (f.run === null) { $("conn").textContent = "live: waiting for a run"; return; }
+    if (f.run === null) { liveTracks = {}; $("conn").textContent = "live: waiting for a run"; return; }
+    merge(f);
     $("conn").textContent = "live: connected";
-    render(f, f.tracks || {});
+    render(f, liveTracks);
   };
   socket.onclose = () => { $("conn").textContent = "live: disconnected (the run has ended or the server stopped)"; };
 }
