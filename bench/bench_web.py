@@ -7,7 +7,7 @@ the same run, no web server, no browser. The factor is the run's own (summary.js
 ``realtime_factor``, sim s per wall s of the lockstep). Printed: each run's factor, the median of
 each side and their ratio (the page's budget: ≥ 0.9), and the frames the server sent and dropped.
 
-    .venv/bin/python bench/bench_web.py [--scenario scenarios/scenario1.yaml] [--repeat 3]
+    .venv/bin/python bench/bench_web.py [--scenario scenarios/scenario1.yaml] [--repeat 3] [--rate 4]
 """
 
 from __future__ import annotations
@@ -42,9 +42,16 @@ def run(scenario: str, out: Path, zenoh: str) -> dict:
     return json.loads((out / "s.json").read_text())
 
 
-def with_pages(scenario: str, out: Path, browser) -> tuple[dict, dict]:
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a live process (/proc/<pid>/stat, clock ticks)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def with_pages(scenario: str, out: Path, browser, rate: float) -> tuple[dict, dict]:
     zenoh = f"tcp/127.0.0.1:{free_port(kind=1)}"
-    web = subprocess.Popen(_roost() + ["web", "--zenoh", zenoh, "--port", "0"], stdout=subprocess.PIPE, text=True)
+    web = subprocess.Popen(_roost() + ["web", "--zenoh", zenoh, "--port", "0", "--rate", str(rate)],
+                           stdout=subprocess.PIPE, text=True)
     try:
         url = web.stdout.readline().split()[-1]
         if not wait_http(url):
@@ -52,13 +59,15 @@ def with_pages(scenario: str, out: Path, browser) -> tuple[dict, dict]:
         browser.get(url)
         browser.switch_to.new_window("tab")
         browser.get(url)
+        cpu0 = cpu_seconds(web.pid)
         s = run(scenario, out, zenoh)
+        cpu = cpu_seconds(web.pid) - cpu0
         shown = [wait_for(lambda: data(browser).get("t"), 10)]
         browser.switch_to.window(browser.window_handles[0])
         shown.append(wait_for(lambda: data(browser).get("t"), 10))
         browser.close()
         browser.switch_to.window(browser.window_handles[0])
-        return s, {"pages_showed_t": shown}
+        return s, {"pages_showed_t": shown, "server_cpu_s": cpu}
     finally:
         web.terminate()
         web.wait(10)
@@ -68,17 +77,20 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "scenario1.yaml"))
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--rate", type=float, default=4.0, help="roost web --rate: frames per second to each page")
     args = ap.parse_args()
-    print(f"load average {os.getloadavg()[0]:.2f}; scenario {args.scenario}; --speedup max", flush=True)
+    print(f"load average {os.getloadavg()[0]:.2f}; scenario {args.scenario}; --speedup max; "
+          f"{args.rate:g} frames/s to each page", flush=True)
     without, withp = [], []
     with tempfile.TemporaryDirectory() as tmp, chromium() as browser:
         for i in range(args.repeat):
             a = run(args.scenario, Path(tmp) / f"a{i}", f"tcp/127.0.0.1:{free_port(kind=1)}")
             without.append(a["realtime_factor"])
-            b, info = with_pages(args.scenario, Path(tmp) / f"b{i}", browser)
+            b, info = with_pages(args.scenario, Path(tmp) / f"b{i}", browser, args.rate)
             withp.append(b["realtime_factor"])
             print(f"  pair {i + 1}: without {a['realtime_factor']:.2f} ({a['outcome']}), with two pages "
-                  f"{b['realtime_factor']:.2f} ({b['outcome']}); pages showed sim t {info['pages_showed_t']}",
+                  f"{b['realtime_factor']:.2f} ({b['outcome']}); pages showed sim t {info['pages_showed_t']}; "
+                  f"server CPU {info['server_cpu_s']:.1f} s over the run's {b['total_wall_time']:.1f} s",
                   flush=True)
     m0, m1 = statistics.median(without), statistics.median(withp)
     print(f"real-time factor, median of {args.repeat}: without {m0:.2f}, with two pages {m1:.2f}, "
