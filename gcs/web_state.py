@@ -121,6 +121,8 @@ def now(view: View, cache: dict | None = None) -> dict:
         "pad": None if view.pad is None else list(view.pad),
         "distance_to_pad": view.distance_to_pad, "predicted_miss_sigma": view.predicted_miss_sigma,
         "touchdown_time": view.touchdown_time, "pad_error": view.pad_error,
+        "target_sensor": None if view.target_sensor is None else {
+            k: getattr(view.target_sensor, k) for k in ("frames", "outliers", "t_measured", "age", "accepted")},
         "prediction": pred, "links": view.links, "rejected": view.rejected, "verdict": view.verdict,
         "events": [list(ev) for ev in view.events], "stale": list(view.stale), "restarts": view.restarts,
     }

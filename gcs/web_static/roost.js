@@ -41,6 +41,10 @@ function showValues(f, tracks) {
   $("v-miss").textContent = `${fmt(f.distance_to_pad, 2)} m / ${fmt(f.predicted_miss_sigma, 2)} m`;
   $("v-touchdown").textContent = f.touchdown_time === null ? "-" : `t = ${fmt(f.touchdown_time, 1)} s`;
   $("v-pad-error").textContent = `${fmt(f.pad_error, 2)} m`;
+  const ts = f.target_sensor;
+  $("v-sensor").textContent = ts
+    ? `${ts.frames} frames (${ts.outliers} false), ${ts.accepted ?? "?"} taken, latency ${fmt(ts.age, 3)} s`
+    : "none";
   setData(el, "t", f.t);
   setData(el, "run", f.run);
   setData(el, "phase", f.phase);
