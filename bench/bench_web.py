@@ -85,15 +85,21 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp, chromium() as browser:
         for i in range(args.repeat):
             a = run(args.scenario, Path(tmp) / f"a{i}", f"tcp/127.0.0.1:{free_port(kind=1)}")
-            without.append(a["realtime_factor"])
             b, info = with_pages(args.scenario, Path(tmp) / f"b{i}", browser, args.rate)
+            if a["realtime_factor"] is None or b["realtime_factor"] is None:
+                print(f"  pair {i + 1}: no factor (runs without a lockstep to time: {a.get('error')}, "
+                      f"{b.get('error')}); left out", flush=True)
+                continue
+            without.append(a["realtime_factor"])
             withp.append(b["realtime_factor"])
             print(f"  pair {i + 1}: without {a['realtime_factor']:.2f} ({a['outcome']}), with two pages "
                   f"{b['realtime_factor']:.2f} ({b['outcome']}); pages showed sim t {info['pages_showed_t']}; "
                   f"server CPU {info['server_cpu_s']:.1f} s over the run's {b['total_wall_time']:.1f} s",
                   flush=True)
+    if not without:
+        raise SystemExit("no pair gave a real-time factor")
     m0, m1 = statistics.median(without), statistics.median(withp)
-    print(f"real-time factor, median of {args.repeat}: without {m0:.2f}, with two pages {m1:.2f}, "
+    print(f"real-time factor, median of {len(without)}: without {m0:.2f}, with two pages {m1:.2f}, "
           f"ratio {m1 / m0:.3f} (budget >= 0.9); load average {os.getloadavg()[0]:.2f}")
     return 0
 

@@ -77,10 +77,12 @@ class Feed:
             snap = web_state.now(view, self.cache)
             full = self.version % KEYFRAME_EVERY == 0
             if full:
+                snap["tracks"] = {k: web_state.rounded(rows) for k, rows in view.tracks.items()}
                 self._since = {k: rows[-1][0] for k, rows in view.tracks.items() if rows}
+            else:
+                snap["tracks"] = {k: web_state.rounded(r for r in rows if r[0] > self._since.get(k, -math.inf))
+                                  for k, rows in view.tracks.items()}
             snap["full"] = full
-            snap["tracks"] = {k: web_state.rounded(r for r in rows if not r[0] <= self._since.get(k, -math.inf))
-                              for k, rows in view.tracks.items()}
             self.text = json.dumps(snap, separators=(",", ":"), allow_nan=False, default=_none)
             if full:
                 self.full_text = self.text

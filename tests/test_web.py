@@ -47,6 +47,8 @@ def test_live_page_shows_the_bus_values_the_widening_prediction_and_the_verdict(
         assert shown, "no predicted path on the page within 120 s"
         assert float(shown["sigmaLast"]) > 2 * float(shown["sigmaFirst"]) > 0   # the band widens ahead
         assert float(shown["tCommsLost"]) >= 30.0
+        # the tracks are drawn: both vehicles' truth, the filter's estimate, the broadcasts received
+        assert all(int(shown[k + "N"]) > 10 for k in ("aircraft", "drone", "nav", "history")), shown
         lags, equal = [], []
         for _ in range(30):
             v = data(browser)
