@@ -1,5 +1,6 @@
-"""The screenshot of docs/web.md: scenario 1 under `roost up --speedup 4 --web 0`, photographed by
-headless Chromium mid-descent (the prediction's σ band, both tracks, the drone's σ, the phase).
+"""The screenshot of docs/web.md: scenario 1 flown by `roost up --speedup max`, its run directory
+opened by `roost web` in headless Chromium, the time slider a few seconds into the descent (the
+prediction's σ band, both tracks, the drone's σ, the phase).
 
     .venv/bin/python docs/web/screenshot.py [--scenario scenarios/scenario1.yaml] [--out docs/web/live.png]
 """
@@ -22,28 +23,39 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "scenario1.yaml"))
     ap.add_argument("--out", default=str(ROOT / "docs" / "web" / "live.png"))
-    ap.add_argument("--speedup", default="4")
-    ap.add_argument("--phase", default="descent", help="photograph once the page shows this phase")
+    ap.add_argument("--phase", default="descent", help="the phase to show")
+    ap.add_argument("--into", type=float, default=8.0, help="sim s into that phase")
     args = ap.parse_args()
     roost = str(Path(sys.executable).with_name("roost"))
     with tempfile.TemporaryDirectory() as tmp:
-        up = subprocess.Popen([roost, "up", args.scenario, "--free-ports", "--web", "0", "--speedup", args.speedup,
-                               "--run-dir", f"{tmp}/run"], stdout=subprocess.PIPE, text=True)
+        subprocess.run([roost, "up", args.scenario, "--free-ports", "--speedup", "max", "--run-dir", f"{tmp}/run"],
+                       check=False, capture_output=True)
+        web = subprocess.Popen([roost, "web", f"{tmp}/run", "--port", "0", "--duration", "600"],
+                               stdout=subprocess.PIPE, text=True)
         try:
-            url = up.stdout.readline().split()[-1]
+            url = web.stdout.readline().split()[-1]
             if not wait_http(url):
                 print(f"screenshot: nothing answers at {url}", file=sys.stderr)
                 return 1
             with chromium() as browser:
+                browser.set_script_timeout(300)
                 browser.get(url)
-                if not wait_for(lambda: data(browser).get("phase") == args.phase, 600):
-                    print(f"screenshot: the page never showed phase {args.phase}", file=sys.stderr)
+                if not wait_for(lambda: data(browser).get("t"), 300):
+                    print("screenshot: the replay did not load", file=sys.stderr)
                     return 1
-                wait_for(lambda: False, 3.0)    # a few seconds into the phase
+                i = browser.execute_script(
+                    "const fr = replay.frames, t0 = (fr.find((f) => f.phase === arguments[0]) || {}).t;"
+                    "if (t0 === undefined) return -1;"
+                    "const i = fr.findIndex((f) => f.t >= t0 + arguments[1]);"
+                    "const s = document.getElementById('slider'); s.value = String(i); s.oninput(); return i;",
+                    args.phase, args.into)
+                if i is None or i < 0:
+                    print(f"screenshot: the run never reached phase {args.phase}", file=sys.stderr)
+                    return 1
                 browser.save_screenshot(args.out)
         finally:
-            up.terminate()
-            up.wait(60)
+            web.terminate()
+            web.wait(30)
     print(f"screenshot: {args.out}")
     return 0
 
