@@ -1,7 +1,7 @@
 """Does watching slow the run? `roost up --speedup max`'s real-time factor with two web pages open
 against without, in one run of this script, interleaved (without, with, without, with, ...).
 
-"With": `roost web` attached to the run's Zenoh router before the run starts, and two tabs of one
+"With": `roost web` attached to the run's Zenoh router before the run starts, and two windows of one
 headless Chromium showing its live page throughout (each drawing every frame it is sent). "Without":
 the same run, no web server, no browser. The factor is the run's own (summary.json:
 ``realtime_factor``, sim s per wall s of the lockstep). Printed: each run's factor, the median of
@@ -57,7 +57,7 @@ def with_pages(scenario: str, out: Path, browser, rate: float) -> tuple[dict, di
         if not wait_http(url):
             raise SystemExit(f"roost web: nothing answers at {url}")
         browser.get(url)
-        browser.switch_to.new_window("tab")
+        browser.switch_to.new_window("window")   # two windows: both pages visible, both drawing
         browser.get(url)
         cpu0 = cpu_seconds(web.pid)
         s = run(scenario, out, zenoh)

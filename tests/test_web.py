@@ -141,3 +141,40 @@ def test_campaign_directory_shows_the_landed_fraction_per_point(tmp_path):
     contact = sum(1 for line in (d / "results.jsonl").read_text().splitlines()
                   if json.loads(line).get("miss_distance") is not None)
     assert int(view["runs"]) == contact
+
+
+def test_a_stuck_client_neither_stops_the_run_nor_the_other_pages(tmp_path):
+    """One WebSocket client that never reads (its socket fills, its sends block) beside one that reads:
+    the reader keeps getting newer frames, and the run lands."""
+    import asyncio
+    import socket
+
+    import aiohttp
+
+    env = free_env()
+    with RoostUp(tmp_path, SHORT, "--web", "0", "--speedup", "2", env=env) as up:
+        url = _url(up.proc.stdout.readline().strip(), "roost up: web page at")
+        assert wait_http(url), f"nothing answers at {url}"
+        host, port = url.split("//")[1].strip("/").split(":")
+        stuck = socket.create_connection((host, int(port)))
+        stuck.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        stuck.sendall(b"GET /ws HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                      b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
+
+        async def read_frames() -> list[float]:
+            ts = []
+            async with aiohttp.ClientSession() as s, s.ws_connect(url + "ws", max_msg_size=0) as ws:
+                async for msg in ws:
+                    f = json.loads(msg.data)
+                    if f.get("t") is not None:
+                        ts.append(f["t"])
+                    if f.get("verdict"):
+                        break
+            return ts
+
+        ts = asyncio.run(asyncio.wait_for(read_frames(), 180))
+        rc, _, err = up.wait(120)
+        stuck.close()
+    assert rc == 0, err
+    assert up.summary["outcome"] == "landed"
+    assert len(ts) > 20 and ts == sorted(ts) and ts[-1] > 50.0

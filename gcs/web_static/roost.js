@@ -305,6 +305,10 @@ function render(f, tracks) {
 
 let socket = null;
 let liveTracks = {};
+let hiddenFrame = null;
+document.addEventListener("visibilitychange", () => {
+  if (!document.hidden && hiddenFrame && !replay) { render(hiddenFrame, liveTracks); hiddenFrame = null; }
+});
 
 function merge(f) {
   // a full frame replaces the tracks; the others carry the rows since the latest full one
@@ -331,6 +335,8 @@ function live() {
     if (f.run === null) { liveTracks = {}; $("conn").textContent = "live: waiting for a run"; return; }
     merge(f);
     $("conn").textContent = "live: connected";
+    // a page nobody can see draws nothing, and the newest frame when it is shown again
+    if (document.hidden) { hiddenFrame = f; return; }
     render(f, liveTracks);
   };
   socket.onclose = () => { $("conn").textContent = "live: disconnected (the run has ended or the server stopped)"; };
