@@ -1,8 +1,8 @@
 """The screenshot of docs/web.md: scenario 1 flown by `roost up --speedup max`, its run directory
-opened by `roost web` in headless Chromium, the time slider a few seconds into the descent (the
-prediction's σ band, both tracks, the drone's σ, the phase).
+opened by `roost web` in headless Chromium at its last frame (both tracks, the broadcasts, the
+prediction's σ against time, the drone's σ, the phase, the events and the verdict).
 
-    .venv/bin/python docs/web/screenshot.py [--scenario scenarios/scenario1.yaml] [--out docs/web/live.png]
+    .venv/bin/python docs/web/screenshot.py [--scenario scenarios/scenario1.yaml | --run-dir DIR] [--out docs/web/live.png]
 """
 
 from __future__ import annotations
@@ -23,14 +23,15 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "scenario1.yaml"))
     ap.add_argument("--out", default=str(ROOT / "docs" / "web" / "live.png"))
-    ap.add_argument("--phase", default="descent", help="the phase to show")
-    ap.add_argument("--into", type=float, default=8.0, help="sim s into that phase")
+    ap.add_argument("--run-dir", help="photograph this run directory of roost up instead of flying one")
     args = ap.parse_args()
     roost = str(Path(sys.executable).with_name("roost"))
     with tempfile.TemporaryDirectory() as tmp:
-        subprocess.run([roost, "up", args.scenario, "--free-ports", "--speedup", "max", "--run-dir", f"{tmp}/run"],
-                       check=False, capture_output=True)
-        web = subprocess.Popen([roost, "web", f"{tmp}/run", "--port", "0", "--duration", "600"],
+        run_dir = args.run_dir or f"{tmp}/run"
+        if not args.run_dir:
+            subprocess.run([roost, "up", args.scenario, "--free-ports", "--speedup", "max", "--run-dir", run_dir],
+                           check=False, capture_output=True)
+        web = subprocess.Popen([roost, "web", run_dir, "--port", "0", "--duration", "600"],
                                stdout=subprocess.PIPE, text=True)
         try:
             url = web.stdout.readline().split()[-1]
@@ -42,15 +43,6 @@ def main() -> int:
                 browser.get(url)
                 if not wait_for(lambda: data(browser).get("t"), 300):
                     print("screenshot: the replay did not load", file=sys.stderr)
-                    return 1
-                i = browser.execute_script(
-                    "const fr = replay.frames, t0 = (fr.find((f) => f.phase === arguments[0]) || {}).t;"
-                    "if (t0 === undefined) return -1;"
-                    "const i = fr.findIndex((f) => f.t >= t0 + arguments[1]);"
-                    "const s = document.getElementById('slider'); s.value = String(i); s.oninput(); return i;",
-                    args.phase, args.into)
-                if i is None or i < 0:
-                    print(f"screenshot: the run never reached phase {args.phase}", file=sys.stderr)
                     return 1
                 browser.save_screenshot(args.out)
         finally:
