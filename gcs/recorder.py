@@ -51,7 +51,9 @@ class Recorder:
                     name = (split_key(key) or (None, key))[1]
                     self.mcap.write(name, obj, json.dumps(obj, separators=(",", ":")).encode(), wall)
 
-    def close(self) -> None:
+    def close(self, typed=None) -> None:
+        """``typed``: records → frames of typed messages (gcs.foxglove_msgs.frames), added to the
+        MCAP before it is finished."""
         try:
             self._sub.undeclare()
         except Exception:
@@ -59,6 +61,8 @@ class Recorder:
         with self._lock:
             self._f.close()
             if self.mcap is not None:
+                if typed is not None and self.records:
+                    self.mcap.add_typed(typed(records(self.path)))
                 self.mcap.close()
 
 
@@ -70,14 +74,14 @@ def split_key(key: str) -> tuple[str, str] | None:
     return parts[1], parts[2]
 
 
-def read(path: str | Path) -> dict[str, list[dict]]:
-    """Payloads by name (``truth/drone``, ``events``, ...) in recorded order, each with its ``wall``
-    time added as ``_wall``; InputError if the file is missing."""
+def records(path: str | Path) -> list[tuple[str, dict, float]]:
+    """(key, payload, wall) of every well-formed record, in recorded order; InputError if the file
+    is missing."""
     try:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise InputError(f"{path}: cannot read the telemetry: {exc.strerror or exc}") from None
-    out: dict[str, list[dict]] = defaultdict(list)
+    out = []
     for line in text.splitlines():
         try:
             rec = json.loads(line)
@@ -85,10 +89,20 @@ def read(path: str | Path) -> dict[str, list[dict]]:
             continue          # a line cut short when the recorder was killed
         if not isinstance(rec, dict) or not isinstance(rec.get("payload"), dict):
             continue
-        parts = split_key(str(rec.get("key", "")))
-        if parts is None:
+        key = str(rec.get("key", ""))
+        if split_key(key) is None:
             continue
-        payload = dict(rec["payload"], _wall=rec.get("wall"))
-        # events/<process> (the guidance service's) join the drone's events, in recorded order
-        out["events" if parts[1].startswith("events/") else parts[1]].append(payload)
+        wall = rec.get("wall")
+        out.append((key, rec["payload"], float(wall) if isinstance(wall, (int, float)) else 0.0))
+    return out
+
+
+def read(path: str | Path) -> dict[str, list[dict]]:
+    """Payloads by name (``truth/drone``, ``events``, ...) in recorded order, each with its ``wall``
+    time added as ``_wall``; the guidance service's ``events/guidance`` join the drone's ``events``,
+    in recorded order. InputError if the file is missing."""
+    out: dict[str, list[dict]] = defaultdict(list)
+    for key, payload, wall in records(path):
+        name = split_key(key)[1]
+        out["events" if name.startswith("events/") else name].append(dict(payload, _wall=wall))
     return dict(out)

@@ -14,11 +14,13 @@ so that runs (and tests) can coexist; otherwise the endpoints are ROOST_* or the
 from __future__ import annotations
 
 import atexit
+import functools
 import json
 import os
 import re
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -27,6 +29,7 @@ from dataclasses import asdict, dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
+from gcs import foxglove_msgs
 from gcs.mcaplog import MCAP
 from gcs.recorder import TELEMETRY, Recorder
 from guidance_service.journal import JOURNAL_NAME
@@ -35,6 +38,7 @@ from roost import proc, scenario, signing
 from roost import bus as zbus
 from roost.bus import Bus, key, open_router
 from roost.errors import InputError
+from roost.frames import local_frame
 from harness.relay import FaultSpec, UdpRelay
 from roost.udp import free_port, parse_endpoint
 
@@ -42,6 +46,7 @@ from roost.udp import free_port, parse_endpoint
 PROCESSES = {"guidance": ("roost-guidance", "guidance_service.service"),
              "aircraft": ("roost-aircraft", "sitl.aircraft"),
              "drone": ("roost-drone", "sitl.drone")}
+VIEWERS = ("monitor", "web", "foxglove")   # children that watch the run: their exit does not end it
 STATS_WAIT = 5.0     # wall s to wait for every process's stats after the verdict
 STOP_WAIT = 3.0      # wall s between SIGTERM and SIGKILL
 BUS_DIR = "bus"      # RUN_DIR/bus/: the run's bus credentials (roost.bus.write_credentials), mode 0600
@@ -284,6 +289,16 @@ def cmd_up(args) -> int:
     run_dir = Path(args.run_dir) if args.run_dir else Path("runs") / f"{scn.name}-{stamp}"
     ep = Endpoints.choose(args.zenoh, getattr(args, "free_ports", False),
                           **{name: getattr(args, name, None) for name in ("guidance_udp", "drone_udp", "gcs_udp")})
+    web_port = getattr(args, "web", None)
+    if web_port is not None and not 0 <= web_port <= 65535:
+        raise InputError(f"--web: a TCP port 0..65535, got {web_port}")
+    if web_port == 0:
+        web_port = free_port(kind=socket.SOCK_STREAM)
+    fox_port = getattr(args, "foxglove", None)
+    if fox_port is not None and not 0 <= fox_port <= 65535:
+        raise InputError(f"--foxglove: a TCP port 0..65535, got {fox_port}")
+    if fox_port == 0:
+        fox_port = free_port(kind=socket.SOCK_STREAM)
     prepare_run_dir(run_dir, args.scenario)
     env = dict(os.environ)
     insecure = getattr(args, "insecure", False)
@@ -331,6 +346,15 @@ def cmd_up(args) -> int:
         if getattr(args, "monitor", False):
             group.start("monitor", script("roost", "harness.cli") + ["monitor", "--zenoh", ep.zenoh, "--run", run],
                         env, console=True)
+        if web_port is not None:
+            group.start("web", script("roost", "harness.cli") + ["web", "--zenoh", ep.zenoh, "--run", run,
+                                                                 "--port", str(web_port)], env)
+            print(f"roost up: web page at http://127.0.0.1:{web_port}/", flush=True)
+        if fox_port is not None:
+            group.start("foxglove", script("roost", "harness.cli") + [
+                "foxglove", str(scenario.resolve(args.scenario)), "--zenoh", ep.zenoh, "--run", run,
+                "--port", str(fox_port)], env)
+            print(f"roost up: Foxglove WebSocket at ws://127.0.0.1:{fox_port}/", flush=True)
         def restart(name: str) -> bool:
             # Supervision: a guidance service that dies mid-run comes back from its journal; the
             # drone's failsafe holds the vehicle meanwhile. Anything else dying ends the run.
@@ -354,7 +378,7 @@ def cmd_up(args) -> int:
         signal.signal(signal.SIGTERM, previous)
         for relay in relays.values():
             relay.close()
-        recorder.close()
+        recorder.close(typed=functools.partial(foxglove_msgs.frames, frame=local_frame(scn.origin)))
         bus.close()
     s = summary(scn, seed, run, collector.verdict, dict(collector.stats), time.perf_counter() - start, args.speedup)
     s["run_dir"] = str(run_dir)
@@ -406,7 +430,7 @@ def _wait_verdict(collector: Collector, group: Group, scn, speedup: float, resta
     deadline = time.monotonic() + limit
     while not collector.done.wait(0.1):
         for name, p in list(group.procs.items()):
-            if p.poll() is not None and name != "monitor" and not collector.done.is_set():
+            if p.poll() is not None and name not in VIEWERS and not collector.done.is_set():
                 if p.returncode != 0 and restart is not None and restart(name):
                     continue
                 collector.done.wait(1.0)   # a verdict may still be in flight from a process that just ended

@@ -13,6 +13,7 @@ Keys live under ``roost/<run>/``; payloads are JSON objects with a ``t`` field (
 | guidance/plan        | guidance service  | phase, predicted_miss_sigma, touchdown_time, pad, pad_velocity, distance_to_pad, t_last_aircraft, t_comms_lost, samples |
 | events               | drone SITL        | source, name, text (and for the verdict: outcome, miss_distance, relative_speed) |
 | events/guidance      | guidance service  | source, name, text                                             |
+| guidance/history     | guidance service  | samples [[t, x, y, z, ψ], ...]: the aircraft's broadcasts received since the last one |
 | stats/<process>      | each process      | counters (sent, received, rejected by kind) at the end of a run |
 | counters/<process>   | each process      | links: the same counters so far, every COUNTERS_PERIOD of sim time (for the monitor) |
 
@@ -42,7 +43,7 @@ from roost.errors import InputError
 from roost.wire import ZENOH_ROUTER
 
 KEYS = ("clock", "aircraft/ack", "truth/aircraft", "truth/drone", "guidance/estimate", "guidance/nav",
-        "guidance/plan", "events", "stats", "counters")
+        "guidance/plan", "guidance/history", "events", "stats", "counters")
 COUNTERS_PERIOD = 1.0   # s of sim time between counters/<process>
 
 
