@@ -240,14 +240,15 @@ class Processes:
         kill_all(self.env["ROOST_RUN"])
 
 
-def zenoh_watch(endpoint: str, run: str, names: tuple[str, ...]):
+def zenoh_watch(endpoint: str, run: str, names: tuple[str, ...], credentials=None):
     """A client session recording the payloads of ``names`` (a dict name → list), retrying until the
-    router is up."""
+    router is up; ``credentials``: the run's bus credentials directory (a `roost up` run's
+    RUN_DIR/bus), logged in as its observer."""
     from roost import bus
     deadline = time.monotonic() + 30
     while True:
         try:
-            session = bus.open_client(endpoint)
+            session = bus.open_client(endpoint, credentials=credentials)
             break
         except Exception:
             if time.monotonic() > deadline:

@@ -84,7 +84,8 @@ def test_a_foxglove_client_receives_the_typed_channels_live_with_their_covarianc
     with RoostUp(tmp_path, SHORT, "--foxglove", "0", "--speedup", "2", env=env) as up:
         line = up.proc.stdout.readline().strip()
         assert line.startswith("roost up: Foxglove WebSocket at"), line
-        watch, seen = zenoh_watch(env["ROOST_ZENOH"], up.run, ("guidance/nav", "truth/drone"))
+        watch, seen = zenoh_watch(env["ROOST_ZENOH"], up.run, ("guidance/nav", "truth/drone"),
+                                  credentials=up.run_dir / "bus")
         channels, got = asyncio.run(listen(line.split()[-1], set(foxglove_msgs.TOPICS), 150))
         rc, _, err = up.wait(150)
         watch.close()

@@ -39,7 +39,7 @@ def test_live_page_shows_the_bus_values_the_widening_prediction_and_the_verdict(
     env = free_env()
     with RoostUp(tmp_path, SHORT, "--web", "0", "--speedup", "2", env=env) as up, chromium() as browser:
         url = _url(up.proc.stdout.readline().strip(), "roost up: web page at")
-        watch, seen = zenoh_watch(env["ROOST_ZENOH"], up.run, BUS)
+        watch, seen = zenoh_watch(env["ROOST_ZENOH"], up.run, BUS, credentials=up.run_dir / "bus")
         assert wait_http(url), f"nothing answers at {url}"
         browser.get(url)
         # After comms loss the page draws the fitted loiter's prediction with its σ ellipses.
