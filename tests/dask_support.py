@@ -41,7 +41,7 @@ class LoopbackCluster:
             # --no-nanny: the worker is this very process, so killing it kills the worker.
             self.workers.append(self._spawn(["worker", self.address, "--host", "127.0.0.1", "--nthreads", "1",
                                              "--no-nanny", "--no-dashboard", "--death-timeout", "20",
-                                             "--preload", "harness.campaign",   # as the README's workers
+                                             "--preload", "harness.campaign",   # as docs/cluster.md's workers
                                              "--local-directory", str(self.dir / f"w{i}"),
                                              "--name", f"w{i}"], f"worker{i}"))
         self.wait_for_workers(self.n)

@@ -1,4 +1,4 @@
-"""`roost up`'s endpoint options as the README's link table lists them, and `roost --version`."""
+"""`roost up`'s endpoint options as docs/protocol.md's link table lists them, and `roost --version`."""
 
 import subprocess
 from importlib.metadata import version

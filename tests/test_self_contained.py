@@ -64,7 +64,7 @@ def test_the_vocabulary_pattern_leaves_the_random_seed_alone(line):
     assert not VOCABULARY.search(line)
 
 
-TOP = ("roost", "sitl", "guidance_service", "gcs", "harness", "docs", "scenarios", "tests", "bench")
+TOP = ("roost", "sitl", "guidance_service", "gcs", "harness", "docs", "scenarios", "tests", "bench", "studies", "examples")
 NAMED = re.compile(r"`((?:%s)/[\w./-]+\.\w+)`|\]\(([^)#:\s]+)\)" % "|".join(TOP))
 
 
