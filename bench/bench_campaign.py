@@ -25,10 +25,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from harness import campaign  # noqa: E402
-from roost import scenario  # noqa: E402
+from harness import campaign
+from roost import scenario
 from harness import engine
-from tests.dask_support import LoopbackCluster  # noqa: E402
+from tests.dask_support import LoopbackCluster
 
 
 def timed(task, items, **where) -> tuple[float, dict]:

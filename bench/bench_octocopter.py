@@ -72,7 +72,7 @@ def main(argv=None) -> int:
     full, wall = min(r[0] for r in runs), min(r[1] for r in runs)
     base_s = min(1.0, a.seconds)
     base = float(_child(["--child", "loop", "--seconds", str(base_s)], {"NUMBA_DISABLE_JIT": "1"}))
-    us = lambda x, s=a.seconds: x / (s * rate) * 1e6  # noqa: E731
+    us = lambda x, s=a.seconds: x / (s * rate) * 1e6
     print(f"octocopter, {rate} Hz inner loop, {a.seconds:g} sim s, best of {a.repeats}; load: {os.getloadavg()[0]:.1f}")
     print(f"  full onboard loop, compiled   {us(full):7.1f} µs/step  {a.seconds / full:7.1f}× real time "
           f"(requirement ≥ 100×); wall clock {a.seconds / wall:.1f}×")

@@ -20,11 +20,11 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from roost import jsonlog  # noqa: E402
-from roost.errors import InputError  # noqa: E402
+from roost import jsonlog
+from roost.errors import InputError
 
 RESULTS, SUMMARY, OPTIONS = "results.jsonl", "summary.json", "options.json"
 

@@ -74,6 +74,6 @@ def read(path: str | Path) -> dict[str, list[dict]]:
     from mcap.reader import make_reader
     out: dict[str, list[dict]] = {}
     with open(path, "rb") as f:
-        for schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
+        for _schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
             out.setdefault(channel.topic, []).append(json.loads(message.data))
     return out

@@ -19,16 +19,16 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.patches import Circle, Ellipse  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.patches import Circle, Ellipse
 
-from gcs.rundir import Run, load_run  # noqa: E402
-from guidance_service import estimation  # noqa: E402
-from guidance_service.error_analysis import prediction_covariance  # noqa: E402
-from roost import circle, loiter  # noqa: E402
-from roost.errors import InputError  # noqa: E402
-from sitl import aircraft_path  # noqa: E402
+from gcs.rundir import Run, load_run
+from guidance_service import estimation
+from guidance_service.error_analysis import prediction_covariance
+from roost import circle, loiter
+from roost.errors import InputError
+from sitl import aircraft_path
 
 _META = {"Software": None}
 BAND_SIGMA = 3.0

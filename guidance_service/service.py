@@ -38,6 +38,7 @@ from roost import lockstep, proc, signing, wire
 from roost.bus import Bus, open_client
 from roost.frames import local_frame
 from roost.intake import GuardedSocket
+from roost.udp import MavSocket
 
 PROG = "roost-guidance"
 PUBLISH_PERIOD = 0.1       # s of sim time: guidance/nav and guidance/plan

@@ -262,7 +262,7 @@ def table(summary: dict) -> str:
                      f"[{lo:.3f}, {hi:.3f}]", _fmt(p["miss_rms"], ".3f"), _fmt(p["predicted_sigma_rms"], ".3f"),
                      _fmt(p["miss_ratio"], ".2f"), _fmt(td["median"], ".1f"), _fmt(td["max"], ".1f"), reasons])
     widths = [max(len(h), *(len(r[j]) for r in rows)) for j, h in enumerate(head)]
-    line = lambda cells: "  ".join(c.rjust(w) if j < len(head) - 1 else c  # noqa: E731
+    line = lambda cells: "  ".join(c.rjust(w) if j < len(head) - 1 else c
                                    for j, (c, w) in enumerate(zip(cells, widths)))
     return "\n".join([line(head), line(["-" * w for w in widths]), *(line(r) for r in rows)])
 

@@ -85,7 +85,7 @@ def connect(address: str, timeout: float = CONNECT_TIMEOUT):
         # The handshake first: a Client that fails half-way lingers and stalls the exit for seconds.
         asyncio.run(handshake())
         return Client(address, timeout=timeout, set_as_default=False)
-    except Exception as exc:   # noqa: BLE001 — whatever answers at that address, it is not a scheduler we can use
+    except Exception as exc:   # whatever answers at that address, it is not a scheduler we can use
         text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise SchedulerError(f"--scheduler {address}: cannot reach a Dask scheduler ({text})") from None
 

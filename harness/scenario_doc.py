@@ -168,7 +168,7 @@ def render(all_runs) -> str:
     for section in [None, *mappings]:
         rows = []
 
-        def walk(prefix: str, depth: int) -> None:
+        def walk(prefix: str, depth: int, rows: list = rows) -> None:
             for k in children(prefix):
                 kd = documented.get(k)
                 if kd is not None and kd.kind == "mapping":

@@ -30,10 +30,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from roost import signing, udp, wire  # noqa: E402
-from guidance_service.journal import JOURNAL_NAME  # noqa: E402
-from tests.reliability_support import journal_samples, last_state, process_ports  # noqa: E402
-from tests.sitl_support import RoostUp, free_env  # noqa: E402
+from roost import signing, udp, wire
+from guidance_service.journal import JOURNAL_NAME
+from tests.reliability_support import journal_samples, last_state, process_ports
+from tests.sitl_support import RoostUp, free_env
 
 M = wire.mavlink
 WRONG = bytes.fromhex("a5" * 32)

@@ -27,11 +27,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from guidance_service import consistency, estimation, loiter_fit  # noqa: E402
-from roost import scenario, signing, udp  # noqa: E402
-from sitl import history  # noqa: E402
-from tests import attacks  # noqa: E402
-from tests.sitl_support import RoostUp, free_env  # noqa: E402
+from guidance_service import consistency, estimation, loiter_fit
+from roost import scenario, signing, udp
+from sitl import history
+from tests import attacks
+from tests.sitl_support import RoostUp, free_env
 
 OFFSETS = (0.0, 1.0, 2.0, 3.0, 5.0, 10.0, 20.0, 60.0)
 

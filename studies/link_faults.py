@@ -61,7 +61,7 @@ def main() -> int:
               f"(no faults: {ref.verdict.outcome}, {ref.verdict.miss_distance or float('nan'):.3f} m), "
               f"history {len(r.core.samples)}/{scn.history.samples} samples, "
               f"{r.ticks_without_setpoint} ticks without setpoint", flush=True)
-    rms = lambda v: float(np.sqrt(np.mean(np.square(v)))) if v else float("nan")   # noqa: E731
+    rms = lambda v: float(np.sqrt(np.mean(np.square(v)))) if v else float("nan")
     if args.real_only:
         seeds_real = list(seeds)[: args.real]
         print(f"{scn.name}, faults {spec.as_text()} through the real relays, {len(seeds_real)} seeds:")

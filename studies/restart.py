@@ -20,11 +20,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from harness import closedloop  # noqa: E402
-from roost import scenario, wire  # noqa: E402
-from sitl import history  # noqa: E402
-from tests.reliability_support import journal_samples, kill_guidance_at  # noqa: E402
-from tests.sitl_support import RoostUp  # noqa: E402
+from harness import closedloop
+from roost import scenario, wire
+from sitl import history
+from tests.reliability_support import journal_samples, kill_guidance_at
+from tests.sitl_support import RoostUp
 
 
 def main() -> int:

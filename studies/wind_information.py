@@ -16,10 +16,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from guidance_service import loiter_fit  # noqa: E402
-from guidance_service.error_analysis import predicted_miss_sigma  # noqa: E402
-from roost import scenario  # noqa: E402
-from sitl import history  # noqa: E402
+from guidance_service import loiter_fit
+from guidance_service.error_analysis import predicted_miss_sigma
+from roost import scenario
+from sitl import history
 
 
 def main(argv=None) -> int:

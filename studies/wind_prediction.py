@@ -24,9 +24,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from guidance_service import estimation, loiter_fit  # noqa: E402
-from roost import scenario  # noqa: E402
-from sitl import aircraft_path, history  # noqa: E402
+from guidance_service import estimation, loiter_fit
+from roost import scenario
+from sitl import aircraft_path, history
 
 
 def _scenario(base, model: str, speed: float, direction: float):

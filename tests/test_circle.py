@@ -29,7 +29,8 @@ def test_jacobian_matches_central_differences(q):
     J = circle.jacobian(q, t)
     for j in range(6):
         h = 1e-6 * max(1.0, abs(q[j]))
-        dq = np.zeros(6); dq[j] = h
+        dq = np.zeros(6)
+        dq[j] = h
         fd = (circle.measure(q + dq, t) - circle.measure(q - dq, t)) / (2 * h)
         assert np.allclose(J[:, :, j], fd, rtol=1e-6, atol=1e-6), circle.PARAMS[j]
 
@@ -77,7 +78,8 @@ def test_fused_measure_and_jacobian_match_finite_differences(q):
     assert np.allclose(h, circle.measure(q, t), rtol=1e-14, atol=1e-10)
     for j in range(6):
         step = 1e-6 * max(1.0, abs(q[j]))
-        dq = np.zeros(6); dq[j] = step
+        dq = np.zeros(6)
+        dq[j] = step
         fd = (circle.measure_and_jacobian(q + dq, t)[0] - circle.measure_and_jacobian(q - dq, t)[0]) / (2 * step)
         assert np.allclose(J[:, :, j], fd, rtol=1e-6, atol=1e-6), circle.PARAMS[j]
     assert np.allclose(J, circle.jacobian(q, t), rtol=1e-13, atol=1e-10)

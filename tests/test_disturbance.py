@@ -3,7 +3,6 @@ the continuous model and the simulator's own gust step, its consistency by seede
 true gust model (sitl.wind), the scenario key, bit-for-bit the plain flight without it, and what it does
 to the drone's navigation and tracking in gusts, in closed loop."""
 
-import dataclasses
 import math
 
 import numpy as np

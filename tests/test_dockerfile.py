@@ -2,8 +2,7 @@
 break the Docker image (there is no Docker engine here to build it)."""
 
 import tomllib
-
-from setuptools import find_packages
+from fnmatch import fnmatch
 
 from tests.conftest import ROOT
 
@@ -22,10 +21,12 @@ def _packaged() -> tuple[set[str], set[str]]:
     """(top-level package folders, other files) that pyproject.toml makes `pip install .` read."""
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())
     find = project["tool"]["setuptools"]["packages"]["find"]
-    packages = find_packages(str(ROOT), include=find["include"], exclude=find.get("exclude", ()))
-    tops = {p.split(".")[0] for p in packages}
+    # setuptools' find_packages, at the top level (setuptools is not in a venv from Python 3.12 on)
+    tops = {d.name for d in ROOT.iterdir() if (d / "__init__.py").is_file()
+            and any(fnmatch(d.name, pat) for pat in find["include"])
+            and not any(fnmatch(d.name, pat) for pat in find.get("exclude", ()))}
     files = {"pyproject.toml", project["project"]["readme"]}
-    for pkg, globs in project["tool"]["setuptools"].get("package-data", {}).items():
+    for pkg in project["tool"]["setuptools"].get("package-data", {}):
         tops.add(pkg.split(".")[0])   # package data lives inside its package folder
     return tops, files
 

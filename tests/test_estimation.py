@@ -120,13 +120,13 @@ def test_at_least_as_good_as_scipy_least_squares():
     for k in range(10):
         t, Y = history.measurements(scn, seed=100 + k)
 
-        def fun(q):
+        def fun(q, t=t, Y=Y):
             r = Y - circle.measure(q, t)
             r[:, 3] = circle.wrap_angle(r[:, 3])
             return (r * w).ravel()
 
         res = least_squares(fun, estimation.initial_guess(t, Y, sigma[3]),
-                            jac=lambda q: (circle.jacobian(q, t) * -w[None, :, None]).reshape(-1, 6),
+                            jac=lambda q, t=t: (circle.jacobian(q, t) * -w[None, :, None]).reshape(-1, 6),
                             method="lm", xtol=1e-12, ftol=1e-12)
         f = estimation.fit(t, Y, sigma)
         assert f.chi2 <= 2 * res.cost * (1 + 1e-10)

@@ -12,12 +12,12 @@ import yaml
 
 jsbsim = pytest.importorskip("jsbsim")
 
-from harness import scenarios  # noqa: E402
-from roost import jsbsim_section, scenario  # noqa: E402
-from sitl.jsbsim_aircraft import airframe  # noqa: E402
-from sitl.jsbsim_aircraft import path as jpath  # noqa: E402
-from sitl.jsbsim_aircraft.fdm import Airframe  # noqa: E402
-from tests.conftest import SCENARIOS, roost_cmd  # noqa: E402
+from harness import scenarios
+from roost import jsbsim_section, scenario
+from sitl.jsbsim_aircraft import airframe
+from sitl.jsbsim_aircraft import path as jpath
+from sitl.jsbsim_aircraft.fdm import Airframe
+from tests.conftest import SCENARIOS, roost_cmd
 
 LOOP = 2 * math.pi * 500.0 / 24.0      # s, one loop of the calm loiter
 

@@ -9,10 +9,10 @@ import pytest
 
 pytest.importorskip("jsbsim")
 
-from harness import closedloop  # noqa: E402
-from roost import scenario  # noqa: E402
-from tests.conftest import SCENARIOS  # noqa: E402
-from tests.sitl_support import SITL_SCENARIOS, GroundStation, RoostUp, free_env  # noqa: E402
+from harness import closedloop
+from roost import scenario
+from tests.conftest import SCENARIOS
+from tests.sitl_support import SITL_SCENARIOS, GroundStation, RoostUp, free_env
 
 pytestmark = pytest.mark.timeout(180)
 

@@ -74,7 +74,7 @@ def test_drift_path_is_the_integral_of_its_definition():
     """Air-relative circle (yaw rate v/ρ, air velocity v along the yaw) plus the wind."""
     x0, y0, z0, psi0, v, rho, wx, wy = q = Q8["drift"]
     t = np.linspace(0.0, 300.0, 61)
-    rhs = lambda tt, s: [v * math.cos(s[2]) + wx, v * math.sin(s[2]) + wy, v / rho]  # noqa: E731
+    rhs = lambda tt, s: [v * math.cos(s[2]) + wx, v * math.sin(s[2]) + wy, v / rho]
     sol = solve_ivp(rhs, (0.0, 300.0), [x0, y0, psi0], t_eval=t, rtol=1e-11, atol=1e-9, method="DOP853")
     H, _ = loiter.get("drift").evaluate(q, t, jacobian=False)
     assert np.abs(H[:, [0, 1, 3]] - sol.y.T).max() < 1e-5

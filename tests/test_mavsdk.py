@@ -20,11 +20,11 @@ import pytest
 from tests.sitl_support import SITL_SCENARIOS, RoostUp, free_env
 
 mavsdk = pytest.importorskip("mavsdk", reason="MAVSDK (pip mavsdk>=4) is not installed")
-from mavsdk.plugins.action import Action, ActionError  # noqa: E402
-from mavsdk.plugins.param import Param  # noqa: E402
-from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry  # noqa: E402
+from mavsdk.plugins.action import Action, ActionError
+from mavsdk.plugins.param import Param
+from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 
-from sitl.vehicle.protocol import vehicle_params  # noqa: E402
+from sitl.vehicle.protocol import vehicle_params
 
 pytestmark = pytest.mark.timeout(240)
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -124,7 +124,7 @@ def test_mavsdk_example_flies_the_drone_offboard_to_a_point_and_holds_it(tmp_pat
     speed limit of the vehicle's own position controller) is what it flies with."""
     env = free_env()
     with RoostUp(tmp_path, SITL_SCENARIOS / "sitl_short.yaml", "--realtime", "--speedup", str(SPEEDUP),
-                 "--insecure", "--without", "guidance", env=env) as up:
+                 "--insecure", "--without", "guidance", env=env):
         m, drone, _ = _connect(f"udpout://{env['ROOST_DRONE_UDP']}")
         request.addfinalizer(m.destroy)
         tel, par = Telemetry(drone), Param(drone)

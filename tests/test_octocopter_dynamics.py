@@ -124,7 +124,7 @@ def test_thrust_vector_derivatives_in_position_mode_match_the_model():
 
 
 def test_rpy_kinematics_match_finite_differences():
-    eta = lambda t: (0.3 * math.sin(t), 1.2 * math.sin(0.7 * t), 0.5 * t)  # noqa: E731
+    eta = lambda t: (0.3 * math.sin(t), 1.2 * math.sin(0.7 * t), 0.5 * t)
     for t in (0.3, 1.5, 2.0):
         deta = _fd(eta, t)
         Rdot = (so3.as_matrix(rpy.rotation(eta(t + 1e-6))) - so3.as_matrix(rpy.rotation(eta(t - 1e-6)))) / 2e-6
@@ -141,7 +141,7 @@ def test_smoothstep_derivatives():
     for t in (0.5, 3.0, 7.7):
         d = trajectories.smoothstep7(t, 10.0)
         for k in range(4):
-            assert _fd(lambda x: trajectories.smoothstep7(x, 10.0)[k], t, 1e-4) == pytest.approx(d[k + 1], rel=1e-6)
+            assert _fd(lambda x, k=k: trajectories.smoothstep7(x, 10.0)[k], t, 1e-4) == pytest.approx(d[k + 1], rel=1e-6)
 
 
 def test_setpoint_filter_gives_consistent_derivatives():

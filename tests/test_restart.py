@@ -160,7 +160,7 @@ def test_a_restarted_service_refuses_the_aircraft_s_recorded_broadcasts_as_repla
     th.start()
     try:
         with RoostUp(tmp_path, SHORT, env=env) as up:
-            alive = lambda: up.proc.poll() is None   # noqa: E731
+            alive = lambda: up.proc.poll() is None
             killed = kill_guidance_at(up.run, up.run_dir, scn.history.t_comms_loss + 4.0, alive)
             log = up.run_dir / "guidance.log"
             assert attacks.wait_for(lambda: "resumed from" in log.read_text(), 30.0) or not alive()

@@ -39,7 +39,7 @@ def test_scenario1_lands_within_35_s_of_battery_low_while_under_attack(tmp_path)
     env = free_env()
     hostile = hostile_datagrams()
     with GroundStation(env["ROOST_GCS_UDP"]) as gcs, RoostUp(tmp_path, SCENARIOS / "scenario1.yaml", env=env) as up:
-        running = lambda: up.proc.poll() is None   # noqa: E731
+        running = lambda: up.proc.poll() is None
         send_while(running, env["ROOST_DRONE_UDP"], [d for d, _ in hostile["drone"]], period=0.1)
         send_while(running, env["ROOST_GUIDANCE_UDP"], [d for d, _ in hostile["aircraft"]], period=0.1)
         rc, out, err = up.wait()

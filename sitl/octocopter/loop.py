@@ -190,7 +190,7 @@ def _kernels(digest):
 
     @numba.njit(cache=True)
     def start_observer(veh, rot, s, omega, omodel, K, gamma, oq, oknown, e):
-        stamp = digest  # noqa: F841
+        stamp = digest  # noqa: F841 — as in the kernel above
         observe(veh, rot, s, omega, omodel, K, gamma, oq, oknown, e, True)
 
     return run, start_observer

@@ -119,7 +119,7 @@ def parse(raw: dict, source: str = "<memory>", *, record: list | None = None) ->
     r = _Reader(source, record)
     base = "drone.octocopter"
     raw = r.mapping({} if raw is None else raw, base, set(), _KEYS, doc="the octocopter's parameters")
-    key = lambda k: f"{base}.{k}"  # noqa: E731
+    key = lambda k: f"{base}.{k}"
     out = {}
     for f in fields(OctocopterParams):
         k = f.name
