@@ -1,4 +1,4 @@
-"""A binomial proportion and its Wilson score interval.
+"""A binomial proportion's Wilson score interval, from scipy.stats.
 
 For k successes in n trials the Wilson interval at normal quantile z is
 
@@ -11,18 +11,17 @@ of trials.
 
 from __future__ import annotations
 
-import math
+from scipy.stats import binomtest, norm
 
-Z95 = 1.959963984540054   # two-sided 95 % normal quantile
+CONFIDENCE = 0.95
+Z95 = float(norm.ppf(0.5 + CONFIDENCE / 2))   # the two-sided 95 % normal quantile the interval uses
 
 
-def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+def wilson(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """(low, high) of the Wilson interval for k successes in n trials; (0, 1) when there are none."""
     if n <= 0:
         return 0.0, 1.0
     if not 0 <= k <= n:
         raise ValueError(f"need 0 <= k <= n, got k={k}, n={n}")
-    p = k / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
+    ci = binomtest(k, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)

@@ -22,7 +22,7 @@ from roost import jsonlog, scenario, udp
 from harness import engine, proportion, sweep
 from roost.errors import InputError
 from harness.progress import Progress
-from tests.conftest import roost_cmd
+from tests.support import roost_cmd
 from tests.dask_support import LoopbackCluster
 from tests.sitl_support import SITL_SCENARIOS
 
@@ -246,6 +246,22 @@ def test_bad_set_on_the_command_line_is_exit_2(tmp_path):
 
 
 # --- statistics and progress -----------------------------------------------------------------------
+
+
+def test_wilson_interval_is_the_closed_form():
+    """scipy's Wilson interval (harness.proportion) is the score interval written out, for every k ≤ n ≤ 60."""
+    z = proportion.Z95
+    assert z == pytest.approx(1.959963984540054, rel=1e-15)
+    for n in range(1, 61):
+        for k in range(n + 1):
+            p, denom = k / n, 1.0 + z * z / n
+            centre = (p + z * z / (2 * n)) / denom
+            half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+            assert proportion.wilson(k, n) == pytest.approx((max(0.0, centre - half), min(1.0, centre + half)),
+                                                            abs=1e-12)
+    assert proportion.wilson(0, 0) == (0.0, 1.0)
+    with pytest.raises(ValueError, match="k <= n"):
+        proportion.wilson(3, 2)
 
 
 def test_wilson_interval_values_and_coverage():
