@@ -1,9 +1,8 @@
 """One BLAS thread per process.
 
 numpy and scipy each bundle an OpenBLAS, which starts a thread per core at its first large enough
-call and lets those threads spin-wait afterwards. A single seed of a campaign then held both cores of
-a 2-core machine (145 ms of CPU in a 73 ms run of tests/scenarios/sitl_short.yaml), and a pool of two
-workers ran no faster than one. Roost's parallelism is across processes (the campaign engine's
+call and lets those threads spin-wait afterwards. A single seed of a campaign then held two cores,
+and a pool of two workers on a 2-core machine ran no faster than one (docs/performance.md). Roost's parallelism is across processes (the campaign engine's
 workers, the processes of ``roost up``), each of which runs one seed or one vehicle at a time, so each
 holds the libraries' thread pools to one thread (threadpoolctl), once their modules are loaded:
 the process shells and the campaign engine call :func:`one_thread` after their imports, before any

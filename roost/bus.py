@@ -108,8 +108,8 @@ class Bus:
         self._sent_any = False
 
     def put(self, name: str, payload: dict) -> None:
-        # At once, in the caller's thread: a publisher thread was measured (bench/bench_sitl.py, same
-        # run) to cost the lockstep ~7 % in GIL hand-overs for the puts it took off the critical path.
+        # At once, in the caller's thread: a publisher thread costs the lockstep more in GIL hand-overs
+        # than the puts it takes off the critical path (docs/performance.md).
         self._sent_any = True
         pub = self._pubs.get(name)
         if pub is None:

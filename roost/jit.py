@@ -1,9 +1,9 @@
 """Kernels compiled by numba at their first call, not at import.
 
 The per-physics-step arithmetic (the point mass, the judge's scan, the pads of the aircraft models)
-runs as numba-compiled loops. Importing numba and its first dispatch in a process cost 0.5–1 s of CPU,
-which the processes that never call a kernel (the aircraft simulator, the ground station) should not
-pay: :func:`kernel` defers both to the first call. The compiled code is cached on disk (``cache=True``:
+runs as numba-compiled loops. Importing numba and its first dispatch cost a process a large part of
+its start-up (docs/performance.md), which the processes that never call a kernel (the aircraft
+simulator, the ground station) should not pay: :func:`kernel` defers both to the first call. The compiled code is cached on disk (``cache=True``:
 in ``__pycache__`` beside the kernel's module, or numba's user-wide cache when that is read-only), so
 only the first process after a change compiles.
 

@@ -8,7 +8,7 @@ state arrays that :class:`~sitl.octocopter.vehicle.Octocopter` owns; there is no
 
 Compiled code is cached on disk (``cache=True``, in ``__pycache__`` next to this file, or numba's
 user-wide cache when that is read-only), so only the first process after a change pays the compile
-(about 10 s on one core; :func:`compile_seconds` measures it, the octocopter bench prints it).
+(:func:`compile_seconds` measures it, bench/bench_octocopter.py prints it; docs/performance.md).
 numba keys its cache on this file alone; :data:`SOURCE_DIGEST`, a hash of every module the loop
 inlines, is baked into the kernels as a closure constant, so editing any of them recompiles too.
 
