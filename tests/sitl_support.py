@@ -16,7 +16,7 @@ import uuid
 from pathlib import Path
 
 from roost import udp, wire
-from tests.conftest import roost_cmd
+from tests.support import roost_cmd
 
 SITL_SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 

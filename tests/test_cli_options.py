@@ -4,7 +4,7 @@ import subprocess
 from importlib.metadata import version
 
 from roost import udp
-from tests.conftest import roost_cmd
+from tests.support import roost_cmd
 from tests.sitl_support import SITL_SCENARIOS, GroundStation, RoostUp, free_env, pids_with
 
 SHORT = SITL_SCENARIOS / "sitl_short.yaml"

@@ -8,7 +8,7 @@ import pytest
 from guidance_service.core import GuidanceConfig
 from harness import campaign, closedloop
 from roost import scenario
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 
 
 @pytest.mark.parametrize("name", ["scenario1", "scenario2", "scenario3"])

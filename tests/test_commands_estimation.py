@@ -12,7 +12,7 @@ from harness import cli, montecarlo
 from roost import circle, scenario
 from harness import historyio
 from sitl import history
-from tests.conftest import SCENARIOS, roost_cmd
+from tests.support import SCENARIOS, roost_cmd
 
 SIGMA = "2.7,2.7,1.2,0.02"
 

@@ -9,7 +9,7 @@ from guidance_service import consistency, loiter_fit
 from roost import scenario
 from sitl import history
 from tests import attacks
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 
 
 def _history(scn, seed: int, offset: float | None):

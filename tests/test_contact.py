@@ -107,7 +107,7 @@ def test_in_strong_gusts_the_final_metre_rule_slows_the_contacts(monkeypatch):
     from harness import closedloop
     from roost import scenario
     from harness import sweep
-    from tests.conftest import SCENARIOS
+    from tests.support import SCENARIOS
 
     raw = yaml.safe_load((SCENARIOS.parent / "tests" / "scenarios" / "sitl_short.yaml").read_text())
     raw["wind"] = {"mean": [0.0, 0.0, 0.0], "gust_std": [2.1, 2.1, 1.5], "gust_tau": 10.0}

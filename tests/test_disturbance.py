@@ -18,7 +18,7 @@ from roost import rng, scenario
 from harness import sweep
 from roost.pointmass import DisturbedPointMass, PointMass
 from sitl import wind
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 
 R_EPS = np.diag([1.0, 1.0, 0.8])
 RATE = 10.0

@@ -4,7 +4,7 @@ break the Docker image (there is no Docker engine here to build it)."""
 import tomllib
 from fnmatch import fnmatch
 
-from tests.conftest import ROOT
+from tests.support import ROOT
 
 
 def _copied() -> set[str]:

@@ -12,7 +12,7 @@ from guidance_service import estimation
 from harness import montecarlo
 from roost import circle, scenario
 from sitl import history
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 
 CASES = ["scenario1", "scenario2", "scenario3", "left_late_uneven", "short_arc"]
 

@@ -14,7 +14,7 @@ from sitl import wind
 from sitl.aircraft_path import CirclePath, from_scenario
 from sitl.judge import Judge
 from sitl.world import DroneWorld
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 
 
 def test_circle_path_equals_roost_circle_bit_for_bit():

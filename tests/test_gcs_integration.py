@@ -24,7 +24,7 @@ from gcs.rundir import load_run
 from guidance_service import estimation
 from roost import circle, scenario, wire
 from roost.frames import local_frame
-from tests.conftest import SCENARIOS, roost_cmd
+from tests.support import SCENARIOS, roost_cmd
 from tests.sitl_support import RoostUp, free_env
 
 pytestmark = pytest.mark.timeout(150)

@@ -12,7 +12,7 @@ import pytest
 from guidance_service import core as core_module
 from harness import closedloop
 from roost import scenario
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 
 
 def _with_dropout(window):

@@ -17,7 +17,7 @@ from roost import jsbsim_section, scenario
 from sitl.jsbsim_aircraft import airframe
 from sitl.jsbsim_aircraft import path as jpath
 from sitl.jsbsim_aircraft.fdm import Airframe
-from tests.conftest import SCENARIOS, roost_cmd
+from tests.support import SCENARIOS, roost_cmd
 
 LOOP = 2 * math.pi * 500.0 / 24.0      # s, one loop of the calm loiter
 

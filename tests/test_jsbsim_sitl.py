@@ -11,7 +11,7 @@ pytest.importorskip("jsbsim")
 
 from harness import closedloop
 from roost import scenario
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 from tests.sitl_support import SITL_SCENARIOS, GroundStation, RoostUp, free_env
 
 pytestmark = pytest.mark.timeout(180)

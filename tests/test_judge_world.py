@@ -6,7 +6,7 @@ import pytest
 from roost import circle, scenario
 from sitl import judge as J
 from sitl.world import COMMAND_HOLD, DroneWorld
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 
 
 @pytest.fixture

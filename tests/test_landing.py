@@ -7,7 +7,7 @@ from scipy.linalg import expm
 from guidance_service import guidance, landing
 from roost import circle, loiter, scenario
 from roost.pointmass import PointMass
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 
 
 @pytest.fixture

@@ -11,7 +11,7 @@ import pytest
 from harness import closedloop, faultloop
 from roost import scenario
 from harness.relay import FaultSpec
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 from tests.sitl_support import SITL_SCENARIOS, RoostUp
 
 DONE_WHEN = FaultSpec.parse("loss=0.2,dup=0.05,reorder=0.1,delay=0.01,jitter=0.005")
@@ -73,7 +73,7 @@ def test_roost_up_through_real_faulty_relays_lands(tmp_path):
 def test_a_bad_link_faults_spec_is_one_line_and_exit_2(spec, needle, tmp_path):
     import subprocess
 
-    from tests.conftest import roost_cmd
+    from tests.support import roost_cmd
     p = subprocess.run(roost_cmd() + ["up", str(SITL_SCENARIOS / "sitl_short.yaml"), "--link-faults", spec,
                                       "--run-dir", str(tmp_path / "r")], capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and needle in p.stderr and p.stderr.count("\n") == 1, p.stderr

@@ -11,7 +11,7 @@ from sitl.aircraft_sim import AircraftSim
 from sitl.drone import STATUS_PERIOD
 from sitl.lookahead import InputSchedule
 from sitl.world import DroneWorld
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 
 
 def test_span_runs_up_to_the_next_input_and_asks_each_tick_once():

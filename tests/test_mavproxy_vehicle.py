@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS, wait_until
 from tests.test_gcs_integration import _mavproxy
 from tests.sitl_support import RoostUp, free_env
 
@@ -70,8 +70,8 @@ def test_mavproxy_commands_answered_unsigned_arm_denied_signed_obeyed(tmp_path):
             mp.wait_for("Received 13 parameters")   # the list is fetched whole, count and index right
             assert "ACCEPTED" not in mp.do("arm throttle", "COMPONENT_ARM_DISARM:")   # unsigned: DENIED
             mp.do("signing key " + PASSPHRASE, "Setup signing key")
-            time.sleep(1.0)   # MAVProxy applies the key to its link from its main loop
-            assert "ACCEPTED" in mp.do("arm throttle", "COMPONENT_ARM_DISARM:")
+            # MAVProxy applies the key to its link from its main loop: arm until a signed arm is accepted
+            assert wait_until(lambda: "ACCEPTED" in mp.do("arm throttle", "COMPONENT_ARM_DISARM:"), 10, poll=0.2)
             assert "LOITER" in mp.do("mode", "Available modes")
             # MAVProxy's `mode NAME` cannot set a PX4 mode (it passes PX4's triple as one float), so the
             # mode goes as the command MAVProxy would send: DO_SET_MODE custom, AUTO, LOITER
@@ -81,9 +81,13 @@ def test_mavproxy_commands_answered_unsigned_arm_denied_signed_obeyed(tmp_path):
             mp.do("param set MPC_LAND_SPEED 0.9", "MPC_LAND_SPEED = 0.9")
             assert float(mp.do("param show MPC_LAND_SPEED", "MPC_LAND_SPEED").split()[-1]) == pytest.approx(0.9)
             mp.do("wp list", "Requesting 0 waypoints")
-            time.sleep(1.5)   # a counters/drone sample after the denied arm
-            counters = [json.loads(line) for line in (up.run_dir / "telemetry.jsonl").read_text().splitlines()
+            def recorded():   # the counters/drone samples recorded so far
+                return [json.loads(line) for line in (up.run_dir / "telemetry.jsonl").read_text().splitlines()
                         if '/counters/drone"' in line]
+
+            wait_until(lambda: recorded() and recorded()[-1]["payload"]["links"]["guidance"]["rejected"]
+                       .get("unsigned_command", 0) >= 1, 10, poll=0.2)
+            counters = recorded()
     finally:
         mp.close()
     rejected = counters[-1]["payload"]["links"]["guidance"]["rejected"]

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from tests.sitl_support import SITL_SCENARIOS, RoostUp, free_env
+from tests.support import wait_until
 
 mavsdk = pytest.importorskip("mavsdk", reason="MAVSDK (pip mavsdk>=4) is not installed")
 from mavsdk.plugins.action import Action, ActionError
@@ -80,9 +81,9 @@ def test_mavsdk_follows_a_guided_landing_and_commands_the_drone(tmp_path, reques
         act.arm()
         with pytest.raises(ActionError, match="DENIED"):
             act.disarm()
-        aircraft_seen = _wait(lambda: 2 in {x.get_system_id() for x in m.get_systems()}, 10.0)
+        aircraft_seen = wait_until(lambda: 2 in {x.get_system_id() for x in m.get_systems()}, 10.0)
         rc, out, err = up.wait()
-        time.sleep(0.5)
+        wait_until(lambda: samples[-1]["landed"] == LandedState.ON_GROUND and not samples[-1]["armed"], 5)
         stop.set()
         th.join()
         tel.unsubscribe_flight_mode(mode_sub)
@@ -150,10 +151,3 @@ def test_mavsdk_example_flies_the_drone_offboard_to_a_point_and_holds_it(tmp_pat
     assert mode == FlightMode.HOLD   # the example stopped offboard: the vehicle holds where it is
 
 
-def _wait(pred, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        time.sleep(0.1)
-    return False

@@ -19,7 +19,7 @@ from roost.scenario import ScenarioError
 from sitl import wind
 from sitl.judge import LANDED
 from sitl.world import DroneWorld
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 
 
 def _raw(name="octocopter1"):

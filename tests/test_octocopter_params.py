@@ -7,7 +7,7 @@ import yaml
 
 from roost import scenario
 from sitl.octocopter import params
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 
 
 def test_model_octocopter_alone_is_valid():

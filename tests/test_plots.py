@@ -31,7 +31,7 @@ def test_scenario_errors_and_empty_telemetry_are_named(tmp_path, capsys):
 
 
 def _scenario1():
-    from tests.conftest import SCENARIOS
+    from tests.support import SCENARIOS
     return SCENARIOS / "scenario1.yaml"
 
 

@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from roost import scenario
-from tests.conftest import SCENARIOS, roost_cmd
+from tests.support import SCENARIOS, roost_cmd
 
 
 def _raw():

@@ -144,7 +144,7 @@ def test_scenario_names_a_key_file_relative_to_itself(tmp_path):
     import yaml
 
     from roost import scenario
-    from tests.conftest import SCENARIOS
+    from tests.support import SCENARIOS
 
     raw = yaml.safe_load((SCENARIOS / "scenario1.yaml").read_text())
     (tmp_path / "link.key").write_text(KEY.hex())
@@ -190,7 +190,7 @@ def test_scenario_names_a_fleet_key_file(tmp_path):
     import yaml
 
     from roost import scenario
-    from tests.conftest import SCENARIOS
+    from tests.support import SCENARIOS
 
     raw = yaml.safe_load((SCENARIOS / "scenario1.yaml").read_text())
     (tmp_path / "fleet.key").write_text(OTHER.hex())

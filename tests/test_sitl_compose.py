@@ -24,7 +24,7 @@ import pytest
 import yaml
 
 from roost import udp, wire
-from tests.conftest import ROOT
+from tests.support import ROOT
 from tests.sitl_support import kill_all, send_while
 
 COMPOSE = ROOT / "docker-compose.yml"
@@ -211,7 +211,7 @@ def test_the_compose_cluster_profile_runs_a_monte_carlo_as_local_processes(tmp_p
 
     from harness import montecarlo
     from roost import scenario
-    from tests.conftest import roost_cmd
+    from tests.support import roost_cmd
 
     services = _compose()["services"]
     assert services["scheduler"]["profiles"] == services["worker"]["profiles"] == ["cluster"]

@@ -4,12 +4,12 @@ still ends with a verdict."""
 
 from __future__ import annotations
 
-import time
 
 import pytest
 
 from sitl.world import FAILSAFE_CLIMB_TIME
 from tests.sitl_support import SITL_SCENARIOS, Processes, free_env, zenoh_watch
+from tests.support import wait_until
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -25,14 +25,12 @@ def test_killing_the_guidance_service_mid_flight_brakes_to_hover_and_still_ends_
             ps.start("roost-aircraft", scn)
             # paced, so the kill lands mid-flight; a short wall timeout once the guidance service is gone
             drone = ps.start("roost-drone", scn, "--speedup", "25", "--command-timeout", "0.3")
-            deadline = time.monotonic() + 60
-            while not any(c["t"] >= 38.0 for c in seen["clock"]) and time.monotonic() < deadline:
-                time.sleep(0.02)
+            wait_until(lambda: any(c["t"] >= 38.0 for c in seen["clock"]), 60)
             assert seen["clock"], ps.output("roost-drone")
             ps.procs["roost-guidance"].kill()
             t_kill = max(c["t"] for c in seen["clock"])
             assert drone.wait(timeout=60) == 0, ps.output("roost-drone")
-            time.sleep(0.3)
+            wait_until(lambda: any(e["name"] == "verdict" for e in seen["events"]), 5)   # the last samples in
         finally:
             watch.close()
     names = [e["name"] for e in seen["events"] if e.get("source") == "drone"]
@@ -57,13 +55,11 @@ def test_killing_the_aircraft_early_is_detected_as_comms_loss_and_the_world_goes
             ps.start("roost-guidance", scn)
             aircraft = ps.start("roost-aircraft", scn)
             drone = ps.start("roost-drone", scn, "--speedup", "25", "--command-timeout", "0.3")
-            deadline = time.monotonic() + 60
-            while not any(c["t"] >= 10.0 for c in seen["clock"]) and time.monotonic() < deadline:
-                time.sleep(0.02)
+            wait_until(lambda: any(c["t"] >= 10.0 for c in seen["clock"]), 60)
             aircraft.kill()
             t_kill = max(c["t"] for c in seen["clock"])
             assert drone.wait(timeout=60) == 0, ps.output("roost-drone")
-            time.sleep(0.3)
+            wait_until(lambda: any(e["name"] == "verdict" for e in seen["events"]), 5)   # the last samples in
         finally:
             watch.close()
     events = {(e.get("source"), e["name"]): e for e in reversed(seen["events"])}   # first of each

@@ -9,13 +9,12 @@ import os
 import signal
 import socket
 import subprocess
-import time
 
 import pytest
 
 from harness import closedloop
 from roost import scenario, udp, wire
-from tests.conftest import SCENARIOS, roost_cmd
+from tests.support import SCENARIOS, roost_cmd, wait_until
 from tests.sitl_support import (SITL_SCENARIOS, GroundStation, RoostUp, free_env, hostile_datagrams, pids_with,
                                 send_while)
 
@@ -107,16 +106,12 @@ def test_killing_the_launcher_leaves_no_process_and_frees_the_ports(sig, tmp_pat
     after SIGKILL no handler can run, and the children notice their lifeline and go."""
     env = free_env()
     with RoostUp(tmp_path, SCENARIOS / "scenario1.yaml", "--speedup", "5", env=env) as up:
-        deadline = time.monotonic() + 60
-        while len(pids_with(up.run)) < 3 and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert len(pids_with(up.run)) >= 3, "the processes did not start"
-        time.sleep(1.0)   # mid-flight
+        assert wait_until(lambda: len(pids_with(up.run)) >= 3, 60, poll=0.1), "the processes did not start"
+        tlog = up.run_dir / "drone.tlog"
+        assert wait_until(lambda: tlog.exists() and tlog.stat().st_size > 10_000, 60), "the flight did not start"
         os.kill(up.proc.pid, sig)
         up.proc.wait()
-        deadline = time.monotonic() + 10
-        while pids_with(up.run) and time.monotonic() < deadline:
-            time.sleep(0.1)
+        wait_until(lambda: not pids_with(up.run), 10, poll=0.1)
         assert pids_with(up.run) == []
     for name in ("ROOST_DRONE_UDP", "ROOST_GUIDANCE_UDP"):
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from guidance_service import service
 from roost import bus, udp
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 
 
 def test_the_guidance_service_subscribes_to_no_truth_key():

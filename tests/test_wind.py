@@ -13,7 +13,7 @@ from harness import closedloop, montecarlo
 from roost import scenario
 from harness import historyio
 from sitl import aircraft_path, history
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 
 WIND = scenario.Wind(mean=np.array([-4.242641, 4.242641, 0.0]), gust_std=np.zeros(3), gust_tau=1.0)
 
