@@ -4,9 +4,8 @@ The engine knows nothing of what an item means (a seed, a grid point and a seed,
 caller gives a function ``fn(item) -> result`` that depends on its argument alone, so a result is
 the same whichever process or host computed it, in whatever order.
 
-- ``scheduler=None``: a local pool of ``workers`` processes (``workers=1``: inline, no pool). A
-  process pool starts in tens of milliseconds where Dask's LocalCluster takes seconds, and one host
-  needs no scheduler.
+- ``scheduler=None``: a local pool of ``workers`` processes (``workers=1``: inline, no pool),
+  started by a fork server (:data:`POOL_START`): one host needs no scheduler.
 - ``scheduler="tcp://host:8786"``: the tasks go to that Dask cluster (``dask scheduler`` and ``dask
   worker`` processes on any hosts that can import this package). Dask re-runs the task of a worker
   that dies on another worker, so a lost worker costs only its tasks in flight. A connected
@@ -20,6 +19,7 @@ holds its BLAS to one thread first (roost.blas): the parallelism is the workers'
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import socket
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -30,6 +30,11 @@ from roost import blas
 from roost.errors import InputError
 
 CONNECT_TIMEOUT = 3.0   # s to reach a scheduler before giving up
+# How the local pool's workers start: chosen, not inherited from the platform's default. Forking the
+# caller, which may run threads (Zenoh's, Dask's, a test runner's), can deadlock a worker on a lock a
+# thread held, warns from Python 3.12 on, and stops being Linux's default in 3.14. A worker's results
+# do not depend on it: each item is computed from its argument alone.
+POOL_START = "forkserver"
 
 
 class SchedulerError(InputError):
@@ -124,7 +129,7 @@ def _dask(client, fn, groups, close: bool) -> Iterator[tuple[Any, Any]]:
 
 
 def _pool(fn, groups, workers: int) -> Iterator[tuple[Any, Any]]:
-    pool = ProcessPoolExecutor(max_workers=workers)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(POOL_START))
     try:
         pending = {pool.submit(_run_batch, fn, g): g for g in groups}
         while pending:

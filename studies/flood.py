@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
 import os
 import socket
 import sys
@@ -34,6 +33,7 @@ from roost import signing, udp, wire
 from guidance_service.journal import JOURNAL_NAME
 from tests.reliability_support import journal_samples, last_state, process_ports
 from tests.sitl_support import RoostUp, free_env
+from tests.support import PROCESSES, start_process
 
 M = wire.mavlink
 WRONG = bytes.fromhex("a5" * 32)
@@ -86,8 +86,7 @@ def flood(targets, total: int, go, stop, sent) -> None:
 
 def one_run(scenario: str, flood_args: dict | None, stop_at: float | None) -> tuple[dict, int, float, dict]:
     env = free_env()
-    ctx = mp.get_context("fork")
-    go, stop, sent = ctx.Event(), ctx.Event(), ctx.Value("q", 0)
+    go, stop, sent = PROCESSES.Event(), PROCESSES.Event(), PROCESSES.Value("q", 0)
     ports: dict[str, list[int]] = {}
     t_start = None
     with tempfile.TemporaryDirectory() as d:
@@ -105,8 +104,7 @@ def one_run(scenario: str, flood_args: dict | None, stop_at: float | None) -> tu
                             for q in ports["guidance"]]
                 if flood_args["all"]:
                     targets += [(("127.0.0.1", q), p["aircraft"]) for q in ports["aircraft"]]
-                proc = ctx.Process(target=flood, args=(targets, flood_args["total"], go, stop, sent), daemon=True)
-                proc.start()
+                proc = start_process(flood, targets, flood_args["total"], go, stop, sent)
                 go.set()
                 t_start = time.perf_counter()
                 while up.proc.poll() is None and proc.is_alive():

@@ -16,7 +16,6 @@
 from __future__ import annotations
 
 import argparse
-import multiprocessing as mp
 import sys
 import tempfile
 import time
@@ -32,6 +31,7 @@ from roost import scenario, signing, udp
 from sitl import history
 from tests import attacks
 from tests.sitl_support import RoostUp, free_env
+from tests.support import PROCESSES, start_process
 
 OFFSETS = (0.0, 1.0, 2.0, 3.0, 5.0, 10.0, 20.0, 60.0)
 
@@ -67,17 +67,15 @@ def attacked_run(path: Path, *, key: bool, forge: bool, heartbeats_until: float,
     env = free_env()
     if not key:
         env[signing.FLEET_ENV_KEY] = "off"
-    ctx = mp.get_context("fork")
-    stop, sent = ctx.Event(), ctx.Array("l", 3)
+    stop, sent = PROCESSES.Event(), PROCESSES.Array("l", 3)
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
         with RoostUp(Path(d), path, env=env) as up:
             forger = None
             if forge:
-                forger = ctx.Process(target=attacks.forge_history, daemon=True, args=(
-                    scn, udp.parse_endpoint(env["ROOST_GCS_UDP"]), udp.parse_endpoint(env["ROOST_GUIDANCE_UDP"]),
-                    (0.0, offset), heartbeats_until, stop_at, stop, sent, key))
-                forger.start()
+                forger = start_process(attacks.forge_history, scn, udp.parse_endpoint(env["ROOST_GCS_UDP"]),
+                                       udp.parse_endpoint(env["ROOST_GUIDANCE_UDP"]), (0.0, offset),
+                                       heartbeats_until, stop_at, stop, sent, key)
             try:
                 up.wait(timeout=900)
             finally:

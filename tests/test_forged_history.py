@@ -5,8 +5,6 @@ clean one; without it, the estimate moves and the history's consistency check fl
 
 from __future__ import annotations
 
-import multiprocessing as mp
-
 import numpy as np
 import pytest
 import yaml
@@ -15,6 +13,7 @@ from harness import closedloop
 from roost import scenario, signing, udp
 from tests import attacks
 from tests.sitl_support import SITL_SCENARIOS, RoostUp, free_env
+from tests.support import PROCESSES, start_process
 
 SHORT = SITL_SCENARIOS / "sitl_short.yaml"
 OFFSET = (0.0, 60.0)
@@ -24,19 +23,18 @@ pytestmark = pytest.mark.timeout(180)
 def _attacked_run(tmp_path, env: dict, *, heartbeats_until: float, stop_at: float, signed_too: bool,
                   path=SHORT, speedup: str = "max"):
     scn = scenario.load(path)
-    ctx = mp.get_context("fork")
-    stop, sent = ctx.Event(), ctx.Array("l", 3)
-    with RoostUp(tmp_path, path, "--speedup", speedup, env=env) as up:
-        forger = ctx.Process(target=attacks.forge_history, daemon=True, args=(
-            scn, udp.parse_endpoint(env["ROOST_GCS_UDP"]), udp.parse_endpoint(env["ROOST_GUIDANCE_UDP"]),
-            OFFSET, heartbeats_until, stop_at, stop, sent, signed_too))
-        forger.start()
-        try:
+    stop, sent = PROCESSES.Event(), PROCESSES.Array("l", 3)
+    # the forger listens on the ground-station port before the run starts, so it hears every broadcast
+    forger = start_process(attacks.forge_history, scn, udp.parse_endpoint(env["ROOST_GCS_UDP"]),
+                           udp.parse_endpoint(env["ROOST_GUIDANCE_UDP"]), OFFSET, heartbeats_until, stop_at,
+                           stop, sent, signed_too)
+    try:
+        with RoostUp(tmp_path, path, "--speedup", speedup, env=env) as up:
             rc, out, err = up.wait(timeout=150)
-        finally:
-            stop.set()
-            forger.join(5)
-        return rc, up.summary, list(sent), (out, err)
+            return rc, up.summary, list(sent), (out, err)
+    finally:
+        stop.set()
+        forger.join(5)
 
 
 def test_with_the_fleet_key_a_forged_history_is_refused_and_the_run_is_the_clean_one(tmp_path):

@@ -4,7 +4,6 @@ landing is the one the in-process closed loop flies."""
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import socket
 import time
 from pathlib import Path
@@ -16,6 +15,7 @@ from harness import closedloop
 from roost import scenario, signing, tlog, udp, wire
 from tests.reliability_support import process_ports
 from tests.sitl_support import SITL_SCENARIOS, Processes, RoostUp, free_env
+from tests.support import PROCESSES, start_process
 
 M = wire.mavlink
 SHORT = SITL_SCENARIOS / "sitl_short.yaml"
@@ -96,12 +96,10 @@ def test_forged_setpoints_are_refused_and_the_landing_is_unchanged(tmp_path):
     ref = closedloop.run(scn)
     env = free_env()
     env[signing.ENV_KEY] = KEY.hex()
-    ctx = mp.get_context("fork")
-    stop, sent = ctx.Event(), ctx.Array("l", 3)
+    stop, sent = PROCESSES.Event(), PROCESSES.Array("l", 3)
     with RoostUp(tmp_path, SHORT, "--speedup", "10", env=env) as up:   # ~6 s of wall: long enough a flood
-        spoofer = ctx.Process(target=_spoof, args=(udp.parse_endpoint(env["ROOST_DRONE_UDP"]),
-                                                   str(up.run_dir / "guidance.tlog"), stop, sent), daemon=True)
-        spoofer.start()
+        spoofer = start_process(_spoof, udp.parse_endpoint(env["ROOST_DRONE_UDP"]), str(up.run_dir / "guidance.tlog"),
+                                stop, sent)
         try:
             rc, out, err = up.wait(timeout=150)
         finally:
@@ -206,8 +204,7 @@ def test_100000_hostile_datagrams_at_every_port_change_nothing(tmp_path):
     ref = closedloop.run(scn)
     env = free_env()
     env[signing.ENV_KEY] = KEY.hex()
-    ctx = mp.get_context("fork")
-    stop, sent = ctx.Event(), ctx.Value("l", 0)
+    stop, sent = PROCESSES.Event(), PROCESSES.Value("l", 0)
     pools = _hostile_pools()
     with RoostUp(tmp_path, SHORT, "--speedup", "4", env=env) as up:
         ports = process_ports(up.run, lambda: up.proc.poll() is None, 30.0)
@@ -218,8 +215,7 @@ def test_100000_hostile_datagrams_at_every_port_change_nothing(tmp_path):
         targets += [(("127.0.0.1", p), pools["aircraft_port"] if p == aircraft_port else pools["guidance_link"])
                     for p in ports["guidance"]]
         targets += [(("127.0.0.1", p), pools["aircraft_socket"]) for p in ports["aircraft"]]
-        flood = ctx.Process(target=_flood, args=(targets, 110_000, stop, sent), daemon=True)
-        flood.start()
+        flood = start_process(_flood, targets, 110_000, stop, sent)
         try:
             rc, out, err = up.wait(timeout=150)
         finally:
