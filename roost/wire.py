@@ -334,7 +334,7 @@ def landing_target(t: float, r_ned, q, kind: str):
     qf = np.asarray(q, float).astype(np.float32)
     frd = target.quat_to_rot(qf.astype(float)).T @ np.asarray(r_ned, float)
     x, y, z = (float(v) for v in frd.astype(np.float32))
-    f32 = lambda v: float(np.float32(v))   # noqa: E731
+    f32 = lambda v: float(np.float32(v))
     return mavlink.MAVLink_landing_target_message(
         int(round(t * 1e6)), 0, mavlink.MAV_FRAME_BODY_FRD, f32(math.atan2(y, z)), f32(math.atan2(-x, z)),
         f32(math.sqrt(x * x + y * y + z * z)), 0.0, 0.0, x, y, z, [float(v) for v in qf], TARGET_TYPES[kind], 1)

@@ -10,7 +10,7 @@ from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
 from packaging.version import Version
 
-from tests.conftest import ROOT
+from tests.support import ROOT
 
 RELOCK = "run tools/lock after changing pyproject.toml's dependencies"
 

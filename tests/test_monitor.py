@@ -178,7 +178,7 @@ def test_the_relative_sensors_frames_and_what_the_guidance_took(monkeypatch):
     guidance's counters: the monitor counts them, false ones apart, and shows the latency."""
     from harness import closedloop
     from roost import scenario, wire
-    from tests.conftest import SCENARIOS
+    from tests.support import SCENARIOS
     scn = scenario.load(SCENARIOS / "scenario2_camera.yaml")
     frames = []
     world_frames = closedloop.DroneWorld.target_frames

@@ -16,7 +16,7 @@ from harness.closedloop import target_readings
 from roost import signing, target, udp, wire
 from roost.scenario import TargetSensor
 from sitl.target_sensor import Frame
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 from tests.sitl_support import Processes, free_env, zenoh_watch
 
 M = wire.mavlink

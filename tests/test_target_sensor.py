@@ -15,7 +15,7 @@ from roost import scenario, target
 from roost.scenario import TargetSensor as Spec
 from sitl import target_sensor as ts
 from sitl.world import DroneWorld
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 
 UP = np.array([0.0, 0.0, -1.0])     # a level pad's normal, NED
 Q_LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
