@@ -9,6 +9,7 @@ import time
 import numpy as np
 
 from roost import bus, proc, udp
+from tests.support import wait_until
 
 
 def _slow_encode(payload: dict) -> bytes:
@@ -32,8 +33,11 @@ def test_samples_arrive_in_order_and_close_lets_the_last_ones_out():
         listener = bus.Bus(bus.open_client(endpoint), "r1")
         for name in ("truth/drone", "events", "clock"):
             listener.subscribe(name, lambda key, p: got.append((key.split("/", 2)[2], p["k"])))
-        time.sleep(0.3)   # the subscriptions reach the router
         talker = bus.Bus(bus.open_client(endpoint), "r1")
+        # the subscriptions have reached the router once a probe, subscribed last, gets through
+        probes: list = []
+        listener.subscribe("aircraft/ack", lambda key, p: probes.append(p))
+        assert wait_until(lambda: talker.put("aircraft/ack", {"t": 0.0}) or probes, 10, poll=0.05)
         sent = []
         for k in range(300):
             name = ("truth/drone", "events")[k % 2]
@@ -41,9 +45,7 @@ def test_samples_arrive_in_order_and_close_lets_the_last_ones_out():
             sent.append((name, k))
         talker.put("clock", {"t": 6.0, "k": 300})
         talker.close()   # the last samples put just before closing still reach the subscriber
-        deadline = time.monotonic() + 10
-        while len(got) < 301 and time.monotonic() < deadline:
-            time.sleep(0.02)
+        wait_until(lambda: len(got) >= 301, 10)
         listener.close()
     finally:
         router.close()
