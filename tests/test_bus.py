@@ -4,7 +4,6 @@ import json
 import math
 import os
 import pstats
-import time
 
 import numpy as np
 
