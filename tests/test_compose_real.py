@@ -29,7 +29,7 @@ import pytest
 import yaml
 
 from roost import udp, wire
-from tests.conftest import ROOT
+from tests.support import ROOT
 from tests.sitl_support import send_while
 
 BASE_FROM_DEBIAN = "roost-base:bookworm"
