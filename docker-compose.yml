@@ -21,7 +21,7 @@
 # process, the guidance journal, telemetry.jsonl/.mcap and summary.json. The guidance service is
 # restarted on failure and resumes from its journal, as under `roost up`.
 #
-# Every endpoint is a ROOST_* variable (README, "Running a scenario"). Inside the compose network the
+# Every endpoint is a ROOST_* variable (docs/protocol.md, "Endpoints"). Inside the compose network the
 # service names are the hosts; ground-station traffic goes to the Docker host's UDP 14550, where
 # MAVProxy or QGroundControl listen. Where Docker Hub cannot be reached, docker/base-from-debian
 # makes the base image and docker/compose.local-router.yml runs the router from our own image.
@@ -110,8 +110,7 @@ services:
     command: ["roost", "monitor", "--plain", "--run", "${ROOST_RUN:-compose}"]
     depends_on: [zenoh]
 
-  # A Dask cluster from the same image, for `roost campaign --scheduler` (README, "Campaigns on a
-  # cluster"); started only with the profile, e.g. four worker containers, one process per core each:
+  # A Dask cluster from the same image, for `roost campaign --scheduler` (docs/cluster.md); started only with the profile, e.g. four worker containers, one process per core each:
   #
   #   docker-compose --profile cluster up --scale worker=4 scheduler worker
   #   .venv/bin/roost campaign scenarios/scenario1.yaml --runs 1000 --scheduler tcp://localhost:8786
