@@ -79,7 +79,7 @@ def _channels(fit, t, Y, sigma):
     var = np.tile(loiter_fit.effective_sigma(sigma)[:4] ** 2, (t.size, 1))
     chi = _courses(fit, t)
     c, s = np.cos(chi), np.sin(chi)
-    rot = lambda a, b: (c * a + s * b, -s * a + c * b)   # noqa: E731  (x, y) → (along, cross)
+    rot = lambda a, b: (c * a + s * b, -s * a + c * b)
     r[:, 0], r[:, 1] = rot(r[:, 0], r[:, 1])
     Ja, Jc = rot(J[:, 0, :].T, J[:, 1, :].T)
     J[:, 0, :], J[:, 1, :] = Ja.T, Jc.T
@@ -112,7 +112,7 @@ def _reml(t, r, var, J) -> tuple[float, float]:
         lam = np.maximum(lam, 0.0)
         a2 = (V.T @ z) ** 2
 
-        def nll(s2: float) -> float:
+        def nll(s2: float, lam=lam, a2=a2) -> float:
             d = 1.0 + s2 * lam
             return float(np.log(d).sum() + (a2 / d).sum())
 

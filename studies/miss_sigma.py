@@ -31,12 +31,12 @@ from scipy import stats
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from guidance_service import loiter_fit, unmodelled  # noqa: E402
-from guidance_service.core import GuidanceConfig, GuidanceCore  # noqa: E402
-from guidance_service.error_analysis import predicted_miss_sigma  # noqa: E402
-from harness import sweep  # noqa: E402
-from sitl import aircraft_path  # noqa: E402
-from sitl.history import measurements  # noqa: E402
+from guidance_service import loiter_fit, unmodelled
+from guidance_service.core import GuidanceConfig, GuidanceCore
+from guidance_service.error_analysis import predicted_miss_sigma
+from harness import sweep
+from sitl import aircraft_path
+from sitl.history import measurements
 
 
 def one(scn, seed: int, t_star: float) -> tuple[float, float, float]:
@@ -56,7 +56,7 @@ def one(scn, seed: int, t_star: float) -> tuple[float, float, float]:
 def _ratio(err, sig, rng_seed: int = 1):
     """RMS(err) ÷ RMS(σ) and its 95 % bootstrap interval over the seeds."""
     data = (np.asarray(err), np.asarray(sig))
-    f = lambda e, s: np.sqrt(np.mean(e ** 2) / np.mean(s ** 2))   # noqa: E731
+    f = lambda e, s: np.sqrt(np.mean(e ** 2) / np.mean(s ** 2))
     ci = stats.bootstrap(data, f, paired=True, vectorized=False, n_resamples=2000,
                          random_state=np.random.default_rng(rng_seed)).confidence_interval
     return f(*data), ci.low, ci.high
@@ -76,7 +76,7 @@ def main(argv=None) -> int:
     rows = [one(scn, seed, t_star) for seed in range(lo, hi + 1)]
     err, sig, birge = (np.array(c) for c in zip(*rows))
     contact = GuidanceCore(GuidanceConfig.from_scenario(scn)).contact_cov
-    rms = lambda a: float(np.sqrt(np.mean(a ** 2)))   # noqa: E731
+    rms = lambda a: float(np.sqrt(np.mean(a ** 2)))
     print(f"{scn.name} {' '.join(args.sets)}: seeds {lo}-{hi}, touchdown at t = {t_star:.0f} s")
     print(f"pad prediction error RMS {rms(err):.2f} m (median {np.median(err):.2f}, max {err.max():.2f})")
     for name, s in (("predicted sigma (with the unmodelled motion)", sig), ("Birge-widened sigma (before)", birge)):

@@ -7,7 +7,7 @@ import pytest
 
 from guidance_service import error_analysis as ea
 from guidance_service import guidance, kalman
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 from roost import circle
 from roost import scenario
 from roost.pointmass import DisturbedPointMass, PointMass
