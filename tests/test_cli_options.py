@@ -1,10 +1,10 @@
-"""`roost up`'s endpoint options as the README's link table lists them, and `roost --version`."""
+"""`roost up`'s endpoint options as docs/protocol.md's link table lists them, and `roost --version`."""
 
 import subprocess
 from importlib.metadata import version
 
 from roost import udp
-from tests.conftest import roost_cmd
+from tests.support import roost_cmd
 from tests.sitl_support import SITL_SCENARIOS, GroundStation, RoostUp, free_env, pids_with
 
 SHORT = SITL_SCENARIOS / "sitl_short.yaml"

@@ -3,7 +3,6 @@ the continuous model and the simulator's own gust step, its consistency by seede
 true gust model (sitl.wind), the scenario key, bit-for-bit the plain flight without it, and what it does
 to the drone's navigation and tracking in gusts, in closed loop."""
 
-import dataclasses
 import math
 
 import numpy as np
@@ -19,7 +18,7 @@ from roost import rng, scenario
 from harness import sweep
 from roost.pointmass import DisturbedPointMass, PointMass
 from sitl import wind
-from tests.conftest import SCENARIOS
+from tests.support import SCENARIOS
 
 R_EPS = np.diag([1.0, 1.0, 0.8])
 RATE = 10.0
