@@ -24,8 +24,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from roost.udp import free_port  # noqa: E402
-from tests.browser_support import chromium, data, wait_for, wait_http  # noqa: E402
+from roost.udp import free_port
+from tests.browser_support import chromium, data, wait_for, wait_http
 
 
 def _roost() -> list[str]:

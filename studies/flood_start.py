@@ -26,9 +26,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from roost import udp  # noqa: E402
-from tests.flooders import flood, wait_until  # noqa: E402
-from tests.sitl_support import RoostUp, free_env  # noqa: E402
+from roost import udp
+from tests.flooders import flood, wait_until
+from tests.sitl_support import RoostUp, free_env
 
 
 def one_run(scenario: str, flooders: int, start: str | None, tmp: Path) -> tuple[dict, int]:
