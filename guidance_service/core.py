@@ -32,10 +32,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from guidance_service import consistency, error_analysis, estimation, fit_result, guidance, kalman, landing, loiter_fit, unmodelled
+from guidance_service import consistency, error_analysis, estimation, fit_result, guidance, kalman, landing
+from guidance_service import loiter_fit, precision, target_filter, unmodelled
 from guidance_service.kalman import KalmanFilter
 from roost.pointmass import DisturbedPointMass, PointMass
-from roost.scenario import Disturbance, Scenario
+from roost.scenario import Disturbance, Scenario, TargetSensor
 
 COMMS_TIMEOUT = 3.0   # s: three missed 1 Hz heartbeats, as ground stations judge a link lost
 # The octocopter realises the setpoint through its attitude loop and motors (≈ 0.14 s of lag, and an
@@ -46,6 +47,7 @@ COMMS_TIMEOUT = 3.0   # s: three missed 1 Hz heartbeats, as ground stations judg
 DESCENT = {"point_mass": (1.5, 0.5), "octocopter": (3.0, 0.3)}   # (approach height m, × max touchdown speed)
 SIGMA_PAD_FRACTION = 0.5   # sigma_max = this × pad_radius: beyond it the drone does not go down
 OFF_PAD_TIME = 1.0         # s: a horizontal speed error counts as the offset it makes in this time
+PRECISION_SINK_GAIN = 0.15  # 1/s: the tracked descent's sink above the approach height (landing.LandingConfig)
 
 
 @dataclass(frozen=True)
@@ -69,12 +71,18 @@ class GuidanceConfig:
     disturbance: Disturbance | None = None   # the filter's Gauss–Markov disturbance state (None or all 0: none)
     gps_rate_hz: float = 10.0        # the drone's own GPS and control rates: its position error at contact
     control_rate_hz: float = 50.0
+    target_sensor: TargetSensor | None = None   # the relative sensor's declared model (precision landing)
+    pad_radius: float = 3.0                   # m: the relative σ the descent needs is a fraction of it
 
     @classmethod
     def from_scenario(cls, scn: Scenario) -> "GuidanceConfig":
         """Only the drone's side of the scenario: never ``aircraft.*`` but the pad's geometry."""
         d = scn.drone
         approach, sink = DESCENT[d.model]
+        sensor = d.target_sensor
+        # with a relative sensor: the descent starts wherever the pad is tracked (guidance_service.precision)
+        precise = {} if sensor is None else {"descent_start_cap": math.inf, "sink_gain": PRECISION_SINK_GAIN,
+                                             "climb_rate": precision.CLIMB_RATE}
         return cls(
             noise_std=scn.history.noise_std.vector, drag=d.drag, accel_noise_density=d.accel_noise_density,
             accel_limit=d.accel_limit, gps_cov=d.gps.noise_cov, r0=d.position, v0=d.velocity,
@@ -83,10 +91,11 @@ class GuidanceConfig:
                                           accel_limit=d.accel_limit,
                                           approach_height=approach,
                                           descent_rate=sink * scn.mission.max_touchdown_speed,
-                                          max_touchdown_speed=scn.mission.max_touchdown_speed),
+                                          max_touchdown_speed=scn.mission.max_touchdown_speed, **precise),
             sigma_max=SIGMA_PAD_FRACTION * scn.aircraft.pad_radius,
             estimator=scn.guidance.estimator, wind_compensation=scn.guidance.wind_compensation,
             disturbance=scn.guidance.disturbance, gps_rate_hz=d.gps.rate_hz, control_rate_hz=scn.sim.control_rate_hz,
+            target_sensor=sensor, pad_radius=scn.aircraft.pad_radius,
         )
 
 
@@ -146,6 +155,8 @@ class GuidanceCore:
         self.waiting = False                          # the σ rule above holds the descent
         self.resumed_from: float | None = None        # set by guidance_service.journal.restore
         self.relative_fixes: list = []                # the relative sensor's fixes received (roost.target)
+        self.precision = None if cfg.target_sensor is None else precision.Precision(
+            cfg.target_sensor, cfg.pad_radius, cfg.landing.pad_offset, cfg.landing.approach_height)
 
     # --- inputs --------------------------------------------------------------------------------------
 
@@ -179,8 +190,11 @@ class GuidanceCore:
 
     def on_relative_fix(self, t: float, fix) -> None:
         """A relative fix of the pad (roost.target.RelativeFix), measured at ``fix.t``, arriving at ``t``:
-        kept, not yet used."""
+        to the precision landing (guidance_service.precision), which fuses it at its own time."""
         self.relative_fixes.append(fix)
+        if self.precision is not None:
+            self.precision.on_fix(fix)
+            self._precision_events()
 
     def on_landed(self, t: float) -> None:
         self.lander.finish()
@@ -201,13 +215,15 @@ class GuidanceCore:
             if self.fit is None and len(self.samples) != self._fit_count:
                 self._estimate(t)
             if self.fit is not None:
-                plan = self.lander.start_landing(t, self.kf.x[:6], self.fit)
-                td = self.lander.planned_touchdown
-                self.predicted_sigma = self.miss_sigma(td)
-                self._event(t, "landing", f"rendezvous planned: T={plan.horizon:.1f} s, touchdown at "
-                                          f"t={td:.1f} s, predicted miss sigma {self.predicted_sigma:.2f} m")
-        elif self.fit is not None and self.lander.path is not None and self.lander.path is not self.fit:
+                if self.precision is None:
+                    self._plan_history_landing(t)
+                else:
+                    self._plan_acquisition(t)
+        elif self.fit is not None and self.lander.path is not None and self.lander.path is not self.fit \
+                and not self._precision_flies():
             self.lander.path = self.fit   # a late sample refined the estimate: follow it
+        if self.precision is not None:
+            self._precision_tick(t)
         if self.estimates_disturbance:   # the contact gate reads the filter's velocity covariance
             self.lander.velocity_cov = self.kf.P[3:6, 3:6]
         x = self.kf.x.tolist()     # the law runs on floats (guidance_service.guidance)
@@ -226,11 +242,115 @@ class GuidanceCore:
             d = None
         self.u = np.array(u)
         self.u_model = self.u if d is None else np.array([u[0] + d[0], u[1] + d[1], u[2] + d[2]])
+        if self.precision is not None and self.precision.filter is not None:
+            self._precision_input(t)
         return self.u
+
+    # --- precision landing (guidance_service.precision) ----------------------------------------------
+
+    def _plan_history_landing(self, t: float) -> None:
+        plan = self.lander.start_landing(t, self.kf.x[:6], self.fit)
+        td = self.lander.planned_touchdown
+        self.predicted_sigma = self.miss_sigma(td)
+        self._event(t, "landing", f"rendezvous planned: T={plan.horizon:.1f} s, touchdown at "
+                                  f"t={td:.1f} s, predicted miss sigma {self.predicted_sigma:.2f} m")
+
+    def _plan_acquisition(self, t: float) -> None:
+        """The rendezvous to the stand-off point, from which the camera sees the prediction's 3σ."""
+        p = self.precision
+        height = p.start(t, self.fit, self.kf.x[:6], self.kf.P[:6, :6], self.cfg.accel_noise_density ** 2)
+        plan = self.lander.start_landing(t, self.kf.x[:6], self.fit, height=height, sink=0.0)
+        self.predicted_sigma = self.miss_sigma(plan.t_end)
+        self._event(t, "landing", f"rendezvous to the stand-off point {height:.1f} m above the predicted pad "
+                                  f"planned: T={plan.horizon:.1f} s, predicted sigma there "
+                                  f"{self.predicted_sigma:.2f} m")
+
+    def _precision_flies(self) -> bool:
+        """The precision landing, not the history's prediction, sets the lander's path."""
+        return self.precision is not None and self.precision.state not in ("off", "fallback")
+
+    def _precision_tick(self, t: float) -> None:
+        p, lander = self.precision, self.lander
+        if p.filter is None:
+            return
+        x, _ = p.filter.at(t)
+        p.step(t, -float(x[2]), self.fit)
+        if p.state == "acquiring" and lander.phase == landing.DESCENT and t >= lander.plan.t_end + \
+                precision.ACQUIRE_TIMEOUT:
+            p.start_search(t, self.fit)
+        elif p.state == "searching" and t - p.t_search > precision.SEARCH_TIMEOUT:
+            p.fall_back(t)
+            lander.phase = landing.HOLD
+            self._plan_history_landing(t)
+        if p.tracking:
+            if lander.phase == landing.RENDEZVOUS:
+                lander.descend_now(t, self.kf.x[:6].tolist())
+            x, P = p.filter.at(t)
+            r = self.kf.x[:6]
+            pad = r[:3] + x[:3]
+            vel = r[3:6] + x[3:6]
+            acc = target_filter.turn_matrix(target_filter.turn_rate(self.fit, t)) @ vel + x[6:9] + x[9:12]
+            p.tracked.set(t, pad, vel, acc)
+            lander.path = p.tracked
+            lander.velocity_cov = P[3:6, 3:6]
+            if lander.phase == landing.DESCENT:   # the miss the guidance expects if it touched down now
+                self.predicted_sigma = math.sqrt(x[0] ** 2 + x[1] ** 2 + P[0, 0] + P[1, 1])
+        elif p.state == "searching":
+            lander.path = p.search
+        elif p.state == "acquiring":
+            lander.path = self.fit
+        self._precision_events()
+
+    def _precision_events(self) -> None:
+        for t_e, name, text in self.precision.events:
+            self._event(t_e, name, text)
+        self.precision.events.clear()
+
+    def _precision_input(self, t: float) -> None:
+        """The relative filter's known input from this tick's command: u = Ω v̂_d − â_d."""
+        x = self.kf.x
+        a = self.u_model - self.cfg.drag * x[3:6]
+        if self.estimates_disturbance:
+            a = a + x[6:9]
+        omega = target_filter.turn_rate(self.fit, t)
+        self.precision.inputs.set(t, target_filter.turn_matrix(omega) @ x[3:6] - a, omega)
+
+    def _precision_rule(self, t: float) -> None:
+        """The σ rule of the precision landing: down only while tracked, with the relative σ below
+        precision.SIGMA_FRACTION × pad_radius and over the pad; lost, climb to reacquire."""
+        p, cfg, lander = self.precision, self.cfg, self.lander
+        limit = precision.SIGMA_FRACTION * cfg.pad_radius
+        if not p.tracking:
+            self.waiting = True
+            height = p.standoff if p.state == "acquiring" else p.geometry.best_height
+            lander.waiting, lander.wait_height, lander.clearance = True, height, 0.0
+            return
+        x, P = p.filter.at(t)
+        sigma = math.sqrt(max(P[0, 0] + P[1, 1], 0.0))
+        off = max(math.hypot(x[0], x[1]), math.hypot(x[3], x[4]) * OFF_PAD_TIME)
+        # below the camera's minimum range the descent is committed: not seeing the pad is expected there
+        blind = p.blind(-float(x[2])) and lander.phase == landing.DESCENT and not self.waiting
+        hold = not blind and (sigma > limit or off > cfg.sigma_max)
+        resume = p.state == "tracking" and sigma < cfg.resume_fraction * limit and \
+            off < cfg.resume_fraction * cfg.sigma_max
+        if not self.waiting and hold:
+            self.waiting = True
+            self._event(t, "nav_wait", f"relative sigma {sigma:.2f} m, off the pad by {off:.2f} m, target "
+                                       f"{p.state}: not going down")
+        elif self.waiting and resume:
+            self.waiting = False
+            self._event(t, "nav_resume", f"relative sigma {sigma:.2f} m: descent resumes")
+        lander.waiting = self.waiting
+        reacquire = p.geometry.standoff_height(p.sigma_major(t), cfg.landing.approach_height)
+        lander.wait_height = reacquire if p.state == "lost" else cfg.landing.approach_height + cfg.wait_margin * sigma
+        lander.clearance = 0.0
 
     # --- internals -----------------------------------------------------------------------------------
 
     def _sigma_rule(self, t: float) -> None:
+        if self._precision_flies() and self.precision.filter is not None:
+            self._precision_rule(t)
+            return
         sigma = self.kf.position_sigma
         # In the descent, being off the predicted pad counts like uncertainty (after a restart or a
         # failsafe the drone may be far behind it): going down is for over the pad, at its speed.
@@ -345,6 +465,8 @@ class GuidanceCore:
                # comms state for the ground station, which hears the aircraft only through us
                "t_last_aircraft": self.t_last_aircraft, "t_comms_lost": self.t_comms_lost,
                "samples": len(self.samples)}
+        if self.precision is not None:
+            out["precision"] = self.precision.message(t)
         if self.lander.path is not None:
             pos, vel, _ = self.lander.path.state_at(t)
             pad = pos + [0.0, 0.0, self.cfg.landing.pad_offset]

@@ -50,6 +50,14 @@ class LandingConfig:
     # 38/40; 0.005 lands 34/40 (hovering longer, 3 drift off the pad); 0.01 with the gate only (no
     # lowered sink) 36/40, 0.05 so 33/40; 0.01 in the final half metre only 36/40.
     contact_risk: float = 0.01
+    # With a relative sensor (guidance_service.precision): the rendezvous ends at a stand-off height and
+    # the descent starts from wherever the drone is when the pad is tracked, so it is not capped at
+    # twice the approach height, and above the approach height its reference sinks at
+    # descent_rate + sink_gain × (height − approach_height) (an exponential approach: a continuous
+    # velocity, 9 s from 20 m with 0.25 1/s). None: the history-only descent.
+    descent_start_cap: float | None = None
+    sink_gain: float | None = None
+    climb_rate: float | None = None   # m/s of the hold's climb; None: twice the descent rate
 
 
 # --- per-axis closed forms for a = [[0, 1], [0, −c]], b = [0, 1] -----------------------------------
@@ -250,6 +258,7 @@ class Lander:
         self.gated = False        # the contact gate holds the sink this tick
         self._sink = cfg.descent_rate   # the reference's sink: lower only in the final metre's budget
         self._held = False
+        self.plan_height = cfg.approach_height   # the height above the pad the rendezvous ends at
 
     # --- the hover point riding on the predicted pad -------------------------------------------
 
@@ -267,13 +276,16 @@ class Lander:
 
     # --- planning --------------------------------------------------------------------------------
 
-    def start_landing(self, t: float, xhat: np.ndarray, path) -> Plan:
-        """Plan the fastest feasible rendezvous from the current estimate to the hover point."""
+    def start_landing(self, t: float, xhat: np.ndarray, path, height: float | None = None,
+                      sink: float | None = None) -> Plan:
+        """Plan the fastest feasible rendezvous from the current estimate to the hover point
+        ``height`` above the pad (the approach height), arriving sinking at ``sink`` (the descent rate)."""
         cfg = self.cfg
         self.path = path
-        xh, _ = self.hover_reference(path, t, cfg.approach_height)
+        self.plan_height = cfg.approach_height if height is None else float(height)
+        xh, _ = self.hover_reference(path, t, self.plan_height)
         delta0 = np.asarray(xhat, float) - xh
-        target = np.array([0, 0, 0, 0, 0, -cfg.descent_rate], float)
+        target = np.array([0, 0, 0, 0, 0, -(cfg.descent_rate if sink is None else sink)], float)
         limit = cfg.plan_margin * cfg.accel_limit
 
         def make(T: float) -> Plan:
@@ -323,22 +335,27 @@ class Lander:
             # transfer would otherwise be caught up vertically, i.e. by sinking faster than planned.
             xh, _ = self._hover(self.path, t, 0.0)
             self.phase, self.t_descent = DESCENT, t
-            self.h_descent = min(max(xhat[2] - xh[2], 0.0), 2.0 * cfg.approach_height)
+            cap = 2.0 * cfg.approach_height if cfg.descent_start_cap is None else cfg.descent_start_cap
+            self.h_descent = min(max(xhat[2] - xh[2], 0.0), cap)
         if self.phase == RENDEZVOUS:
-            xh, u0 = self._hover(self.path, t, cfg.approach_height)
+            xh, u0 = self._hover(self.path, t, self.plan_height)
             delta, w = self.plan.reference(t - self.plan.t0)
             x_ref = [a + b for a, b in zip(xh, delta)]
             x_ref[2] += self.clearance
             u_ref = [a + b for a, b in zip(u0, w)]
         else:
-            height = self.h_descent - self._sink * (t - self.t_descent)
-            sink = self._sink
+            if cfg.sink_gain is None:
+                height = self.h_descent - self._sink * (t - self.t_descent)
+                sink = self._sink
+            else:
+                height, sink = self._profile(t - self.t_descent)
             if self.waiting or self._held:
                 if not self._held:   # hold from the height reached: climb back from there
                     self._held, self.h_descent, self.t_descent = True, height, t
                 top = max(self.h_descent, self.wait_height)
-                height = min(self.h_descent + 2 * cfg.descent_rate * (t - self.t_descent), top)
-                sink = -2 * cfg.descent_rate if height < top else 0.0
+                climb = 2 * cfg.descent_rate if cfg.climb_rate is None else cfg.climb_rate
+                height = min(self.h_descent + climb * (t - self.t_descent), top)
+                sink = -climb if height < top else 0.0
                 if height >= top:   # re-anchor, so a growing wait_height is climbed from here
                     self.h_descent, self.t_descent = height, t
                 if not self.waiting:   # navigation is good again: sink from where the hold left us
@@ -349,6 +366,28 @@ class Lander:
                 self.h_descent, self.t_descent, self._sink = height, t, sink
             x_ref, u_ref = self._hover(self.path, t, height, sink=sink)
         return guidance.law(xhat, x_ref, u_ref, self._F_rows, cfg.accel_limit)
+
+    def descend_now(self, t: float, xhat) -> None:
+        """Leave the rendezvous for the descent from the height the drone has (the pad is tracked)."""
+        if self.phase not in (RENDEZVOUS, DESCENT):
+            return
+        xh, _ = self._hover(self.path, t, 0.0)
+        if self.phase == RENDEZVOUS:
+            self.phase, self.t_descent, self._held = DESCENT, t, True
+            self.h_descent = max(xhat[2] - xh[2], 0.0)
+
+    def _profile(self, tau: float) -> tuple[float, float]:
+        """(height, sink) of the reference ``tau`` s after the descent's anchor, with ``sink_gain``:
+        ḣ = −(d + k (h − h_a)) above the approach height h_a, −d below (d the current sink)."""
+        cfg = self.cfg
+        h0, d, k, ha = self.h_descent, self._sink, cfg.sink_gain, cfg.approach_height
+        if h0 <= ha or d <= 0.0:
+            return h0 - d * tau, d
+        g0 = h0 - ha + d / k
+        g = g0 * math.exp(-k * tau) - d / k
+        if g >= 0.0:
+            return ha + g, d + k * g
+        return ha - d * (tau - math.log(g0 * k / d) / k), d
 
     def _final_sink(self, t: float, xhat: np.ndarray) -> float:
         """The sink of the final metre, from the risk that the contact is too fast

@@ -2,8 +2,8 @@
 
 State, mission-frame axes (x north, y east, z up):
 
-    X = [s; c; b] (9),   s = pad − drone (m),   c = ṡ (m/s),   b: the relative acceleration the model
-                                                                 does not know (m/s²)
+    X = [s; c; b; β] (12),  s = pad − drone (m),  c = ṡ (m/s),  b and β: the relative acceleration
+                             the model does not know (m/s²), its fast part b and its slow part β
 
 Why relative and not the pad in the mission frame: the sensor measures s, the judge judges s, and the
 guidance flies on s. Expressed relative to the drone, the drone's own GPS error (σ ≈ 0.3 m per axis,
@@ -17,8 +17,9 @@ prediction's, the two being independent).
 Model (continuous, linear for a known turn rate ω):
 
     ṡ = c
-    ċ = Ω c + b + u + w_c,    u = Ω v̂_d − â_d   (a known input, held over each control tick)
-    ḃ = −b/τ + w_b,           E[w_b w_bᵀ] = diag(2σ_b²/τ) δ,  E[w_c w_cᵀ] = q_c I δ
+    ċ = Ω c + b + β + u + w_c,   u = Ω v̂_d − â_d   (a known input, held over each control tick)
+    ḃ = −b/τ + w_b,              E[w_b w_bᵀ] = diag(2σ_b²/τ) δ,  E[w_c w_cᵀ] = q_c I δ
+    β̇ = w_β,                     E[w_β w_βᵀ] = q_β I δ
 
 with Ω = ω [[0, −1, 0], [1, 0, 0], [0, 0, 0]]. The pad flies a coordinated turn at the loiter's turn
 rate ω (its acceleration is Ω v_pad, v_pad = c + v_d); â_d is the drone's own acceleration as its
@@ -28,7 +29,11 @@ of metres from where the history puts it, and a(t) points at the predicted aircr
 100 m of a 500 m circle (0.4 m/s² of bias at 33 m/s); the turn at the pad's own velocity has no phase
 in it. What the turn does not explain — the turbulence's push on the aircraft, the pad's motion as the
 airframe rolls under it (4 m × the roll acceleration), the drone's unmodelled gusts — is b, a Singer
-acceleration (first-order Gauss–Markov, correlation τ, stationary σ_b per axis).
+acceleration (first-order Gauss–Markov, correlation τ, stationary σ_b per axis), and β, a random walk
+for what changes slowly: the error of the wind the drone feeds forward (the fitted wind's σ times its
+drag), the aircraft's slow wander off the loiter. Without β a constant push is held by nothing that
+lasts longer than τ, and the drone flies a metre off the pad it sees (measured on the JSBSim loiter:
+0.5–1 m, a third of the camera's view at 2 m).
 
 Discretisation: exact (roost.lti: Φ = e^{AT}, ZOH Γ, Van Loan Q_d) for every interval between the
 times where the input changes or a fix was measured; the transitions are cached on (T, ω), ω
@@ -58,7 +63,7 @@ from roost.lti import discretise
 
 GATE = 0.999            # the χ²₃ level above which a fix is an outlier
 OMEGA_STEP = 1e-4       # rad/s: the turn rate's quantum in the transition cache
-N = 9
+N = 12
 
 
 def gate_threshold(level: float = GATE, dof: int = 3) -> float:
@@ -78,6 +83,7 @@ class Model:
     tau: float                  # s
     sigma_b: np.ndarray         # (3,) m/s²
     q_c: float                  # (m/s²)²/Hz on ċ: the drone's own acceleration noise density squared
+    q_beta: float = 0.01 ** 2   # (m/s²)²/s: β's random walk (0.1 m/s² in 100 s)
 
     def matrices(self, omega: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(A, B, Q_c) of the continuous model for turn rate ω."""
@@ -85,12 +91,14 @@ class Model:
         A[0:3, 3:6] = np.eye(3)
         A[3:6, 3:6] = turn_matrix(omega)
         A[3:6, 6:9] = np.eye(3)
+        A[3:6, 9:12] = np.eye(3)
         A[6:9, 6:9] = -np.eye(3) / self.tau
         B = np.zeros((N, 3))
         B[3:6, :] = np.eye(3)
         Qc = np.zeros((N, N))
         Qc[3:6, 3:6] = self.q_c * np.eye(3)
         Qc[6:9, 6:9] = np.diag(2.0 * np.asarray(self.sigma_b, float) ** 2 / self.tau)
+        Qc[9:12, 9:12] = self.q_beta * np.eye(3)
         return A, B, Qc
 
 
@@ -162,6 +170,7 @@ class RelativeTargetFilter:
         self.fused = 0
         self.rejected = 0
         self.last: Fused | None = None
+        self._memo = None
 
     # --- propagation --------------------------------------------------------------------------
 
@@ -185,7 +194,29 @@ class RelativeTargetFilter:
 
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(x, P) predicted to t ≥ the latest fix's time (the state itself for earlier t)."""
-        return self._propagate(self.x, self.P, self.t, t) if t > self.t else (self.x, self.P)
+        if t <= self.t:
+            return self.x, self.P
+        if t - self.t > 2.0 * self.horizon:
+            self._settle(t - self.horizon)
+        # Each tick asks for a later t from the same delayed state: go on from the last answer (the
+        # inputs before it do not change), so a tick costs one interval, not all since the last fix.
+        base = (self.t, id(self.x))
+        if self._memo is not None and self._memo[0] == base and self._memo[1] <= t:
+            _, t0, x0, P0 = self._memo
+        else:
+            t0, x0, P0 = self.t, self.x, self.P
+        if t != t0:
+            x0, P0 = self._propagate(x0, P0, t0, t)
+        self._memo = (base, t, x0, P0)
+        return x0, P0
+
+    def _settle(self, t: float) -> None:
+        """Move the delayed state to t without a fix: nothing measured before t can be fused any more
+        (a fix that old is refused as stale), and the prediction stops re-running from long ago."""
+        self.x, self.P = self._propagate(self.x, self.P, self.t, t)
+        self.t = t
+        self._before.clear()
+        self._fixes.clear()
 
     def sigma(self, t: float) -> float:
         """√(P_xx + P_yy) of s at t: the horizontal relative σ the descent is judged on."""
@@ -281,22 +312,23 @@ def pad_jacobian(model, q, t: float, h: float = 1e-3) -> np.ndarray:
     return np.vstack([G[1], (G[2] - G[0]) / (2.0 * h)])
 
 
-def prior(fit, t: float, pad_offset: float, drone_x, drone_P, sigma_b) -> tuple[np.ndarray, np.ndarray]:
+def prior(fit, t: float, pad_offset: float, drone_x, drone_P, sigma_b, sigma_beta) -> tuple[np.ndarray, np.ndarray]:
     """(x0, P0) at t from the history's fit (q, its covariance widened by the misfit's Birge ratio:
     guidance_service.loiter_fit) and the drone's filter ([r; v] and its 6 × 6 covariance).
 
     s = pad − r, c = v_pad − v: the means differ, the covariances add (the history and the drone's
-    GPS are independent); b starts from its stationary law N(0, diag σ_b²)."""
+    GPS are independent); b starts from its stationary law N(0, diag σ_b²), β from N(0, diag σ_β²)."""
     from roost import loiter   # the loiter models: a sibling layer's, imported where needed
     pos, vel, _ = fit.state_at(t)
     pad = np.asarray(pos, float) + np.array([0.0, 0.0, pad_offset])
     J = pad_jacobian(loiter.get(fit.model), fit.q, t)
     P_pad = J @ (np.asarray(fit.cov, float) * fit.misfit) @ J.T
     dx = np.asarray(drone_x, float)[:6]
-    x0 = np.concatenate([pad - dx[:3], np.asarray(vel, float) - dx[3:6], np.zeros(3)])
+    x0 = np.concatenate([pad - dx[:3], np.asarray(vel, float) - dx[3:6], np.zeros(6)])
     P0 = np.zeros((N, N))
     P0[:6, :6] = P_pad + np.asarray(drone_P, float)[:6, :6]
-    P0[6:, 6:] = np.diag(np.asarray(sigma_b, float) ** 2)
+    P0[6:9, 6:9] = np.diag(np.asarray(sigma_b, float) ** 2)
+    P0[9:, 9:] = np.diag(np.asarray(sigma_beta, float) ** 2)
     return x0, 0.5 * (P0 + P0.T)
 
 

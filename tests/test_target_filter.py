@@ -13,7 +13,7 @@ from roost import loiter, rng
 from roost.lti import discretise
 
 OMEGA = 33.0 / 500.0                    # the scheduled loiter's turn rate, rad/s
-MODEL = tf.Model(tau=1.5, sigma_b=np.array([1.0, 1.0, 0.5]), q_c=0.05 ** 2)
+MODEL = tf.Model(tau=0.3, sigma_b=np.array([1.5, 1.5, 1.3]), q_c=0.05 ** 2, q_beta=0.01 ** 2)
 DT = 0.05                               # a 20 Hz camera
 R = np.diag([0.12, 0.12, 0.08]) ** 2    # its σ at 10 m
 
@@ -22,13 +22,14 @@ def _truth_step(x, d, g):
     return d.phi @ x + np.linalg.cholesky(d.qd + 1e-15 * np.eye(tf.N)) @ g.standard_normal(tf.N)
 
 
-WIDE = np.diag([25.0, 25.0, 4.0, 4.0, 4.0, 1.0, 1.0, 1.0, 0.25])       # a prior from the history
-CONFIRMED = np.diag([0.02, 0.02, 0.01, 1.0, 1.0, 0.5, 1.0, 1.0, 0.25])  # a track just confirmed by fixes
+BETA = [0.09] * 3                                                                 # β: 0.3 m/s²
+WIDE = np.diag([25.0, 25.0, 4.0, 4.0, 4.0, 1.0, 1.0, 1.0, 0.25] + BETA)       # a prior from the history
+CONFIRMED = np.diag([0.02, 0.02, 0.01, 1.0, 1.0, 0.5, 1.0, 1.0, 0.25] + BETA)  # a track just confirmed
 
 
 def _monte_carlo(runs, steps, seed, *, latency_steps=0, outlier_prob=0.0, gate=tf.GATE, P0=WIDE):
     """The truth drawn from the filter's own model (a turbulent relative track: the Singer acceleration
-    of σ_b 1 m/s² on a coordinated turn), fixes at 20 Hz. Returns NEES (runs, steps) at each fix time,
+    of σ_b 1.5 m/s², τ 0.3 s, and a slow random walk on a coordinated turn), fixes at 20 Hz. Returns NEES (runs, steps) at each fix time,
     NIS of the true fixes, and counts of rejected true fixes and of outliers (fused, drawn)."""
     A, B, Qc = MODEL.matrices(OMEGA)
     d = discretise(A, B, Qc, DT)
@@ -115,7 +116,7 @@ def test_latency_is_compensated_by_fusing_at_the_measurement_time():
         x[3] = 6.0
         filters = {}
         for name in errors:
-            filters[name] = tf.RelativeTargetFilter(MODEL, tf.Inputs(), 0.0, x, np.diag([1.0] * 3 + [1.0] * 3 + [0.5] * 3))
+            filters[name] = tf.RelativeTargetFilter(MODEL, tf.Inputs(), 0.0, x, np.diag([1.0] * 3 + [1.0] * 3 + [0.5] * 3 + BETA))
             filters[name].inputs.set(0.0, np.zeros(3), OMEGA)
         queue = []
         for i in range(steps):
@@ -140,7 +141,7 @@ def test_latency_is_compensated_by_fusing_at_the_measurement_time():
 
 def test_out_of_sequence_fixes_give_the_in_order_estimate():
     g = rng.stream(7, "test.target_filter.oos")
-    P0 = np.diag([4.0] * 3 + [1.0] * 3 + [0.5] * 3)
+    P0 = np.diag([4.0] * 3 + [1.0] * 3 + [0.5] * 3 + BETA)
     fixes = [((i + 1) * DT, g.standard_normal(3) * 0.3 + [0.1 * i, 0.0, 5.0]) for i in range(12)]
     a = tf.RelativeTargetFilter(MODEL, tf.Inputs(), 0.0, np.zeros(tf.N), P0)
     b = tf.RelativeTargetFilter(MODEL, tf.Inputs(), 0.0, np.zeros(tf.N), P0)

@@ -1,0 +1,372 @@
+"""Precision landing on a relative sensor: acquisition, search, tracking, as a pure object.
+
+States (``Precision.state``, on ``guidance/plan``):
+
+- ``acquiring``: the rendezvous flies to the stand-off point above the predicted pad, at the height
+  from which the prediction's 3σ horizontal region lies inside the camera's usable cone (half-angle
+  ``CONE_SHARE`` × fov/2, slant range ``RANGE_SHARE`` × max_range: where the detection probability
+  has fallen to about half its boresight value), and waits there up to ``ACQUIRE_TIMEOUT``;
+- ``searching``: not seen; the reference runs along the predicted track, ahead of and behind the
+  predicted pad (the along-track error dominates the prediction's), on an expanding sweep at the
+  height of the widest usable footprint, for up to ``SEARCH_TIMEOUT``;
+- ``tracking``: a track confirmed (``CONFIRM_HITS`` mutually consistent fixes within
+  ``CONFIRM_WINDOW``, so a false detection, uniform in the field of view, cannot start one), the
+  relative filter (guidance_service.target_filter) fuses the gated fixes and the guidance flies on it;
+- ``lost``: no fix fused for ``LOST_TIMEOUT`` while the pad should be visible: the drone stops
+  sinking and climbs to where the filter's 3σ region fits in the cone again, and reacquires;
+- ``fallback``: never acquired by the end of the search: the history-only landing (a detection
+  confirmed later is still taken).
+
+Acquisition against the prior: the filter starts from the history's prediction (its prior). When a
+track is confirmed, its fixes are fused into that filter if the track is consistent with it (NIS
+within the gate); if not, the prediction was wrong beyond its σ (turbulence moves the aircraft
+further than any fit of the history says) and the filter restarts from the confirmed track.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from guidance_service import target_filter as tf
+from roost import target
+
+CONE_SHARE = 0.75       # of fov/2: the detection probability is (1 − 0.75²) ≈ 0.44 of boresight there
+RANGE_SHARE = 0.75      # of max_range, the same taper in range
+ACQUIRE_TIMEOUT = 3.0   # s at the stand-off point without a track before the search
+SEARCH_TIMEOUT = 60.0   # s of search before the history-only fallback
+SEARCH_SPEED = 6.0      # m/s along the track relative to the predicted pad (0.24 m per 25 Hz frame)
+CONFIRM_HITS = 3
+CONFIRM_WINDOW = 0.6    # s
+LOST_TIMEOUT = 0.6      # s without a fused fix while the pad should be in view
+LOCKOUT = 8             # consecutive gated fixes on a track: it has lost the pad, start again
+SIGMA_FRACTION = 0.2    # the descent needs the relative σ below this × pad_radius
+MIN_HEIGHT = 4.0        # m: the lowest stand-off (above the approach height, below it the cone is narrow)
+BLIND_MARGIN = 1.5      # × min_range: below it the camera sees nothing, and not seeing is no loss
+
+# The filter's Singer acceleration (see turbulence_model), measured on the JSBSim loiter's true pad
+# (docs/precision_landing.md): its acceleration off the coordinated turn, seeds 1-3, t = 140-200 s.
+TAU = 0.15                                     # s (the measured autocorrelation falls to 1/e in 0.14 s)
+SIGMA_B_TURBULENT = np.array([1.6, 1.6, 1.3])  # m/s²: moderate turbulence (light: 0.8, 0.9, 0.7)
+SIGMA_B_FLOOR = np.array([0.15, 0.15, 0.1])    # m/s²: the drone's gusts and the loiter model's own error
+SIGMA_BETA = np.array([0.3, 0.3, 0.2])         # m/s²: β's prior, the fed-forward wind's error (3 m/s × C_d)
+CLIMB_RATE = 2.0        # m/s: the climb to reacquire (the filter's 3σ grows as t^1.5 without fixes)
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """What the camera's spec sheet allows: the usable cone and range."""
+
+    half_angle: float     # rad
+    max_range: float      # m
+    min_range: float      # m
+
+    @classmethod
+    def from_spec(cls, spec) -> "Geometry":
+        half = math.radians(spec.fov) / 2.0 if spec.kind == target.CAMERA else math.pi / 2.0 * 0.9
+        return cls(CONE_SHARE * half, RANGE_SHARE * spec.max_range, spec.min_range)
+
+    @property
+    def best_height(self) -> float:
+        """The height of the widest usable footprint: the cone's edge at the usable range."""
+        return self.max_range * math.cos(self.half_angle)
+
+    def footprint(self, height: float) -> float:
+        """The radius seen at ``height`` above the pad (m)."""
+        h = min(height, self.best_height)
+        return h * math.tan(self.half_angle)
+
+    def standoff_height(self, sigma_major: float, floor: float = MIN_HEIGHT) -> float:
+        """The lowest height ≥ ``floor`` whose footprint holds 3σ, at most the best height."""
+        need = 3.0 * sigma_major / math.tan(self.half_angle)
+        return min(max(need, floor, BLIND_MARGIN * self.min_range), self.best_height)
+
+
+def turbulence_model(misfit: float, q_c: float) -> tf.Model:
+    """The filter's Singer acceleration, chosen by the history's misfit.
+
+    When the fitted loiter explains the history (χ² within its 99.9 % point: guidance_service.loiter_fit),
+    the pad's acceleration off the turn is the model's own error and the drone's gusts: the floor. When
+    it does not, the aircraft is being pushed about by something no loiter model holds, and the filter
+    takes the strength measured in moderate turbulence. Fifty broadcasts 2.6 s apart say whether the
+    air is turbulent, not reliably how much (the acceleration's correlation time is a tenth of their
+    spacing), and a filter with more process noise than the truth stays consistent, only noisier."""
+    sigma_b = SIGMA_B_TURBULENT if misfit > 1.0 else SIGMA_B_FLOOR
+    return tf.Model(tau=TAU, sigma_b=np.sqrt(sigma_b ** 2 + SIGMA_B_FLOOR ** 2 * (misfit > 1.0)), q_c=q_c)
+
+
+class SearchPath:
+    """The predicted path shifted along itself by θ(t) seconds: a sweep of the predicted track.
+
+    θ runs a triangle wave of growing amplitude: 0 → +A₁ → −A₂ → +A₃ …, A_k = min(k W, A_max)/V,
+    W the footprint's width, V the predicted ground speed, at ``SEARCH_SPEED`` relative to the pad."""
+
+    def __init__(self, path, t0: float, width: float, reach: float, speed: float):
+        self.path = path
+        self.t0 = t0
+        _, v, _ = path.state_at(t0)
+        V = max(float(np.hypot(v[0], v[1])), 1.0)
+        self.rate = SEARCH_SPEED / V                     # dθ/dt on a leg
+        self.step = max(width, 1.0) / V                  # amplitude increment per leg, s
+        self.reach = max(reach, width) / V               # largest amplitude, s
+        self._legs = self._make_legs()
+
+    def _make_legs(self) -> list[tuple[float, float, float]]:
+        """(start time, θ at start, direction) for each leg, until the sweep has repeated once."""
+        legs, t, theta, k, sign = [], self.t0, 0.0, 1, 1.0
+        for _ in range(200):
+            target_theta = sign * min(k * self.step, self.reach)
+            legs.append((t, theta, math.copysign(1.0, target_theta - theta)))
+            t += abs(target_theta - theta) / self.rate
+            theta, k, sign = target_theta, k + 1, -sign
+        return legs
+
+    def offset(self, t: float) -> tuple[float, float]:
+        """(θ(t), θ̇(t))."""
+        leg = self._legs[0]
+        for cand in self._legs:
+            if cand[0] > t:
+                break
+            leg = cand
+        t_start, theta, direction = leg
+        return theta + direction * self.rate * (t - t_start), direction * self.rate
+
+    def state_at(self, t: float):
+        theta, rate = self.offset(t)
+        p, v, a = self.path.state_at(t + theta)
+        return p, np.asarray(v) * (1.0 + rate), np.asarray(a) * (1.0 + rate) ** 2
+
+    def kinematics(self, t):
+        rows = [self.state_at(float(s)) for s in np.atleast_1d(t)]
+        return tuple(np.array([r[i] for r in rows]) for i in range(3))
+
+
+class OffsetPath:
+    """The history's prediction moved by where the filter last had the pad: a lost pad's best guess
+    to search along (the filter's own prediction is meaningless once its σ outgrows the view)."""
+
+    def __init__(self, path, t: float, position):
+        self.path = path
+        self.shift = np.asarray(position, float) - np.asarray(path.state_at(t)[0], float)
+
+    def state_at(self, t: float):
+        p, v, a = self.path.state_at(t)
+        return np.asarray(p) + self.shift, v, a
+
+    def kinematics(self, t):
+        p, v, a = self.path.kinematics(t)
+        return p + self.shift, v, a
+
+
+class TrackedPad:
+    """The pad as the relative filter puts it, in the mission frame (the drone's estimate + s), set once
+    per tick; ``state_at`` is the aircraft's centre (the pad minus its offset), as a path's is."""
+
+    def __init__(self, pad_offset: float):
+        self.pad_offset = pad_offset
+        self.t = -math.inf
+        self.pos = np.zeros(3)
+        self.vel = np.zeros(3)
+        self.acc = np.zeros(3)
+
+    def set(self, t: float, pad, vel, acc) -> None:
+        self.t = t
+        self.pos = np.asarray(pad, float) - [0.0, 0.0, self.pad_offset]
+        self.vel = np.asarray(vel, float)
+        self.acc = np.asarray(acc, float)
+
+    def state_at(self, t: float):
+        dt = t - self.t     # 0 within the tick it was set; a constant-acceleration extrapolation else
+        return self.pos + self.vel * dt + 0.5 * self.acc * dt * dt, self.vel + self.acc * dt, self.acc
+
+    def kinematics(self, t):
+        rows = [self.state_at(float(s)) for s in np.atleast_1d(t)]
+        return tuple(np.array([r[i] for r in rows]) for i in range(3))
+
+
+class Candidate:
+    """A tentative track: a filter started at one fix, confirmed by the next consistent ones."""
+
+    def __init__(self, model: tf.Model, inputs: tf.Inputs, fix, c0, Pcc, Pbb):
+        x0 = np.concatenate([np.asarray(fix.r, float), np.asarray(c0, float), np.zeros(6)])
+        P0 = np.zeros((tf.N, tf.N))
+        P0[:3, :3] = fix.cov
+        P0[3:6, 3:6] = Pcc
+        P0[6:, 6:] = Pbb
+        self.filter = tf.RelativeTargetFilter(model, inputs, fix.t, x0, P0)
+        self.t0 = fix.t
+        self.fixes = [fix]
+
+    def offer(self, fix) -> bool:
+        if fix.t <= self.filter.t:
+            return False
+        res = self.filter.fuse(fix.t, fix.r, fix.cov)
+        if res.accepted:
+            self.fixes.append(fix)
+        return res.accepted
+
+
+class Precision:
+    """The states of the module docstring. The core calls ``start`` when the landing starts, ``on_fix``
+    for each relative fix, ``step`` at every tick (with the drone's state and the known input), and
+    reads ``state``, ``filter``, ``events``."""
+
+    def __init__(self, spec, pad_radius: float, pad_offset: float, approach_height: float):
+        self.spec = spec
+        self.geometry = Geometry.from_spec(spec)
+        self.pad_radius = pad_radius
+        self.pad_offset = pad_offset
+        self.approach_height = approach_height
+        self.state = "off"
+        self.inputs = tf.Inputs()
+        self.filter: tf.RelativeTargetFilter | None = None
+        self.model: tf.Model | None = None
+        self.candidates: list[Candidate] = []
+        self.tracked = TrackedPad(pad_offset)
+        self.search: SearchPath | None = None
+        self.events: list[tuple[float, str, str]] = []
+        self.t_state = 0.0
+        self.t_last_fused: float | None = None
+        self.fixes = 0           # received
+        self.rejected = 0        # gated out by the tracking filter
+        self.unused = 0          # received before the landing, or not taken by any candidate
+        self.tracks = 0          # tracks confirmed
+        self.prior_rejected = 0  # confirmed tracks inconsistent with the prior (the filter restarted)
+        self._streak = 0         # consecutive rejections on the track
+        self.standoff = MIN_HEIGHT
+        self.fit = None
+        self.last_nis: float | None = None
+        self.t_search: float | None = None   # the first search's start (the fallback's clock)
+
+    # --- the landing starts ---------------------------------------------------------------------
+
+    def start(self, t: float, fit, drone_x, drone_P, q_c: float) -> float:
+        """Initialise the filter from the history's prediction; returns the stand-off height."""
+        self.fit = fit
+        self.model = turbulence_model(fit.misfit, q_c)
+        x0, P0 = tf.prior(fit, t, self.pad_offset, drone_x, drone_P, self.model.sigma_b, SIGMA_BETA)
+        self.filter = tf.RelativeTargetFilter(self.model, self.inputs, t, x0, P0)
+        self.standoff = self.geometry.standoff_height(self.sigma_major(t))
+        self._to(t, "acquiring")
+        return self.standoff
+
+    def sigma_major(self, t: float) -> float:
+        """The largest horizontal σ of the filter's s (m)."""
+        P = self.filter.at(t)[1][:2, :2]
+        return math.sqrt(max(float(np.linalg.eigvalsh(P)[-1]), 0.0))
+
+    # --- inputs -------------------------------------------------------------------------------
+
+    def on_fix(self, fix) -> None:
+        self.fixes += 1
+        if self.filter is None:
+            self.unused += 1
+            return
+        if self.state in ("tracking", "lost"):
+            if fix.t <= self.filter.t - self.filter.horizon:
+                self.unused += 1
+                return
+            res = self.filter.fuse(fix.t, fix.r, fix.cov)
+            self.last_nis = res.nis
+            if res.accepted:
+                self.t_last_fused = max(self.t_last_fused or fix.t, fix.t)
+                self._streak = 0
+                if self.state == "lost":
+                    self._to(fix.t, "tracking", "target_acquired", "pad reacquired")
+                return
+            self.rejected += 1
+            self._streak += 1
+            if self._streak < LOCKOUT:
+                return
+            self._to(fix.t, "lost", "target_lost", f"{LOCKOUT} fixes in a row outside the gate: track dropped")
+            self.t_last_fused = None
+        self._acquire(fix)
+
+    def _acquire(self, fix) -> None:
+        for cand in self.candidates:
+            if cand.offer(fix):
+                if len(cand.fixes) >= CONFIRM_HITS:
+                    self._confirm(fix.t, cand)
+                return
+        x, P = self.filter.at(fix.t)
+        self.candidates.append(Candidate(self.model, self.inputs, fix, x[3:6], P[3:6, 3:6], P[6:, 6:]))
+        self.candidates = [c for c in self.candidates if fix.t - c.t0 <= CONFIRM_WINDOW]
+
+    def _confirm(self, t: float, cand: Candidate) -> None:
+        x_c, P_c = cand.filter.at(t)
+        x_m, P_m = self.filter.at(t)
+        d = x_c[:3] - x_m[:3]
+        nis = float(d @ np.linalg.solve(P_c[:3, :3] + P_m[:3, :3], d))
+        if nis <= self.filter.threshold and t - cand.t0 < self.filter.horizon and cand.t0 >= self.filter.t:
+            for f in cand.fixes:      # consistent with the prior: the prior is the prior
+                self.filter.fuse(f.t, f.r, f.cov, gated=False)
+            how = f"consistent with the prediction (NIS {nis:.1f})"
+        else:                          # the prediction was off beyond its σ: start from the track
+            self.prior_rejected += 1
+            self.filter = cand.filter
+            how = f"{math.hypot(d[0], d[1]):.1f} m from the prediction (NIS {nis:.0f}): filter restarted on the track"
+        self.candidates = []
+        self.tracks += 1
+        self.t_last_fused = t
+        self._streak = 0
+        self._to(t, "tracking", "target_acquired", f"pad acquired after {CONFIRM_HITS} consistent fixes, {how}")
+
+    # --- every tick -----------------------------------------------------------------------------
+
+    def blind(self, height: float) -> bool:
+        """Below the camera's minimum range (with a margin) nothing is seen: the descent is committed."""
+        return height < BLIND_MARGIN * self.geometry.min_range
+
+    def step(self, t: float, height: float, path=None) -> None:
+        """The state's clock: ``height`` is the drone's height above the pad as the filter has it;
+        ``path`` the history's prediction, for a search when a lost pad's 3σ outgrows the view."""
+        if self.filter is None:
+            return
+        if self.state == "tracking" and self.t_last_fused is not None and t - self.t_last_fused > LOST_TIMEOUT:
+            if not self.blind(height):
+                self._to(t, "lost", "target_lost", f"no fix for {t - self.t_last_fused:.1f} s: climbing to reacquire")
+        if self.state == "lost" and path is not None and \
+                3.0 * self.sigma_major(t) > self.geometry.footprint(self.geometry.best_height):
+            x, _ = self.filter.at(t)
+            self.start_search(t, OffsetPath(path, t, self.tracked.state_at(t)[0]))
+        self.candidates = [c for c in self.candidates if t - c.t0 <= CONFIRM_WINDOW]
+        earliest = min([self.filter.earliest] + [c.filter.earliest for c in self.candidates])
+        self.inputs.prune(earliest)
+
+    def start_search(self, t: float, path) -> None:
+        self.search_path = path
+        P = self.filter.at(t)[1]
+        _, v, _ = path.state_at(t)
+        along = np.array([v[0], v[1]]) / max(float(np.hypot(v[0], v[1])), 1e-9)
+        sigma_along = math.sqrt(max(float(along @ P[:2, :2] @ along), 0.0))
+        width = 2.0 * self.geometry.footprint(self.geometry.best_height)
+        self.search = SearchPath(path, t, width, max(3.0 * sigma_along, 2.0 * width), SEARCH_SPEED)
+        self.t_search = t if self.t_search is None else self.t_search
+        self._to(t, "searching", "search_started",
+                 f"pad not seen: searching ±{max(3.0 * sigma_along, 2.0 * width):.0f} m along the predicted "
+                 f"track at {self.geometry.best_height:.0f} m")
+
+    def fall_back(self, t: float) -> None:
+        self._to(t, "fallback", "precision_fallback",
+                 f"pad not found in {SEARCH_TIMEOUT:.0f} s of search: history-only landing")
+
+    def _to(self, t: float, state: str, event: str | None = None, text: str = "") -> None:
+        self.state, self.t_state = state, t
+        if event is not None:
+            self.events.append((t, event, text))
+
+    # --- what the guidance reads ----------------------------------------------------------------
+
+    @property
+    def tracking(self) -> bool:
+        return self.state in ("tracking", "lost")
+
+    def rel_sigma(self, t: float) -> float | None:
+        return None if self.filter is None else self.filter.sigma(t)
+
+    def message(self, t: float) -> dict:
+        sigma = self.rel_sigma(t)
+        return {"state": self.state, "rel_sigma": sigma, "nis": self.last_nis, "fixes": self.fixes,
+                "rejected": self.rejected}
