@@ -65,6 +65,10 @@ def status_line(view: View) -> str:
         parts += [f"target_frames={ts.frames}", f"target_outliers={ts.outliers}",
                   f"target_taken={ts.accepted if ts.accepted is not None else '-'}",
                   f"target_refused={sum(ts.refused.values())}"]
+    if view.precision is not None:
+        parts += [f"precision={view.precision}", f"rel_sigma={_f(view.rel_sigma, '.2f')}",
+                  f"target_fixes={view.target_fixes if view.target_fixes is not None else '-'}",
+                  f"target_rejected={view.target_rejected if view.target_rejected is not None else '-'}"]
     if view.verdict:
         parts.append(f"verdict={view.verdict.get('outcome') or '-'}")
     if view.stale:
@@ -120,6 +124,10 @@ def screen(view: View, endpoint: str = "") -> str:
                     + (f" ({', '.join(f'{k} {n}' for k, n in sorted(ts.refused.items()))})" if ts.refused else "")
                     + (f"   last measured t={ts.t_measured:.2f} s, {ts.age * 1000:.0f} ms before it arrived"
                        if ts.t_measured is not None and ts.age is not None else ""))
+    if view.precision is not None:
+        rows.append(f"precision  {view.precision.upper()}   relative σ {_f(view.rel_sigma, '.2f')} m   "
+                    f"fixes {view.target_fixes if view.target_fixes is not None else '-'}, gated out "
+                    f"{view.target_rejected if view.target_rejected is not None else '-'}")
     if view.rejected:
         rows.append("rejected   " + "   ".join(
             f"{proc} {sum(k.values())}" + (f" ({', '.join(f'{kk} {n}' for kk, n in sorted(k.items()))})" if k else "")

@@ -120,6 +120,10 @@ class View:
     touchdown_time: float | None = None
     pad_error: float | None = None           # horizontal, predicted pad − true aircraft position
     pad: tuple | None = None                 # the predicted pad [x, y, z] the guidance flies to
+    precision: str | None = None             # the precision landing's state (guidance_service.precision)
+    rel_sigma: float | None = None           # its relative filter's horizontal σ, m
+    target_fixes: int | None = None          # relative fixes received, and gated out
+    target_rejected: int | None = None
     rejected: dict = field(default_factory=dict)   # process → {kind: n}
     verdict: dict | None = None
     events: tuple = ()                       # (t, source, name, text), newest last
@@ -226,6 +230,13 @@ class MonitorState:
             if "t_comms_lost" in payload:
                 f["t_comms_lost"] = _num(payload, "t_comms_lost")
             f["pad"] = (t, _vec(payload, "pad"))
+            prec = payload.get("precision")
+            if isinstance(prec, dict):
+                f["precision"] = _text(prec, "state", 20)
+                f["rel_sigma"] = _num(prec, "rel_sigma")
+                for key, name in (("target_fixes", "fixes"), ("target_rejected", "rejected")):
+                    n = prec.get(name)
+                    f[key] = n if isinstance(n, int) and not isinstance(n, bool) and n >= 0 else None
         elif source == "guidance/estimate":
             f["estimate"] = _estimate(payload, t)
         elif source == "truth/target_sensor":
@@ -302,7 +313,9 @@ class MonitorState:
                     t_last_aircraft=f.get("t_last_aircraft"), t_comms_lost=f.get("t_comms_lost"),
                     estimate=f.get("estimate"), distance_to_pad=f.get("distance_to_pad"),
                     predicted_miss_sigma=f.get("predicted_miss_sigma"), touchdown_time=f.get("touchdown_time"),
-                    pad_error=pad_error, pad=pad, rejected=dict(run.rejected), verdict=f.get("verdict"),
+                    pad_error=pad_error, pad=pad, precision=f.get("precision"), rel_sigma=f.get("rel_sigma"),
+                    target_fixes=f.get("target_fixes"), target_rejected=f.get("target_rejected"),
+                    rejected=dict(run.rejected), verdict=f.get("verdict"),
                     events=tuple(run.events), stale=stale, restarts=run.restarts,
                     runs=tuple(sorted(self._runs)), target_sensor=f.get("target_sensor"),
                     tracks={k: tuple(v) for k, v in run.tracks.items()},

@@ -48,6 +48,12 @@ DESCENT = {"point_mass": (1.5, 0.5), "octocopter": (3.0, 0.3)}   # (approach hei
 SIGMA_PAD_FRACTION = 0.5   # sigma_max = this × pad_radius: beyond it the drone does not go down
 OFF_PAD_TIME = 1.0         # s: a horizontal speed error counts as the offset it makes in this time
 PRECISION_SINK_GAIN = 0.15  # 1/s: the tracked descent's sink above the approach height (landing.LandingConfig)
+# Tracking the pad it sees, the drone flies a stiffer loop (LQR Q = diag(4 I, I), R = I: ω_n = 1.4 rad/s,
+# ζ = 0.8, against 1 rad/s for the history's law): in turbulence the pad wanders about a metre over a
+# few seconds, the slower loop trails it by as much, and at 2 m the camera sees only 1.2 m around its
+# axis. Stiffer still (Q = 16 I, ω_n = 2 rad/s) chased the pad's jitter into contacts too fast
+# (moderate turbulence, seeds 1-5: 3 of 5 too fast at 1.7-2.4 m/s).
+TRACKING_POSITION_WEIGHT = 4.0
 
 
 @dataclass(frozen=True)
@@ -138,6 +144,7 @@ class GuidanceCore:
         F = guidance.lqr_gain(self.model)
         self.lander = landing.Lander(cfg.landing, F, cfg.r0)
         self.contact_cov = _contact_cov(self.kf.model, F, cfg)   # the drone's own error at contact, 3×3
+        self._gains = (F, guidance.lqr_gain(self.model, position_weight=TRACKING_POSITION_WEIGHT))
         self.samples: dict[int, np.ndarray] = {}     # key: sample time in ms (duplicates dropped)
         self.t_last_aircraft: float | None = None
         self.t_comms_lost: float | None = None
@@ -292,10 +299,15 @@ class GuidanceCore:
             acc = target_filter.turn_matrix(target_filter.turn_rate(self.fit, t)) @ vel + x[6:9] + x[9:12]
             p.tracked.set(t, pad, vel, acc)
             lander.path = p.tracked
-            lander.velocity_cov = P[3:6, 3:6]
+            if lander.F is not self._gains[1]:
+                lander.set_gain(self._gains[1])
+            # the contact rule's input; not in the camera's blind zone, where waiting only lets the σ grow
+            lander.velocity_cov = None if p.blind(-float(x[2])) else P[3:6, 3:6]
             if lander.phase == landing.DESCENT:   # the miss the guidance expects if it touched down now
                 self.predicted_sigma = math.sqrt(x[0] ** 2 + x[1] ** 2 + P[0, 0] + P[1, 1])
-        elif p.state == "searching":
+        elif lander.F is not self._gains[0]:
+            lander.set_gain(self._gains[0])
+        if p.state == "searching":
             lander.path = p.search
         elif p.state == "acquiring":
             lander.path = self.fit
@@ -329,10 +341,12 @@ class GuidanceCore:
         sigma = math.sqrt(max(P[0, 0] + P[1, 1], 0.0))
         off = max(math.hypot(x[0], x[1]), math.hypot(x[3], x[4]) * OFF_PAD_TIME)
         # below the camera's minimum range the descent is committed: not seeing the pad is expected there
-        blind = p.blind(-float(x[2])) and lander.phase == landing.DESCENT and not self.waiting
+        # (while the relative σ stays within half the pad radius)
+        blind = p.blind(-float(x[2])) and lander.phase == landing.DESCENT and not self.waiting and \
+            sigma < 0.5 * cfg.pad_radius
         hold = not blind and (sigma > limit or off > cfg.sigma_max)
-        resume = p.state == "tracking" and sigma < cfg.resume_fraction * limit and \
-            off < cfg.resume_fraction * cfg.sigma_max
+        resume = p.state == "tracking" and sigma < precision.RESUME_FRACTION * limit and \
+            off < precision.RESUME_FRACTION * cfg.sigma_max
         if not self.waiting and hold:
             self.waiting = True
             self._event(t, "nav_wait", f"relative sigma {sigma:.2f} m, off the pad by {off:.2f} m, target "

@@ -356,7 +356,10 @@ class Lander:
                 climb = 2 * cfg.descent_rate if cfg.climb_rate is None else cfg.climb_rate
                 height = min(self.h_descent + climb * (t - self.t_descent), top)
                 sink = -climb if height < top else 0.0
-                if height >= top:   # re-anchor, so a growing wait_height is climbed from here
+                if height >= top or cfg.climb_rate is not None:
+                    # re-anchor, so a growing wait_height is climbed from here; with a relative sensor at
+                    # every tick, so that a wait_height that drops (the pad seen again) holds the height
+                    # reached instead of pulling the reference down to it
                     self.h_descent, self.t_descent = height, t
                 if not self.waiting:   # navigation is good again: sink from where the hold left us
                     self._held, self.h_descent, self.t_descent, sink = False, height, t, cfg.descent_rate
@@ -366,6 +369,11 @@ class Lander:
                 self.h_descent, self.t_descent, self._sink = height, t, sink
             x_ref, u_ref = self._hover(self.path, t, height, sink=sink)
         return guidance.law(xhat, x_ref, u_ref, self._F_rows, cfg.accel_limit)
+
+    def set_gain(self, F) -> None:
+        """The feedback gain of the law from now on (the precision descent tracks the pad tighter)."""
+        self.F = np.asarray(F, float)
+        self._F_rows = self.F.tolist()
 
     def descend_now(self, t: float, xhat) -> None:
         """Leave the rendezvous for the descent from the height the drone has (the pad is tracked)."""

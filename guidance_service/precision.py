@@ -42,7 +42,8 @@ CONFIRM_HITS = 3
 CONFIRM_WINDOW = 0.6    # s
 LOST_TIMEOUT = 0.6      # s without a fused fix while the pad should be in view
 LOCKOUT = 8             # consecutive gated fixes on a track: it has lost the pad, start again
-SIGMA_FRACTION = 0.2    # the descent needs the relative σ below this × pad_radius
+SIGMA_FRACTION = 0.3    # the descent needs the relative σ below this × pad_radius
+RESUME_FRACTION = 0.6   # and resumes below this × the limits (σ, and the offset's sigma_max)
 MIN_HEIGHT = 4.0        # m: the lowest stand-off (above the approach height, below it the cone is narrow)
 BLIND_MARGIN = 1.5      # × min_range: below it the camera sees nothing, and not seeing is no loss
 
@@ -239,6 +240,7 @@ class Precision:
         self.fit = None
         self.last_nis: float | None = None
         self.t_search: float | None = None   # the first search's start (the fallback's clock)
+        self.fused_times: list[float] = []   # measurement times of the fixes the guidance flew on
 
     # --- the landing starts ---------------------------------------------------------------------
 
@@ -271,6 +273,7 @@ class Precision:
             res = self.filter.fuse(fix.t, fix.r, fix.cov)
             self.last_nis = res.nis
             if res.accepted:
+                self.fused_times.append(fix.t)
                 self.t_last_fused = max(self.t_last_fused or fix.t, fix.t)
                 self._streak = 0
                 if self.state == "lost":
@@ -307,6 +310,7 @@ class Precision:
             self.prior_rejected += 1
             self.filter = cand.filter
             how = f"{math.hypot(d[0], d[1]):.1f} m from the prediction (NIS {nis:.0f}): filter restarted on the track"
+        self.fused_times.extend(f.t for f in cand.fixes)
         self.candidates = []
         self.tracks += 1
         self.t_last_fused = t
@@ -365,6 +369,11 @@ class Precision:
 
     def rel_sigma(self, t: float) -> float | None:
         return None if self.filter is None else self.filter.sigma(t)
+
+    def summary(self) -> dict:
+        """The run summary's counters."""
+        return {"state": self.state, "fixes": self.fixes, "fused": len(self.fused_times), "rejected": self.rejected,
+                "tracks": self.tracks, "prior_rejected": self.prior_rejected, "searched": self.t_search is not None}
 
     def message(self, t: float) -> dict:
         sigma = self.rel_sigma(t)

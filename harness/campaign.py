@@ -83,6 +83,7 @@ def statistics(records: list[dict], t_battery_low: float) -> dict:
     miss_rms = _rms(miss)
     pred_rms = _rms(pred)
     lo, hi = proportion.wilson(outcomes["landed"], n)
+    extra = {} if not any("precision" in s for s in records) else {"precision": _precision_stats(records)}
     return {
         "runs": n,
         "landed_fraction": outcomes["landed"] / n if n else 0.0,
@@ -96,6 +97,21 @@ def statistics(records: list[dict], t_battery_low: float) -> dict:
         "miss_reasons": dict(sorted(Counter(s["reason"] for s in records if s["outcome"] != "landed").items())),
         "touchdown_speed_max": float(np.max(speed)) if speed.size else None,
         "touchdown_speed_rms": _rms(speed),
+        **extra,
+    }
+
+
+def _precision_stats(records: list[dict]) -> dict:
+    """With a relative sensor: the final states, the tracks, and the misses after a false fix was flown on."""
+    prec = [s for s in records if "precision" in s]
+    return {
+        "final_state": dict(sorted(Counter(s["precision"]["state"] for s in prec).items())),
+        "searched": sum(1 for s in prec if s["precision"]["searched"]),
+        "prior_rejected": sum(1 for s in prec if s["precision"]["prior_rejected"]),
+        "false_fused": sum(s["precision"]["false_fused"] for s in prec),
+        "runs_with_false_fused": sum(1 for s in prec if s["precision"]["false_fused"]),
+        "off_pad_with_false_fused": sum(1 for s in prec if s["precision"]["false_fused"]
+                                        and s["outcome"] == "missed" and s["reason"] == "off the pad"),
     }
 
 

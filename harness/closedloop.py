@@ -51,6 +51,7 @@ class Result:
     trace: Trace | None
     intake: TargetIntake | None = None     # with a relative sensor: what the guidance took and refused
     sensor: object = None                  # with one: sitl.target_sensor.TargetSensor (its truth counts)
+    false_times: frozenset = frozenset()   # measurement times (ms) of the sensor's false detections
 
     def summary(self) -> dict:
         """The outcome fields of the run summary (docs/protocol.md)."""
@@ -72,7 +73,14 @@ class Result:
             "wall_time": self.wall_time,
             "realtime_factor": v.t / self.wall_time if self.wall_time > 0 else None,
             **({} if self.intake is None else {"target_sensor": target_counts(self.sensor, self.intake)}),
+            **({} if c.precision is None else {"precision": self.precision_summary()}),
         }
+
+    def precision_summary(self) -> dict:
+        """The precision landing's counters, and how many of the fixes it flew on were false (the truth)."""
+        p = self.core.precision
+        fused = [int(round(t * 1000.0)) for t in p.fused_times]
+        return {**p.summary(), "false_fused": sum(1 for k in fused if k in self.false_times)}
 
 
 def target_counts(sensor, intake: TargetIntake) -> dict:
@@ -153,10 +161,12 @@ def run(scn: Scenario, seed: int | None = None, *, record: bool = False) -> Resu
     intake = TargetIntake(scn.drone.target_sensor)
     trace = Trace() if record else None
     t_battery = []
+    false_times = set()
 
     def step(tick: Tick) -> np.ndarray:
         if tick.battery_low:
             t_battery.append(tick.t)
+        false_times.update(int(round(f.t * 1000.0)) for f in tick.targets if f.outlier)
         fix = None if tick.fix is None else (tick.t, wire.quantize_position(frame, tick.fix))
         u = feed(core, frame, tick.t, tick.aircraft, tick.battery_low, fix, target_readings(tick.targets), intake)
         if trace is not None:
@@ -168,7 +178,7 @@ def run(scn: Scenario, seed: int | None = None, *, record: bool = False) -> Resu
     core.on_landed(verdict.t)
     return Result(scn.name, seed, verdict, core, t_battery[0] if t_battery else None,
                   time.perf_counter() - start, trace, intake if scn.drone.target_sensor is not None else None,
-                  world.target_sensor)
+                  world.target_sensor, frozenset(false_times))
 
 
 def _record(trace: Trace, t: float, world: DroneWorld, core: GuidanceCore, u: np.ndarray) -> None:

@@ -207,3 +207,30 @@ def test_the_relative_sensors_frames_and_what_the_guidance_took(monkeypatch):
     tok = _tokens(status_line(state.view(100.0)))
     assert tok["target_frames"] == str(len(frames)) and tok["target_refused"] == "2"
     assert f"{len(frames)} LANDING_TARGET frames sent" in screen(state.view(100.0))
+def test_precision_state_from_a_real_core_with_a_camera():
+    """A core with a relative sensor starts its acquisition at the battery-low event; the plan's
+    precision block reaches the view, the status line and the screen."""
+    from roost import scenario
+    scn = scenario.load("scenarios/scenario2_camera.yaml")
+    core = GuidanceCore(GuidanceConfig.from_scenario(scn))
+    t, Y = measurements(scn)
+    for ti, y in zip(t, Y):
+        core.on_aircraft_sample(float(ti), float(ti), y)
+        core.on_gps(float(ti), scn.drone.position)
+        core.tick(float(ti))
+    t_now = scn.mission.t_battery_low
+    core.on_gps(float(t[-1]) + 4.0, scn.drone.position)
+    core.tick(float(t[-1]) + 4.0)
+    core.on_battery_low(t_now)
+    core.on_gps(t_now, scn.drone.position)
+    core.tick(t_now)
+    plan = core.plan_message(t_now)
+    assert plan["precision"]["state"] == "acquiring" and plan["precision"]["fixes"] == 0
+    state = MonitorState()
+    _feed(state, "guidance/plan", plan)
+    v = state.view(100.0)
+    assert v.precision == "acquiring" and v.rel_sigma == pytest.approx(core.precision.rel_sigma(t_now))
+    tok = _tokens(status_line(v))
+    assert tok["precision"] == "acquiring" and tok["target_fixes"] == "0"
+    assert "precision  ACQUIRING" in screen(v)
+    assert any(e.name == "landing" and "stand-off" in e.text for e in core.events)
