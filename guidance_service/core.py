@@ -265,7 +265,11 @@ class GuidanceCore:
     def _plan_acquisition(self, t: float) -> None:
         """The rendezvous to the stand-off point, from which the camera sees the prediction's 3σ."""
         p = self.precision
-        height = p.start(t, self.fit, self.kf.x[:6], self.kf.P[:6, :6], self.cfg.accel_noise_density ** 2)
+        dist = self.cfg.disturbance
+        # β's random walk: the drone's gusts (2σ²/τ of its disturbance model, the worst axis), at least the floor's
+        q_beta = precision.Q_BETA_FLOOR if dist is None or not dist.active else max(
+            precision.Q_BETA_FLOOR, max(2.0 * s * s / tau for s, tau in zip(dist.accel_std, dist.tau)))
+        height = p.start(t, self.fit, self.kf.x[:6], self.kf.P[:6, :6], self.cfg.accel_noise_density ** 2, q_beta)
         plan = self.lander.start_landing(t, self.kf.x[:6], self.fit, height=height, sink=0.0)
         self.predicted_sigma = self.miss_sigma(plan.t_end)
         self._event(t, "landing", f"rendezvous to the stand-off point {height:.1f} m above the predicted pad "
@@ -302,7 +306,10 @@ class GuidanceCore:
             if lander.F is not self._gains[1]:
                 lander.set_gain(self._gains[1])
             # the contact rule's input; not in the camera's blind zone, where waiting only lets the σ grow
-            lander.velocity_cov = None if p.blind(-float(x[2])) else P[3:6, 3:6]
+            blind = p.blind(-float(x[2]))
+            lander.velocity_cov = None if blind else P[3:6, 3:6]
+            if blind:
+                lander.commit(t)
             if lander.phase == landing.DESCENT:   # the miss the guidance expects if it touched down now
                 self.predicted_sigma = math.sqrt(x[0] ** 2 + x[1] ** 2 + P[0, 0] + P[1, 1])
         elif lander.F is not self._gains[0]:
@@ -319,11 +326,13 @@ class GuidanceCore:
         self.precision.events.clear()
 
     def _precision_input(self, t: float) -> None:
-        """The relative filter's known input from this tick's command: u = Ω v̂_d − â_d."""
+        """The relative filter's known input from this tick's command: u = Ω v̂_d − â_d, â_d the drone's
+        acceleration as far as it is known: the command, the fitted wind's push, the drag. Not the drone
+        filter's d̂: the truth has the gust itself, not its estimate, and d̂ moves with every GPS fix,
+        which would shake the relative prediction for nothing; the gust's push is the relative filter's
+        β (its random walk matched to the disturbance's Gauss–Markov law)."""
         x = self.kf.x
         a = self.u_model - self.cfg.drag * x[3:6]
-        if self.estimates_disturbance:
-            a = a + x[6:9]
         omega = target_filter.turn_rate(self.fit, t)
         self.precision.inputs.set(t, target_filter.turn_matrix(omega) @ x[3:6] - a, omega)
 

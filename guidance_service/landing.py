@@ -370,6 +370,15 @@ class Lander:
             x_ref, u_ref = self._hover(self.path, t, height, sink=sink)
         return guidance.law(xhat, x_ref, u_ref, self._F_rows, cfg.accel_limit)
 
+    def commit(self, t: float) -> None:
+        """Sink at descent_rate from the reference's height now (the camera's blind zone: slowing there
+        only lets the relative σ grow), if a lower sink was in force."""
+        if self.phase != DESCENT or self.waiting or self._held or self._sink >= self.cfg.descent_rate:
+            return
+        height, _ = self._profile(t - self.t_descent) if self.cfg.sink_gain is not None else \
+            (self.h_descent - self._sink * (t - self.t_descent), self._sink)
+        self.h_descent, self.t_descent, self._sink = height, t, self.cfg.descent_rate
+
     def set_gain(self, F) -> None:
         """The feedback gain of the law from now on (the precision descent tracks the pad tighter)."""
         self.F = np.asarray(F, float)

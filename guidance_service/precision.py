@@ -53,6 +53,7 @@ TAU = 0.15                                     # s (the measured autocorrelation
 SIGMA_B_TURBULENT = np.array([1.6, 1.6, 1.3])  # m/s²: moderate turbulence (light: 0.8, 0.9, 0.7)
 SIGMA_B_FLOOR = np.array([0.15, 0.15, 0.1])    # m/s²: the drone's gusts and the loiter model's own error
 SIGMA_BETA = np.array([0.3, 0.3, 0.2])         # m/s²: β's prior, the fed-forward wind's error (3 m/s × C_d)
+Q_BETA_FLOOR = 0.01 ** 2   # (m/s²)²/s: β's random walk without a disturbance model (0.1 m/s² in 100 s)
 CLIMB_RATE = 2.0        # m/s: the climb to reacquire (the filter's 3σ grows as t^1.5 without fixes)
 
 
@@ -85,7 +86,7 @@ class Geometry:
         return min(max(need, floor, BLIND_MARGIN * self.min_range), self.best_height)
 
 
-def turbulence_model(misfit: float, q_c: float) -> tf.Model:
+def turbulence_model(misfit: float, q_c: float, q_beta: float = Q_BETA_FLOOR) -> tf.Model:
     """The filter's Singer acceleration, chosen by the history's misfit.
 
     When the fitted loiter explains the history (χ² within its 99.9 % point: guidance_service.loiter_fit),
@@ -95,7 +96,8 @@ def turbulence_model(misfit: float, q_c: float) -> tf.Model:
     air is turbulent, not reliably how much (the acceleration's correlation time is a tenth of their
     spacing), and a filter with more process noise than the truth stays consistent, only noisier."""
     sigma_b = SIGMA_B_TURBULENT if misfit > 1.0 else SIGMA_B_FLOOR
-    return tf.Model(tau=TAU, sigma_b=np.sqrt(sigma_b ** 2 + SIGMA_B_FLOOR ** 2 * (misfit > 1.0)), q_c=q_c)
+    return tf.Model(tau=TAU, sigma_b=np.sqrt(sigma_b ** 2 + SIGMA_B_FLOOR ** 2 * (misfit > 1.0)), q_c=q_c,
+                    q_beta=q_beta)
 
 
 class SearchPath:
@@ -244,10 +246,10 @@ class Precision:
 
     # --- the landing starts ---------------------------------------------------------------------
 
-    def start(self, t: float, fit, drone_x, drone_P, q_c: float) -> float:
+    def start(self, t: float, fit, drone_x, drone_P, q_c: float, q_beta: float = Q_BETA_FLOOR) -> float:
         """Initialise the filter from the history's prediction; returns the stand-off height."""
         self.fit = fit
-        self.model = turbulence_model(fit.misfit, q_c)
+        self.model = turbulence_model(fit.misfit, q_c, q_beta)
         x0, P0 = tf.prior(fit, t, self.pad_offset, drone_x, drone_P, self.model.sigma_b, SIGMA_BETA)
         self.filter = tf.RelativeTargetFilter(self.model, self.inputs, t, x0, P0)
         self.standoff = self.geometry.standoff_height(self.sigma_major(t))
