@@ -106,7 +106,7 @@ class SearchPath:
     θ runs a triangle wave of growing amplitude: 0 → +A₁ → −A₂ → +A₃ …, A_k = min(k W, A_max)/V,
     W the footprint's width, V the predicted ground speed, at ``SEARCH_SPEED`` relative to the pad."""
 
-    def __init__(self, path, t0: float, width: float, reach: float, speed: float):
+    def __init__(self, path, t0: float, width: float, reach: float):
         self.path = path
         self.t0 = t0
         _, v, _ = path.state_at(t0)
@@ -335,20 +335,18 @@ class Precision:
                 self._to(t, "lost", "target_lost", f"no fix for {t - self.t_last_fused:.1f} s: climbing to reacquire")
         if self.state == "lost" and path is not None and \
                 3.0 * self.sigma_major(t) > self.geometry.footprint(self.geometry.best_height):
-            x, _ = self.filter.at(t)
             self.start_search(t, OffsetPath(path, t, self.tracked.state_at(t)[0]))
         self.candidates = [c for c in self.candidates if t - c.t0 <= CONFIRM_WINDOW]
         earliest = min([self.filter.earliest] + [c.filter.earliest for c in self.candidates])
         self.inputs.prune(earliest)
 
     def start_search(self, t: float, path) -> None:
-        self.search_path = path
         P = self.filter.at(t)[1]
         _, v, _ = path.state_at(t)
         along = np.array([v[0], v[1]]) / max(float(np.hypot(v[0], v[1])), 1e-9)
         sigma_along = math.sqrt(max(float(along @ P[:2, :2] @ along), 0.0))
         width = 2.0 * self.geometry.footprint(self.geometry.best_height)
-        self.search = SearchPath(path, t, width, max(3.0 * sigma_along, 2.0 * width), SEARCH_SPEED)
+        self.search = SearchPath(path, t, width, max(3.0 * sigma_along, 2.0 * width))
         self.t_search = t if self.t_search is None else self.t_search
         self._to(t, "searching", "search_started",
                  f"pad not seen: searching ±{max(3.0 * sigma_along, 2.0 * width):.0f} m along the predicted "
