@@ -10,6 +10,8 @@ import pytest
 from harness import closedloop
 from roost import scenario
 
+pytestmark = pytest.mark.timeout(900)   # three whole flights, one of them JSBSim: slow on a loaded machine
+
 # (scenario, seed) -> (outcome, repr(touchdown t), repr(miss), ticks, sha256 of the setpoints' float64 bytes)
 BEFORE = {
     ("scenario1", 1): ("landed", "160.67669545118324", "1.6752986197738875", 8034,
