@@ -19,7 +19,10 @@ def _declared() -> list[Requirement]:
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     reqs = [Requirement(r) for r in project["dependencies"]]
     reqs += [Requirement(r) for extra in project.get("optional-dependencies", {}).values() for r in extra]
-    return [r for r in reqs if r.marker is None or r.marker.evaluate({"extra": ""})]
+    # An extra may name another of the project's own ("roost[web]"): its packages are listed there.
+    own = canonicalize_name(project["name"])
+    return [r for r in reqs if canonicalize_name(r.name) != own
+            and (r.marker is None or r.marker.evaluate({"extra": ""}))]
 
 
 def _pins(text: str) -> dict[str, Version]:
