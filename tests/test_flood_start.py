@@ -8,14 +8,13 @@ is connected to its peer before the first datagram (roost.intake): the flood que
 
 from __future__ import annotations
 
-import multiprocessing as mp
-
 import pytest
 
 from harness import closedloop
 from roost import scenario, udp
 from tests.flooders import flood
 from tests.sitl_support import SITL_SCENARIOS, RoostUp, free_env
+from tests.support import PROCESSES, start_process
 
 SHORT = SITL_SCENARIOS / "sitl_short.yaml"
 pytestmark = pytest.mark.timeout(240)
@@ -26,10 +25,9 @@ def test_a_flood_started_before_the_run_changes_nothing(tmp_path):
     ref = closedloop.run(scn)
     env = free_env()
     targets = [udp.parse_endpoint(env["ROOST_DRONE_UDP"]), udp.parse_endpoint(env["ROOST_GUIDANCE_UDP"])]
-    ctx = mp.get_context("fork")
-    stop, sent = ctx.Event(), ctx.Value("l", 0, lock=False)
-    flooder = ctx.Process(target=flood, args=(targets, stop, sent), daemon=True)
-    flooder.start()
+    # From a fork server, not a fork of this (threaded) test process; running before the launcher starts.
+    stop, sent = PROCESSES.Event(), PROCESSES.Value("l", 0, lock=False)
+    flooder = start_process(flood, targets, stop, sent)
     try:
         with RoostUp(tmp_path, SHORT, env=env) as up:
             rc, out, err = up.wait(timeout=200)
