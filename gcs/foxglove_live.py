@@ -37,17 +37,12 @@ def cmd_foxglove(args) -> int:
         import foxglove
     except ImportError:
         raise InputError("needs foxglove-sdk: pip install 'roost[web]'") from None
-    if not 0 <= args.port <= 65535:
-        raise InputError(f"--port: must be 0..65535, got {args.port}")
-    if not (args.rate > 0 and math.isfinite(args.rate) and args.rate <= 50):
-        raise InputError(f"--rate: must be in (0, 50] frames per second, got {args.rate}")
-    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
-        raise InputError(f"--duration: must be > 0 seconds, got {args.duration}")
     from gcs import foxglove_msgs, web_state
-    from gcs.web import Feed, attach
+    from gcs.web import Feed, attach, check_viewer_options
     from roost import scenario
     from roost.frames import local_frame
     from roost.proc import start_lifeline
+    check_viewer_options(args)
     frame = local_frame(scenario.load(args.scenario).origin)
     start_lifeline(getattr(args, "lifeline", None))
     signal.signal(signal.SIGTERM, _terminate)

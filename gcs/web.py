@@ -229,6 +229,16 @@ async def _serve(args, dirs: list[Path], live: bool) -> int:
     return 0
 
 
+def check_viewer_options(args) -> None:
+    """The options every live viewer (this page, the Foxglove bridge) shares: --port, --rate, --duration."""
+    if not 0 <= args.port <= 65535:
+        raise InputError(f"--port: must be 0..65535, got {args.port}")
+    if not (args.rate > 0 and math.isfinite(args.rate) and args.rate <= 50):
+        raise InputError(f"--rate: must be in (0, 50] frames per second, got {args.rate}")
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+        raise InputError(f"--duration: must be > 0 seconds, got {args.duration}")
+
+
 def _terminate(signum, frame):
     raise SystemExit(128 + signum)
 
@@ -239,12 +249,7 @@ def cmd_web(args) -> int:
         import aiohttp  # noqa: F401
     except ImportError:
         raise InputError("needs aiohttp: pip install 'roost[web]'") from None
-    if not 0 <= args.port <= 65535:
-        raise InputError(f"--port: must be 0..65535, got {args.port}")
-    if not (args.rate > 0 and math.isfinite(args.rate) and args.rate <= 50):
-        raise InputError(f"--rate: must be in (0, 50] frames per second, got {args.rate}")
-    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
-        raise InputError(f"--duration: must be > 0 seconds, got {args.duration}")
+    check_viewer_options(args)
     if not args.run or "/" in args.run:
         raise InputError(f"--run: must be a run name or '*', got {args.run!r}")
     dirs = [Path(d) for d in args.dirs]

@@ -35,6 +35,16 @@ _HANDLERS = {
 }
 
 
+
+def _viewer_options(p, port: int, rate: float, rate_help: str) -> None:
+    """The options of a live viewer (`roost web`, `roost foxglove`), checked by gcs.web.check_viewer_options."""
+    p.add_argument("--run", default="*", help="run name to attach to (default: any)")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=port, help=f"TCP port (default {port}; 0: a free one, printed)")
+    p.add_argument("--rate", type=float, default=rate, help=f"{rate_help} (default {rate:g})")
+    p.add_argument("--duration", type=float, help="stop after this many wall seconds")
+    p.add_argument("--lifeline", type=int, help=argparse.SUPPRESS)   # set by the roost up that started it
+
 def _version() -> str:
     try:
         return importlib.metadata.version("roost")
@@ -181,22 +191,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dirs", nargs="*", metavar="DIR", help="run or campaign directories to open (replay)")
     p.add_argument("--zenoh", metavar="ENDPOINT",
                    help="attach live to this router (default tcp/127.0.0.1:7447; without DIRs only)")
-    p.add_argument("--run", default="*", help="run name to attach to (default: any)")
-    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine only)")
-    p.add_argument("--port", type=int, default=8765, help="TCP port (default 8765; 0: a free one, printed)")
-    p.add_argument("--rate", type=float, default=4.0, help="live frames per wall second to each page (default 4)")
-    p.add_argument("--duration", type=float, help="stop after this many wall seconds")
-    p.add_argument("--lifeline", type=int, help=argparse.SUPPRESS)   # set by `roost up --web`
+    _viewer_options(p, port=8765, rate=4.0, rate_help="live frames per wall second to each page")   # --lifeline: roost up --web
 
     p = sub.add_parser("foxglove", help="serve a live run to Foxglove (WebSocket, typed channels)")
     p.add_argument("scenario", help="the run's scenario file (its origin places the map's fixes)")
     p.add_argument("--zenoh", metavar="ENDPOINT", default="tcp/127.0.0.1:7447")
-    p.add_argument("--run", default="*", help="run name to attach to (default: any)")
-    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine only)")
-    p.add_argument("--port", type=int, default=8766, help="TCP port (default 8766; 0: a free one, printed)")
-    p.add_argument("--rate", type=float, default=10.0, help="messages per topic per wall second (default 10)")
-    p.add_argument("--duration", type=float, help="stop after this many wall seconds")
-    p.add_argument("--lifeline", type=int, help=argparse.SUPPRESS)   # set by `roost up --foxglove`
+    _viewer_options(p, port=8766, rate=10.0, rate_help="messages per topic per wall second")   # --lifeline: roost up --foxglove
 
     p = sub.add_parser("plot", help="figures from a recorded run directory or a campaign directory")
     p.add_argument("run_dir")
