@@ -25,7 +25,7 @@
 # service names are the hosts; ground-station traffic goes to the Docker host's UDP 14550, where
 # MAVProxy or QGroundControl listen. Where Docker Hub cannot be reached, docker/base-from-debian
 # makes the base image and docker/compose.local-router.yml runs the router from our own image.
-# tests/test_compose_real.py runs this file in Docker, tests/test_sitl_compose.py its commands as
+# tests/system/test_compose_real.py runs this file in Docker, tests/system/test_sitl_compose.py its commands as
 # local processes.
 version: "3.8"
 

@@ -1,6 +1,6 @@
 # Every service on the host's network with every endpoint on 127.0.0.1 (the default ports), so that
 # no traffic crosses a Docker bridge's private addresses: for a machine whose only network is its
-# loopback (and the package registries), as tests/test_compose_real.py runs it.
+# loopback (and the package registries), as tests/system/test_compose_real.py runs it.
 #
 #   docker-compose -f docker-compose.yml -f docker/compose.local-router.yml -f docker/compose.host.yml up --exit-code-from recorder
 version: "3.8"

@@ -7,7 +7,7 @@ RMS horizontally on the JSBSim loiter, against the filter's 0.35). The risk is P
 
 |c|² is a quadratic form in a Gaussian, mean m = |ĉ|² + tr Σ and variance s² = 2 tr Σ² + 4 ĉᵀ Σ ĉ;
 it is approximated by a χ² matched in both moments (Satterthwaite–Welch: a χ²_ν with a = s²/2m,
-ν = 2m²/s²), which tests/test_contact.py checks against Monte Carlo.
+ν = 2m²/s²), which tests/guidance_service/test_contact.py checks against Monte Carlo.
 """
 
 from __future__ import annotations

@@ -22,7 +22,7 @@ disturbance, started from its stationary law (d̂ = 0, P_dd = diag σ²); the sa
 Both steps run at the control rate, so they are numba kernels with explicit loops (``predict_kernel``,
 ``update_kernel``): a handful of 6×6 or 9×9 products, where numpy's per-call overhead was most of the
 cost. They are cached on disk (``cache=True``, in ``__pycache__`` beside this file), so only the first
-process after an edit compiles them. tests/test_kalman.py holds them to the numpy formulas.
+process after an edit compiles them. tests/guidance_service/test_kalman.py holds them to the numpy formulas.
 """
 
 from __future__ import annotations

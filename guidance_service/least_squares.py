@@ -11,7 +11,7 @@ A problem is anything with
   nearest the model at q; True if any moved (the fit then starts again from q, see :func:`solve`).
 
 Why not ``scipy.optimize.least_squares``: from the same guess its MINPACK "lm" reaches the same
-estimate (to its stopping rule's tolerance, a few 1e-6 σ; ``tests/test_estimation.py`` holds ours at
+estimate (to its stopping rule's tolerance, a few 1e-6 σ; ``tests/guidance_service/test_estimation.py`` holds ours at
 least as good) but takes longer per fit (``bench/bench_estimator.py`` measures both); it stops on a
 relative change of the cost rather than on the distance still to go in standard deviations, and it
 returns neither A nor a covariance.

@@ -170,7 +170,7 @@ def _p3(lp: report_data.Loop, f: report_data.Filter) -> list[str]:
     L += ["Zero process noise (the worked answer's assumption, Q = 0): the Riccati equation has no stabilising steady "
           "state (`steady_state` raises `NoSteadyState`). P(t) decays to 0 — the filter ends up trusting its "
           "model and ignoring the GPS — and so does the gain. For a double integrator the closed forms are "
-          "P_rr → 4R_c/t, P_vv → 12R_c/t³, K_r → 4/t, K_v → 6/t² (tested in `tests/test_kalman.py`); with the "
+          "P_rr → 4R_c/t, P_vv → 12R_c/t³, K_r → 4/t, K_v → 6/t² (tested in `tests/guidance_service/test_kalman.py`); with the "
           "drag the velocity is pinned faster and P_rr → R_c/t. With the scenario's noise P(t) instead settles "
           "at P∞:", "",
           "| t, s | σ²(x), Q = 0 | σ²(x)·t/R_c, Q = 0 | σ²(vx), Q = 0 | ‖K(t)‖, Q = 0 | σ²(x), q = "

@@ -11,7 +11,7 @@ hashes with a copy of one SHA-256 already fed the key.
 Everything else goes to pymavlink unchanged: other messages, MAVLink 1, datagrams that are not a
 clean run of MAVLink 2 frames (garbage, truncation, a frame length that overruns) and frames with
 unknown incompatibility flags. What comes out is what pymavlink gives for the same bytes: the same
-frames (tests/test_mavcodec.py compares them byte for byte), the same message objects with the same
+frames (tests/roost/test_mavcodec.py compares them byte for byte), the same message objects with the same
 fields, header, buffer and signed flag, the same refusals, and the same counters on the codec.
 """
 
@@ -58,7 +58,7 @@ class _Layout:
         self.in_order = itemgetter(*(i for i, _ in self.args))
         # The attributes the constructor sets besides the fields (header, buffers, type name...): a
         # message is made by filling in a blank instance, which is the constructor's work without
-        # its Python call per attribute. tests/test_mavcodec.py compares the objects attribute by attribute.
+        # its Python call per attribute. tests/roost/test_mavcodec.py compares the objects attribute by attribute.
         sample = cls(*[0 if n == 1 else [0] * n for _, n in self.args])
         self.fieldnames = list(cls.fieldnames)
         self.base = {k: v for k, v in vars(sample).items() if k not in self.fieldnames}

@@ -99,7 +99,7 @@ def quantize_velocity(vel_mission) -> np.ndarray:
 def quantize_accel(u_mission) -> np.ndarray:
     """The command as the guidance service's setpoint carries it: each component a float32. The NED
     flip on the way (afz = −u_z) is exact, so rounding the mission-frame components is the same bit for
-    bit (tests/test_sitl_wire.py decodes the wire's), at a sixth of the cost: it runs every tick."""
+    bit (tests/roost/test_sitl_wire.py decodes the wire's), at a sixth of the cost: it runs every tick."""
     return np.asarray(u_mission, float).astype(np.float32).astype(float)
 
 

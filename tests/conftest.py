@@ -1,6 +1,6 @@
 import pytest
 
-from tests.support import ROOT, SCENARIOS, roost_cmd  # noqa: F401 — for tests that still import them from here
+from tests.support import SCENARIOS
 
 
 @pytest.fixture

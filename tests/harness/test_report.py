@@ -1,7 +1,6 @@
 """`roost report`: writes the report and its figures with the numbers the analysis computes; the
 committed docs/report is what the code regenerates (which also shows it is deterministic)."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,8 +10,8 @@ from guidance_service import estimation, guidance, kalman
 from harness import cli, report, report_data
 from sitl import history
 from roost.pointmass import PointMass
+from tests.support import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
 
 FIGURES = ("p2b_scenario1.png", "p2b_scenario2.png", "p2b_scenario3.png", "p5a_scenario1.png",
            "p5c_scenario1.png", "p5c_scenario2.png", "p5d_envelope.png")

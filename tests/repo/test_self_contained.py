@@ -5,11 +5,10 @@ an outside document by name, section sign or number fails here.
 """
 import re
 import subprocess
-from pathlib import Path
 
 import pytest
+from tests.support import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
 # Built from pieces so that this file does not match itself. Case does not matter.
 OUTSIDE = re.compile("|".join(["(?-i:SP" + "EC)", "\u00a7", "seed 0" + "0", "source 0" + "0", r"issue [0-9]"]), re.I)
 # "Seed" means the random seed and nothing else; the brief's own words stay out of the project's.

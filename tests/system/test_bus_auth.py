@@ -127,7 +127,7 @@ def test_every_key_a_process_puts_is_one_its_login_may_put():
     """The access control must follow the code: a key put without its rule would be dropped by the router."""
     import re
 
-    from tests.conftest import ROOT
+    from tests.support import ROOT
 
     files = {"drone": "sitl/drone.py", "aircraft": "sitl/aircraft.py", "guidance": "guidance_service/service.py"}
     for user, path in files.items():

@@ -14,7 +14,7 @@ import pytest
 from harness import campaign
 from roost import scenario
 from tests.browser_support import chromium, data, wait_for, wait_http
-from tests.conftest import roost_cmd
+from tests.support import roost_cmd
 from tests.sitl_support import SITL_SCENARIOS, RoostUp, free_env, zenoh_watch
 
 SHORT = SITL_SCENARIOS / "sitl_short.yaml"     # comms loss at 30 s, battery low at 35 s, ~55 s of sim

@@ -16,6 +16,7 @@ import pytest
 
 from gcs import foxglove_msgs, mcaplog
 from tests.sitl_support import SITL_SCENARIOS, RoostUp, free_env, zenoh_watch
+from tests.support import ROOT
 
 pytest.importorskip("foxglove", reason="foxglove-sdk is not installed (pip install -e '.[test]')")
 pytest.importorskip("websockets", reason="websockets is not installed (pip install -e '.[test]')")
@@ -144,8 +145,7 @@ def test_telemetry_mcap_holds_the_typed_channels_with_their_schemas(tmp_path):
 
 
 def test_the_ready_made_layout_shows_the_published_topics():
-    from pathlib import Path
-    layout = json.loads((Path(__file__).parent.parent / "docs" / "web" / "foxglove_layout.json").read_text())
+    layout = json.loads((ROOT / "docs" / "web" / "foxglove_layout.json").read_text())
     text = json.dumps(layout["configById"])
     used = {t for t in foxglove_msgs.TOPICS if f'"{t}' in text}
     assert used >= set(foxglove_msgs.LOCATION_TOPICS) | {"/scene"}

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from tests.support import SCENARIOS, wait_until
-from tests.test_gcs_integration import _mavproxy
+from tests.system.test_gcs_integration import _mavproxy
 from tests.sitl_support import RoostUp, free_env
 
 pytestmark = pytest.mark.timeout(180)

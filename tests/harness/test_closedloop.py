@@ -1,6 +1,5 @@
 """The landing mission in-process: start scenario 1, wait for comms loss, battery low, expect LANDED."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,6 +8,7 @@ from guidance_service.core import GuidanceConfig
 from harness import campaign, closedloop
 from roost import scenario
 from tests.support import SCENARIOS
+from tests.sitl_support import SITL_SCENARIOS
 
 
 @pytest.mark.parametrize("name", ["scenario1", "scenario2", "scenario3"])
@@ -29,7 +29,7 @@ def test_standard_scenarios_land(name):
 
 def test_same_seed_same_flight():
     # The short scenario (comms loss, battery low and landing in 56 s of sim) keeps this fast.
-    scn = scenario.load(Path(__file__).parent / "scenarios" / "sitl_short.yaml")
+    scn = scenario.load(SITL_SCENARIOS / "sitl_short.yaml")
     a, b = closedloop.run(scn, 11), closedloop.run(scn, 11)
     assert a.verdict == b.verdict
     assert closedloop.run(scn, 12).verdict.t != a.verdict.t
@@ -61,7 +61,7 @@ def test_the_cores_construction_compiles_all_that_its_flight_calls():
     the types a flight passes them: no tick compiles, whatever the filter's size."""
     from guidance_service import kalman, landing
     from roost.pointmass import DisturbedPointMass
-    scn = scenario.load(Path(__file__).parent / "scenarios" / "sitl_short.yaml")
+    scn = scenario.load(SITL_SCENARIOS / "sitl_short.yaml")
     closedloop.GuidanceCore(GuidanceConfig.from_scenario(scn))
     kernels = (kalman.predict_kernel, kalman.update_kernel, landing._lawson)
     compiled = [list(k.signatures) for k in kernels]

@@ -12,13 +12,12 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from tests.sitl_support import SITL_SCENARIOS, RoostUp, free_env
-from tests.support import wait_until
+from tests.support import ROOT, wait_until
 
 mavsdk = pytest.importorskip("mavsdk", reason="MAVSDK (pip mavsdk>=4) is not installed")
 from mavsdk.plugins.action import Action, ActionError
@@ -28,7 +27,7 @@ from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 from sitl.vehicle.protocol import vehicle_params
 
 pytestmark = pytest.mark.timeout(240)
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+EXAMPLES = ROOT / "examples"
 SPEEDUP = 2   # free-running on a shared 2-core machine: a stall of 0.5 s of wall time is 1 s of sim
 
 

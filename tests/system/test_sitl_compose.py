@@ -2,7 +2,7 @@
 key volume, the run directory, the guidance restart and the healthchecks, and its services' own
 commands fly scenario 1 signed, leaving a full run directory.
 
-tests/test_compose_real.py runs the file in Docker where an engine can start. Here the file is
+tests/system/test_compose_real.py runs the file in Docker where an engine can start. Here the file is
 checked through `docker-compose config` (skipped when docker-compose is not installed; .ci/run
 installs Debian's), and each of our services' `command` is started as a local process, in compose's
 order, with the compose environment, every volume mapped to a local directory, its endpoints pointed

@@ -8,11 +8,10 @@ Every import statement is read from the source (top level or inside a function a
 import that runs the wrong way fails too.
 """
 import ast
-from pathlib import Path
 
 import pytest
+from tests.support import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
 BASE = "roost"
 MIDDLE = ("sitl", "guidance_service", "gcs")
 TOP = "harness"
@@ -118,3 +117,21 @@ def test_the_shared_base_holds_only_what_two_rooms_share():
                     changed = True
     lonely = {m: sorted(r) for m, r in users.items() if len(r) < 2}
     assert lonely == {}, f"roost/ modules that fewer than two rooms use: {lonely}"
+
+
+# The suite mirrors the packages: a test of sitl/octocopter/ lives in tests/sitl/octocopter/, and so
+# on; tests/system/ holds whole runs (the real processes on loopback, outside clients, attackers) and
+# tests/repo/ the repository's own rules. Only support modules and fixtures sit at the top.
+TEST_FOLDERS = {"roost", "sitl", "sitl/octocopter", "guidance_service", "gcs", "harness", "system", "repo"}
+
+
+def test_the_tests_mirror_the_packages():
+    tests = ROOT / "tests"
+    loose = sorted(p.name for p in tests.glob("test_*.py"))
+    assert not loose, f"test files at the top of tests/ (move them beside their package's tests): {loose}"
+    folders = {str(p.parent.relative_to(tests)) for p in tests.rglob("test_*.py")}
+    assert folders <= TEST_FOLDERS, f"test folders that mirror no package: {sorted(folders - TEST_FOLDERS)}"
+    for folder in TEST_FOLDERS - {"system", "repo"}:
+        assert (ROOT / folder).is_dir(), f"tests/{folder}/ mirrors no package {folder}/"
+    for folder in folders:
+        assert (tests / folder / "__init__.py").exists(), f"tests/{folder}/ has no __init__.py"
