@@ -1,10 +1,10 @@
 """The Zenoh recorder: one JSON line per sample, hostile payloads dropped, a cut last line skipped."""
 
 import json
-import time
 
 from gcs import recorder
 from roost import bus, udp
+from tests.support import wait_until
 
 
 def test_every_sample_of_the_run_and_nothing_else_is_recorded(tmp_path):
@@ -21,9 +21,7 @@ def test_every_sample_of_the_run_and_nothing_else_is_recorded(tmp_path):
             pub.put("roost/r1/events", b"\xff not json")
             pub.put("roost/r1/events", b"[1, 2]")
             pub.put("roost/other/clock", bus.encode({"t": 9.0}))
-            deadline = time.monotonic() + 10
-            while rec.records + rec.dropped < 23 and time.monotonic() < deadline:
-                time.sleep(0.02)
+            wait_until(lambda: rec.records + rec.dropped >= 23, timeout=10)
         finally:
             pub.close()
         rec.close()

@@ -16,7 +16,7 @@ from harness.closedloop import target_readings
 from roost import signing, target, udp, wire
 from roost.scenario import TargetSensor
 from sitl.target_sensor import Frame
-from tests.support import SCENARIOS
+from tests.support import SCENARIOS, wait_until
 from tests.sitl_support import Processes, free_env, zenoh_watch
 
 M = wire.mavlink
@@ -174,9 +174,7 @@ def test_bad_landing_targets_from_another_process_are_counted_by_kind():
         me.sendto(pack(drone, wire.tick_marker(1.02)), guidance)
         answers(1020)
         bus.put("events", {"t": 1.02, "source": "drone", "name": "verdict", "outcome": "timeout"})
-        end = time.monotonic() + 20
-        while not seen["stats/guidance"] and time.monotonic() < end:
-            time.sleep(0.05)
+        wait_until(lambda: seen["stats/guidance"], timeout=20)
         bus.close()
     me.close()
     stranger.close()

@@ -24,7 +24,7 @@ from gcs.rundir import load_run
 from guidance_service import estimation
 from roost import circle, scenario, wire
 from roost.frames import local_frame
-from tests.support import SCENARIOS, roost_cmd
+from tests.support import SCENARIOS, roost_cmd, wait_until
 from tests.sitl_support import RoostUp, free_env
 
 pytestmark = pytest.mark.timeout(150)
@@ -81,9 +81,7 @@ def flight(tmp_path_factory):
                                            f"--state-basedir={mp_dir}", f"--logfile={mp_dir / 'mav.tlog'}"],
                                     cwd=mp_dir, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         mp_thread = _reader(mavproxy.stdout, mp_out)
-        deadline = time.monotonic() + 30
-        while not any("Waiting for heartbeat" in line for line in mp_out) and time.monotonic() < deadline:
-            time.sleep(0.1)
+        wait_until(lambda: any("Waiting for heartbeat" in line for line in mp_out), timeout=30)
     monitor_out: list = []
     # A reused run directory: what an earlier run left must not end up in this run's logs.
     stale = tmp / "run"
