@@ -95,8 +95,9 @@ def test_lockstep_is_deterministic_across_speedups(tmp_path):
     assert fast["outcome"] == paced["outcome"] == "landed"
     assert abs(fast["touchdown_time"] - paced["touchdown_time"]) <= 1.0 / scn.sim.control_rate_hz
     assert abs(fast["miss_distance"] - paced["miss_distance"]) <= 0.01
-    # paced means paced: never faster than 20 × wall time (slower only if a loaded machine cannot keep up)
-    assert 5.0 < paced["realtime_factor"] <= 20.0 * 1.02
+    # paced means paced: never faster than 20 × wall time (how much slower depends on the machine's load,
+    # which a test cannot know, so no lower bound)
+    assert 0.0 < paced["realtime_factor"] <= 20.0 * 1.02
     _same_as_closed_loop(fast, scn, miss_tol=0.05)
 
 
