@@ -27,6 +27,7 @@ _HANDLERS = {
     "record": "harness.record:cmd_record",
     "health": "harness.health:cmd_health",
     "scenario-doc": "harness.scenario_doc:cmd_scenario_doc",
+    "scenario-schema": "harness.scenario_doc:cmd_scenario_schema",
     "monitor": "gcs.monitor:cmd_monitor",
     "web": "gcs.web:cmd_web",
     "foxglove": "gcs.foxglove_live:cmd_foxglove",
@@ -137,9 +138,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--udp", type=int, action="append", default=[], metavar="PORT", help="a socket is bound to UDP PORT")
     p.add_argument("--file", action="append", default=[], metavar="PATH", help="PATH exists")
 
-    p = sub.add_parser("scenario-doc", help="docs/scenario.md from the scenario loader's own definitions")
+    p = sub.add_parser("scenario-doc", help="docs/scenario.md from the scenario keys' declaration")
     p.add_argument("--out", metavar="FILE", help="write it here (default: stdout)")
     p.add_argument("--check", action="store_true", help="exit 1 if docs/scenario.md differs from it")
+
+    p = sub.add_parser("scenario-schema", help="the scenario file's JSON Schema, for editors, from the keys' declaration")
+    p.add_argument("--out", metavar="FILE", help="write it here (default: stdout)")
 
     p = sub.add_parser("history", help="write the noisy history the aircraft will broadcast")
     p.add_argument("scenario")

@@ -48,8 +48,11 @@ import functools
 import math
 import os
 from dataclasses import dataclass
+from typing import Annotated, Literal
 
 import numpy as np
+
+from roost.schema import FORBID, Key, interval
 
 G = 9.80665
 FT = 0.3048
@@ -63,15 +66,29 @@ TURBULENCE = {  # name: (MIL-F-8785C wind speed at 20 ft, m/s; JSBSim severity i
 HOLDS = ("airspeed", "schedule")
 STALL_MARGIN = 1.2     # airspeed ≥ this × stall speed at the steepest steady bank
 BANK_SHARE = 0.8       # steady bank ≤ this × max_bank
-MAX_BANK_LIMIT = 60.0  # deg
+MAX_BANK_LIMIT = 60    # deg
+
+
+Turbulence = Literal[tuple(TURBULENCE)]
+Hold = Literal[HOLDS]
 
 
 @dataclass(frozen=True)
 class JsbsimLoiter:
-    aircraft: str = DEFAULT_AIRCRAFT
-    turbulence: str = "none"
-    max_bank: float = 30.0          # deg
-    hold: str = "airspeed"
+    """The ``aircraft.jsbsim`` section (the aircraft's name is checked against the package by the
+    scenario's cross-key checks, roost.scenario)."""
+
+    __pydantic_config__ = FORBID
+
+    aircraft: Annotated[str, Key("the JSBSim aircraft model; its lift curve sets the stall check",
+                                 allowed="an aircraft the jsbsim package ships")] = DEFAULT_AIRCRAFT
+    turbulence: Annotated[Turbulence, Key("MIL-F-8785C turbulence severity")] = "none"
+    max_bank: Annotated[float, Key("the autopilot's bank limit; the loiter's steady bank must fit within a share of it",
+                                   "deg", interval(0, MAX_BANK_LIMIT, open_lo=True))] = 30.0
+    hold: Annotated[Hold, Key("what the autopilot holds along the circle: airspeed (aircraft.speed is the airspeed; "
+                              "the ground speed varies in wind) or schedule (aircraft.speed is the ground speed; "
+                              "it flies where the circle model of the same keys puts it at t, the airspeed varies)")
+                    ] = "airspeed"
 
     @property
     def w20(self) -> float:

@@ -12,78 +12,83 @@ attitude loop about 10 N of differential thrust. Each rotor hovers at 705 rad/s.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass
+from typing import Annotated, Literal, get_args
 
-from roost.scenario import ScenarioError, _Reader, rule  # one home for the validation wording
+from roost import schema
+from roost.schema import FORBID, Key, Rule, ScenarioError, interval, non_negative, positive
 from sitl.octocopter.rigidbody import GRAVITY
 
-CONTROLLERS = ("geometric", "hierarchical", "passivity")
-FRAMES = ("plus", "x")
-
-
-def _doc(unit: str, doc: str) -> dict:
-    """A field's meaning and unit, next to its default (docs/scenario.md is generated from them)."""
-    return {"unit": unit, "doc": doc}
+Controller = Literal["geometric", "hierarchical", "passivity"]
+Frame = Literal["plus", "x"]
+CONTROLLERS = get_args(Controller)
+FRAMES = get_args(Frame)
+# Cheeseman–Bennett diverges at z/R = 1/4; the clip must stay above it.
+_ABOVE_DIVERGENCE = Rule("> 0.25 (the ratio diverges at z/R = 0.25)", lambda v: v > 0.25, {"exclusiveMinimum": 0.25})
 
 
 @dataclass(frozen=True)
 class OctocopterParams:
-    mass: float = field(default=1.5, metadata=_doc("kg",
-        "the vehicle's true mass (the problem's nominal mass)"))
-    inertia: tuple[float, float, float] = field(default=(0.021, 0.021, 0.037), metadata=_doc("kg·m²",
+    """The ``drone.octocopter`` section: every key optional, each declared once (roost.schema)."""
+
+    __pydantic_config__ = FORBID
+
+    mass: Annotated[float, Key(
+        "the vehicle's true mass (the problem's nominal mass)", "kg", positive)] = 1.5
+    inertia: Annotated[tuple[float, float, float], Key(
         "diagonal of the body inertia: eight 50 g motors on 0.25 m arms (Σ m r² = 0.025 about z, half "
-        "that about x, y) plus a 0.9 kg core"))
-    frame: str = field(default="plus", metadata=_doc("",
+        "that about x, y) plus a 0.9 kg core", "kg·m²", positive)] = (0.021, 0.021, 0.037)
+    frame: Annotated[Frame, Key(
         "plus: arm 1 along body x (the problem's); x turns every arm by 22.5° so body x bisects arms 1 "
-        "and 8"))
-    arm_length: float = field(default=0.25, metadata=_doc("m",
-        "rotor hub distance from the centre (adjacent hubs 0.19 m apart > 2 × rotor_radius)"))
-    rotor_radius: float = field(default=0.09, metadata=_doc("m",
-        "propeller radius R, the ground effect's length scale (7-inch propeller)"))
-    thrust_coefficient: float = field(default=3.7e-6, metadata=_doc("N·s²",
-        "c_T: a rotor's thrust c_T ω² (3.7 N per rotor at omega_max: 29.6 N in all)"))
-    torque_coefficient: float = field(default=6.0e-8, metadata=_doc("N·m·s²",
-        "c_Q: a rotor's drag torque c_Q ω² (c_Q / c_T = 16 mm, typical of 7–10 inch propellers)"))
-    omega_min: float = field(default=100.0, metadata=_doc("rad/s",
-        "idle rotor speed (≈ 950 rpm); < omega_max, idle thrust < 0.8 × the weight"))
-    omega_max: float = field(default=1000.0, metadata=_doc("rad/s",
-        "full rotor speed (≈ 9500 rpm); full thrust >= 1.2 × the weight"))
-    motor_time_constant: float = field(default=0.02, metadata=_doc("s",
-        "first-order ESC + motor lag; >= one loop period"))
-    ground_clip: float = field(default=0.5, metadata=_doc("",
-        "z/R below which the ground-effect ratio is held (Cheeseman–Bennett diverges at 0.25)"))
-    gear_height: float = field(default=0.1, metadata=_doc("m",
+        "and 8", "")] = "plus"
+    arm_length: Annotated[float, Key(
+        "rotor hub distance from the centre (adjacent hubs 0.19 m apart > 2 × rotor_radius)", "m", positive)] = 0.25
+    rotor_radius: Annotated[float, Key(
+        "propeller radius R, the ground effect's length scale (7-inch propeller)", "m", positive)] = 0.09
+    thrust_coefficient: Annotated[float, Key(
+        "c_T: a rotor's thrust c_T ω² (3.7 N per rotor at omega_max: 29.6 N in all)", "N·s²", positive)] = 3.7e-6
+    torque_coefficient: Annotated[float, Key(
+        "c_Q: a rotor's drag torque c_Q ω² (c_Q / c_T = 16 mm, typical of 7–10 inch propellers)", "N·m·s²", positive)] = 6.0e-8
+    omega_min: Annotated[float, Key(
+        "idle rotor speed (≈ 950 rpm); < omega_max, idle thrust < 0.8 × the weight", "rad/s", non_negative)] = 100.0
+    omega_max: Annotated[float, Key(
+        "full rotor speed (≈ 9500 rpm); full thrust >= 1.2 × the weight", "rad/s", positive)] = 1000.0
+    motor_time_constant: Annotated[float, Key(
+        "first-order ESC + motor lag; >= one loop period", "s", positive)] = 0.02
+    ground_clip: Annotated[float, Key(
+        "z/R below which the ground-effect ratio is held (Cheeseman–Bennett diverges at 0.25)", "", _ABOVE_DIVERGENCE)] = 0.5
+    gear_height: Annotated[float, Key(
         "rotor plane above the landing gear's feet (the point the judge sees touch down): z/R = 1.1 at "
-        "contact, a 5 % ground-effect cushion"))
-    ceiling_k1: float = field(default=16.0, metadata=_doc("",
+        "contact, a 5 % ground-effect cushion", "m", interval(0.0, 2.0))] = 0.1
+    ceiling_k1: Annotated[float, Key(
         "ceiling-effect coefficient k1: 16 makes the ceiling ratio the image-method mirror of "
-        "Cheeseman–Bennett's"))
-    ceiling_k2: float = field(default=0.0, metadata=_doc("m",
-        "ceiling-effect coefficient k2 (the problem leaves k1, k2 to tune)"))
-    controller: str = field(default="geometric", metadata=_doc("",
-        "the attitude/position law that tracks the guidance's acceleration setpoint"))
-    attitude_bandwidth: float = field(default=14.0, metadata=_doc("rad/s",
-        "natural frequency of the attitude loop, below the 50 rad/s motor bandwidth"))
-    yaw_bandwidth: float = field(default=5.0, metadata=_doc("rad/s",
-        "natural frequency of the yaw loop"))
-    attitude_damping: float = field(default=0.8, metadata=_doc("",
-        "damping ratio of the attitude loop"))
-    position_bandwidth: float = field(default=2.5, metadata=_doc("rad/s",
-        "natural frequency of the position loop (position-hold/trajectory mode only)"))
-    position_damping: float = field(default=0.9, metadata=_doc("",
-        "damping ratio of the position loop"))
-    setpoint_filter: float = field(default=40.0, metadata=_doc("rad/s",
+        "Cheeseman–Bennett's", "", positive)] = 16.0
+    ceiling_k2: Annotated[float, Key(
+        "ceiling-effect coefficient k2 (the problem leaves k1, k2 to tune)", "m", non_negative)] = 0.0
+    controller: Annotated[Controller, Key(
+        "the attitude/position law that tracks the guidance's acceleration setpoint", "")] = "geometric"
+    attitude_bandwidth: Annotated[float, Key(
+        "natural frequency of the attitude loop, below the 50 rad/s motor bandwidth", "rad/s", positive)] = 14.0
+    yaw_bandwidth: Annotated[float, Key(
+        "natural frequency of the yaw loop", "rad/s", positive)] = 5.0
+    attitude_damping: Annotated[float, Key(
+        "damping ratio of the attitude loop", "", positive)] = 0.8
+    position_bandwidth: Annotated[float, Key(
+        "natural frequency of the position loop (position-hold/trajectory mode only)", "rad/s", positive)] = 2.5
+    position_damping: Annotated[float, Key(
+        "damping ratio of the position loop", "", positive)] = 0.9
+    setpoint_filter: Annotated[float, Key(
         "critically damped filter on the guidance's acceleration and yaw: its states give the jerk and "
-        "snap the desired body rates need"))
-    estimator_order: int = field(default=1, metadata=_doc("",
-        "r of the wrench observer's (c0/(s + c0))^r"))
-    estimator_c0: float = field(default=10.0, metadata=_doc("rad/s",
-        "c0 of the wrench observer"))
-    rate_hz: int = field(default=1000, metadata=_doc("Hz",
-        "the onboard loop's rate (the problem's 1 ms)"))
-    wrench_feedforward: bool = field(default=False, metadata=_doc("",
+        "snap the desired body rates need", "rad/s", positive)] = 40.0
+    estimator_order: Annotated[int, Key(
+        "r of the wrench observer's (c0/(s + c0))^r", "", interval(1, 200))] = 1
+    estimator_c0: Annotated[float, Key(
+        "c0 of the wrench observer", "rad/s", positive)] = 10.0
+    rate_hz: Annotated[int, Key(
+        "the onboard loop's rate (the problem's 1 ms)", "Hz", interval(100, 10000))] = 1000
+    wrench_feedforward: Annotated[bool, Key(
         "subtract the observer's force estimate from the thrust vector (wind, mass error); the landing "
-        "mission's windy scenarios compare both"))
+        "mission's windy scenarios compare both", "")] = False
 
     @property
     def max_thrust(self) -> float:
@@ -95,63 +100,33 @@ class OctocopterParams:
 
 
 DEFAULTS = OctocopterParams()
-_KEYS = {f.name for f in fields(OctocopterParams)}
+SECTION = "drone.octocopter"
 
 
-_pos = rule("> 0", lambda v: v > 0)
-_non_negative = rule(">= 0", lambda v: v >= 0)
+def parse(raw: dict | None, source: str = "<memory>") -> OctocopterParams:
+    """Validate the raw ``drone.octocopter`` mapping (missing keys take the defaults above), then the
+    checks that relate its keys."""
+    p = schema.parse(OctocopterParams, {} if raw is None else raw, source, SECTION)
 
-
-def _range(lo, hi):
-    return rule(f"in [{lo}, {hi}]", lambda v: lo <= v <= hi)
-
-
-# Cheeseman–Bennett diverges at z/R = 1/4; the clip must stay above it.
-_CHECKS = {"omega_min": _non_negative, "gear_height": _range(0.0, 2.0), "ceiling_k2": _non_negative,
-           "ground_clip": rule("> 0.25 (the ratio diverges at z/R = 0.25)", lambda v: v > 0.25),
-           "inertia": _pos, "estimator_order": _range(1, 200), "rate_hz": _range(100, 10000)}
-_CHOICES = {"frame": FRAMES, "controller": CONTROLLERS}
-
-
-def parse(raw: dict, source: str = "<memory>", *, record: list | None = None) -> OctocopterParams:
-    """Validate the raw ``drone.octocopter`` mapping; missing keys take the defaults above.
-    ``record``: as in roost.scenario.parse."""
-    r = _Reader(source, record)
-    base = "drone.octocopter"
-    raw = r.mapping({} if raw is None else raw, base, set(), _KEYS, doc="the octocopter's parameters")
-    key = lambda k: f"{base}.{k}"
-    out = {}
-    for f in fields(OctocopterParams):
-        k = f.name
-        value = raw.get(k, f.default)
-        if f.type == "bool":
-            out[k] = r.boolean(value, key(k), doc=f.metadata["doc"])
-        elif f.type == "str":
-            out[k] = r.string(value, key(k), _CHOICES[k], doc=f.metadata["doc"])
-        elif f.type == "int":
-            out[k] = r.integer(value, key(k), _CHECKS.get(k, _pos), **f.metadata)
-        elif f.type.startswith("tuple"):
-            out[k] = tuple(float(x) for x in r.vector(value, key(k), 3, _CHECKS.get(k, _pos), **f.metadata))
-        else:
-            out[k] = r.number(value, key(k), _CHECKS.get(k, _pos), **f.metadata)
-    p = OctocopterParams(**out)
+    def fail(key: str, msg: str):
+        raise ScenarioError(f"{source}: {SECTION}.{key}: {msg}")
 
     if p.omega_min >= p.omega_max:
-        r.fail(key("omega_min"), f"must be < omega_max ({p.omega_max}), got {p.omega_min}")
+        fail("omega_min", f"must be < omega_max ({p.omega_max}), got {p.omega_min}")
     Jx, Jy, Jz = p.inertia
     if Jx + Jy < Jz or Jy + Jz < Jx or Jz + Jx < Jy:
-        r.fail(key("inertia"), f"must satisfy the triangle inequality of a rigid body, got {list(p.inertia)}")
+        fail("inertia", f"must satisfy the triangle inequality of a rigid body, got {list(p.inertia)}")
     if p.rotor_radius >= p.arm_length * math.sin(math.pi / 8):
-        r.fail(key("rotor_radius"), f"must be < arm_length·sin(22.5°) = {p.arm_length * math.sin(math.pi / 8):.4g} "
-                                    f"(neighbouring propellers would overlap), got {p.rotor_radius}")
+        fail("rotor_radius", f"must be < arm_length·sin(22.5°) = {p.arm_length * math.sin(math.pi / 8):.4g} "
+                             f"(neighbouring propellers would overlap), got {p.rotor_radius}")
     hover = p.mass * GRAVITY
     if p.max_thrust < 1.2 * hover:
-        r.fail(key("thrust_coefficient"), f"gives {p.max_thrust:.3g} N at omega_max, below 1.2 × the weight "
-                                          f"({1.2 * hover:.3g} N), got {p.thrust_coefficient}")
+        fail("thrust_coefficient", f"gives {p.max_thrust:.3g} N at omega_max, below 1.2 × the weight "
+                                   f"({1.2 * hover:.3g} N), got {p.thrust_coefficient}")
     if 8 * p.thrust_coefficient * p.omega_min ** 2 > 0.8 * hover:
-        r.fail(key("omega_min"), f"idle thrust must be < 0.8 × the weight, got {p.omega_min}")
+        fail("omega_min", f"idle thrust must be < 0.8 × the weight, got {p.omega_min}")
     if p.motor_time_constant * p.rate_hz < 1:
-        r.fail(key("motor_time_constant"), f"must be >= one loop period ({1 / p.rate_hz} s), got {p.motor_time_constant}")
+        fail("motor_time_constant", f"must be >= one loop period ({1 / p.rate_hz} s), got {p.motor_time_constant}")
     return p
 
 
