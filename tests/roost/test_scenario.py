@@ -59,6 +59,14 @@ BAD = [
     ("sim.physics_rate_hz", 210, "sim.physics_rate_hz: must be a multiple of sim.control_rate_hz"),
     ("sim.duration", float("nan"), "sim.duration: must be finite"),
     ("seed", True, "seed: must be an integer"),
+    ("history.jitter", "0.1", "history.jitter: must be a number, got '0.1'"),
+    ("drone.gps.noise_cov", [[1, 0, 0], [0, 1, 0]], "drone.gps.noise_cov: must be a 3×3 list of lists, got"),
+    ("drone.gps.noise_cov", [[1, 0, 0], [0, 1], [0, 0, 1]], "drone.gps.noise_cov[1]: must be a list of 3 numbers"),
+    ("drone.gps.dropouts", [[5.0, 2.0]], "drone.gps.dropouts[0]: end must be > start, got [5.0, 2.0]"),
+    ("drone.gps.dropouts", [[-1.0, 2.0]], "drone.gps.dropouts[0][0]: must be >= 0, got -1.0"),
+    ("wind", None, "wind: must be a mapping, got NoneType"),
+    ("source", "elsewhere.yaml", "source: unknown key"),
+    ("aircraft.model", 3, "aircraft.model: must be a non-empty string, got 3"),
 ]
 
 
@@ -81,6 +89,18 @@ def test_not_a_mapping_and_not_yaml(tmp_path):
         scenario.load(p)
     with pytest.raises(scenario.ScenarioError, match="cannot read"):
         scenario.load(tmp_path / "absent.yaml")
+
+
+@pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.yaml")), ids=lambda p: p.name)
+def test_every_scenario_round_trips_through_to_dict(path):
+    # to_dict leaves out what equals its default; the tree it writes parses to the same scenario
+    s = scenario.load(path)
+    tree = scenario.to_dict(s)
+    again = scenario.parse(yaml.safe_load(yaml.safe_dump(tree)), str(path))
+    assert scenario.to_dict(again) == tree and again.aircraft == s.aircraft and again.guidance == s.guidance
+    assert again.drone.target_sensor == s.drone.target_sensor and again.history == s.history
+    if s.aircraft.model == "circle":
+        assert "model" not in tree["aircraft"]
 
 
 def test_round_trip_through_to_dict():
