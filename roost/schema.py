@@ -10,28 +10,34 @@ The field's type says what the value is (a number, an integer, a boolean, a non-
 default what an absent key means (no default: the key is required). :class:`Key` adds the meaning, the
 unit and the :class:`Rule` each number (or each element) must satisfy. From that one declaration:
 
-- :func:`parse` validates a YAML tree with pydantic (a ``TypeAdapter`` over the dataclasses, built
-  once per process on first use); the first error becomes one line, :class:`ScenarioError`, naming
-  the dotted key, the rule and the value: ``x.yaml: aircraft.speed: must be > 0, got -3``;
-- :func:`json_schema` is the JSON Schema of the same validator (for editors; ``roost scenario-schema``),
-  with each key's meaning as ``description``, its unit as ``x-unit`` and its range as text in
+- :func:`core` is the sections' pydantic-core schema (strict scalars, each rule an after-validator,
+  unknown keys forbidden), and :func:`parse` validates a YAML tree with pydantic-core's validator of
+  it; the first error becomes one line, :class:`ScenarioError`, naming the dotted key, the rule and
+  the value: ``x.yaml: aircraft.speed: must be > 0, got -3``;
+- :func:`json_schema` is pydantic's JSON Schema of the same core schema (for editors; ``roost
+  scenario-schema``), each key's meaning its ``description``, its unit ``x-unit``, its range in words
   ``x-allowed`` as well as in the standard bounds; docs/scenario.md is rendered from it
   (harness.scenario_doc);
-- :func:`dump` writes a section back as plain YAML-able data, leaving out what equals its default.
+- :func:`dump` writes a section back as plain YAML-able data (pydantic-core's serializer), leaving
+  out what equals its declared default.
 
 Checks that relate two keys are not field rules: each section's loader keeps them in one function
 (roost.scenario, sitl.octocopter.params), raising :class:`ScenarioError` with the same wording.
 
 Numbers are strict: a boolean or a string is not a number, an integer is not a float's substitute
-the other way round (50.5 is no integer), and a number must be finite. pydantic itself is imported
-only when a schema is first built, so importing a module that declares keys costs nothing.
+the other way round (50.5 is no integer), and a number must be finite. The core schema is built
+here from the dataclasses rather than by pydantic's own schema generation: every process loads its
+scenario at start, and pydantic's import and generation cost it about 0.4 s on a loaded machine where
+pydantic-core's import and validator cost 0.1 s (docs/performance.md). pydantic itself is imported for
+the JSON Schema only.
 """
 
 from __future__ import annotations
 
 import functools
+import types
 import typing
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from typing import Any, Callable, Literal
 
 import numpy as np
@@ -82,73 +88,59 @@ class Key:
     allowed: str = ""
     shape: tuple[int, ...] = ()
 
-    def __get_pydantic_core_schema__(self, source, handler):
-        return _core_schema(_strip_none(source), self, handler)
-
-    def __get_pydantic_json_schema__(self, core, handler):
-        js = handler(core)
-        target = {} if "$ref" in js else js   # a section: its keys carry their own rules
-        if "roost_enum" in core.get("metadata", {}):
-            target["enum"] = core["metadata"]["roost_enum"]
-            target.pop("minLength", None)
-        if self.rule is not None:
-            _bound(target, self.rule.bounds)
-        js["description"] = self.doc
-        if self.unit:
-            js["x-unit"] = self.unit
-        allowed = self.allowed or _allowed(self, source=target)
-        if allowed:
-            js["x-allowed"] = allowed
-        return js
 
 
 class NotAKey:
-    """A dataclass field that the file cannot set (e.g. where the scenario was loaded from): given,
-    it is an unknown key; the JSON Schema leaves it out."""
-
-    def __get_pydantic_core_schema__(self, source, handler):
-        from pydantic_core import PydanticCustomError, core_schema
-
-        def refuse(value):
-            raise PydanticCustomError("unknown_key", "unknown key")
-        return core_schema.no_info_plain_validator_function(refuse)
-
-    def __get_pydantic_json_schema__(self, core, handler):
-        from pydantic.json_schema import PydanticOmit
-        raise PydanticOmit
+    """Marks a dataclass field that the file cannot set (where the scenario was loaded from): the
+    validator leaves it out, so that given it is an unknown key, and so does the JSON Schema."""
 
 
-def _allowed(key: Key, source: dict) -> str:
-    if "enum" in source:
-        return ", ".join(map(str, source["enum"]))
-    if source.get("type") == "boolean":
-        return "true, false"
-    if key.rule is None:
-        return ""
-    return ("each " if source.get("type") == "array" else "") + key.rule.text
-
-
-def _bound(js: dict, bounds: dict) -> None:
-    """Put a number's bounds on the numbers of ``js`` (itself, or its items at any depth)."""
-    if js.get("type") in ("number", "integer"):
-        js.update(bounds)
-    for sub in [js.get("items"), *js.get("prefixItems", ())]:
-        if isinstance(sub, dict):
-            _bound(sub, bounds)
+def _fields(cls):
+    """(name, type, Key or None, dataclass field) of each key of a section, NotAKey fields left out."""
+    hints = typing.get_type_hints(cls, include_extras=True)
+    out = []
+    for f in fields(cls):
+        hint, meta = hints[f.name], ()
+        if typing.get_origin(hint) is typing.Annotated:
+            hint, *meta = typing.get_args(hint)
+        if any(isinstance(m, NotAKey) for m in meta):
+            continue
+        key = next((m for m in meta if isinstance(m, Key)), None)
+        out.append((f.name, _strip_none(hint), key, f))
+    return out
 
 
 def _strip_none(tp):
     """``X | None`` (a key whose absence is its default None) validates as X: a given null is an error."""
-    args = typing.get_args(tp)
-    if typing.get_origin(tp) in (typing.Union, getattr(__import__("types"), "UnionType", None)) and type(None) in args:
-        rest = [a for a in args if a is not type(None)]
+    if type(None) in typing.get_args(tp) and typing.get_origin(tp) in (typing.Union, types.UnionType):
+        rest = [a for a in typing.get_args(tp) if a is not type(None)]
         return rest[0] if len(rest) == 1 else typing.Union[tuple(rest)]
     return tp
 
 
-def _core_schema(tp, key: Key | None, handler):
+def _section_schema(cls):
+    """pydantic-core's schema of a section's dataclass: each field's own schema, its default, and
+    the section's config (``__pydantic_config__``: unknown keys forbidden, defaults validated)."""
+    from pydantic_core import core_schema as cs
+    config = getattr(cls, "__pydantic_config__", FORBID)
+    args = []
+    for name, tp, key, f in _fields(cls):
+        schema = _core_schema(tp, key)
+        if f.default is not MISSING:
+            schema = cs.with_default_schema(schema, default=f.default,
+                                            validate_default=config.get("validate_default", False))
+        elif f.default_factory is not MISSING:
+            schema = cs.with_default_schema(schema, default_factory=f.default_factory)
+        args.append(cs.dataclass_field(name, schema))
+    return cs.dataclass_schema(
+        cls, cs.dataclass_args_schema(cls.__name__, args, extra_behavior=config.get("extra", "ignore")),
+        [a["name"] for a in args], frozen=True)
+
+
+def _core_schema(tp, key: Key | None):
     """The strict core schema of one key's type, its rule applied to each number."""
-    from pydantic_core import PydanticCustomError, core_schema as cs
+    from pydantic_core import PydanticCustomError
+    from pydantic_core import core_schema as cs
 
     rule = key.rule if key is not None else None
 
@@ -162,14 +154,16 @@ def _core_schema(tp, key: Key | None, handler):
             return v
         return cs.no_info_after_validator_function(check, schema)
 
-    def shaped(schema, n: int, what: str):
+    def shaped(schema, n: int | None, what: str):
         def check(v):
-            if not isinstance(v, (list, tuple)) or len(v) != n:
+            if not isinstance(v, (list, tuple)) or (n is not None and len(v) != n):
                 raise PydanticCustomError("shape", what)
             return v
         return cs.no_info_before_validator_function(check, schema)
 
     origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if is_dataclass(tp):
+        return _section_schema(tp)
     if tp is float:
         return checked(cs.float_schema(strict=True, allow_inf_nan=False))
     if tp is int:
@@ -178,6 +172,8 @@ def _core_schema(tp, key: Key | None, handler):
         return cs.bool_schema(strict=True)
     if tp is str:
         return cs.str_schema(strict=True, min_length=1)
+    if tp is dict:
+        return cs.dict_schema(cs.str_schema(), cs.any_schema())
     if origin is Literal:
         choices = tuple(args)
 
@@ -185,34 +181,25 @@ def _core_schema(tp, key: Key | None, handler):
             if v not in choices:
                 raise PydanticCustomError("choice", "must be one of {choices}", {"choices": ", ".join(choices)})
             return v
-        return cs.no_info_after_validator_function(
-            choose, cs.str_schema(strict=True, min_length=1), metadata={"roost_enum": list(choices)})
+        return cs.no_info_after_validator_function(choose, cs.str_schema(strict=True, min_length=1))
     if tp is np.ndarray:
         item = checked(cs.float_schema(strict=True, allow_inf_nan=False))
         for i, n in enumerate(reversed(key.shape)):
             outer = i == len(key.shape) - 1
-            what = (f"must be a list of {n} numbers" if i == 0 and outer else
-                    f"must be a {'×'.join(map(str, key.shape))} list of lists" if outer else
+            what = (f"must be a {'×'.join(map(str, key.shape))} list of lists" if outer and i > 0 else
                     f"must be a list of {n} numbers")
             item = shaped(cs.list_schema(item, min_length=n, max_length=n), n, what)
         return cs.no_info_after_validator_function(
             lambda v: np.array(v, dtype=float), item,
             serialization=cs.plain_serializer_function_ser_schema(lambda a: np.asarray(a).tolist()))
-    if origin is tuple and args and args[-1] is not Ellipsis:
-        items = [_core_schema(a, key, handler) for a in args]
-        return shaped(cs.tuple_schema(items), len(args), f"must be a list of {len(args)} numbers")
+    if origin is tuple and args[-1] is not Ellipsis:
+        return shaped(cs.tuple_schema([_core_schema(a, key) for a in args]), len(args),
+                      f"must be a list of {len(args)} numbers")
     if origin is tuple:   # any number of fixed-length tuples, e.g. [start, end) windows
         n = len(typing.get_args(args[0]))
-
-        def listed(v):
-            if not isinstance(v, (list, tuple)):
-                raise PydanticCustomError("shape", f"must be a list of lists of {n} numbers")
-            return v
-        return cs.no_info_before_validator_function(
-            listed, cs.tuple_schema([_core_schema(args[0], key, handler)], variadic_item_index=0))
-    if tp is dict:
-        return cs.dict_schema(cs.str_schema(), cs.any_schema())
-    return handler.generate_schema(tp)
+        return shaped(cs.tuple_schema([_core_schema(args[0], key)], variadic_item_index=0), None,
+                      f"must be a list of lists of {n} numbers")
+    raise TypeError(f"no scenario key can be a {tp!r}")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -221,19 +208,25 @@ def _core_schema(tp, key: Key | None, handler):
 
 
 @functools.cache
-def adapter(cls):
-    """The pydantic validator of a section's dataclass, built on first use (the start-up cost of a
-    process that never loads a scenario stays nil)."""
-    from pydantic import TypeAdapter
-    return TypeAdapter(cls)
+def core(cls):
+    """A section's core schema (pydantic-core's), built from its dataclass on first use."""
+    return _section_schema(cls)
+
+
+@functools.cache
+def validator(cls):
+    """pydantic-core's validator of a section: built in well under a millisecond from :func:`core`,
+    without pydantic's own schema generation (which would cost a process start a quarter of a second)."""
+    from pydantic_core import SchemaValidator
+    return SchemaValidator(core(cls))
 
 
 def parse(cls, raw: Any, source: str, prefix: str = ""):
     """``raw`` validated into ``cls``; the first error as a :class:`ScenarioError` naming the dotted key
     (under ``prefix``, a section's own path in the file)."""
-    from pydantic import ValidationError
+    from pydantic_core import ValidationError
     try:
-        return adapter(cls).validate_python(raw)
+        return validator(cls).validate_python(raw)
     except ValidationError as exc:
         raise ScenarioError(message(exc.errors(include_url=False)[0], source, prefix)) from None
 
@@ -291,40 +284,65 @@ def show(raw: Any) -> str:
 
 
 def json_schema(cls) -> dict:
-    """The JSON Schema (draft 2020-12) of a section, as pydantic derives it from the declaration; each
-    key's ``description`` is its meaning (titles dropped: the key is its own title)."""
-    js = adapter(cls).json_schema(mode="validation")
-    _drop_titles(js)
-    for section in js.get("$defs", {}).values():
-        section.pop("description", None)   # a dataclass's docstring, for the code's readers
+    """The JSON Schema (draft 2020-12) of a section: pydantic's of its core schema, each key then given
+    its ``description`` (its meaning), ``x-unit``, ``x-allowed`` (its range in words), its rule's
+    bounds and its choices (``enum``)."""
+    from pydantic.json_schema import GenerateJsonSchema
+    js = GenerateJsonSchema().generate(core(cls), mode="validation")
+    _annotate(js, cls)
     return js
 
 
-def _drop_titles(js) -> None:
-    if isinstance(js, dict):
-        js.pop("title", None)
-        for k, v in js.items():
-            if k != "properties":
-                _drop_titles(v)
-            else:
-                for sub in v.values():
-                    _drop_titles(sub)
-    elif isinstance(js, list):
-        for v in js:
-            _drop_titles(v)
+def _annotate(js: dict, cls) -> None:
+    js.pop("title", None)
+    for name, tp, key, _ in _fields(cls):
+        prop = js["properties"][name]
+        prop.pop("title", None)
+        if is_dataclass(tp):
+            _annotate(prop, tp)
+        if typing.get_origin(tp) is Literal:
+            prop["enum"] = list(typing.get_args(tp))
+            prop.pop("minLength", None)
+        if key is None:
+            continue
+        if key.rule is not None:
+            _bound(prop, key.rule.bounds)
+        prop["description"] = key.doc
+        if key.unit:
+            prop["x-unit"] = key.unit
+        allowed = key.allowed or _allowed(key, prop)
+        if allowed:
+            prop["x-allowed"] = allowed
+
+
+def _allowed(key: Key, prop: dict) -> str:
+    if "enum" in prop:
+        return ", ".join(map(str, prop["enum"]))
+    if prop.get("type") == "boolean":
+        return "true, false"
+    if key.rule is None:
+        return ""
+    return ("each " if prop.get("type") == "array" else "") + key.rule.text
+
+
+def _bound(js: dict, bounds: dict) -> None:
+    """Put a number's bounds on the numbers of ``js`` (itself, or its items at any depth)."""
+    if js.get("type") in ("number", "integer"):
+        js.update(bounds)
+    for sub in [js.get("items"), *js.get("prefixItems", ())]:
+        if isinstance(sub, dict):
+            _bound(sub, bounds)
 
 
 def dump(cls, value) -> dict:
     """``value`` (an instance of ``cls``) as plain data, every key that equals its declared default
     left out, so that the file reads as one would write it; parsing it gives ``value`` back."""
-    data = adapter(cls).dump_python(value, mode="json")
+    from pydantic_core import SchemaSerializer
+    data = SchemaSerializer(core(cls)).to_python(value, mode="json")
     return _prune(data, json_schema(cls))
 
 
-def _prune(data, schema: dict, node: dict | None = None):
-    node = schema if node is None else node
-    while "$ref" in node:
-        node = schema["$defs"][node["$ref"].rsplit("/", 1)[1]]
+def _prune(data, node: dict):
     if not isinstance(data, dict) or "properties" not in node:
         return data
     out = {}
@@ -332,25 +350,19 @@ def _prune(data, schema: dict, node: dict | None = None):
         prop = node["properties"].get(k)
         if prop is None or ("default" in prop and v == prop["default"]):
             continue
-        out[k] = _prune(v, schema, prop)
+        out[k] = _prune(v, prop)
     return out
 
 
 def keys(cls, prefix: str = "") -> list[str]:
     """Every dotted key a section declares (recursing into its sections), in declaration order."""
     out = []
-    hints = typing.get_type_hints(cls, include_extras=True)
-    for f in fields(cls):
-        hint = hints[f.name]
-        if any(isinstance(m, NotAKey) for m in getattr(hint, "__metadata__", ())):
-            continue
-        name = f"{prefix}.{f.name}" if prefix else f.name
-        out.append(name)
-        inner = _strip_none(typing.get_args(hint)[0] if hasattr(hint, "__metadata__") else hint)
-        if is_dataclass(inner):
-            out += keys(inner, name)
+    for name, tp, _, _ in _fields(cls):
+        out.append(f"{prefix}.{name}" if prefix else name)
+        if is_dataclass(tp):
+            out += keys(tp, out[-1])
     return out
 
 
 __all__ = ["Key", "NotAKey", "Rule", "ScenarioError", "FORBID", "positive", "non_negative", "nonzero", "interval",
-           "adapter", "parse", "message", "json_schema", "dump", "keys", "show"]
+           "core", "validator", "parse", "message", "json_schema", "dump", "keys", "show"]
