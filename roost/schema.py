@@ -27,9 +27,8 @@ Checks that relate two keys are not field rules: each section's loader keeps the
 Numbers are strict: a boolean or a string is not a number, an integer is not a float's substitute
 the other way round (50.5 is no integer), and a number must be finite. The core schema is built
 here from the dataclasses rather than by pydantic's own schema generation: every process loads its
-scenario at start, and pydantic's import and generation cost it about 0.4 s on a loaded machine where
-pydantic-core's import and validator cost 0.1 s (docs/performance.md). pydantic itself is imported for
-the JSON Schema only.
+scenario at start, and importing pydantic and generating its schema cost a start several times what
+pydantic-core's import and validator do. pydantic itself is imported for the JSON Schema only.
 """
 
 from __future__ import annotations
