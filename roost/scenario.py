@@ -30,8 +30,6 @@ from roost import jsbsim_section, schema
 from roost.jsbsim_section import JsbsimLoiter
 from roost.schema import FORBID, FORBID_VALIDATING_DEFAULTS, Key, NotAKey, Rule, ScenarioError, interval, non_negative, nonzero, positive
 
-__all__ = ["ScenarioError", "Scenario", "load", "parse", "read_raw", "resolve", "to_dict", "json_schema"]
-
 AircraftModel = Literal["circle", "orbit", "drift", "jsbsim"]
 DroneModel = Literal["point_mass", "octocopter"]
 Estimator = Literal["auto", "circle", "drift", "orbit", "schedule"]
@@ -41,9 +39,9 @@ AIRCRAFT_MODELS = get_args(AircraftModel)
 ESTIMATORS = get_args(Estimator)
 WIND_COMPENSATIONS = get_args(WindCompensation)
 
-# The shapes of the numpy fields.
-Vector = np.ndarray   # Key(shape=(3,))
-Matrix = np.ndarray   # Key(shape=(3, 3))
+# The numpy fields, as the maths reads them; their Key gives the shape the file must have.
+Vector = np.ndarray
+Matrix = np.ndarray
 
 
 @dataclass(frozen=True)
