@@ -88,7 +88,6 @@ class Key:
     shape: tuple[int, ...] = ()
 
 
-
 class NotAKey:
     """Marks a dataclass field that the file cannot set (where the scenario was loaded from): the
     validator leaves it out, so that given it is an unknown key, and so does the JSON Schema."""
