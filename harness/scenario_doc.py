@@ -140,17 +140,20 @@ def cmd_scenario_doc(args) -> int:
                   "run roost scenario-doc --out docs/scenario.md", file=sys.stderr)
             return 1
         return 0
-    if args.out:
-        Path(args.out).write_text(text)
-    else:
-        sys.stdout.write(text)
+    _write(text, args.out)
     return 0
 
 
 def cmd_scenario_schema(args) -> int:
-    text = json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n"
-    if args.out:
-        Path(args.out).write_text(text)
-    else:
-        sys.stdout.write(text)
+    _write(json.dumps(json_schema(), indent=2, ensure_ascii=False) + "\n", args.out)
     return 0
+
+
+def _write(text: str, out: str | None) -> None:
+    if not out:
+        sys.stdout.write(text)
+        return
+    try:
+        Path(out).write_text(text)
+    except OSError as exc:
+        raise InputError(f"{out}: cannot write: {exc.strerror or exc}") from None

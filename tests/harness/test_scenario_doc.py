@@ -99,3 +99,6 @@ def test_cli_writes_the_schema(tmp_path, js):
                          timeout=60)
     assert res.returncode == 0, res.stderr
     assert json.loads(out.read_text()) == json.loads(json.dumps(js))
+    res = subprocess.run(roost_cmd() + ["scenario-schema", "--out", str(tmp_path / "absent" / "s.json")],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and res.stderr.strip().count("\n") == 0 and "cannot write" in res.stderr
