@@ -16,7 +16,8 @@ The listen socket is read on a token budget (``rate`` datagrams per wall second,
 bounded work per tick whatever arrives. What it does not read waits in the kernel's bounded receive
 queue, and what overflows that queue the kernel drops and counts (``SO_MEMINFO``); :meth:`stats`
 reports those as ``overflow``, and :meth:`close` counts what is still queued, so every datagram that
-reached the port is in the counters. Each datagram read from it is checked on its bytes first
+reached the port is in the counters. The peer socket's own drops are ``overflow_peer``, apart: the
+only count of genuine datagrams lost at the port (0 under every flood measured, docs/security.md). Each datagram read from it is checked on its bytes first
 (:func:`precheck`): MAVLink 2 magic and frame lengths (``unparsable``, ``truncated``), sender bytes
 (``wrong_sender``), signed flag (``unsigned``, unless the signer takes that message unsigned) and the
 signature hash itself (``bad_signature``); only what passes reaches pymavlink's parser (CRC, unknown
@@ -130,7 +131,7 @@ class GuardedSocket(MavSocket):
         self.peer_addr: Address | None = None
         self.peer_ids: set = set()   # the (sysid, compid) heard from the peer's address
         self._peer_heard = 0.0       # wall time the peer last proved itself
-        self._dropped_before = 0   # kernel drops of peer sockets already closed
+        self._peer_dropped_before = 0   # kernel drops of peer sockets already closed
         self._held: deque = deque()  # the listen queue as it was when the peer socket opened
         if connect_now and peer_address is not None:
             self._take_peer(self._resolve(peer_address))
@@ -225,7 +226,7 @@ class GuardedSocket(MavSocket):
     def _take_peer(self, addr: Address) -> None:
         """Give ``addr`` a socket of its own on our port (the kernel prefers the connected one)."""
         if self.peer_sock is not None:
-            self._dropped_before += kernel_drops(self.peer_sock)
+            self._peer_dropped_before += kernel_drops(self.peer_sock)
             self.peer_sock.close()
             self.peer_sock = None
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -304,17 +305,18 @@ class GuardedSocket(MavSocket):
 
     # --- counters ----------------------------------------------------------------------------------
 
-    def overflow(self) -> int:
-        """Datagrams the kernel dropped at our port because its queue was full (never read, counted)."""
-        n = kernel_drops(self.sock) + self._dropped_before
-        return n + (kernel_drops(self.peer_sock) if self.peer_sock is not None else 0)
+    def overflow(self) -> tuple[int, int]:
+        """Datagrams the kernel dropped at our port because a queue was full (never read, counted): at
+        the listen socket (everyone's but the peer's), and at the peer's own sockets."""
+        peer = self._peer_dropped_before + (kernel_drops(self.peer_sock) if self.peer_sock is not None else 0)
+        return kernel_drops(self.sock), peer
 
     def stats(self) -> dict:
         out = super().stats()
-        dropped = self.overflow()
-        if dropped:
+        counts = dict(zip(("overflow", "overflow_peer"), self.overflow()))
+        if any(counts.values()):
             link = out.setdefault(self.peer, {"sent": 0, "received": 0, "rejected": {}})
-            link["rejected"] = {**link["rejected"], "overflow": dropped}
+            link["rejected"] = {**link["rejected"], **{kind: n for kind, n in counts.items() if n}}
         return out
 
     def count_queued(self) -> None:

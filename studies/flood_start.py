@@ -6,8 +6,10 @@ datagrams and unsigned SET_POSITION_TARGET_LOCAL_NED as 1/191) at the drone's po
 service's aircraft port, given explicitly so that the flood can start before the launcher does
 (``--start before``) or once the run directory appears (``--start during``). Printed per run: the
 verdict (bit for bit the clean run's?), the aircraft's broadcasts heard of those sent, the refusals
-by kind at both ports (``overflow``: the kernel's drops at a full queue, of the flood's datagrams:
-every genuine one was heard), setpoints flown per tick, and the real-time factor against the clean run's.
+by kind at both ports (``overflow``: the kernel's drops at the listening socket's full queue, the
+flood's; ``overflow_peer``: its drops at the connected peer sockets, the only place a genuine
+datagram could be lost, summed over every link of every process), setpoints flown per tick, and the
+real-time factor against the clean run's, which must be at least a third of it.
 
     .venv/bin/python studies/flood_start.py [--scenario scenarios/scenario1.yaml] [--flooders 1|2]
                                             [--runs 5] [--start before|during]
@@ -62,7 +64,8 @@ def describe(s: dict) -> dict:
             "aircraft_sent": s["links"]["aircraft"]["guidance"]["sent"],
             "aircraft_heard": s["links"]["guidance"]["aircraft"]["received"],
             "setpoints": s["setpoints_accepted"], "ticks": s["processes"]["drone"]["ticks"],
-            "rtf": s["realtime_factor"]}
+            "rtf": s["realtime_factor"], "overflow_peer": sum(
+                link.get("rejected", {}).get("overflow_peer", 0) for links in s["links"].values() for link in links.values())}
 
 
 def main() -> int:
@@ -81,14 +84,17 @@ def main() -> int:
             s, sent = one_run(args.scenario, args.flooders, args.start, Path(tmp) / f"run{k}")
             d = describe(s)
             identical = all(d[key] == c[key] for key in ("outcome", "touchdown_time", "miss_distance"))
-            same += identical and d["aircraft_heard"] == d["aircraft_sent"] and d["setpoints"] == d["ticks"]
+            same += (identical and d["aircraft_heard"] == d["aircraft_sent"] and d["setpoints"] == d["ticks"]
+                     and d["overflow_peer"] == 0 and d["rtf"] >= c["rtf"] / 3)
             rejected = {p: s["links"][p][peer]["rejected"] for p, peer in (("drone", "guidance"), ("guidance", "aircraft"))}
             print(f"run {k + 1}: {args.flooders} flooder(s) from {args.start}, {sent} datagrams sent; identical "
                   f"{identical}; heard {d['aircraft_heard']} of {d['aircraft_sent']} broadcasts; setpoints "
                   f"{d['setpoints']} for {d['ticks']} ticks; real-time factor {d['rtf']:.2f} against {c['rtf']:.2f} "
-                  f"({d['rtf'] / c['rtf']:.2f}); refused {json.dumps(rejected)}", flush=True)
-        print(f"{same} of {args.runs} runs the clean run's verdict bit for bit, every broadcast heard, "
-              f"a setpoint for every tick", flush=True)
+                  f"({d['rtf'] / c['rtf']:.2f}); genuine datagrams dropped (overflow_peer) {d['overflow_peer']}; "
+                  f"refused {json.dumps(rejected)}", flush=True)
+        print(f"{same} of {args.runs} runs the clean run's verdict bit for bit, every broadcast heard, a setpoint "
+              f"for every tick, no genuine datagram dropped, a real-time factor at least 1/3 of the clean run's",
+              flush=True)
     return 0 if same == args.runs else 1
 
 
