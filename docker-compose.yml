@@ -7,7 +7,7 @@
 # The exit status is the recorder's, as `roost up`'s: 0 landed, 1 missed or timeout, 2 bad input.
 # `--exit-code-from` stops every service as soon as one exits, so no service here is one-shot: the
 # recorder starts first (`roost record --key-dir`), checks the scenario, writes this run's keys and
-# readies the run directory, and once it records writes /keys/ready; the guidance service, the
+# the bus's logins and readies the run directory, and once it records writes /keys/ready; the guidance service, the
 # aircraft and the drone wait for that file (ROOST_START_AFTER), and after their run they stay
 # (ROOST_HOLD_UNTIL) until the recorder has written summary.json and exited. compose's depends_on
 # conditions are not used for this: where a service they wait for has exited (bad input), `up`
@@ -17,7 +17,11 @@
 # containers do (never on disk, empty at each run). The command link (guidance ↔ drone) is signed
 # with the fresh key (ROOST_SIGNING_KEY_FILE), so the drone refuses unsigned setpoints; the aircraft
 # signs its broadcasts with the fleet key (ROOST_FLEET_KEY_FILE) and the guidance service keeps only
-# signed history. ./runs/<ROOST_RUN>/ (ROOST_RUNS to move it) gets scenario.yaml, one .tlog per
+# signed history. The run bus is closed as under `roost up` (docs/security.md, "The run bus"): the
+# recorder writes the run's logins and zenohd's configuration into /keys/bus/ first, the router starts
+# once that configuration exists and takes only those logins (user and password), each putting only
+# its own keys; every service logs in with its own (ROOST_BUS_CREDENTIALS), the recorder and the
+# monitor as observers, which may put nothing. ./runs/<ROOST_RUN>/ (ROOST_RUNS to move it) gets scenario.yaml, one .tlog per
 # process, the guidance journal, telemetry.jsonl/.mcap and summary.json. The guidance service is
 # restarted on failure and resumes from its journal, as under `roost up`.
 #
@@ -51,6 +55,7 @@ x-roost: &roost
     ROOST_GCS_UDP: ${ROOST_GCS_UDP:-host.docker.internal:14550}
     ROOST_SIGNING_KEY_FILE: /keys/signing.key
     ROOST_FLEET_KEY_FILE: /keys/fleet.key
+    ROOST_BUS_CREDENTIALS: /keys/bus
     ROOST_START_AFTER: /keys/ready
     ROOST_HOLD_UNTIL: /roost/runs/${ROOST_RUN:-compose}/summary.json
   extra_hosts:
@@ -60,11 +65,19 @@ x-roost: &roost
 services:
   zenoh:
     image: eclipse/zenoh:${ZENOH_VERSION:-1.10.2}   # the version of the eclipse-zenoh Python package
-    command: ["-c", "/etc/zenoh/router.json5"]
+    # zenohd runs this run's router configuration, which the recorder writes into the key volume
+    # before anything else (roost.bus.write_credentials: user/password logins, access control; the
+    # file appears whole): so it starts once that file exists. -l: where it listens (ROOST_ZENOH).
+    entrypoint: ["/bin/sh", "-c", "while [ ! -e \"$$ROOST_START_AFTER\" ]; do sleep 0.2; done; exec /entrypoint.sh -c /keys/bus/zenohd.json5 -l \"$$ROOST_ZENOH\""]
+    environment:
+      ROOST_ZENOH: tcp/0.0.0.0:7447
+      ROOST_START_AFTER: /keys/bus/zenohd.json5
     volumes:
-      - ./docker/zenoh-router.json5:/etc/zenoh/router.json5:ro
-    # No published port: the bus has no authentication yet. docker/compose.watch.yml publishes it on
-    # the Docker host's loopback, for `roost monitor` there.
+      - run-keys:/keys:ro
+    depends_on: [recorder]
+    # No published port: the run's services log in with the key volume's credentials, which no
+    # client outside this project sees. docker/compose.watch.yml publishes it on the Docker host's
+    # loopback, for `roost monitor` there with the observer's login.
 
   recorder:
     <<: *roost
@@ -79,7 +92,7 @@ services:
       interval: 1s
       timeout: 5s
       retries: 60
-    depends_on: [zenoh]
+    depends_on: []   # the first to start: everything waits for its files
 
   guidance:
     <<: *roost

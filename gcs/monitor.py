@@ -182,8 +182,9 @@ def cmd_monitor(args) -> int:
         raise InputError(f"--duration: must be > 0 seconds, got {duration}")
     if not args.run or "/" in args.run:
         raise InputError(f"--run: must be a run name or '*', got {args.run!r}")
-    from roost.proc import start_lifeline
+    from roost.proc import start_lifeline, wait_to_start
     start_lifeline(getattr(args, "lifeline", None))
+    wait_to_start()   # under docker-compose: until the recorder has written the run's logins
     signal.signal(signal.SIGTERM, _terminate)     # so the finally below restores the terminal
     out = sys.stdout
     tty = out.isatty() and not args.plain

@@ -70,9 +70,13 @@ def _credential_file(directory: str | Path, user: str) -> Path:
 
 
 def _write_private(path: Path, text: str) -> None:
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    # Whole or not at all (written aside, then renamed): compose's router starts as soon as its
+    # configuration file exists, and must never read half of it.
+    part = path.with_name(f".{path.name}.part")
+    fd = os.open(part, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "w") as f:
         f.write(text)
+    os.replace(part, path)
 
 
 def access_control(run: str = "*") -> dict:
@@ -106,7 +110,9 @@ def router_settings(directory: str | Path, run: str = "*") -> dict:
 def write_credentials(directory: str | Path, run: str = "*", listen: str = "tcp/0.0.0.0:7447") -> Path:
     """Fresh bus credentials for a run in ``directory`` (each file readable by its owner only): one
     ``<user>.bus`` per user of :data:`PUBLISHES` (``user:password``), the router's dictionary, and
-    ``zenohd.json5``, the whole router configuration (listening on ``listen``) for `zenohd -c`."""
+    ``zenohd.json5``, the whole router configuration (listening on ``listen``) for `zenohd -c`,
+    written last: once it exists, every other file is in place (docker-compose.yml's router waits
+    for it)."""
     directory = Path(directory)
     directory.mkdir(mode=0o700, parents=True, exist_ok=True)
     lines = []

@@ -6,7 +6,8 @@ Built once per test run with `docker build --network host`: the base from Debian
 it, with this machine's CA bundle given through docker/ca-certificates/ (so pip trusts the proxy
 that reaches PyPI here). Then the command of docs/compose.md,
 `docker-compose -f docker-compose.yml -f docker/compose.local-router.yml up --exit-code-from recorder`
-(the router from our own image on docker/zenoh-router.json5, as eclipse/zenoh cannot be pulled here),
+(the router from our own image on the configuration the recorder writes for zenohd: the run's
+logins and access control; eclipse/zenoh cannot be pulled here), with attackers at the router,
 with one more override: every service on the host's network and every endpoint on a free 127.0.0.1
 port, so no traffic uses the bridge's private addresses. Skipped, with the reason, only where no
 Docker engine runs and none can be started (docker/start-engine), or no compose is installed.
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import io
 import json
+import multiprocessing as mp
 import os
 import shutil
 import ssl
@@ -29,6 +31,7 @@ import pytest
 import yaml
 
 from roost import udp, wire
+from tests.attacks import CONNECT_REFUSED, CONNECTED, FORGED, forge_bus
 from tests.support import ROOT
 from tests.sitl_support import send_while
 
@@ -106,7 +109,7 @@ class Project:
         self.compose, self.tmp = compose, tmp
         self.name = f"roost-test-{uuid.uuid4().hex[:8]}"
         self.run = "compose"
-        zenoh = f"tcp/127.0.0.1:{udp.free_port(kind=1)}"
+        self.zenoh = zenoh = f"tcp/127.0.0.1:{udp.free_port(kind=1)}"
         self.guidance_port, self.drone_port = udp.free_port(), udp.free_port()
         endpoints = {"ROOST_ZENOH": zenoh, "ROOST_GUIDANCE_UDP": f"127.0.0.1:{self.guidance_port}",
                      "ROOST_DRONE_UDP": f"127.0.0.1:{self.drone_port}"}
@@ -149,6 +152,23 @@ def _roost_up_in_image(out: Path) -> subprocess.CompletedProcess:
                  "--free-ports", "--run-dir", "/out/run", "--summary", "/out/summary.json"], timeout=RUN_TIMEOUT)
 
 
+def _bus_attackers(project: Project):
+    """Three separate processes at compose's router for the whole run: no credentials, a wrong
+    password, and the observer's own login read from the key volume on the Docker host (as root may),
+    the control that the router was up and reachable for them all."""
+    root = _run(["docker", "info", "-f", "{{.DockerRootDir}}"], timeout=60).stdout.strip() or "/var/lib/docker"
+    observer = Path(root) / "volumes" / f"{project.name}_run-keys" / "_data" / "bus" / "observer.bus"
+    ctx = mp.get_context("spawn")   # fresh interpreters: no Zenoh runtime shared across a fork
+    stop = ctx.Event()
+    counts = {name: ctx.Array("l", 3, lock=False) for name in ("none", "wrong", "observer")}
+    procs = [ctx.Process(target=forge_bus, args=(project.zenoh, project.run, login, RUN_TIMEOUT, counts[name], stop),
+                         daemon=True)
+             for name, login in (("none", None), ("wrong", ("drone", "0" * 32)), ("observer", str(observer)))]
+    for p in procs:
+        p.start()
+    return stop, procs, counts
+
+
 def _up_and_down(project: Project, results: dict, key: str) -> None:
     try:
         results[key] = project.up()
@@ -173,11 +193,15 @@ def test_compose_up_exits_with_the_verdict_lands_as_roost_up_signed_and_down_lea
     forging = True
     forged = wire.setpoint(0.0, [5.0, 0.0, 0.0]).pack(wire.new_mav(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID))
     sender = send_while(lambda: forging, f"127.0.0.1:{landed.drone_port}", [forged], period=0.2)
+    stop, attackers, counts = _bus_attackers(landed)
     try:
         _up_and_down(landed, results, "landed")
     finally:
         forging = False
+        stop.set()
         sender.join()
+        for p in attackers:
+            p.join(30)
     res = results["landed"]
     assert res.returncode == 0, res.stdout[-4000:] + res.stderr[-2000:]
     assert results["landed left"] == []
@@ -203,6 +227,14 @@ def test_compose_up_exits_with_the_verdict_lands_as_roost_up_signed_and_down_lea
           f"{got['wall_time']:.1f} s wall; the drone refused {refused} forged setpoints ({rejected})")
     assert refused > 0 and got["setpoints_accepted"] > 0
     assert "unsigned" not in res.stdout
+    # compose's router took only the run's logins: the strangers were refused at every attempt, while
+    # the observer's login got in (the router was there for them all) and its forged verdict, clocks
+    # and acks changed nothing (the verdict above is roost up's, bit for bit)
+    bus = {name: list(c) for name, c in counts.items()}
+    print(f"compose's router: attackers (refused, connected, forged puts) {bus}")
+    assert bus["none"][CONNECTED] == bus["wrong"][CONNECTED] == 0, bus
+    assert bus["none"][CONNECT_REFUSED] > 0 and bus["wrong"][CONNECT_REFUSED] > 0, bus
+    assert bus["observer"][CONNECTED] == 1 and bus["observer"][FORGED] > 100, bus
 
     missed = Project(engine, tmp_path / "missed", scenario="test-scenarios/too_fast.yaml")
     scn = yaml.safe_load((ROOT / "scenarios" / "scenario1.yaml").read_text())

@@ -7,12 +7,14 @@ checked through `docker-compose config` (skipped when docker-compose is not inst
 installs Debian's), and each of our services' `command` is started as a local process, in compose's
 order, with the compose environment, every volume mapped to a local directory, its endpoints pointed
 at 127.0.0.1 free ports and the router of docker/compose.local-router.yml (`roost-router --config`
-on the zenoh image's configuration file) standing in for the zenoh image; as
+on the configuration the recorder writes for zenohd, with the run's logins and access control)
+standing in for the zenoh image, while two strangers (no credentials, a wrong password) knock; as
 `up --exit-code-from recorder` does, the others are stopped once the recorder exits."""
 
 from __future__ import annotations
 
 import json
+import multiprocessing as mp
 import os
 import re
 import shutil
@@ -24,6 +26,7 @@ import pytest
 import yaml
 
 from roost import udp, wire
+from tests.attacks import CONNECT_REFUSED, CONNECTED, forge_bus
 from tests.support import ROOT
 from tests.sitl_support import kill_all, send_while
 
@@ -61,7 +64,7 @@ def test_compose_declares_the_router_and_our_services_from_one_image():
     assert (ROOT / "Dockerfile").exists()
 
 
-def test_docker_compose_config_shows_the_key_volume_the_run_volume_restart_and_healthchecks():
+def test_docker_compose_config_shows_the_key_volume_the_run_volume_restart_and_healthchecks(tmp_path):
     cfg = _docker_compose_config()
     services = cfg["services"]
     # the keys live in a tmpfs volume: never on disk, empty at each run
@@ -100,9 +103,32 @@ def test_docker_compose_config_shows_the_key_volume_the_run_volume_restart_and_h
     assert services["guidance"]["restart"].startswith("on-failure")
     for name in ("recorder", "guidance", "drone"):
         assert services[name]["healthcheck"]["test"][:3] == ["CMD", "roost", "health"]
-    # the router gets the configuration file the tests run
-    assert services["zenoh"]["command"] == ["-c", "/etc/zenoh/router.json5"]
-    assert mounts("zenoh")["/etc/zenoh/router.json5"].endswith("docker/zenoh-router.json5")
+    # the bus closed as under `roost up`: every service logs in with its own credentials from the
+    # key volume, and the router runs the configuration the recorder writes there (usrpwd + access
+    # control of this run), starting once that file exists (written whole, last of the bus's files)
+    creds = f"{key_dir}/bus"
+    for name in OURS:
+        assert services[name]["environment"]["ROOST_BUS_CREDENTIALS"] == creds, name
+        assert mounts(name)[key_dir] == "run-keys"
+    zenoh = services["zenoh"]
+    config = f"{creds}/zenohd.json5"
+    assert mounts("zenoh")[key_dir] == "run-keys" and zenoh["volumes"][0].endswith(":ro")
+    assert zenoh["environment"]["ROOST_START_AFTER"] == config
+    assert zenoh["entrypoint"][:2] == ["/bin/sh", "-c"]
+    # the script as the container's shell gets it (config prints compose's $$ escape), its zenohd an echo
+    script = zenoh["entrypoint"][2].replace("$$", "$").replace("exec /entrypoint.sh", "exec echo zenohd")
+    flag = tmp_path / "zenohd.json5"
+    waiting = subprocess.Popen(["/bin/sh", "-c", script], stdout=subprocess.PIPE, text=True,
+                               env={"ROOST_START_AFTER": str(flag), "ROOST_ZENOH": zenoh["environment"]["ROOST_ZENOH"]})
+    with pytest.raises(subprocess.TimeoutExpired):
+        waiting.wait(timeout=1.0)   # no configuration yet: zenohd does not start
+    flag.write_text("{}")
+    assert waiting.communicate(timeout=10)[0].split() == ["zenohd", "-c", config, "-l", "tcp/0.0.0.0:7447"]
+    assert list(zenoh["depends_on"]) == ["recorder"] and "zenoh" not in services["recorder"].get("depends_on", {})
+    # docker/compose.local-router.yml: our router on the same file, waiting for it the same way
+    local = yaml.safe_load(LOCAL_ROUTER.read_text())["services"]["zenoh"]
+    assert local["entrypoint"] + local["command"] == ["roost-router", "--config", config]
+    assert "environment" not in local   # ROOST_START_AFTER and ROOST_ZENOH (where it listens) as above
 
 
 def _bin(name: str) -> str:
@@ -146,13 +172,23 @@ def test_the_compose_commands_fly_scenario1_signed_to_a_full_run_directory(tmp_p
              "ROOST_RUN": run, "ROOST_SPEEDUP": "max", "ROOST_RUNS": str(tmp_path / "runs")}
     fs = _Local(tmp_path, local, {"14560": str(guidance_port), "14540": str(drone_port)})
     procs: dict[str, subprocess.Popen] = {}
-    # the router as docker/compose.local-router.yml runs it, on the configuration file the zenoh image gets
+    # the router as docker/compose.local-router.yml runs it, on the configuration file the recorder
+    # writes into the key volume (and zenohd gets), started first: it waits for that file itself
     zenoh_svc = {**services["zenoh"], **yaml.safe_load(LOCAL_ROUTER.read_text())["services"]["zenoh"]}
-    argv = [fs.value(a, zenoh_svc) for a in zenoh_svc["command"]]
-    assert argv[argv.index("--config") + 1] == str(ROOT / "docker" / "zenoh-router.json5")
-    router = subprocess.Popen([_bin(argv[0]), *argv[1:], "--zenoh", zenoh], stdout=subprocess.DEVNULL,
+    argv = [fs.value(a, zenoh_svc) for a in zenoh_svc["entrypoint"] + zenoh_svc["command"]]
+    assert argv[argv.index("--config") + 1] == str(tmp_path / "run-keys" / "bus" / "zenohd.json5")
+    router_env = {k: v for k, v in os.environ.items() if not k.startswith("ROOST_")}
+    router_env.update({k: fs.value(v, zenoh_svc) for k, v in zenoh_svc["environment"].items()}, ROOST_ZENOH=zenoh)
+    router = subprocess.Popen([_bin(argv[0]), *argv[1:]], env=router_env, stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL, start_new_session=True)
     forging = True
+    ctx = mp.get_context("spawn")   # the bus's attackers: fresh interpreters, no Zenoh runtime shared
+    stop = ctx.Event()
+    strangers = {name: ctx.Array("l", 3, lock=False) for name in ("none", "wrong")}
+    attackers = [ctx.Process(target=forge_bus, args=(zenoh, run, login, 170.0, strangers[name], stop), daemon=True)
+                 for name, login in (("none", None), ("wrong", ("drone", "0" * 32)))]
+    for p in attackers:
+        p.start()
     try:
         for name in START_ORDER:   # each starts at once; ours wait for the recorder's file themselves
             svc = services[name]
@@ -168,6 +204,7 @@ def test_the_compose_commands_fly_scenario1_signed_to_a_full_run_directory(tmp_p
         sender = send_while(lambda: forging, local["ROOST_DRONE_UDP"], [forged], period=0.2)
         rc = procs["recorder"].wait(timeout=180)
         forging = False
+        stop.set()
         sender.join()
         # the others stay after their run until the recorder has exited: compose then stops them
         alive = [name for name in ("guidance", "aircraft", "drone", "gcs") if procs[name].poll() is None]
@@ -181,6 +218,9 @@ def test_the_compose_commands_fly_scenario1_signed_to_a_full_run_directory(tmp_p
         assert set(alive) == {"guidance", "aircraft", "drone", "gcs"}, out
     finally:
         forging = False
+        stop.set()
+        for p in attackers:
+            p.join(10)
         for p in [*procs.values(), router]:
             if p.poll() is None:
                 p.kill()
@@ -199,6 +239,12 @@ def test_the_compose_commands_fly_scenario1_signed_to_a_full_run_directory(tmp_p
     print(f"compose run {summary['outcome']}: drone refused {refused} forged setpoints ({rejected}), flew "
           f"{summary['setpoints_accepted']} signed ones")
     assert refused > 0
+    # the router took only the run's logins: a client without credentials, or with a wrong password,
+    # was refused at every attempt of the run, and every service logged in with its own
+    counts = {name: list(c) for name, c in strangers.items()}
+    print(f"compose router: strangers (refused, connected, puts) {counts}")
+    assert all(c[CONNECTED] == 0 and c[CONNECT_REFUSED] > 0 for c in counts.values()), counts
+    assert (tmp_path / "run-keys" / "bus" / "bus.dict").stat().st_mode & 0o077 == 0
     for name in ("scenario.yaml", "guidance.tlog", "aircraft.tlog", "drone.tlog", "guidance.journal.jsonl",
                  "telemetry.jsonl", "telemetry.mcap"):
         assert (run_dir / name).stat().st_size > 0, name
