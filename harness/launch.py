@@ -1,7 +1,7 @@
 """`roost up SCENARIO`: start the router and the three processes, wait for the verdict, stop, summarise.
 
-The Zenoh router is embedded in this process (a router-mode session); aircraft, guidance service and
-drone SITL are separate OS processes (their console scripts) in one new process group of their own.
+The Zenoh router is `roost-router`, a process of its own that counts what it refuses (roost.bus_refusals);
+this one logs in to it as an observer. Aircraft, guidance service and drone SITL are separate OS processes (their console scripts) in one new process group of their own.
 They are stopped by signalling that group; if this process dies without cleaning up (even SIGKILL),
 each child sees the write end of a "lifeline" pipe close and exits by itself, so no orphan survives.
 
@@ -36,7 +36,7 @@ from guidance_service.journal import JOURNAL_NAME
 from harness import scenarios
 from roost import proc, scenario, signing
 from roost import bus as zbus
-from roost.bus import Bus, key, open_router
+from roost.bus import Bus, key, open_client
 from roost.errors import InputError
 from roost.frames import local_frame
 from harness.relay import FaultSpec, UdpRelay
@@ -50,6 +50,8 @@ VIEWERS = ("monitor", "web", "foxglove")   # children that watch the run: their 
 STATS_WAIT = 5.0     # wall s to wait for every process's stats after the verdict
 STOP_WAIT = 3.0      # wall s between SIGTERM and SIGKILL
 BUS_DIR = "bus"      # RUN_DIR/bus/: the run's bus credentials (roost.bus.write_credentials), mode 0600
+REFUSALS = "bus_refusals.json"   # RUN_DIR/...: what the router refused (roost-router --refusals)
+ROUTER_WAIT = 60.0   # wall s for the router to take our login
 MAX_RESTARTS = 5     # times the guidance service is restarted (from its journal) if it dies mid-run
 
 
@@ -88,6 +90,60 @@ def script(name: str, module: str) -> list[str]:
     """The console script of this environment, or ``python -m module`` when it is not installed."""
     exe = Path(sys.executable).with_name(name)
     return [str(exe)] if exe.exists() else [sys.executable, "-m", module]
+
+
+def start_router(run_dir: Path, endpoint: str, env: dict) -> subprocess.Popen:
+    """The run's Zenoh router, `roost-router` apart from the Group (it outlives the others' stop, for
+    their last samples), counting what it refuses into RUN_DIR/bus_refusals.json; on a lifeline of
+    its own, so it ends with us whatever happens (stop_router ends it first)."""
+    read, write = os.pipe()
+    try:
+        with open(run_dir / "router.log", "ab") as log:
+            p = subprocess.Popen(script("roost-router", "harness.router") + [
+                "--zenoh", endpoint, "--refusals", str(run_dir / REFUSALS), "--lifeline", str(read)],
+                stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, pass_fds=(read,), env=env,
+                start_new_session=True)
+    finally:
+        os.close(read)
+    p.lifeline = write
+    return p
+
+
+def connect_router(router: subprocess.Popen, endpoint: str, credentials: Path, run_dir: Path):
+    """Our observer session at the router, once it listens; InputError if it exits first (its error)."""
+    deadline = time.monotonic() + ROUTER_WAIT
+    while True:
+        if router.poll() is not None:
+            tail = (run_dir / "router.log").read_text(errors="replace").strip().splitlines()[-1:]
+            raise InputError(f"--zenoh {endpoint}: the router did not start: {' '.join(tail) or router.returncode}")
+        try:
+            return open_client(endpoint, "observer", credentials)
+        except Exception as exc:   # zenoh's own error type: not listening yet
+            if time.monotonic() > deadline:
+                raise InputError(f"--zenoh {endpoint}: no router within {ROUTER_WAIT:.0f} s: {exc}") from None
+            time.sleep(0.1)
+
+
+def stop_router(router: subprocess.Popen) -> None:
+    try:
+        os.close(router.lifeline)
+    except OSError:
+        pass
+    if router.poll() is None:
+        router.terminate()
+        try:
+            router.wait(STOP_WAIT)
+        except subprocess.TimeoutExpired:
+            router.kill()
+            router.wait()
+
+
+def read_refusals(path: Path) -> dict | None:
+    """What the router refused (roost.bus_refusals), or None if it wrote nothing."""
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
 
 
 class Group:
@@ -309,14 +365,17 @@ def cmd_up(args) -> int:
     # Per-run bus credentials: the router takes only these users, each putting only its own keys.
     credentials = zbus.write_credentials(run_dir / BUS_DIR, run)
     env[zbus.CREDENTIALS_ENV] = str(credentials.resolve())
-    try:
-        router = open_router(ep.zenoh, credentials, run)
-    except Exception as exc:   # zenoh's own error type: a taken or malformed endpoint
-        raise InputError(f"--zenoh {ep.zenoh}: cannot listen: {exc}") from None
-    bus = Bus(router, run)
-    collector = Collector(bus)
-    recorder = Recorder(router, run, run_dir / TELEMETRY)
     group = Group(run_dir)
+    router = start_router(run_dir, ep.zenoh, {**env, "ROOST_RUN": run})
+    try:
+        session = connect_router(router, ep.zenoh, credentials, run_dir)
+    except BaseException:
+        stop_router(router)
+        group.stop()
+        raise
+    bus = Bus(session, run)
+    collector = Collector(bus)
+    recorder = Recorder(session, run, run_dir / TELEMETRY)
     relays = _relays(ep, faults, seed) if faults is not None else {}
     atexit.register(group.stop)
     previous = signal.signal(signal.SIGTERM, _exit_on_signal)
@@ -380,12 +439,14 @@ def cmd_up(args) -> int:
             relay.close()
         recorder.close(typed=functools.partial(foxglove_msgs.frames, frame=local_frame(scn.origin)))
         bus.close()
+        stop_router(router)
     s = summary(scn, seed, run, collector.verdict, dict(collector.stats), time.perf_counter() - start, args.speedup)
     s["run_dir"] = str(run_dir)
     s["endpoints"] = asdict(ep)
     s["guidance_restarts"] = restarts
     # The bus took only these logins, each putting only its own keys (roost.bus; docs/security.md).
-    s["bus"] = {"credentials": str(credentials), "users": sorted(zbus.PUBLISHES)}
+    s["bus"] = {"credentials": str(credentials), "users": sorted(zbus.PUBLISHES),
+                "refused": read_refusals(run_dir / REFUSALS)}
     if relays:
         s["link_faults"] = {"spec": faults.as_text(), **{name: r.stats() for name, r in relays.items()}}
     if failure:
