@@ -1,6 +1,6 @@
 """`roost up SCENARIO`: start the router and the three processes, wait for the verdict, stop, summarise.
 
-The Zenoh router is `roost-router`, a process of its own that counts what it refuses (roost.bus_refusals);
+The Zenoh router is `roost-router`, a process of its own that counts what it refuses (harness.bus_refusals);
 this one logs in to it as an observer. Aircraft, guidance service and drone SITL are separate OS processes (their console scripts) in one new process group of their own.
 They are stopped by signalling that group; if this process dies without cleaning up (even SIGKILL),
 each child sees the write end of a "lifeline" pipe close and exits by itself, so no orphan survives.
@@ -139,7 +139,7 @@ def stop_router(router: subprocess.Popen) -> None:
 
 
 def read_refusals(path: Path) -> dict | None:
-    """What the router refused (roost.bus_refusals), or None if it wrote nothing."""
+    """What the router refused (harness.bus_refusals), or None if it wrote nothing."""
     try:
         return json.loads(path.read_text())
     except (OSError, ValueError):

@@ -26,7 +26,7 @@ from gcs.recorder import TELEMETRY, Recorder
 from harness import launch
 from harness import scenarios
 from roost import proc, signing
-from roost.bus import ROUTER_CONFIG, Bus, open_client, write_credentials
+from roost.bus import PUBLISHES, ROUTER_CONFIG, Bus, credentials_dir, open_client, write_credentials
 from roost.errors import InputError
 from roost.frames import local_frame
 
@@ -126,6 +126,10 @@ def cmd_record(args) -> int:
                            float("inf") if speedup == "max" else float(speedup))
         s["run_dir"] = str(run_dir)
         s["endpoints"] = {"zenoh": zenoh}
+        creds = credentials_dir()
+        if creds is not None:   # what the router refused, where it counts (roost-router --refusals)
+            s["bus"] = {"credentials": str(creds), "users": sorted(PUBLISHES),
+                        "refused": launch.read_refusals(run_dir / launch.REFUSALS)}
         (run_dir / "summary.json").write_text(json.dumps(s, indent=2, allow_nan=False, default=str) + "\n")
         session.close()
     print(launch.render(s, run_dir))

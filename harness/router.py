@@ -6,7 +6,7 @@
 instead of the file's endpoints (as `zenohd -c FILE -l ENDPOINT` does): docker/compose.local-router.yml
 runs docker-compose's own router configuration this way, where the eclipse/zenoh image cannot be pulled.
 
-With ``--refusals FILE`` it counts what its access control and its logins refused (roost.bus_refusals,
+With ``--refusals FILE`` it counts what its access control and its logins refused (harness.bus_refusals,
 from Zenoh's own log, which Zenoh writes to file descriptor 1: that descriptor becomes a pipe read
 here, and this script's own output keeps the original stdout) and keeps FILE up to date (JSON,
 rewritten whole every REFUSALS_PERIOD s and at the end). `roost up` runs its router this way.
@@ -25,7 +25,7 @@ import zenoh
 
 from roost import proc
 from roost.bus import open_router
-from roost.bus_refusals import LOG_FILTER, Refusals
+from harness.bus_refusals import LOG_FILTER, Refusals
 from roost.errors import InputError
 
 PROG = "roost-router"

@@ -127,7 +127,9 @@ def test_docker_compose_config_shows_the_key_volume_the_run_volume_restart_and_h
     assert list(zenoh["depends_on"]) == ["recorder"] and "zenoh" not in services["recorder"].get("depends_on", {})
     # docker/compose.local-router.yml: our router on the same file, waiting for it the same way
     local = yaml.safe_load(LOCAL_ROUTER.read_text())["services"]["zenoh"]
-    assert local["entrypoint"] + local["command"] == ["roost-router", "--config", config]
+    assert local["entrypoint"] + local["command"][:2] == ["roost-router", "--config", config]
+    assert [_interpolate(a, {}) for a in local["command"][2:]] == ["--refusals", f"{run_dir}/bus_refusals.json"]
+    assert local["volumes"] == ["${ROOST_RUNS:-./runs}:/roost/runs"]
     assert "environment" not in local   # ROOST_START_AFTER and ROOST_ZENOH (where it listens) as above
 
 
@@ -174,7 +176,9 @@ def test_the_compose_commands_fly_scenario1_signed_to_a_full_run_directory(tmp_p
     procs: dict[str, subprocess.Popen] = {}
     # the router as docker/compose.local-router.yml runs it, on the configuration file the recorder
     # writes into the key volume (and zenohd gets), started first: it waits for that file itself
-    zenoh_svc = {**services["zenoh"], **yaml.safe_load(LOCAL_ROUTER.read_text())["services"]["zenoh"]}
+    local_router = yaml.safe_load(LOCAL_ROUTER.read_text())["services"]["zenoh"]
+    zenoh_svc = {**services["zenoh"], **local_router,   # compose merges the volumes by their mount point
+                 "volumes": services["zenoh"]["volumes"] + local_router["volumes"]}
     argv = [fs.value(a, zenoh_svc) for a in zenoh_svc["entrypoint"] + zenoh_svc["command"]]
     assert argv[argv.index("--config") + 1] == str(tmp_path / "run-keys" / "bus" / "zenohd.json5")
     router_env = {k: v for k, v in os.environ.items() if not k.startswith("ROOST_")}
@@ -240,10 +244,15 @@ def test_the_compose_commands_fly_scenario1_signed_to_a_full_run_directory(tmp_p
           f"{summary['setpoints_accepted']} signed ones")
     assert refused > 0
     # the router took only the run's logins: a client without credentials, or with a wrong password,
-    # was refused at every attempt of the run, and every service logged in with its own
+    # was refused at every attempt of the run, and every service logged in with its own; the router
+    # counted the refused logins, and the recorder put its counts into summary.json
     counts = {name: list(c) for name, c in strangers.items()}
-    print(f"compose router: strangers (refused, connected, puts) {counts}")
+    refused = summary["bus"]["refused"]
+    print(f"compose router: strangers (refused, connected, puts) {counts}; summary.json's bus.refused {refused}")
     assert all(c[CONNECTED] == 0 and c[CONNECT_REFUSED] > 0 for c in counts.values()), counts
+    assert 0 < refused["logins"]["no_credentials"] <= counts["none"][CONNECT_REFUSED]
+    assert 0 < refused["logins"]["wrong_password"] <= counts["wrong"][CONNECT_REFUSED]
+    assert refused["puts_total"] == 0   # none of them got in to put anything
     assert (tmp_path / "run-keys" / "bus" / "bus.dict").stat().st_mode & 0o077 == 0
     for name in ("scenario.yaml", "guidance.tlog", "aircraft.tlog", "drone.tlog", "guidance.journal.jsonl",
                  "telemetry.jsonl", "telemetry.mcap"):
