@@ -105,7 +105,8 @@ class GuardedSocket(MavSocket):
     cannot take its place); ``connect_now``: ``peer_address`` is where the peer sends from (its source
     port is configured, not learnt), so its socket is ``connect``-ed before anything arrives: from
     the first datagram a flood at the port queues apart from it, and no sender elsewhere, even with
-    the link's key, ever takes its place; ``expect_nothing``: nobody may send (every datagram is
+    the link's key, ever takes its place or gets a frame in as the peer (its ids from any other
+    address are ``wrong_address`` at every moment, the peer silent or not); ``expect_nothing``: nobody may send (every datagram is
     counted ``unexpected`` unread, within the budget).
     """
 
@@ -133,8 +134,14 @@ class GuardedSocket(MavSocket):
         self._peer_heard = 0.0       # wall time the peer last proved itself
         self._peer_dropped_before = 0   # kernel drops of peer sockets already closed
         self._held: deque = deque()  # the listen queue as it was when the peer socket opened
-        if connect_now and peer_address is not None:
+        # A configured peer is pinned: its ids are its own from any other address at every moment,
+        # not only while it speaks, so a sender elsewhere holding the link key gets nothing in while
+        # the peer is silent (starting, restarting), and cannot move the signing stream's timestamp
+        # ahead of the peer's (which would refuse the peer's next frames as replays).
+        self.pinned = connect_now and peer_address is not None
+        if self.pinned:
             self._take_peer(self._resolve(peer_address))
+            self.peer_ids = set(self.learn_from or ())
 
     # --- the budget --------------------------------------------------------------------------------
 
@@ -199,7 +206,7 @@ class GuardedSocket(MavSocket):
         # relay or a forgery: a copy of a genuine signed frame checks, but proves nothing about where it
         # came from. (An unsigned link has nothing to tell them apart by: anyone may speak on it.)
         alive = self.peer_sock is not None and time.perf_counter() - self._peer_heard <= PEER_SILENCE
-        guard_ids = alive and signer is not None and addr != self.peer_addr   # (queued before the peer socket)
+        guard_ids = (alive or self.pinned) and signer is not None and addr != self.peer_addr   # (queued before the peer socket)
         kind, frames = precheck(data, self.senders, signer, self.peer_ids if guard_ids else None)
         if kind is not None:
             self.link(self.peer).rejected[kind] += frames

@@ -192,3 +192,29 @@ def forge_bus(endpoint: str, run: str, login, seconds: float, counts, stop=None)
         k = (k + 1) % 5000   # acks for every tick of the first 100 s: the lockstep must not take them
         time.sleep(0.002)
     session.close()
+
+
+# --- the keyed sender elsewhere ------------------------------------------------------------------------
+
+def keyed_setpoints(target: tuple[str, int], key_hex: str, stop, sent, period: float = 0.005) -> None:
+    """Another process holding the link key: fresh setpoints as the guidance service (1/191), signed with
+    that key on the guidance service's link id, timestamps an hour ahead of the wall clock (a drone that
+    took one would refuse the real service's next frames as replays), every ``period`` s from a socket
+    of its own until ``stop`` is set. ``sent`` (a shared value) counts the datagrams sent."""
+    from roost.signing import GUIDANCE_LINK_ID, enable
+
+    mav = wire.new_mav(wire.GUIDANCE_SYSID, wire.GUIDANCE_COMPID)
+    enable(mav, bytes.fromhex(key_hex), GUIDANCE_LINK_ID,
+           start_timestamp=int((time.time() + 3600 - 1420070400) * 100_000))
+    mouth = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    k = 0
+    while not stop.is_set():
+        try:
+            mouth.sendto(wire.setpoint(k * period, [8.0, -8.0, 8.0]).pack(mav), target)
+            sent.value += 1
+        except OSError:
+            pass
+        mav.seq = (mav.seq + 1) % 256
+        k += 1
+        time.sleep(period)
+    mouth.close()

@@ -209,7 +209,8 @@ def test_a_configured_peer_keeps_its_socket_while_silent_and_a_keyed_relay_never
     """The drone knows where the guidance service sends from (--guidance-src): its socket is connected
     to that address before anything arrives, so a flood queues apart from the first datagram; and while
     the service is silent (a restart) longer than PEER_SILENCE, a sender elsewhere holding the link key
-    and relaying genuine frames is read on the budget, never as the peer."""
+    gets none of its frames in as the service's (``wrong_address``, from the bytes) and never takes
+    the slot; the service's own next frame is read at once."""
     from roost import intake
 
     guidance, relay = socket.socket(socket.AF_INET, socket.SOCK_DGRAM), socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -232,8 +233,8 @@ def test_a_configured_peer_keeps_its_socket_while_silent_and_a_keyed_relay_never
         got = []
         for _ in range(5):
             got += rx.recv(0.2)
-        assert got and {a for _m, a in got} == {relay.getsockname()}   # read, as any keyed sender's
-        assert rx.peer_addr == guidance.getsockname()                     # but the slot stays the service's
+        assert got == [] and rx.stats()["guidance"]["rejected"] == {"wrong_address": 5}
+        assert rx.peer_addr == guidance.getsockname()                     # the slot stays the service's
         guidance.sendto(_pack(sender, wire.heartbeat(M.MAV_TYPE_ONBOARD_CONTROLLER, 8)), rx.local)
         assert [a for _m, a in rx.recv(1.0)] == [guidance.getsockname()]
     finally:

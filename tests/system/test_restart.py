@@ -14,7 +14,7 @@ from roost.frames import local_frame
 from sitl import history
 from tests import attacks
 from tests.reliability_support import journal_samples, kill_guidance_at
-from tests.sitl_support import SITL_SCENARIOS, RoostUp
+from tests.sitl_support import SITL_SCENARIOS, RoostUp, free_env
 
 SHORT = SITL_SCENARIOS / "sitl_short.yaml"
 
@@ -72,6 +72,43 @@ def test_sigkill_after_comms_loss_restarts_resumes_and_lands(tmp_path, trial):
     log = (up.run_dir / "guidance.log").read_text()
     assert "resumed from" in log
     print(f"killed at t={killed:.2f} s, landed at t={s['touchdown_time']:.2f} s, miss {s['miss_distance']:.3f} m")
+
+
+@pytest.mark.timeout(200)
+def test_a_sender_with_the_link_key_gets_nothing_flown_while_the_service_is_down(tmp_path):
+    """A separate process holding the link key sends fresh signed setpoints as the guidance service
+    from an address of its own, all run long; the guidance service is SIGKILLed after comms loss and
+    restarted. The drone's port knows the service's configured source address, so every one of those
+    frames is refused from its bytes (``wrong_address``), before the service dies, while it is down
+    and after it is back; the drone lands, flying the real service's setpoints only."""
+    import multiprocessing as mp
+
+    scn = scenario.load(SHORT)
+    ref = closedloop.run(scn)
+    env = free_env()
+    ctx = mp.get_context("spawn")
+    stop, sent = ctx.Event(), ctx.Value("l", 0, lock=False)
+    insider = ctx.Process(target=attacks.keyed_setpoints,
+                          args=(udp.parse_endpoint(env["ROOST_DRONE_UDP"]), env["ROOST_SIGNING_KEY"], stop, sent),
+                          daemon=True)
+    insider.start()
+    try:
+        with RoostUp(tmp_path, SHORT, env=env) as up:
+            killed = kill_guidance_at(up.run, up.run_dir, scn.history.t_comms_loss + 5.0, lambda: up.proc.poll() is None)
+            rc, out, err = up.wait(timeout=150)
+            s = up.summary
+    finally:
+        stop.set()
+        insider.join(10)
+    rejected = s["links"]["drone"]["guidance"]["rejected"]
+    print(f"the insider sent {sent.value} keyed setpoints; the guidance service killed at t={killed}, restarted "
+          f"{s['guidance_restarts']}; the drone refused {rejected}; {s['outcome']}, miss {s['miss_distance']}")
+    assert killed is not None and len(s["guidance_restarts"]) == 1, (s.get("error"), out, err)
+    assert rc == 0 and s["outcome"] == "landed", (s.get("error"), out, err)
+    # the keyed frames from elsewhere refused from their bytes, all run long
+    assert rejected["wrong_address"] > 0
+    assert rejected.get("replayed", 0) == 0   # the real service was never locked out by the insider's timestamps
+    assert s["miss_distance"] < 2 * ref.verdict.miss_distance + 1.0
 
 
 def _fly_with_a_crash(scn, t_kill: float, gap: float):
