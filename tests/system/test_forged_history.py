@@ -39,8 +39,9 @@ def _attacked_run(tmp_path, env: dict, *, heartbeats_until: float, stop_at: floa
 
 def test_with_the_fleet_key_a_forged_history_is_refused_and_the_run_is_the_clean_one(tmp_path):
     """Forged samples and heartbeats (unsigned, wrongly signed, and replays of genuine frames heard on
-    the ground-station port) until 4 s before touchdown; expect each one refused and counted, those
-    after the aircraft fell silent by their signature, comms loss detected when it did, and the
+    the ground-station port) until 4 s before touchdown; expect each one refused and counted, before
+    and after the aircraft fell silent, as the aircraft's ids from an address that is not its
+    configured source (roost.intake pins it), comms loss detected when it did, and the
     estimate, touchdown and miss of the in-process closed loop to the last digit. Paced at 5x, so
     that the forger outlasts the aircraft by seconds of wall time."""
     scn = scenario.load(SHORT)
@@ -55,11 +56,11 @@ def test_with_the_fleet_key_a_forged_history_is_refused_and_the_run_is_the_clean
     assert rc == 0 and s["outcome"] == "landed", logs
     assert s["broadcasts_signed"] is True
     assert min(sent) > 100
-    # every forged message refused and counted: as the aircraft's ids from another address while the
-    # aircraft speaks (roost.intake), else by its signature (unsigned, bad signature, replayed) ...
+    # every forged message refused and counted from its bytes, the heartbeats forged once the aircraft
+    # had fallen silent too (so they are not "hearing the aircraft"): the aircraft's ids from another
+    # address than its configured source, whatever their signature
     assert sum(rejected.get(k, 0) for k in ("unsigned", "bad_signature", "replayed", "wrong_address")) == sum(sent)
-    # ... as the heartbeats forged once the aircraft had fallen silent were: not "hearing the aircraft"
-    assert rejected.get("unsigned", 0) > 0 and rejected.get("bad_signature", 0) > 0
+    assert rejected.get("wrong_address", 0) == sum(sent), rejected
     assert s["t_comms_loss_detected"] == pytest.approx(ref.core.t_comms_lost, abs=1e-9)
     q = np.array(list(s["estimate"]["q"].values()))
     assert np.array_equal(q, ref.core.fit.q)
