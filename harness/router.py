@@ -1,7 +1,7 @@
-"""`roost-router`: an embedded Zenoh router (a Python session in router mode), for runs without Docker.
+"""`roost-router`: a Zenoh router (a Python session in router mode), for runs without Docker.
 
-`roost up` hosts the router in its own process; this script is for starting the processes by hand
-(or from docker-compose's commands, see tests/system/test_sitl_compose.py) without `zenohd`. With
+`roost up` runs its router this way (with ``--refusals``); so can processes started by hand (or
+docker-compose's commands, see tests/system/test_sitl_compose.py) without `zenohd`. With
 ``--config FILE`` it runs a zenohd configuration file (JSON5) as it is, listening on ``--zenoh``
 instead of the file's endpoints (as `zenohd -c FILE -l ENDPOINT` does): docker/compose.local-router.yml
 runs docker-compose's own router configuration this way, where the eclipse/zenoh image cannot be pulled.

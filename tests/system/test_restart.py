@@ -165,10 +165,11 @@ def test_a_crash_in_the_last_metres_of_the_descent_is_survived(t_kill, gap):
 def test_a_restarted_service_refuses_the_aircraft_s_recorded_broadcasts_as_replays(tmp_path):
     """Record the aircraft's signed broadcasts where anyone can hear them (the ground-station port),
     SIGKILL the guidance service after comms loss, and once it has resumed send it the whole recording;
-    expect every frame of it refused as a replay (its journal knows the newest stamp it heard), comms
-    loss never ended, and the landing and estimate of the uninterrupted in-process run. A fresh
-    receiver would take frames up to a minute old on a stream it had not heard, and hear the aircraft
-    talking again."""
+    expect every frame of it refused — from its bytes, as the aircraft's ids from another address than
+    the aircraft's configured source (roost.intake), or as a replay (its journal knows the newest stamp
+    it heard) — comms loss never ended, and the landing and estimate of the uninterrupted in-process
+    run. A fresh receiver would take frames up to a minute old on a stream it had not heard, and hear
+    the aircraft talking again."""
     import socket
     import threading
 
@@ -220,8 +221,9 @@ def test_a_restarted_service_refuses_the_aircraft_s_recorded_broadcasts_as_repla
     rejected = link["rejected"]
     print(f"recording: {len(recording)} datagrams, {frames} frames; restarted service's aircraft link: {link}")
     assert link["received"] == 0, link                        # the restarted service took none of it,
-    # ... and refused every frame as a replay, bar any datagram the kernel dropped (counted as overflow)
-    assert rejected.get("replayed", 0) == frames or (0 < rejected.get("replayed", 0) and rejected.get("overflow")), link
+    # ... and refused every frame, bar any datagram the kernel dropped (counted as overflow)
+    refused = rejected.get("wrong_address", 0) + rejected.get("replayed", 0)
+    assert refused == frames or (0 < refused and rejected.get("overflow")), link
     events = [e["name"] for e in recorder.read(up.run_dir / recorder.TELEMETRY)["events"]]
     assert "comms_restored" not in events
     est = s["estimate"]["q"]
