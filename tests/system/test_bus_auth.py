@@ -19,7 +19,8 @@ import pytest
 
 from harness import closedloop
 from roost import bus, scenario
-from tests.attacks import CONNECT_REFUSED, CONNECTED, FORGED, forge_bus, wait_for
+from tests.attacks import CONNECT_REFUSED, CONNECTED, FORGED, forge_bus
+from tests.support import wait_until
 from tests.sitl_support import SITL_SCENARIOS, RoostUp, free_env
 
 SHORT = SITL_SCENARIOS / "sitl_short.yaml"
@@ -122,7 +123,7 @@ def test_forged_verdicts_clocks_and_acks_on_the_bus_change_nothing(tmp_path):
         ("none", None, 200.0), ("wrong", ("drone", "0" * 32), 200.0), ("observer", observer, 6.0))}
     time.sleep(1.0)   # the attackers are knocking before the router exists
     with up:
-        assert wait_for(lambda: (up.run_dir / "guidance.log").exists(), 60.0)
+        assert wait_until(lambda: (up.run_dir / "guidance.log").exists(), 60.0)
         attackers["during"] = _attack(ctx, env["ROOST_ZENOH"], observer, 3.0, stop)
         rc, out, err = up.wait(timeout=200)
         s = up.summary
