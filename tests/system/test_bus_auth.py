@@ -65,7 +65,11 @@ def test_the_router_refuses_strangers_and_lets_each_login_put_only_its_own_keys(
                 heard.append((str(sample.key_expr), json.loads(sample.payload.to_bytes())))
 
         sub = listener.declare_subscriber(bus.key(RUN, "**"), on)
-        forged_clock = listener.declare_publisher(bus.key(RUN, "clock"))   # the aircraft's login may not
+        # The aircraft's login may not put clock. A second session, so that the listener's subscriber is
+        # remote to it: a publisher that knows of no subscriber sends nothing (Zenoh's own filtering).
+        forger = bus.open_client(endpoint, "aircraft", creds)
+        forged_clock = forger.declare_publisher(bus.key(RUN, "clock"))
+        assert wait_until(lambda: forged_clock.matching_status, 10.0)
         for k in range(25):
             forged_clock.put(bus.encode({"t": k / 50, "tick": k}))
         password = (creds / "observer.bus").read_text().strip().partition(":")[2]
@@ -75,6 +79,7 @@ def test_the_router_refuses_strangers_and_lets_each_login_put_only_its_own_keys(
         for p, _c in attackers.values():
             p.join(30)
         sub.undeclare()
+        forger.close()
         listener.close()
     finally:
         router.terminate()
