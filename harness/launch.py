@@ -1,8 +1,9 @@
 """`roost up SCENARIO`: start the router and the three processes, wait for the verdict, stop, summarise.
 
-The Zenoh router is `roost-router`, a process of its own that counts what it refuses (harness.bus_refusals);
-this one logs in to it as an observer. Aircraft, guidance service and drone SITL are separate OS processes (their console scripts) in one new process group of their own.
-They are stopped by signalling that group; if this process dies without cleaning up (even SIGKILL),
+The Zenoh router is `roost-router`, a process of its own that counts what it refuses
+(harness.bus_refusals); this one logs in to it as an observer. Aircraft, guidance service and drone
+SITL are separate OS processes (their console scripts) in one new process group of their own. They
+are stopped by signalling that group; if this process dies without cleaning up (even SIGKILL),
 each child sees the write end of a "lifeline" pipe close and exits by itself, so no orphan survives.
 
 The run directory (default runs/<scenario>-<UTC timestamp>/) gets scenario.yaml (a copy of the file),
