@@ -9,7 +9,9 @@ verdict (bit for bit the clean run's?), the aircraft's broadcasts heard of those
 by kind at both ports (``overflow``: the kernel's drops at the listening socket's full queue, the
 flood's; ``overflow_peer``: its drops at the connected peer sockets, the only place a genuine
 datagram could be lost, summed over every link of every process), setpoints flown per tick, and the
-real-time factor against the clean run's, which must be at least a third of it.
+real-time factor against the clean run's, which must be at least a third of it, and the drone's
+command timeouts (a tick flown without a setpoint because none came within --command-timeout of
+wall time: late, not lost).
 
     .venv/bin/python studies/flood_start.py [--scenario scenarios/scenario1.yaml] [--flooders 1|2]
                                             [--runs 5] [--start before|during]
@@ -28,6 +30,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from gcs import recorder
 from roost import udp
 from tests.flooders import flood, wait_until
 from tests.sitl_support import RoostUp, free_env
@@ -52,6 +55,9 @@ def one_run(scenario: str, flooders: int, start: str | None, tmp: Path) -> tuple
                     p.start()
             rc, out, err = up.wait(timeout=900)
             s = up.summary
+            # a tick without a setpoint is the drone's wall-clock command timeout: the answer came late
+            s["guidance_timeouts"] = sum(e.get("name") == "guidance_timeout"
+                                         for e in recorder.read(up.run_dir / recorder.TELEMETRY)["events"])
     finally:
         stop.set()
         for p in procs:
@@ -64,7 +70,7 @@ def describe(s: dict) -> dict:
             "aircraft_sent": s["links"]["aircraft"]["guidance"]["sent"],
             "aircraft_heard": s["links"]["guidance"]["aircraft"]["received"],
             "setpoints": s["setpoints_accepted"], "ticks": s["processes"]["drone"]["ticks"],
-            "rtf": s["realtime_factor"], "overflow_peer": sum(
+            "rtf": s["realtime_factor"], "guidance_timeouts": s["guidance_timeouts"], "overflow_peer": sum(
                 link.get("rejected", {}).get("overflow_peer", 0) for links in s["links"].values() for link in links.values())}
 
 
@@ -91,6 +97,7 @@ def main() -> int:
                   f"{identical}; heard {d['aircraft_heard']} of {d['aircraft_sent']} broadcasts; setpoints "
                   f"{d['setpoints']} for {d['ticks']} ticks; real-time factor {d['rtf']:.2f} against {c['rtf']:.2f} "
                   f"({d['rtf'] / c['rtf']:.2f}); genuine datagrams dropped (overflow_peer) {d['overflow_peer']}; "
+                  f"command timeouts (no setpoint within --command-timeout of wall) {d['guidance_timeouts']}; "
                   f"refused {json.dumps(rejected)}", flush=True)
         print(f"{same} of {args.runs} runs the clean run's verdict bit for bit, every broadcast heard, a setpoint "
               f"for every tick, no genuine datagram dropped, a real-time factor at least 1/3 of the clean run's",
