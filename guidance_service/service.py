@@ -14,9 +14,10 @@ the core's answers on the wire and on Zenoh.
   the battery-low event (BATTERY_STATUS charge_state ≥ LOW), then the GPS fix (GPS_RAW_INT), then
   the relative sensor's LANDING_TARGET frames (guidance_service.target_intake: refusals counted by
   kind on the drone link) → core.on_relative_fix(t, fix), then u = core.tick(t) → SET_POSITION_TARGET_LOCAL_NED answering that tick (same time_boot_ms). A datagram
-  may carry the markers of several ticks (roost.lockstep): each is handled in turn and answered at
-  once, so the drone flies one tick while we compute the next; a marker of a tick already answered
-  gets the same answer again.
+  may carry the markers of several ticks (roost.lockstep): each is handled in turn, and their
+  answers go back together in one datagram (with whatever else the ticks had for the drone, in
+  order), so the drone wakes once per request, not once per tick; a marker of a tick already
+  answered gets the same answer again.
 - Publishes guidance/estimate when the estimate changes, guidance/nav and guidance/plan at 10 Hz of
   sim time, each core event on `events` and as STATUSTEXT (to the drone and the ground station).
 - Never subscribes to truth/**: only `events`, to learn the verdict, after which it exits.
@@ -125,6 +126,13 @@ class Service:
         self.busy = proc.BusyClock()
         self.link = OffboardLink(self.scn.sim.control_rate_hz) if args.realtime else None
         self.target = (wire.DRONE_SYSID, wire.DRONE_COMPID)
+        self.outbox: list = []   # for the drone, sent by _flush when the datagram's markers are handled
+
+    def _flush(self) -> None:
+        """The answers first, then the ticks' Zenoh samples (held by the bus meanwhile)."""
+        self.drone.send_all(self.outbox, self.drone_addr)
+        self.outbox = []
+        self.bus.release()
 
     def _on_event(self, _key: str, payload: dict) -> None:
         if payload.get("name") == "verdict" and payload.get("source") == "drone":
@@ -142,7 +150,7 @@ class Service:
                 again = self.answers.get(msg.time_boot_ms) if t <= self.t else None
                 if again is not None:
                     self.repeats += 1   # our answer (or its marker) was lost: the same answer again
-                    self.drone.send(again, self.drone_addr)
+                    self.outbox.append(again)
                     return
                 if t <= self.t:
                     raise wire.Reject("stale")
@@ -190,7 +198,7 @@ class Service:
         u = self.core.tick(t)
         self.setpoint = wire.setpoint(t, u, self.target)
         self.answers.add(wire.time_ms(t), self.setpoint)
-        self.drone.send(self.setpoint, self.drone_addr)
+        self.outbox.append(self.setpoint)
         if self.journal is not None:
             self.journal.sync(self.core, t, self.signer.timestamp if self.signer else None,
                               self.fleet.heard() if self.fleet else None)
@@ -200,7 +208,7 @@ class Service:
 
     def _publish(self, t: float) -> None:
         if self.heartbeat.due(t):
-            self.drone.send(self.hb, self.drone_addr)
+            self.outbox.append(self.hb)
             self.drone.send(self.hb, self.gcs, "gcs")
             counters = {"t": t, "links": {**self.drone.stats(), **self.aircraft.stats()}}
             if self.intake.spec is not None:
@@ -211,7 +219,7 @@ class Service:
             self.n_events += 1
             severity = M.MAV_SEVERITY_WARNING if ev.name in ("comms_loss", "estimate_failed", "history_inconsistent") else M.MAV_SEVERITY_INFO
             texts = wire.statustexts(severity, ev.text, self.n_events)
-            self.drone.send_all(texts, self.drone_addr)
+            self.outbox += texts
             self.drone.send_all(texts, self.gcs, "gcs")
             self.bus.put("events/guidance", {"t": ev.t, "source": "guidance", "name": ev.name, "text": ev.text})
         if core.fit is not None and core.fit is not self.fit:
@@ -237,7 +245,9 @@ class Service:
             if not heard and time.perf_counter() >= next_hello:
                 self.drone.send(self.hb, self.drone_addr)
                 next_hello = time.perf_counter() + HELLO_PERIOD
-            for msg, addr in self.drone.recv(HELLO_PERIOD if not heard else 0.5):
+            msgs = self.drone.recv(HELLO_PERIOD if not heard else 0.5)
+            self.bus.hold()
+            for msg, addr in msgs:
                 if wire.sender(msg) != (wire.DRONE_SYSID, wire.DRONE_COMPID):
                     self.drone.reject("wrong_sender")
                     continue
@@ -245,6 +255,7 @@ class Service:
                 # the drone's ids must not end the hellos before the drone has learnt where we are.
                 heard = heard or self.drone.may_be_peer(addr)
                 self._from_drone(msg)
+            self._flush()
         if self.t_verdict is not None:
             self.core.on_landed(self.t_verdict)
         return 0
@@ -296,6 +307,7 @@ class Service:
                     self._fresh = time.perf_counter()
                     link.sent_setpoint(t)
                     next_hello = math.inf   # heartbeats now go at 1 Hz of the vehicle's time (_publish)
+                self._flush()   # an autopilot's own time: each tick's setpoint at once
         if self.t_verdict is not None:
             self.core.on_landed(self.t_verdict)
         return 0

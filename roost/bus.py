@@ -224,15 +224,33 @@ class Bus:
         self._subs: list[Any] = []
         self.subscriptions: list[str] = []   # key expressions subscribed to (the no-truth test reads it)
         self._sent_any = False
+        self._held: list | None = None
 
     def put(self, name: str, payload: dict) -> None:
-        # At once, in the caller's thread: a publisher thread costs the lockstep more in GIL hand-overs
-        # than the puts it takes off the critical path (docs/performance.md).
+        # In the caller's thread: a publisher thread costs the lockstep more in GIL hand-overs than
+        # the puts it takes off the critical path (docs/performance.md). Encoded now, so a held
+        # sample is the payload as it was, whatever its arrays become.
         self._sent_any = True
         pub = self._pubs.get(name)
         if pub is None:
             pub = self._pubs[name] = self.session.declare_publisher(key(self.run, name))
-        pub.put(encode(payload))
+        if self._held is None:
+            pub.put(encode(payload))
+        else:
+            self._held.append((pub, encode(payload)))
+
+    def hold(self) -> None:
+        """Keep the samples put from now on until :meth:`release`: a process that answers its peer
+        first and publishes after does not make the peer wait for Zenoh (each put wakes the
+        session's own threads, which on a loaded machine take the core)."""
+        if self._held is None:
+            self._held = []
+
+    def release(self) -> None:
+        """Put the held samples, in the order they were put."""
+        held, self._held = self._held or [], None
+        for pub, data in held:
+            pub.put(data)
 
     def subscribe(self, name: str, callback: Callable[[str, dict], None]) -> None:
         expr = key(self.run, name)
@@ -247,6 +265,7 @@ class Bus:
 
     def close(self, linger: float = 0.05) -> None:
         """Give the router ``linger`` s to take the last samples put (if any), then close."""
+        self.release()
         if self._sent_any:
             time.sleep(linger)
         for s in self._subs:

@@ -13,10 +13,14 @@ one of the one-tick lockstep and of the in-process loop, for the same seed.
 Loss: the drone repeats the markers of the ticks it still has no setpoint for; the guidance service
 answers a marker of a tick it already answered with the same setpoint (:class:`Answers`), so a lost
 request or a lost answer costs one retry. Setpoints for ticks the drone did not ask for, or has
-flown, are stale (:class:`Ahead`).
+flown, are stale (:class:`Ahead`). When to repeat is TCP's retransmission timer (RFC 6298,
+:class:`RetryTimer`): the smoothed round trip plus four times its deviation, at least a floor,
+doubled at each repeat of the same request, and measured only on requests answered without one
+(Karn's rule). A fixed short timeout repeats every request whose answer is merely late — on a
+loaded machine most of them — and each repeat is answered again.
 
-Pure bookkeeping: no sockets, no clocks, no MAVLink. The drone uses :func:`span` and :class:`Ahead`,
-the guidance service :class:`Answers`.
+Pure bookkeeping: no sockets, no clocks, no MAVLink (times are passed in). The drone uses
+:func:`span`, :class:`Ahead` and :class:`RetryTimer`, the guidance service :class:`Answers`.
 """
 
 from __future__ import annotations
@@ -88,3 +92,38 @@ class Answers:
 
     def get(self, tick: int):
         return self._by_tick.get(tick)
+
+
+class RetryTimer:
+    """When to repeat a request not yet answered (RFC 6298's retransmission timer, in wall seconds).
+
+    ``timeout()`` is SRTT + 4·RTTVAR, at least ``floor`` and at most ``ceiling``, before any round
+    trip ``floor``; ``backoff()`` doubles it (up to ``ceiling``) after each repeat, and the next
+    measured round trip resets it. ``answered(rtt, repeated)`` takes a round trip into the estimate
+    unless the request was repeated (its answer may be to either copy: Karn's rule).
+    """
+
+    ALPHA, BETA, K = 1 / 8, 1 / 4, 4
+
+    def __init__(self, floor: float, ceiling: float):
+        self.floor, self.ceiling = float(floor), float(ceiling)
+        self.srtt: float | None = None
+        self.rttvar = 0.0
+        self._backoff = 1.0
+
+    def timeout(self) -> float:
+        base = self.floor if self.srtt is None else max(self.floor, self.srtt + self.K * self.rttvar)
+        return min(self.ceiling, base * self._backoff)
+
+    def backoff(self) -> None:
+        self._backoff = min(2.0 * self._backoff, self.ceiling / self.floor)
+
+    def answered(self, rtt: float, repeated: bool) -> None:
+        self._backoff = 1.0
+        if repeated:
+            return
+        if self.srtt is None:
+            self.srtt, self.rttvar = rtt, rtt / 2
+        else:
+            self.rttvar += self.BETA * (abs(self.srtt - rtt) - self.rttvar)
+            self.srtt += self.ALPHA * (rtt - self.srtt)

@@ -35,9 +35,15 @@ class TlogWriter:
         self.records = 0
 
     def write(self, packet: bytes, t: float | None = None) -> None:
-        stamp = int((self._clock() if t is None else t) * 1e6)
-        self._f.write(_STAMP.pack(stamp) + bytes(packet))
-        self.records += 1
+        self.write_packets((packet,), t)
+
+    def write_packets(self, packets, t: float | None = None) -> None:
+        """Several packets (those parsed from one datagram) as one record each, in one write(2)."""
+        stamp = _STAMP.pack(int((self._clock() if t is None else t) * 1e6))
+        records = [part for packet in packets for part in (stamp, bytes(packet))]
+        if records:
+            self._f.write(b"".join(records))
+            self.records += len(records) // 2
 
     def write_frames(self, data: bytes, t: float | None = None) -> None:
         """Several MAVLink packets back to back (one datagram) as one record each."""

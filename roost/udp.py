@@ -20,6 +20,10 @@ from roost.errors import InputError
 
 Address = tuple[str, int]
 MAX_DATAGRAM = 65535
+# Bytes of MAVLink per datagram sent: an Ethernet frame's UDP payload (1500 − 20 − 8), so that a
+# datagram crossing a real network is never fragmented (one lost fragment loses it whole). Frames
+# beyond it go on in the next datagram.
+DATAGRAM_BUDGET = 1472
 
 # The process's flight log (a roost.tlog.TlogWriter), shared by all its sockets; set at start-up by
 # roost.proc from --tlog. Every packet sent and every well-formed packet received is logged.
@@ -94,17 +98,23 @@ class MavSocket:
         self.send_all((msg,), addr, peer)
 
     def send_all(self, msgs, addr: Address | None, peer: str | None = None) -> None:
-        """Several messages in one datagram, in order (MAVLink parsers take any number per datagram).
+        """Several messages in one datagram, in order (MAVLink parsers take any number per datagram),
+        or in as few as DATAGRAM_BUDGET allows.
 
         One datagram instead of several: on a loaded 2-core machine each loopback sendto costs tens
-        of µs, the largest share of a lockstep tick.
+        of µs, the largest share of a lockstep tick, and wakes the receiver once, not once per frame.
         """
         if addr is None:
             return
-        frames = []
+        frames, size = [], 0
         for m in msgs:
-            frames.append(mavcodec.pack(m, self.mav))
+            frame = mavcodec.pack(m, self.mav)
             self.mav.seq = (self.mav.seq + 1) % 256
+            if frames and size + len(frame) > DATAGRAM_BUDGET:
+                self._out(b"".join(frames), len(frames), addr, peer or self.peer)
+                frames, size = [], 0
+            frames.append(frame)
+            size += len(frame)
         if frames:
             self._out(b"".join(frames), len(frames), addr, peer or self.peer)
 
@@ -175,9 +185,8 @@ class MavSocket:
         for kind in rejects:
             stats.rejected[kind] += 1
         stats.received += len(msgs)
-        if _tlog is not None:
-            for m in msgs:
-                _tlog.write(m.get_msgbuf())
+        if _tlog is not None and msgs:
+            _tlog.write_packets([m.get_msgbuf() for m in msgs])
         return [(m, addr) for m in msgs]
 
     def stats(self) -> dict:

@@ -28,8 +28,10 @@ vehicle flies the latest valid setpoint of any signed sender, as PX4 does.
 
 The guidance service is whoever sends valid setpoints/heartbeats as 1/191 to our port: we answer that
 address (PX4's offboard convention). While waiting in step 6 the drone repeats the markers of the
-asked ticks still without a setpoint every MARKER_RETRY of wall time (a lost marker or setpoint costs a retry; the guidance service answers a
-repeat with the same setpoint). A wall-clock timeout (--command-timeout) keeps a dead guidance service
+asked ticks still without a setpoint after a retry timeout adapted to the measured round trips
+(roost.lockstep.RetryTimer: at least MARKER_RETRY, doubled at each repeat), so a lost marker or
+setpoint costs a retry (the guidance service answers a repeat with the same setpoint) and a late
+one on a loaded machine does not. A wall-clock timeout (--command-timeout) keeps a dead guidance service
 from hanging the world: the drone then waits only --lost-wait per tick (until it hears a setpoint
 again) and the world's failsafe flies (hold the last setpoint 0.5 s of sim time, climb clear, brake
 to hover). Only setpoints signed with the link key are taken (roost.signing). ``--speedup N`` paces
@@ -70,7 +72,8 @@ LOST_ACK_WAIT = 0.01     # s of wall time per due tick once the aircraft has not
 MAX_BEHIND = 0.05        # s of wall time a free-running world may fall behind its clock before it slips
 REACH_SPEED = 50.0       # m/s beyond the drone's present speed: the lookahead's bound on where it can be
 REACH_MARGIN = 20.0      # m more, on top of the sensor's max_range
-MARKER_RETRY = 0.004     # s of wall time between repeats of the tick marker while waiting for its setpoint
+MARKER_RETRY = 0.004     # s of wall time: the shortest wait before the tick markers are repeated
+MARKER_RETRY_MAX = 0.1   # s of wall time: the longest (several repeats still fit in --command-timeout)
 M = wire.mavlink
 
 
@@ -151,6 +154,10 @@ class Drone:
         self.inputs = InputSchedule(self.scn, seed, 1.0 / self.scn.sim.control_rate_hz, STATUS_PERIOD,
                                     self._pad_in_reach)
         self.ahead = lockstep.Ahead()
+        self.retry = lockstep.RetryTimer(MARKER_RETRY, MARKER_RETRY_MAX)
+        self._asked_at: float | None = None   # wall time of the request in flight, until its first answer
+        self._repeated = False                # whether its markers were repeated
+        self.marker_repeats = 0
         self.gcs = proc.endpoint(args, "gcs_udp")
         # The guidance service's datagrams first, on a socket of their own: a flood cannot starve the
         # lockstep; ground stations and everyone else on a budget (roost.intake).
@@ -223,7 +230,8 @@ class Drone:
         want = wire.time_ms(t)
         timeout = min(self.args.lost_wait, self.args.command_timeout) if self.guidance_lost else self.args.command_timeout
         now = time.perf_counter()
-        deadline, retry = now + timeout, now + MARKER_RETRY
+        deadline = now + timeout
+        retry = (now if self._asked_at is None else self._asked_at) + self.retry.timeout()
         while True:
             now = time.perf_counter()
             left = deadline - now
@@ -231,12 +239,18 @@ class Drone:
                 # A lost marker or setpoint costs one retry, not the timeout: the guidance service
                 # answers a repeated marker with the setpoint it already computed for that tick.
                 self.sock.send_all([wire.tick_marker_ms(ms) for ms in self.ahead.missing()], self.guidance, "guidance")
-                retry = now + MARKER_RETRY
+                self.marker_repeats += 1
+                self._repeated = True
+                self.retry.backoff()
+                retry = now + self.retry.timeout()
             # Every message of the datagram: the setpoints of the later ticks asked for come with this one.
             for msg, addr in self.sock.recv(max(0.0, min(left, retry - now))):
                 self._handle(msg, addr, want)
             u = self.ahead.get(want)
             if u is not None:
+                if self._asked_at is not None:   # the request's round trip, for the retry timeout
+                    self.retry.answered(time.perf_counter() - self._asked_at, self._repeated)
+                    self._asked_at = None
                 if self.guidance_lost:
                     self.guidance_lost = False
                     self._event(t, "guidance_restored", "guidance service heard again")
@@ -335,6 +349,8 @@ class Drone:
         t = w.t
         aircraft_due = bool(self.schedule.due(t))
         publish = self.telemetry.due(t)
+        if not aircraft_due:
+            self.bus.hold()   # nobody waits for this tick's samples: put once the request is out
         if aircraft_due or publish:
             self.bus.put("clock", {"t": t, "tick": k})
         if aircraft_due and not (self.args.realtime and k > 0):   # free-running: only the first tick waits
@@ -360,6 +376,7 @@ class Drone:
         targets = [self._landing_target(t, f) for f in w.target_frames()]
         if self.args.realtime:
             self.sock.send_all(targets, self.guidance, "guidance")
+            self.bus.release()
             self._telemetry(t, publish, gps)
             self._serve_until(self.wall0 + (t + w.control_dt) / self.args.speedup)
             return self._fly(t, None)
@@ -372,6 +389,8 @@ class Drone:
             self.ahead.ask(ticks)
             self.setpoint_requests += 1
             self.sock.send_all(inputs + [wire.tick_marker_ms(m) for m in ticks], self.guidance, "guidance")
+            self._asked_at, self._repeated = time.perf_counter(), False
+        self.bus.release()
         self._telemetry(t, publish, gps)   # while the guidance service thinks
         u = self.ahead.get(ms)
         if u is None:
@@ -449,7 +468,7 @@ class Drone:
                                                              "outliers": sensor.outliers}}
         self.bus.put("stats/drone", {**extra, "t": verdict.t, "links": self.sock.stats(), "t_battery_low": self.t_battery_low,
                                      "setpoints_accepted": self.setpoints_accepted, "signed": self.signer is not None,
-                                     "setpoint_requests": self.setpoint_requests,
+                                     "setpoint_requests": self.setpoint_requests, "marker_repeats": self.marker_repeats,
                                      "denied_unsigned": dict(self.vehicle.denied), "realtime": self.args.realtime,
                                      "clock_slipped": self.slipped,
                                      "verdict": v, "sim_time": self.world.t, "run_wall_time": wall,

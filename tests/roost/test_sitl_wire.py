@@ -3,10 +3,12 @@ loop quantises them, and hostile input is counted by kind, never raised."""
 
 from __future__ import annotations
 
+import select
+
 import numpy as np
 import pytest
 
-from roost import udp, wire
+from roost import lockstep, signing, udp, wire
 from roost.errors import InputError
 from roost.frames import local_frame
 from tests.sitl_support import hostile_datagrams
@@ -110,6 +112,34 @@ def test_several_messages_in_one_datagram_are_all_decoded_and_counted():
         assert [m.time_boot_ms for m, _ in got] == [20 * k for k in range(5)]
         assert [m.get_seq() for m, _ in got] == list(range(5))
         assert b.link("y").sent == 5 and a.link("x").received == 5
+    finally:
+        a.close()
+        b.close()
+
+
+def test_a_long_batch_goes_in_datagrams_that_a_network_does_not_fragment():
+    """MAX_AHEAD signed setpoints (one request's answers) overflow one Ethernet frame: they go out in
+    as few datagrams as fit in udp.DATAGRAM_BUDGET bytes each, every frame whole, in order."""
+    a = udp.MavSocket(1, 1, peer="x", bind=("127.0.0.1", 0))
+    b = udp.MavSocket(1, 191, peer="y")
+    signing.enable(b.mav, bytes(range(32)), 0)
+    try:
+        n = lockstep.MAX_AHEAD
+        b.send_all([wire.setpoint(0.02 * k, [0.0, 0.0, 1.0]) for k in range(n)], a.sock.getsockname())
+        sizes, got = [], []
+        while len(got) < n:
+            ready, _, _ = select.select([a.sock], [], [], 2.0)
+            assert ready, got
+            data, _addr = a.sock.recvfrom(udp.MAX_DATAGRAM)
+            sizes.append(len(data))
+            msgs, rejects = wire.parse_datagram(a.mav, data)
+            assert rejects == []
+            got += [m.time_boot_ms for m in msgs]
+        frame = len(wire.setpoint(0.0, [0.0, 0.0, 1.0]).pack(wire.new_mav(1, 191))) + 13   # + signature
+        assert got == [20 * k for k in range(n)]
+        assert max(sizes) <= udp.DATAGRAM_BUDGET
+        assert len(sizes) == -(-n * frame // (udp.DATAGRAM_BUDGET // frame * frame))
+        assert b.link("y").sent == n
     finally:
         a.close()
         b.close()

@@ -45,6 +45,25 @@ def test_pymavlink_reads_back_every_record_with_its_timestamp(tmp_path):
     assert ours == seen
 
 
+def test_the_packets_of_one_datagram_are_one_write_and_one_record_each(tmp_path):
+    """write_packets (a received datagram's messages) gives the records write gives one by one, with
+    the datagram's one timestamp, in a single write(2)."""
+    packets = [data for _s, _t, data in _packets()]
+    one, many = tmp_path / "one.tlog", tmp_path / "many.tlog"
+    w = tlog.TlogWriter(one, clock=lambda: 1.7e9)
+    for data in packets:
+        w.write(data)
+    w.close()
+    w = tlog.TlogWriter(many, clock=lambda: 1.7e9)
+    writes = []
+    real = w._f.write
+    w._f.write = lambda b: writes.append(len(b)) or real(b)
+    w.write_packets(packets)
+    w.close()
+    assert many.read_bytes() == one.read_bytes() and w.records == len(packets)
+    assert writes == [len(one.read_bytes())]
+
+
 def test_packet_length_of_v1_v2_and_signed_frames():
     v1 = mav1.MAVLink(None, srcSystem=1, srcComponent=1)
     signed = mav2.MAVLink(None, srcSystem=1, srcComponent=191)

@@ -52,6 +52,32 @@ def test_answers_repeat_the_recent_ticks():
     assert [ans.get(k) for k in range(5)] == [None, None, "sp2", "sp3", "sp4"]
 
 
+def test_retry_timer_follows_rfc6298_backs_off_and_skips_repeated_requests():
+    timer = lockstep.RetryTimer(floor=0.004, ceiling=0.1)
+    assert timer.timeout() == 0.004                  # no round trip yet: the floor
+    timer.answered(0.010, repeated=False)            # first sample: SRTT = R, RTTVAR = R/2
+    assert timer.srtt == 0.010 and timer.rttvar == 0.005
+    assert abs(timer.timeout() - (0.010 + 4 * 0.005)) < 1e-12
+    timer.answered(0.002, repeated=False)            # RTTVAR from the old SRTT, then SRTT
+    assert abs(timer.rttvar - (0.75 * 0.005 + 0.25 * 0.008)) < 1e-12
+    assert abs(timer.srtt - (0.875 * 0.010 + 0.125 * 0.002)) < 1e-12
+    before = (timer.srtt, timer.rttvar)
+    timer.answered(5.0, repeated=True)               # Karn: an answer to a repeated request says nothing
+    assert (timer.srtt, timer.rttvar) == before
+    base = timer.timeout()
+    timer.backoff()
+    assert abs(timer.timeout() - 2 * base) < 1e-12
+    for _ in range(10):
+        timer.backoff()
+    assert timer.timeout() == 0.1                    # the ceiling
+    timer.answered(0.001, repeated=False)            # an answer resets the back-off
+    assert timer.timeout() < 0.1
+    fast = lockstep.RetryTimer(floor=0.004, ceiling=0.1)
+    for _ in range(50):
+        fast.answered(0.0001, repeated=False)
+    assert fast.timeout() == 0.004                   # a fast link still waits the floor
+
+
 def test_the_look_ahead_flags_every_tick_with_input_for_the_guidance():
     """Fly scenario 1's world through comms loss, battery low and GPS dropouts-free fixes, recording
     the ticks at which the drone sends the guidance service something (aircraft broadcasts due, a GPS
