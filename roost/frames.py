@@ -105,7 +105,8 @@ class LocalFrame:
         return np.array(_ecef_to_ned(*self._scalars, *_geodetic_to_ecef(lat, lon, alt)))
 
     def mission_to_geodetic(self, xyz) -> tuple[float, float, float]:
-        x, y, z = (float(c) for c in xyz)
+        # tolist: iterating an array makes a numpy scalar per element, at microseconds each
+        x, y, z = xyz.tolist() if isinstance(xyz, np.ndarray) else (float(c) for c in xyz)
         return _ecef_to_geodetic(*_ned_to_ecef(*self._scalars, x, y, -z))
 
     def geodetic_to_mission(self, lat: float, lon: float, alt: float) -> np.ndarray:

@@ -9,6 +9,7 @@ round trip, so both see bit-identical inputs for the same seed.
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink  # the generated dialect only, not mavutil
@@ -68,8 +69,22 @@ def accel_ned_float32(u_mission) -> np.ndarray:
     return mission_to_ned(np.asarray(u_mission, float)).astype(np.float32)
 
 
+_F32X3 = struct.Struct("<3f")
+
+
+def accel_ned_fields(u_mission) -> tuple[float, float, float]:
+    """:func:`accel_ned_float32` as three Python floats, bit for bit (struct and numpy both round
+    with C's double → float cast), without numpy scalars: iterating a 3-vector costs microseconds
+    per element, more than the rest of a setpoint, and a setpoint is built every tick."""
+    x, y, z = u_mission.tolist() if isinstance(u_mission, np.ndarray) else map(float, u_mission)
+    try:
+        return _F32X3.unpack(_F32X3.pack(x, y, -z))
+    except OverflowError:   # beyond float32's range: numpy's inf
+        return tuple(float(a) for a in accel_ned_float32(u_mission))
+
+
 def accel_from_ned(afx: float, afy: float, afz: float) -> np.ndarray:
-    return ned_to_mission(np.array([afx, afy, afz], dtype=float))
+    return np.array([afx, afy, -afz], dtype=float)   # ned_to_mission, in one allocation
 
 
 # --- the round trips the in-process closed loop applies ------------------------------------------------
@@ -89,7 +104,8 @@ def quantize_aircraft_sample(frame: LocalFrame, t: float, y) -> tuple[float, np.
 
 def velocity_cms(vel_mission) -> tuple[int, int, int]:
     """Mission-frame velocity, m/s → GLOBAL_POSITION_INT's NED vx, vy, vz (cm/s, int16, saturated)."""
-    return tuple(int(round(max(-32767.0, min(32767.0, c * 100.0)))) for c in mission_to_ned(vel_mission))
+    x, y, z = vel_mission.tolist() if isinstance(vel_mission, np.ndarray) else map(float, vel_mission)
+    return tuple(int(round(max(-32767.0, min(32767.0, c * 100.0)))) for c in (x, y, -z))
 
 
 def quantize_velocity(vel_mission) -> np.ndarray:
@@ -249,7 +265,7 @@ def tick_marker_ms(ms: int):
 
 def setpoint(t: float, u_mission, target: tuple[int, int] = (DRONE_SYSID, DRONE_COMPID)):
     """SET_POSITION_TARGET_LOCAL_NED, acceleration only, answering the tick at sim time t."""
-    afx, afy, afz = (float(a) for a in accel_ned_float32(u_mission))
+    afx, afy, afz = accel_ned_fields(u_mission)
     return mavlink.MAVLink_set_position_target_local_ned_message(
         time_ms(t), target[0], target[1], mavlink.MAV_FRAME_LOCAL_NED, TYPE_MASK_ACCEL_ONLY,
         0.0, 0.0, 0.0, 0.0, 0.0, 0.0, afx, afy, afz, 0.0, 0.0)
