@@ -5,12 +5,13 @@ what the fields say; every refused frame is counted under a known kind."""
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from roost import signing, wire
-from roost.frames import local_frame
+from roost.frames import local_frame, mission_to_ned, ned_to_mission
 from roost.scenario import Origin
 
 M = wire.mavlink
@@ -132,3 +133,28 @@ def test_a_datagram_of_many_frames_yields_exactly_its_intact_ones(parts, junk):
     assert all(m.get_type() == "SET_POSITION_TARGET_LOCAL_NED" for m in msgs)
     if "cut" not in parts:
         assert len(msgs) == n_good
+
+
+doubles = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+@FUZZ
+@given(u=st.tuples(doubles, doubles, doubles))
+def test_the_fields_built_without_numpy_scalars_are_numpys_to_the_bit(u):
+    """The setpoint's float32 fields, its decode and GLOBAL_POSITION_INT's velocity, as the hot path
+    builds them from Python floats, against numpy's arithmetic on the same values: NaN, infinities,
+    float32 overflow and subnormals included."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # numpy's float32 overflow to inf, both sides
+        want = mission_to_ned(np.array(u, float)).astype(np.float32)
+        got = np.array(wire.accel_ned_fields(np.array(u, float)), dtype=np.float32)
+        from_list = np.array(wire.accel_ned_fields(list(u)), dtype=np.float32)
+    assert got.view(np.uint32).tolist() == want.view(np.uint32).tolist()
+    assert from_list.view(np.uint32).tolist() == want.view(np.uint32).tolist()
+    afx, afy, afz = (float(a) for a in want)
+    np.testing.assert_array_equal(wire.accel_from_ned(afx, afy, afz).view(np.uint64),
+                                  ned_to_mission(np.array([afx, afy, afz], float)).view(np.uint64))
+    if all(math.isfinite(c) and abs(c) < 1e300 for c in u):
+        ned = mission_to_ned(np.array(u, float))
+        assert wire.velocity_cms(np.array(u, float)) == tuple(int(round(max(-32767.0, min(32767.0, c * 100.0))))
+                                                             for c in ned)
