@@ -1,106 +1,298 @@
-"""Does watching slow the run? `roost up --speedup max`'s real-time factor with two web pages open
-against without, in one run of this script, interleaved (without, with, without, with, ...).
+"""Does watching slow the run? `roost up --speedup max`'s real-time factor with live viewers attached
+against without, in one run of this script, the cases interleaved round by round.
 
-"With": `roost web` attached to the run's Zenoh router before the run starts, and two windows of one
-headless Chromium showing its live page throughout (each drawing every frame it is sent). "Without":
-the same run, no web server, no browser. The factor is the run's own (summary.json:
-``realtime_factor``, sim s per wall s of the lockstep). Printed: each run's factor, the median of
-each side and their ratio (the page's budget: ≥ 0.9), and the frames the server sent and dropped.
+The cases (``--cases``, default all):
 
-    .venv/bin/python bench/bench_web.py [--scenario scenarios/scenario1.yaml] [--repeat 3] [--rate 4]
+- ``none``: `roost up` alone (the Chromium of the bench is open but idle, on about:blank);
+- ``server``: `roost up --web 0` and two WebSocket readers (a process of this script) that take every
+  frame and parse nothing: the page server's own cost, no browser;
+- ``pages``: `roost up --web 0` and two windows of one headless Chromium on its page, each drawing
+  every frame it is sent (the page's budget: a factor ≥ 0.9 × ``none``'s);
+- ``undrawn``: the same two windows with their drawing switched off (``document.hidden`` forced true:
+  the page still takes and parses every frame, and draws nothing), so that ``pages`` − ``undrawn``
+  is the browser's rendering and ``undrawn`` − ``server`` the browser's receiving and parsing;
+- ``foxglove``: `roost up --foxglove 0` and one Foxglove ws-protocol client (a process of this
+  script) subscribed to every channel.
+
+A case may name its viewer's rate: ``pages@1`` is ``pages`` at `roost up --viewer-rate 1`
+(``--rate`` sets it for the cases that name none; without either, the viewers' defaults).
+
+Each run prints its factor (summary.json: ``realtime_factor``, sim s per wall s of the lockstep) and
+the CPU seconds taken over it by the lockstep (`roost up` with its router and recorder, the aircraft,
+the drone, the guidance service), the viewer's server, the Chromium processes and the readers, from
+/proc. The end: each case's median factor, its ratio to ``none``'s, and the median CPU seconds.
+
+    .venv/bin/python bench/bench_web.py [--scenario scenarios/scenario1.yaml] [--repeat 3] [--rate R]
+        [--cases none,server,pages,undrawn,foxglove] [--cases none,pages@4,pages@2,pages@1]
 """
 
 from __future__ import annotations
 
 import argparse
+import asyncio
 import json
 import os
 import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from roost.udp import free_port
 from tests.browser_support import chromium, data, wait_for, wait_http
+from tests.support import roost_cmd
+
+CASES = ("none", "server", "pages", "undrawn", "foxglove")
+GROUPS = ("lockstep", "server", "chromium", "readers")
+LOCKSTEP = ("roost-aircraft", "roost-drone", "roost-guidance", "sitl.aircraft", "sitl.drone", "guidance_service.service")
+SAMPLE_PERIOD = 0.2          # wall s between two reads of the processes' CPU times
 
 
-def _roost() -> list[str]:
-    exe = Path(sys.executable).with_name("roost")
-    return [str(exe)] if exe.exists() else [sys.executable, "-m", "harness.cli"]
-
-
-def run(scenario: str, out: Path, zenoh: str) -> dict:
-    res = subprocess.run(_roost() + ["up", scenario, "--speedup", "max", "--free-ports", "--zenoh", zenoh,
-                                     "--run-dir", str(out), "--summary", str(out / "s.json")],
-                         capture_output=True, text=True, env=dict(os.environ, ROOST_RUN=f"benchweb-{os.getpid()}"))
-    if res.returncode not in (0, 1) or not (out / "s.json").exists():
-        raise SystemExit(f"roost up failed: {res.stderr[-400:]}")
-    return json.loads((out / "s.json").read_text())
-
-
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time of a live process (/proc/<pid>/stat, clock ticks)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+def cpu_seconds(pid: int) -> float | None:
+    """User + system CPU time of a live process (/proc/<pid>/stat, clock ticks); None once it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def with_pages(scenario: str, out: Path, browser, rate: float) -> tuple[dict, dict]:
-    zenoh = f"tcp/127.0.0.1:{free_port(kind=1)}"
-    web = subprocess.Popen(_roost() + ["web", "--zenoh", zenoh, "--port", "0", "--rate", str(rate)],
-                           stdout=subprocess.PIPE, text=True)
+def descendants(pid: int) -> set[int]:
+    """``pid`` and every process below it (by the parent pids of /proc)."""
+    parent = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                parent[int(d.name)] = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+    out, todo = {pid}, [pid]
+    while todo:
+        p = todo.pop()
+        kids = [c for c, pp in parent.items() if pp == p and c not in out]
+        out.update(kids)
+        todo.extend(kids)
+    return out
+
+
+def group_of(pid: int, up: int) -> str | None:
+    if pid == up:
+        return "lockstep"
     try:
-        url = web.stdout.readline().split()[-1]
-        if not wait_http(url):
-            raise SystemExit(f"roost web: nothing answers at {url}")
-        browser.get(url)
-        browser.switch_to.new_window("window")   # two windows: both pages visible, both drawing
-        browser.get(url)
-        cpu0 = cpu_seconds(web.pid)
-        s = run(scenario, out, zenoh)
-        cpu = cpu_seconds(web.pid) - cpu0
-        shown = [wait_for(lambda: data(browser).get("t"), 10)]
-        browser.switch_to.window(browser.window_handles[0])
-        shown.append(wait_for(lambda: data(browser).get("t"), 10))
-        browser.close()
-        browser.switch_to.window(browser.window_handles[0])
-        return s, {"pages_showed_t": shown, "server_cpu_s": cpu}
+        cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return None
+    if any(name in cmd for name in LOCKSTEP):
+        return "lockstep"
+    if " web " in cmd or " foxglove " in cmd:
+        return "server"
+    return None
+
+
+class CpuWatch:
+    """Samples the CPU time of every process of the run (and of the browser and the readers) every
+    SAMPLE_PERIOD wall s; a process's share is its last reading less its first (less its reading at
+    the start for a process that was already running)."""
+
+    def __init__(self, up: int, browser: int | None):
+        self.up, self.browser, self.readers = up, browser, None
+        self.first: dict[int, float] = {}
+        self.last: dict[int, float] = {}
+        self.group: dict[int, str] = {}
+        self._stop = threading.Event()
+        self._sample(start=True)
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+        self._thread.start()
+
+    def _sample(self, start: bool = False) -> None:
+        pids = {p: g for p in descendants(self.up) if (g := group_of(p, self.up))}
+        if self.browser is not None:
+            pids.update({p: "chromium" for p in descendants(self.browser)})
+        if self.readers is not None:
+            pids.update({p: "readers" for p in descendants(self.readers)})
+        for pid, group in pids.items():
+            cpu = cpu_seconds(pid)
+            if cpu is None:
+                continue
+            if pid not in self.first:
+                # a process already running when the run began counts from then, a new one from 0
+                self.first[pid] = cpu if start else 0.0
+            self.last[pid] = cpu
+            self.group[pid] = group
+
+    def _loop(self) -> None:
+        while not self._stop.wait(SAMPLE_PERIOD):
+            self._sample()
+
+    def stop(self) -> dict[str, float]:
+        self._stop.set()
+        self._thread.join()
+        out = dict.fromkeys(GROUPS, 0.0)
+        for pid, group in self.group.items():
+            out[group] += self.last[pid] - self.first[pid]
+        return out
+
+
+def run(spec: str, scenario: str, out: Path, browser, rate: float | None) -> dict:
+    """One `roost up --speedup max` of case ``spec``; its summary with "cpu" (seconds per group) and "shown"."""
+    case, _, named = spec.partition("@")
+    rate = float(named) if named else rate
+    argv = roost_cmd() + ["up", scenario, "--speedup", "max", "--free-ports", "--run-dir", str(out / "run"),
+                          "--summary", str(out / "s.json")]
+    viewer = {"server": "--web", "pages": "--web", "undrawn": "--web", "foxglove": "--foxglove"}.get(case)
+    if viewer:
+        argv += [viewer, "0"]
+    env = dict(os.environ, ROOST_RUN=f"benchweb-{os.getpid()}-{out.name}")
+    if viewer and rate is not None:
+        argv += ["--viewer-rate", str(rate)]
+    up = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                          start_new_session=True)
+    watch = CpuWatch(up.pid, browser.service.process.pid)
+    shown: list = []
+    readers = None
+    try:
+        if viewer:
+            url = next(line for line in up.stdout if "://" in line).split()[-1]
+            if case in ("pages", "undrawn"):
+                shown = open_pages(browser, url, drawn=case == "pages")
+            else:
+                readers = subprocess.Popen([sys.executable, __file__, "--reader", case, url],
+                                           stdin=subprocess.DEVNULL)
+                watch.readers = readers.pid
+        _, err = up.communicate(timeout=900)
+        cpu = watch.stop()
+        if case in ("pages", "undrawn"):
+            shown.append(close_pages(browser))
     finally:
-        web.terminate()
-        web.wait(10)
+        if up.poll() is None:
+            up.kill()
+            up.wait()
+        if readers is not None:
+            readers.terminate()
+            readers.wait(10)
+    if up.returncode not in (0, 1) or not (out / "s.json").exists():
+        raise SystemExit(f"roost up failed: {err[-400:]}")
+    s = json.loads((out / "s.json").read_text())
+    s["cpu"], s["shown"] = cpu, shown
+    return s
+
+
+HIDDEN = "Object.defineProperty(document, 'hidden', {get: () => true});"
+
+
+def open_pages(browser, url: str, drawn: bool) -> list:
+    """Two windows on the page; the first sim t each showed (undrawn pages show none)."""
+    if not wait_http(url, 30):
+        raise SystemExit(f"roost web: nothing answers at {url}")
+    first = []
+    for i in range(2):
+        if i:
+            browser.switch_to.new_window("window")   # two windows: both pages visible, both drawing
+        if not drawn:   # before the page's script runs: it sees a hidden document and draws nothing
+            script = browser.execute_cdp_cmd("Page.addScriptToEvaluateOnNewDocument",
+                                     {"source": HIDDEN})["identifier"]
+            if i == 0:   # the second window's goes with the window
+                browser.hidden_script = script
+        browser.get(url)
+        first.append(wait_for(lambda: data(browser).get("t"), 5) if drawn else None)
+    return first
+
+
+def close_pages(browser) -> list:
+    """The last sim t each page showed, then back to one blank window."""
+    last = []
+    for handle in browser.window_handles[::-1]:
+        browser.switch_to.window(handle)
+        last.append(data(browser).get("t"))
+        if len(browser.window_handles) > 1:
+            browser.close()
+    browser.switch_to.window(browser.window_handles[0])
+    if getattr(browser, "hidden_script", None):
+        browser.execute_cdp_cmd("Page.removeScriptToEvaluateOnNewDocument", {"identifier": browser.hidden_script})
+        browser.hidden_script = None
+    browser.get("about:blank")
+    return last
+
+
+# --- the readers: a process of their own, so that their CPU is measured apart -------------------------
+
+async def read_web(url: str, n: int = 2) -> None:
+    import aiohttp
+
+    async def one(session):
+        async with session.ws_connect(url.rstrip("/") + "/ws", max_msg_size=0) as ws:
+            async for _msg in ws:
+                pass
+    async with aiohttp.ClientSession() as session:
+        await asyncio.gather(*(one(session) for _ in range(n)))
+
+
+async def read_foxglove(url: str) -> None:
+    import websockets
+    while True:
+        try:
+            ws = await websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None)
+            break
+        except OSError:
+            await asyncio.sleep(0.2)
+    async with ws:
+        subs = 0
+        async for frame in ws:
+            if isinstance(frame, str):
+                msg = json.loads(frame)
+                if msg["op"] == "advertise":
+                    new = [{"id": (subs := subs + 1), "channelId": ch["id"]} for ch in msg["channels"]]
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
+
+
+def reader(kind: str, url: str) -> int:
+    try:
+        asyncio.run(read_web(url) if kind == "server" else read_foxglove(url))
+    except Exception:   # the run ended and its server went away
+        pass
+    return 0
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "scenario1.yaml"))
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--rate", type=float, default=4.0, help="roost web --rate: frames per second to each page")
+    ap.add_argument("--rate", type=float, help="the viewers' --rate (default: theirs)")
+    ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--reader", nargs=2, metavar=("KIND", "URL"), help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.reader:
+        return reader(*args.reader)
+    cases = args.cases.split(",")
+    if not {c.partition("@")[0] for c in cases} <= set(CASES) or "none" not in cases:
+        raise SystemExit(f"--cases: a list of {', '.join(CASES)}, with none, got {args.cases!r}")
     print(f"load average {os.getloadavg()[0]:.2f}; scenario {args.scenario}; --speedup max; "
-          f"{args.rate:g} frames/s to each page", flush=True)
-    without, withp = [], []
+          f"viewer rate {args.rate or 'default'}", flush=True)
+    results: dict[str, list[dict]] = {c: [] for c in cases}
     with tempfile.TemporaryDirectory() as tmp, chromium() as browser:
         for i in range(args.repeat):
-            a = run(args.scenario, Path(tmp) / f"a{i}", f"tcp/127.0.0.1:{free_port(kind=1)}")
-            b, info = with_pages(args.scenario, Path(tmp) / f"b{i}", browser, args.rate)
-            if a["realtime_factor"] is None or b["realtime_factor"] is None:
-                print(f"  pair {i + 1}: no factor (runs without a lockstep to time: {a.get('error')}, "
-                      f"{b.get('error')}); left out", flush=True)
-                continue
-            without.append(a["realtime_factor"])
-            withp.append(b["realtime_factor"])
-            print(f"  pair {i + 1}: without {a['realtime_factor']:.2f} ({a['outcome']}), with two pages "
-                  f"{b['realtime_factor']:.2f} ({b['outcome']}); pages showed sim t {info['pages_showed_t']}; "
-                  f"server CPU {info['server_cpu_s']:.1f} s over the run's {b['total_wall_time']:.1f} s",
-                  flush=True)
-    if not without:
-        raise SystemExit("no pair gave a real-time factor")
-    m0, m1 = statistics.median(without), statistics.median(withp)
-    print(f"real-time factor, median of {len(without)}: without {m0:.2f}, with two pages {m1:.2f}, "
-          f"ratio {m1 / m0:.3f} (budget >= 0.9); load average {os.getloadavg()[0]:.2f}")
+            for case in cases:
+                s = run(case, args.scenario, Path(tmp) / f"{case.replace('@', '-')}-{i}", browser, args.rate)
+                cpu = ", ".join(f"{g} {v:.1f}" for g, v in s["cpu"].items())
+                factor = s["realtime_factor"]
+                print(f"  round {i + 1} {case:<9} factor {factor if factor is None else round(factor, 2)} "
+                      f"({s['outcome']}), lockstep wall {s['wall_time']} s; CPU s: {cpu}; pages showed t "
+                      f"{s['shown']}; load {os.getloadavg()[0]:.2f}", flush=True)
+                if factor is not None:
+                    results[case].append(s)
+    base = statistics.median(s["realtime_factor"] for s in results["none"])
+    for case in cases:
+        rs = results[case]
+        if not rs:
+            print(f"{case:<9} no run gave a factor")
+            continue
+        m = statistics.median(s["realtime_factor"] for s in rs)
+        cpu = ", ".join(f"{g} {statistics.median(s['cpu'][g] for s in rs):.1f}" for g in GROUPS)
+        print(f"{case:<9} median factor {m:.2f} of {len(rs)}, ratio to none {m / base:.3f}; median CPU s: {cpu}")
+    print(f"load average {os.getloadavg()[0]:.2f}")
     return 0
 
 

@@ -99,6 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="serve the live web page on 127.0.0.1:PORT too (default 8765; 0: a free port)")
     p.add_argument("--foxglove", type=int, nargs="?", const=8766, metavar="PORT",
                    help="serve the run to Foxglove on ws://127.0.0.1:PORT too (default 8766; 0: a free port)")
+    p.add_argument("--viewer-rate", type=float, metavar="R",
+                   help="--web's frames and --foxglove's messages per topic per wall second (default: theirs)")
     p.add_argument("--link-faults", metavar="FAULTS", help="inject loss/duplication/reordering/delay on links")
     p.add_argument("--zenoh", metavar="ENDPOINT", help="router endpoint (env ROOST_ZENOH; defaults: README)")
     for flag, what in (("--guidance-udp", "the guidance service listens for the aircraft"),

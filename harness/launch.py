@@ -33,6 +33,7 @@ from pathlib import Path
 from gcs import foxglove_msgs
 from gcs.mcaplog import MCAP
 from gcs.recorder import TELEMETRY, Recorder
+from gcs.web import check_rate
 from guidance_service.journal import JOURNAL_NAME
 from harness import scenarios
 from roost import proc, scenario, signing
@@ -356,6 +357,10 @@ def cmd_up(args) -> int:
         raise InputError(f"--foxglove: a TCP port 0..65535, got {fox_port}")
     if fox_port == 0:
         fox_port = free_port(kind=socket.SOCK_STREAM)
+    viewer_rate = getattr(args, "viewer_rate", None)
+    if viewer_rate is not None:
+        check_rate(viewer_rate, "--viewer-rate")
+    rate = [] if viewer_rate is None else ["--rate", repr(viewer_rate)]
     prepare_run_dir(run_dir, args.scenario)
     env = dict(os.environ)
     insecure = getattr(args, "insecure", False)
@@ -408,12 +413,12 @@ def cmd_up(args) -> int:
                         env, console=True)
         if web_port is not None:
             group.start("web", script("roost", "harness.cli") + ["web", "--zenoh", ep.zenoh, "--run", run,
-                                                                 "--port", str(web_port)], env)
+                                                                 "--port", str(web_port), *rate], env)
             print(f"roost up: web page at http://127.0.0.1:{web_port}/", flush=True)
         if fox_port is not None:
             group.start("foxglove", script("roost", "harness.cli") + [
                 "foxglove", str(scenario.resolve(args.scenario)), "--zenoh", ep.zenoh, "--run", run,
-                "--port", str(fox_port)], env)
+                "--port", str(fox_port), *rate], env)
             print(f"roost up: Foxglove WebSocket at ws://127.0.0.1:{fox_port}/", flush=True)
         def restart(name: str) -> bool:
             # Supervision: a guidance service that dies mid-run comes back from its journal; the
