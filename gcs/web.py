@@ -144,7 +144,8 @@ class Server:
         return self.web.Response(text=self._cache[i], content_type="application/json")
 
     async def ws(self, request):
-        ws = self.web.WebSocketResponse(heartbeat=10.0)
+        # no permessage-deflate: on loopback it only costs this process a compression per client per frame
+        ws = self.web.WebSocketResponse(heartbeat=10.0, compress=False)
         await ws.prepare(request)
         sender = asyncio.create_task(self._send(ws))
         try:
@@ -229,12 +230,17 @@ async def _serve(args, dirs: list[Path], live: bool) -> int:
     return 0
 
 
+def check_rate(rate: float, flag: str) -> None:
+    """A viewer's frames per wall second: in (0, 50]."""
+    if not (rate > 0 and math.isfinite(rate) and rate <= 50):
+        raise InputError(f"{flag}: must be in (0, 50] frames per second, got {rate}")
+
+
 def check_viewer_options(args) -> None:
     """The options every live viewer (this page, the Foxglove bridge) shares: --port, --rate, --duration."""
     if not 0 <= args.port <= 65535:
         raise InputError(f"--port: must be 0..65535, got {args.port}")
-    if not (args.rate > 0 and math.isfinite(args.rate) and args.rate <= 50):
-        raise InputError(f"--rate: must be in (0, 50] frames per second, got {args.rate}")
+    check_rate(args.rate, "--rate")
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
         raise InputError(f"--duration: must be > 0 seconds, got {args.duration}")
 

@@ -17,34 +17,56 @@ let boundsRun = null;
 let replay = null;          // {frames, tracks} of a run directory
 
 // --- values ------------------------------------------------------------------------------------
+// Only what changed is written: an unchanged text or attribute written again still costs the browser
+// a style, layout and paint pass at every frame, in a process that shares the run's cores.
+
+const written = new Map();   // element id + field → the value last written
+
+function setText(id, text) {
+  if (written.get(id) === text) return;
+  written.set(id, text);
+  $(id).textContent = text;
+}
 
 function setData(el, name, v) {
-  el.dataset[name] = v === null || v === undefined ? "" : String(v);
+  const text = v === null || v === undefined ? "" : String(v);
+  const k = el.id + "." + name;
+  if (written.get(k) === text) return;
+  written.set(k, text);
+  el.dataset[name] = text;
+}
+
+function setRows(id, rows, build) {
+  // a list rebuilt only when its rows changed
+  const text = JSON.stringify(rows);
+  if (written.get(id) === text) return;
+  written.set(id, text);
+  $(id).replaceChildren(...rows.map(build));
 }
 
 function showValues(f, tracks) {
   const el = $("values");
-  $("v-run").textContent = f.run || "-";
-  $("v-t").textContent = fmt(f.t, 2) + " s";
-  $("v-phase").textContent = (f.phase || "-").toUpperCase();
-  $("v-comms").textContent = f.comms || "-";
+  setText("v-run", f.run || "-");
+  setText("v-t", fmt(f.t, 2) + " s");
+  setText("v-phase", (f.phase || "-").toUpperCase());
+  setText("v-comms", f.comms || "-");
   const a = f.aircraft, d = f.drone, n = f.nav;
-  $("v-aircraft").textContent = a ? `${xyz(a.position)}  ${fmt(a.speed, 1)} m/s` : "-";
-  $("v-drone").textContent = d ? `${xyz(d.position)}  ${fmt(d.speed, 1)} m/s` : "-";
-  $("v-nav").textContent = n ? `${xyz(n.position)}  σ ${fmt(f.nav_sigma, 2)} m, error ${fmt(f.nav_error, 2)} m` : "-";
-  $("v-battery").textContent = f.battery === null ? "-" : `${fmt(f.battery, 0)} %` + (f.failsafe ? "  FAILSAFE" : "");
+  setText("v-aircraft", a ? `${xyz(a.position)}  ${fmt(a.speed, 1)} m/s` : "-");
+  setText("v-drone", d ? `${xyz(d.position)}  ${fmt(d.speed, 1)} m/s` : "-");
+  setText("v-nav", n ? `${xyz(n.position)}  σ ${fmt(f.nav_sigma, 2)} m, error ${fmt(f.nav_error, 2)} m` : "-");
+  setText("v-battery", f.battery === null ? "-" : `${fmt(f.battery, 0)} %` + (f.failsafe ? "  FAILSAFE" : ""));
   const e = f.estimate;
-  $("v-estimate").textContent = e
+  setText("v-estimate", e
     ? `${e.model}, ${e.samples ?? "?"} samples: ρ ${fmt(e.q[5], 1)}±${fmt(e.sigma && e.sigma[5], 1)} m, v ${fmt(e.q[4], 2)}±${fmt(e.sigma && e.sigma[4], 2)} m/s`
-    : "none yet";
-  $("v-pad").textContent = xyz(f.pad);
-  $("v-miss").textContent = `${fmt(f.distance_to_pad, 2)} m / ${fmt(f.predicted_miss_sigma, 2)} m`;
-  $("v-touchdown").textContent = f.touchdown_time === null ? "-" : `t = ${fmt(f.touchdown_time, 1)} s`;
-  $("v-pad-error").textContent = `${fmt(f.pad_error, 2)} m`;
+    : "none yet");
+  setText("v-pad", xyz(f.pad));
+  setText("v-miss", `${fmt(f.distance_to_pad, 2)} m / ${fmt(f.predicted_miss_sigma, 2)} m`);
+  setText("v-touchdown", f.touchdown_time === null ? "-" : `t = ${fmt(f.touchdown_time, 1)} s`);
+  setText("v-pad-error", `${fmt(f.pad_error, 2)} m`);
   const ts = f.target_sensor;
-  $("v-sensor").textContent = ts
+  setText("v-sensor", ts
     ? `${ts.frames} frames (${ts.outliers} false), ${ts.accepted ?? "?"} taken, latency ${fmt(ts.age, 3)} s`
-    : "none";
+    : "none");
   setData(el, "t", f.t);
   setData(el, "run", f.run);
   setData(el, "phase", f.phase);
@@ -62,29 +84,29 @@ function showValues(f, tracks) {
   for (const k of ["aircraft", "drone", "nav", "history"]) setData(el, k + "N", (tracks[k] || []).length);
   const v = f.verdict;
   const ve = $("verdict");
-  ve.dataset.outcome = v ? v.outcome || "" : "";
-  ve.textContent = v
+  setData(ve, "outcome", v ? v.outcome || "" : "");
+  setText("verdict", v
     ? `${(v.outcome || "-").toUpperCase()} at t = ${fmt(v.t, 1)} s: miss ${fmt(v.miss_distance, 2)} m, relative speed ${fmt(v.relative_speed, 2)} m/s`
-    : "no verdict yet";
-  const links = $("links");
-  links.replaceChildren();
+    : "no verdict yet");
+  const links = [];
   for (const [proc, peers] of Object.entries(f.links || {}).sort()) {
     for (const [peer, c] of Object.entries(peers).sort()) {
-      const tr = document.createElement("tr");
-      tr.innerHTML = `<th></th><td></td>`;
-      tr.children[0].textContent = `${proc} ↔ ${peer}`;
-      tr.children[1].textContent = `${c.sent ?? "-"} sent, ${c.received ?? "-"} received, ${c.rejected} rejected`;
-      links.appendChild(tr);
+      links.push([`${proc} ↔ ${peer}`, `${c.sent ?? "-"} sent, ${c.received ?? "-"} received, ${c.rejected} rejected`]);
     }
   }
-  const ol = $("events");
-  ol.replaceChildren();
-  for (const [t, src, name, text] of f.events || []) {
+  setRows("links", links, ([name, text]) => {
+    const tr = document.createElement("tr");
+    tr.innerHTML = `<th></th><td></td>`;
+    tr.children[0].textContent = name;
+    tr.children[1].textContent = text;
+    return tr;
+  });
+  setRows("events", f.events || [], ([t, src, name, text]) => {
     const li = document.createElement("li");
     li.textContent = `t=${fmt(t, 2)} ${src} ${name}: ${text}`;
     li.dataset.name = name;
-    ol.appendChild(li);
-  }
+    return li;
+  });
 }
 
 // --- the plan view -------------------------------------------------------------------------------
@@ -306,6 +328,7 @@ function render(f, tracks) {
 let socket = null;
 let liveTracks = {};
 let hiddenFrame = null;
+let newest = null;          // the newest frame not drawn yet
 document.addEventListener("visibilitychange", () => {
   if (!document.hidden && hiddenFrame && !replay) { render(hiddenFrame, liveTracks); hiddenFrame = null; }
 });
@@ -324,22 +347,24 @@ function merge(f) {
 
 function live() {
   replay = null;
-  $("source").textContent = "live";
+  setText("source", "live");
   $("slider-row").hidden = true;
   showRunView(true);
   socket = new WebSocket(`ws://${location.host}/ws`);
-  socket.onopen = () => { $("conn").textContent = "live: connected"; };
+  socket.onopen = () => setText("conn", "live: connected");
   socket.onmessage = (msg) => {
     if (replay) return;
     const f = JSON.parse(msg.data);
-    if (f.run === null) { liveTracks = {}; $("conn").textContent = "live: waiting for a run"; return; }
+    if (f.run === null) { liveTracks = {}; setText("conn", "live: waiting for a run"); return; }
     merge(f);
-    $("conn").textContent = "live: connected";
+    setText("conn", "live: connected");
     // a page nobody can see draws nothing, and the newest frame when it is shown again
     if (document.hidden) { hiddenFrame = f; return; }
-    render(f, liveTracks);
+    // drawn at the browser's next paint: frames that come faster than it paints are drawn once
+    if (newest === null) requestAnimationFrame(() => { const g = newest; newest = null; if (!replay) render(g, liveTracks); });
+    newest = f;
   };
-  socket.onclose = () => { $("conn").textContent = "live: disconnected (the run has ended or the server stopped)"; };
+  socket.onclose = () => setText("conn", "live: disconnected (the run has ended or the server stopped)");
 }
 
 // --- replay of a run directory ----------------------------------------------------------------------
@@ -356,15 +381,15 @@ function cut(tracks, t) {
 
 function showReplay(data) {
   replay = data;
-  $("source").textContent = `replay: ${data.run_dir}`;
-  $("conn").textContent = data.summary && data.summary.outcome ? `recorded outcome: ${data.summary.outcome}` : "";
+  setText("source", `replay: ${data.run_dir}`);
+  setText("conn", data.summary && data.summary.outcome ? `recorded outcome: ${data.summary.outcome}` : "");
   const s = $("slider");
   s.max = String(data.frames.length - 1);
   s.value = s.max;
   $("slider-row").hidden = false;
   const show = () => {
     const f = data.frames[Number(s.value)];
-    $("slider-t").textContent = `t = ${fmt(f.t, 1)} s`;
+    setText("slider-t", `t = ${fmt(f.t, 1)} s`);
     $("slider").dataset.t = String(f.t);
     render(f, cut(data.tracks, f.t === null ? Infinity : f.t));
   };
@@ -375,7 +400,7 @@ function showReplay(data) {
 // --- a campaign directory ------------------------------------------------------------------------
 
 function showCampaign(data) {
-  $("source").textContent = `campaign: ${data.campaign_dir}`;
+  setText("source", `campaign: ${data.campaign_dir}`);
   $("c-title").textContent = `${data.scenario}: ${data.points.length} grid point(s)` + (data.keys.length ? ` over ${data.keys.join(", ")}` : "");
   // landed fraction with its Wilson 95 % interval, per point
   let cv = $("c-landed"), ctx = cv.getContext("2d"), W = cv.width, H = cv.height, m = 40;
@@ -426,7 +451,7 @@ function showRunView(run) {
 async function openDir(i, kind) {
   const r = await fetch(`/api/dir/${i}`);
   const data = await r.json();
-  if (data.error) { $("conn").textContent = data.error; return; }
+  if (data.error) { setText("conn", data.error); return; }
   if (kind === "campaign") { replay = null; showRunView(false); showCampaign(data); }
   else { showRunView(true); showReplay(data); }
 }
@@ -439,7 +464,7 @@ async function start() {
   for (const d of info.dirs) sel.add(new Option(`${d.kind}: ${d.path}`, `${d.i}:${d.kind}`));
   sel.hidden = sel.options.length < 2;
   sel.onchange = () => {
-    if (sel.value === "live") { showRunView(true); replay = null; $("slider-row").hidden = true; $("source").textContent = "live"; return; }
+    if (sel.value === "live") { showRunView(true); replay = null; $("slider-row").hidden = true; setText("source", "live"); return; }
     const [i, kind] = sel.value.split(":");
     openDir(Number(i), kind);
   };
