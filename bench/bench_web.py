@@ -6,11 +6,15 @@ The cases (``--cases``, default all):
 - ``none``: `roost up` alone (the Chromium of the bench is open but idle, on about:blank);
 - ``server``: `roost up --web 0` and two WebSocket readers (a process of this script) that take every
   frame and parse nothing: the page server's own cost, no browser;
-- ``pages``: `roost up --web 0` and two windows of one headless Chromium on its page, each drawing
-  every frame it is sent (the page's budget: a factor ≥ 0.9 × ``none``'s);
+- ``pages``: `roost up --web PORT` and two windows of one headless Chromium open on its page before
+  the run starts (loaded from a `roost web` of the bench's on that port, which then stops; the pages
+  reconnect to the run's server as it comes), each drawing every frame it is sent (the page's budget:
+  a factor ≥ 0.9 × ``none``'s);
 - ``undrawn``: the same two windows with their drawing switched off (``document.hidden`` forced true:
   the page still takes and parses every frame, and draws nothing), so that ``pages`` − ``undrawn``
   is the browser's rendering and ``undrawn`` − ``server`` the browser's receiving and parsing;
+- ``late``: ``pages``, but the two windows opened once `roost up` has printed the page's address:
+  the loading of both pages falls inside the run;
 - ``foxglove``: `roost up --foxglove 0` and one Foxglove ws-protocol client (a process of this
   script) subscribed to every channel.
 
@@ -23,7 +27,7 @@ the drone, the guidance service), the viewer's server, the Chromium processes an
 /proc. The end: each case's median factor, its ratio to ``none``'s, and the median CPU seconds.
 
     .venv/bin/python bench/bench_web.py [--scenario scenarios/scenario1.yaml] [--repeat 3] [--rate R]
-        [--cases none,server,pages,undrawn,foxglove] [--cases none,pages@4,pages@2,pages@1]
+        [--cases none,server,pages,undrawn,late,foxglove] [--cases none,pages@4,pages@2,pages@1]
 """
 
 from __future__ import annotations
@@ -32,20 +36,25 @@ import argparse
 import asyncio
 import json
 import os
+import signal
 import statistics
 import subprocess
 import sys
+import socket
 import tempfile
 import threading
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from roost.udp import free_port
 from tests.browser_support import chromium, data, wait_for, wait_http
 from tests.support import roost_cmd
 
-CASES = ("none", "server", "pages", "undrawn", "foxglove")
+CASES = ("none", "server", "pages", "undrawn", "late", "foxglove")
+PAGES = ("pages", "undrawn", "late")
 GROUPS = ("lockstep", "server", "chromium", "readers")
 LOCKSTEP = ("roost-aircraft", "roost-drone", "roost-guidance", "sitl.aircraft", "sitl.drone", "guidance_service.service")
 SAMPLE_PERIOD = 0.2          # wall s between two reads of the processes' CPU times
@@ -142,30 +151,31 @@ def run(spec: str, scenario: str, out: Path, browser, rate: float | None) -> dic
     rate = float(named) if named else rate
     argv = roost_cmd() + ["up", scenario, "--speedup", "max", "--free-ports", "--run-dir", str(out / "run"),
                           "--summary", str(out / "s.json")]
-    viewer = {"server": "--web", "pages": "--web", "undrawn": "--web", "foxglove": "--foxglove"}.get(case)
-    if viewer:
-        argv += [viewer, "0"]
-    env = dict(os.environ, ROOST_RUN=f"benchweb-{os.getpid()}-{out.name}")
-    if viewer and rate is not None:
+    if case in PAGES:
+        port = free_port(kind=socket.SOCK_STREAM)
+        if case != "late":
+            open_pages(browser, port, drawn=case != "undrawn")
+        argv += ["--web", str(port)]
+    elif case != "none":
+        argv += ["--foxglove" if case == "foxglove" else "--web", "0"]
+    if case != "none" and rate is not None:
         argv += ["--viewer-rate", str(rate)]
+    env = dict(os.environ, ROOST_RUN=f"benchweb-{os.getpid()}-{out.name}")
     up = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                           start_new_session=True)
     watch = CpuWatch(up.pid, browser.service.process.pid)
-    shown: list = []
     readers = None
     try:
-        if viewer:
+        if case in ("server", "foxglove"):
             url = next(line for line in up.stdout if "://" in line).split()[-1]
-            if case in ("pages", "undrawn"):
-                shown = open_pages(browser, url, drawn=case == "pages")
-            else:
-                readers = subprocess.Popen([sys.executable, __file__, "--reader", case, url],
-                                           stdin=subprocess.DEVNULL)
-                watch.readers = readers.pid
+            readers = subprocess.Popen([sys.executable, __file__, "--reader", case, url], stdin=subprocess.DEVNULL)
+            watch.readers = readers.pid
+        elif case == "late":
+            next(line for line in up.stdout if "://" in line)
+            open_pages(browser, port, drawn=True)
         _, err = up.communicate(timeout=900)
         cpu = watch.stop()
-        if case in ("pages", "undrawn"):
-            shown.append(close_pages(browser))
+        shown = close_pages(browser) if case in PAGES else []
     finally:
         if up.poll() is None:
             up.kill()
@@ -183,22 +193,34 @@ def run(spec: str, scenario: str, out: Path, browser, rate: float | None) -> dic
 HIDDEN = "Object.defineProperty(document, 'hidden', {get: () => true});"
 
 
-def open_pages(browser, url: str, drawn: bool) -> list:
-    """Two windows on the page; the first sim t each showed (undrawn pages show none)."""
-    if not wait_http(url, 30):
-        raise SystemExit(f"roost web: nothing answers at {url}")
-    first = []
-    for i in range(2):
-        if i:
-            browser.switch_to.new_window("window")   # two windows: both pages visible, both drawing
-        if not drawn:   # before the page's script runs: it sees a hidden document and draws nothing
-            script = browser.execute_cdp_cmd("Page.addScriptToEvaluateOnNewDocument",
-                                     {"source": HIDDEN})["identifier"]
-            if i == 0:   # the second window's goes with the window
-                browser.hidden_script = script
-        browser.get(url)
-        first.append(wait_for(lambda: data(browser).get("t"), 5) if drawn else None)
-    return first
+def open_pages(browser, port: int, drawn: bool) -> None:
+    """Two windows on the page at ``port``. If nothing serves there yet, a `roost web` of its own
+    serves the page to them and stops: the pages reconnect to the run's server when it comes."""
+    url = f"http://127.0.0.1:{port}/"
+    loader = None
+    if not wait_http(url, 0.5):
+        loader = subprocess.Popen(roost_cmd() + ["web", "--zenoh", f"tcp/127.0.0.1:{free_port(kind=1)}",
+                                                 "--port", str(port), "--duration", "60"],
+                                  stdout=subprocess.DEVNULL)
+    try:
+        if not wait_http(url, 30):
+            raise SystemExit(f"roost web: nothing answers at {url}")
+        for i in range(2):
+            if i:
+                browser.switch_to.new_window("window")   # two windows: both pages visible, both drawing
+            if not drawn:   # before the page's script runs: it sees a hidden document and draws nothing
+                script = browser.execute_cdp_cmd("Page.addScriptToEvaluateOnNewDocument",
+                                                 {"source": HIDDEN})["identifier"]
+                if i == 0:   # the second window's goes with the window
+                    browser.hidden_script = script
+            browser.get(url)
+            wait_for(lambda: browser.find_element("id", "conn").text.startswith("live:"), 10)
+    finally:
+        if loader is not None:
+            loader.terminate()
+            loader.wait(10)
+    if loader is not None:
+        time.sleep(2)   # Chromium done loading and idle before the run starts
 
 
 def close_pages(browser) -> list:
@@ -266,6 +288,7 @@ def main() -> int:
     args = ap.parse_args()
     if args.reader:
         return reader(*args.reader)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))   # the browser and the runs closed on the way out
     cases = args.cases.split(",")
     if not {c.partition("@")[0] for c in cases} <= set(CASES) or "none" not in cases:
         raise SystemExit(f"--cases: a list of {', '.join(CASES)}, with none, got {args.cases!r}")
@@ -273,6 +296,8 @@ def main() -> int:
           f"viewer rate {args.rate or 'default'}", flush=True)
     results: dict[str, list[dict]] = {c: [] for c in cases}
     with tempfile.TemporaryDirectory() as tmp, chromium() as browser:
+        browser.get("about:blank")
+        time.sleep(5)   # Chromium's own start-up, before the first run
         for i in range(args.repeat):
             for case in cases:
                 s = run(case, args.scenario, Path(tmp) / f"{case.replace('@', '-')}-{i}", browser, args.rate)
