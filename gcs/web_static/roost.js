@@ -329,6 +329,7 @@ let socket = null;
 let liveTracks = {};
 let hiddenFrame = null;
 let newest = null;          // the newest frame not drawn yet
+const RECONNECT_MS = 1000;
 document.addEventListener("visibilitychange", () => {
   if (!document.hidden && hiddenFrame && !replay) { render(hiddenFrame, liveTracks); hiddenFrame = null; }
 });
@@ -350,6 +351,10 @@ function live() {
   setText("source", "live");
   $("slider-row").hidden = true;
   showRunView(true);
+  connect();
+}
+
+function connect() {
   socket = new WebSocket(`ws://${location.host}/ws`);
   socket.onopen = () => setText("conn", "live: connected");
   socket.onmessage = (msg) => {
@@ -364,7 +369,12 @@ function live() {
     if (newest === null) requestAnimationFrame(() => { const g = newest; newest = null; if (!replay) render(g, liveTracks); });
     newest = f;
   };
-  socket.onclose = () => setText("conn", "live: disconnected (the run has ended or the server stopped)");
+  // The last frame stays; a server that comes back on this port (the next roost up --web) is
+  // reconnected to, and its first frame (a full one) replaces the tracks.
+  socket.onclose = () => {
+    setText("conn", "live: disconnected (the run has ended or the server stopped); retrying");
+    setTimeout(connect, RECONNECT_MS);
+  };
 }
 
 // --- replay of a run directory ----------------------------------------------------------------------
