@@ -172,7 +172,7 @@ def run(spec: str, scenario: str, out: Path, browser, rate: float | None) -> dic
             watch.readers = readers.pid
         elif case == "late":
             next(line for line in up.stdout if "://" in line)
-            open_pages(browser, port, drawn=True)
+            open_pages(browser, port, drawn=True, before=False)
         _, err = up.communicate(timeout=900)
         cpu = watch.stop()
         shown = close_pages(browser) if case in PAGES else []
@@ -193,12 +193,12 @@ def run(spec: str, scenario: str, out: Path, browser, rate: float | None) -> dic
 HIDDEN = "Object.defineProperty(document, 'hidden', {get: () => true});"
 
 
-def open_pages(browser, port: int, drawn: bool) -> None:
-    """Two windows on the page at ``port``. If nothing serves there yet, a `roost web` of its own
-    serves the page to them and stops: the pages reconnect to the run's server when it comes."""
+def open_pages(browser, port: int, drawn: bool, before: bool = True) -> None:
+    """Two windows on the page at ``port``. ``before`` the run: a `roost web` of its own serves the
+    page to them and stops, and the pages reconnect to the run's server when it comes."""
     url = f"http://127.0.0.1:{port}/"
     loader = None
-    if not wait_http(url, 0.5):
+    if before:
         loader = subprocess.Popen(roost_cmd() + ["web", "--zenoh", f"tcp/127.0.0.1:{free_port(kind=1)}",
                                                  "--port", str(port), "--duration", "60"],
                                   stdout=subprocess.DEVNULL)
