@@ -5,6 +5,7 @@ its data-* attributes and compared with the test's own Zenoh subscriber or the r
 from __future__ import annotations
 
 import json
+import socket
 import subprocess
 import urllib.error
 import urllib.request
@@ -12,10 +13,10 @@ import urllib.request
 import pytest
 
 from harness import campaign
-from roost import scenario
+from roost import scenario, udp
 from tests.browser_support import chromium, data, wait_for, wait_http
 from tests.support import roost_cmd
-from tests.sitl_support import SITL_SCENARIOS, RoostUp, free_env, zenoh_watch
+from tests.sitl_support import SITL_SCENARIOS, RoostUp, free_env, pids_with, zenoh_watch
 
 SHORT = SITL_SCENARIOS / "sitl_short.yaml"     # comms loss at 30 s, battery low at 35 s, ~55 s of sim
 BUS = ("clock", "truth/drone", "truth/aircraft", "guidance/nav")
@@ -75,9 +76,42 @@ def test_live_page_shows_the_bus_values_the_widening_prediction_and_the_verdict(
     assert outcome == up.summary["outcome"] == "landed"
 
 
-def _serve(*args: str) -> subprocess.Popen:
-    return subprocess.Popen(roost_cmd() + ["web", *args, "--port", "0", "--duration", "120"],
+def _serve(*args: str, port: int = 0) -> subprocess.Popen:
+    return subprocess.Popen(roost_cmd() + ["web", *args, "--port", str(port), "--duration", "120"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def test_a_page_left_open_shows_the_next_roost_up_on_its_port(tmp_path):
+    """Open the page, stop its server, start `roost up --web` on the same port: the page, never
+    reloaded, says the server has gone, then shows the new run to its verdict."""
+    port = udp.free_port(kind=socket.SOCK_STREAM)
+    first = _serve("--zenoh", f"tcp/127.0.0.1:{udp.free_port(kind=1)}", port=port)   # a router nobody runs
+    with chromium() as browser:
+        try:
+            url = _url(first.stdout.readline().strip(), "roost web:")
+            assert wait_http(url), f"nothing answers at {url}"
+            browser.get(url)
+            assert wait_for(lambda: browser.find_element("id", "conn").text == "live: waiting for a run", 30)
+        finally:
+            first.terminate()
+            first.wait(30)
+        assert wait_for(lambda: "retrying" in browser.find_element("id", "conn").text, 30)
+        with RoostUp(tmp_path, SHORT, "--web", str(port), "--speedup", "max") as up:
+            outcome = wait_for(lambda: browser.find_element("id", "verdict").get_attribute("data-outcome"), 180)
+            shown = data(browser)
+            browser.save_screenshot(str(tmp_path / "next_run_verdict.png"))
+            rc, _, err = up.wait(120)
+    assert rc == 0, err
+    assert outcome == up.summary["outcome"] == "landed"
+    assert shown["run"] == up.run and int(shown["droneN"]) > 10
+
+
+def test_a_bad_viewer_rate_is_one_line_and_exit_2_naming_it(tmp_path):
+    env = free_env()
+    res = subprocess.run(roost_cmd() + ["up", str(SHORT), "--run-dir", str(tmp_path / "r"), "--web", "0",
+                                        "--viewer-rate", "0"], capture_output=True, text=True, timeout=60, env=env)
+    assert res.returncode == 2 and "--viewer-rate" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert pids_with(env["ROOST_RUN"]) == []
 
 
 def test_replay_of_a_run_directory_with_the_time_slider(tmp_path):
