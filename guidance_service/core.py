@@ -48,12 +48,13 @@ DESCENT = {"point_mass": (1.5, 0.5), "octocopter": (3.0, 0.3)}   # (approach hei
 SIGMA_PAD_FRACTION = 0.5   # sigma_max = this × pad_radius: beyond it the drone does not go down
 OFF_PAD_TIME = 1.0         # s: a horizontal speed error counts as the offset it makes in this time
 PRECISION_SINK_GAIN = 0.15  # 1/s: the tracked descent's sink above the approach height (landing.LandingConfig)
-# Tracking the pad it sees, the drone flies a stiffer loop (LQR Q = diag(4 I, I), R = I: ω_n = 1.4 rad/s,
-# ζ = 0.8, against 1 rad/s for the history's law): in turbulence the pad wanders about a metre over a
-# few seconds, the slower loop trails it by as much, and at 2 m the camera sees only 1.2 m around its
-# axis. Stiffer still (Q = 16 I, ω_n = 2 rad/s) chased the pad's jitter into contacts too fast
-# (moderate turbulence, seeds 1-5: 3 of 5 too fast at 1.7-2.4 m/s).
-TRACKING_POSITION_WEIGHT = 4.0
+# Tracking the pad it sees, the drone flies a stiffer loop (LQR Q = diag(16 I, I), R = I: ω_n = 2 rad/s,
+# against 1 rad/s for the history's law): in turbulence the pad wanders about a metre over a few
+# seconds, a slower loop trails it by half a metre (Q = 4 I, ω_n = 1.4 rad/s: 0.4-0.5 m RMS per axis
+# below 3 m, moderate turbulence), and at 1.5 m the camera sees only 0.9 m around its axis, so the
+# pad slid out of view and the drone climbed to find it again. With the filter's former Singer
+# σ_b = 1.6 m/s² the stiffer loop chased the noise of its velocity estimate into contacts too fast.
+TRACKING_POSITION_WEIGHT = 16.0
 
 
 @dataclass(frozen=True)
@@ -287,9 +288,10 @@ class GuidanceCore:
         x, _ = p.filter.at(t)
         p.step(t, -float(x[2]), self.fit)
         if p.state == "acquiring" and lander.phase == landing.DESCENT and t >= lander.plan.t_end + \
-                precision.ACQUIRE_TIMEOUT:
-            p.start_search(t, self.fit)
-        elif p.state == "searching" and t - p.t_search > precision.SEARCH_TIMEOUT:
+                p.acquire_wait:
+            P = unmodelled.prediction_covariance(self._history_times, self.fit, self.cfg.noise_std, self.wander, t)
+            p.start_search(t, self.fit, P)
+        elif p.state == "searching" and t - p.t_sweep > precision.SEARCH_TIMEOUT:
             p.fall_back(t)
             lander.phase = landing.HOLD
             self._plan_history_landing(t)
@@ -302,6 +304,8 @@ class GuidanceCore:
             vel = r[3:6] + x[3:6]
             acc = target_filter.turn_matrix(target_filter.turn_rate(self.fit, t)) @ vel + x[6:9] + x[9:12]
             p.tracked.set(t, pad, vel, acc)
+            if p.state == "tracking" and t - p.t_last_fused <= precision.LOST_TIMEOUT:
+                p.seen = (t, p.tracked.pos.copy())
             lander.path = p.tracked
             if lander.F is not self._gains[1]:
                 lander.set_gain(self._gains[1])

@@ -5,15 +5,19 @@ States (``Precision.state``, on ``guidance/plan``):
 - ``acquiring``: the rendezvous flies to the stand-off point above the predicted pad, at the height
   from which the prediction's 3σ horizontal region lies inside the camera's usable cone (half-angle
   ``CONE_SHARE`` × fov/2, slant range ``RANGE_SHARE`` × max_range: where the detection probability
-  has fallen to about half its boresight value), and waits there up to ``ACQUIRE_TIMEOUT``;
+  has fallen to about half its boresight value), and waits there up to ``ACQUIRE_TIMEOUT`` (not at
+  all when the 3σ region did not fit: the stand-off is then where the search starts);
 - ``searching``: not seen; the reference runs along the predicted track, ahead of and behind the
-  predicted pad (the along-track error dominates the prediction's), on an expanding sweep at the
-  height of the widest usable footprint, for up to ``SEARCH_TIMEOUT``;
+  predicted pad (the along-track error dominates the prediction's), on an expanding sweep out to 3σ
+  of the prediction's along-track error, at the height of the widest usable footprint; after
+  ``SEARCH_TIMEOUT`` of one search without a track, the fallback;
 - ``tracking``: a track confirmed (``CONFIRM_HITS`` mutually consistent fixes within
   ``CONFIRM_WINDOW``, so a false detection, uniform in the field of view, cannot start one), the
   relative filter (guidance_service.target_filter) fuses the gated fixes and the guidance flies on it;
 - ``lost``: no fix fused for ``LOST_TIMEOUT`` while the pad should be visible: the drone stops
-  sinking and climbs to where the filter's 3σ region fits in the cone again, and reacquires;
+  sinking and climbs to where the filter's 3σ region fits in the cone again, and reacquires; once
+  the 3σ outgrows the widest footprint, a search centred where the pad was last seen, which climbs
+  in place to the search height before it sweeps;
 - ``fallback``: never acquired by the end of the search: the history-only landing (a detection
   confirmed later is still taken).
 
@@ -48,9 +52,16 @@ MIN_HEIGHT = 4.0        # m: the lowest stand-off (above the approach height, be
 BLIND_MARGIN = 1.5      # × min_range: below it the camera sees nothing, and not seeing is no loss
 
 # The filter's Singer acceleration (see turbulence_model), measured on the JSBSim loiter's true pad
-# (docs/precision_landing.md): its acceleration off the coordinated turn, seeds 1-3, t = 140-200 s.
+# (docs/precision_landing.md): its acceleration off the coordinated turn, seeds 1-3, t = 140-200 s,
+# σ = (1.2-1.5, 1.6-1.7, 1.2-1.4) m/s² with a 1/e time of 0.14 s. That acceleration does not integrate
+# into velocity as a Singer process of that σ would: the pad's velocity increments off the turn over
+# Δ = 0.5 / 1 / 1.5 s are 0.34-0.45 / 0.42-0.65 / 0.55-0.91 m/s horizontally and 0.28-0.31 / 0.25-0.29 /
+# 0.28-0.32 m/s vertically (seeds 1, 2, 3, 5, t = 140-230 s), against 0.52 / 0.81 / 0.99 m/s of the
+# Singer law 2σ²τ(Δ − τ(1 − e^{−Δ/τ})) at σ = 1.6. Those horizons are what the filter predicts over
+# (the camera's blind zone, a lost pad), so σ_b is the Singer σ that matches them: 1.2 m/s²
+# horizontally (0.39 / 0.60 / 0.74 m/s) and 0.6 m/s² vertically (0.20 / 0.30 / 0.37 m/s).
 TAU = 0.15                                     # s (the measured autocorrelation falls to 1/e in 0.14 s)
-SIGMA_B_TURBULENT = np.array([1.6, 1.6, 1.3])  # m/s²: moderate turbulence (light: 0.8, 0.9, 0.7)
+SIGMA_B_TURBULENT = np.array([1.2, 1.2, 0.6])  # m/s²: moderate turbulence (also flown in light)
 SIGMA_B_FLOOR = np.array([0.15, 0.15, 0.1])    # m/s²: the drone's gusts and the loiter model's own error
 SIGMA_BETA = np.array([0.3, 0.3, 0.2])         # m/s²: β's prior, the fed-forward wind's error (3 m/s × C_d)
 Q_BETA_FLOOR = 0.01 ** 2   # (m/s²)²/s: β's random walk without a disturbance model (0.1 m/s² in 100 s)
@@ -106,9 +117,9 @@ class SearchPath:
     θ runs a triangle wave of growing amplitude: 0 → +A₁ → −A₂ → +A₃ …, A_k = min(k W, A_max)/V,
     W the footprint's width, V the predicted ground speed, at ``SEARCH_SPEED`` relative to the pad."""
 
-    def __init__(self, path, t0: float, width: float, reach: float):
+    def __init__(self, path, t0: float, width: float, reach: float, delay: float = 0.0):
         self.path = path
-        self.t0 = t0
+        self.t0 = t0 + max(delay, 0.0)    # θ = 0 until then: the climb to the search height, in place
         _, v, _ = path.state_at(t0)
         V = max(float(np.hypot(v[0], v[1])), 1.0)
         self.rate = SEARCH_SPEED / V                     # dθ/dt on a leg
@@ -128,6 +139,8 @@ class SearchPath:
 
     def offset(self, t: float) -> tuple[float, float]:
         """(θ(t), θ̇(t))."""
+        if t < self.t0:
+            return 0.0, 0.0
         leg = self._legs[0]
         for cand in self._legs:
             if cand[0] > t:
@@ -241,7 +254,9 @@ class Precision:
         self.standoff = MIN_HEIGHT
         self.fit = None
         self.last_nis: float | None = None
-        self.t_search: float | None = None   # the first search's start (the fallback's clock)
+        self.t_search: float | None = None   # the first search's start
+        self.t_sweep: float | None = None    # the current search's start (the fallback's clock)
+        self.seen: tuple | None = None       # (t, the aircraft's centre) at the last tick with a fresh fix
         self.fused_times: list[float] = []   # measurement times of the fixes the guidance flew on
 
     # --- the landing starts ---------------------------------------------------------------------
@@ -255,6 +270,13 @@ class Precision:
         self.standoff = self.geometry.standoff_height(self.sigma_major(t))
         self._to(t, "acquiring")
         return self.standoff
+
+    @property
+    def acquire_wait(self) -> float:
+        """How long the drone waits at the stand-off point for a track before it searches: there is no
+        point when the prediction's 3σ did not fit in the footprint (the stand-off is the widest one
+        and the search starts on the same spot)."""
+        return ACQUIRE_TIMEOUT if self.standoff < self.geometry.best_height else 0.0
 
     def sigma_major(self, t: float) -> float:
         """The largest horizontal σ of the filter's s (m)."""
@@ -335,19 +357,26 @@ class Precision:
                 self._to(t, "lost", "target_lost", f"no fix for {t - self.t_last_fused:.1f} s: climbing to reacquire")
         if self.state == "lost" and path is not None and \
                 3.0 * self.sigma_major(t) > self.geometry.footprint(self.geometry.best_height):
-            self.start_search(t, OffsetPath(path, t, self.tracked.state_at(t)[0]))
+            # centred where the pad was last seen, not where the lost filter's drifting mean has it now
+            # and only once up at the search height: the pad is most likely still close by
+            t_seen, seen = self.seen if self.seen is not None else (t, self.tracked.state_at(t)[0])
+            climb = (self.geometry.best_height - height) / CLIMB_RATE
+            self.start_search(t, OffsetPath(path, t_seen, seen), delay=climb)
         self.candidates = [c for c in self.candidates if t - c.t0 <= CONFIRM_WINDOW]
         earliest = min([self.filter.earliest] + [c.filter.earliest for c in self.candidates])
         self.inputs.prune(earliest)
 
-    def start_search(self, t: float, path) -> None:
-        P = self.filter.at(t)[1]
+    def start_search(self, t: float, path, cov=None, delay: float = 0.0) -> None:
+        """Sweep along ``path`` out to 3σ along its track, σ from ``cov`` (the horizontal 2×2 of where
+        the pad may be: the prediction's, unmodelled motion included) or else the filter's."""
+        P = self.filter.at(t)[1][:2, :2] if cov is None else np.asarray(cov, float)[:2, :2]
         _, v, _ = path.state_at(t)
         along = np.array([v[0], v[1]]) / max(float(np.hypot(v[0], v[1])), 1e-9)
-        sigma_along = math.sqrt(max(float(along @ P[:2, :2] @ along), 0.0))
+        sigma_along = math.sqrt(max(float(along @ P @ along), 0.0))
         width = 2.0 * self.geometry.footprint(self.geometry.best_height)
-        self.search = SearchPath(path, t, width, max(3.0 * sigma_along, 2.0 * width))
+        self.search = SearchPath(path, t, width, max(3.0 * sigma_along, 2.0 * width), delay)
         self.t_search = t if self.t_search is None else self.t_search
+        self.t_sweep = t
         self._to(t, "searching", "search_started",
                  f"pad not seen: searching ±{max(3.0 * sigma_along, 2.0 * width):.0f} m along the predicted "
                  f"track at {self.geometry.best_height:.0f} m")

@@ -47,3 +47,44 @@ def test_scenario2_with_the_camera_lands_on_the_tracked_pad():
     names = [e.name for e in r.core.events]
     assert "target_acquired" in names and "precision_fallback" not in names
     assert r.summary()["precision"]["false_fused"] == 0
+
+
+def _lost_precision(path, t0: float, sigma: float) -> precision.Precision:
+    """A precision landing whose filter has lost the pad, with a relative σ of ``sigma`` per axis."""
+    from guidance_service import target_filter as tf
+    p = precision.Precision(TargetSensor(), 3.0, 4.0, 1.5)
+    p.model = precision.turbulence_model(2.0, 0.05 ** 2)
+    P0 = np.diag([sigma ** 2] * 3 + [0.1] * 3 + [0.01] * 6)
+    p.filter = tf.RelativeTargetFilter(p.model, p.inputs, t0, np.zeros(12), P0)
+    p.state = "lost"
+    return p
+
+
+def test_search_reach_is_three_sigma_of_the_given_covariance_along_the_track():
+    path = loiter.path("circle", [500.0, 0.0, 100.0, 1.5707963, 33.0, 500.0])
+    p = _lost_precision(path, 160.0, 0.1)
+    _, v, _ = path.state_at(160.0)
+    along = np.array([v[0], v[1]]) / math.hypot(v[0], v[1])
+    cross = np.array([-along[1], along[0]])
+    cov = 40.0 ** 2 * np.outer(along, along) + 3.0 ** 2 * np.outer(cross, cross)
+    p.start_search(160.0, path, cov)
+    assert p.search.reach * math.hypot(v[0], v[1]) == pytest.approx(120.0)   # 3 × 40 m, not the filter's 0.1 m
+    assert p.t_sweep == 160.0 and p.state == "searching"
+
+
+def test_a_lost_pad_is_searched_for_where_it_was_last_seen():
+    path = loiter.path("circle", [500.0, 0.0, 100.0, 1.5707963, 33.0, 500.0])
+    p = _lost_precision(path, 170.0, 5.0)     # 3σ = 15 m: beyond the widest footprint
+    seen = np.asarray(path.state_at(168.0)[0]) + [7.0, -3.0, 0.0]
+    p.seen = (168.0, seen)
+    p.tracked.set(170.0, seen + [40.0, 0.0, 4.0], np.zeros(3), np.zeros(3))   # the lost filter's drifted mean
+    p.step(170.0, 10.0, path)
+    assert p.state == "searching"
+    assert np.allclose(p.search.path.state_at(168.0)[0], seen)
+
+
+def test_a_search_after_a_loss_climbs_in_place_before_it_sweeps():
+    path = loiter.path("circle", [500.0, 0.0, 100.0, 1.5707963, 33.0, 500.0])
+    s = precision.SearchPath(path, 170.0, width=17.0, reach=60.0, delay=4.0)
+    assert s.offset(170.0) == (0.0, 0.0) and s.offset(173.99) == (0.0, 0.0)
+    assert s.offset(175.0)[0] == pytest.approx(s.rate * 1.0)
