@@ -257,6 +257,7 @@ class Precision:
         self.t_search: float | None = None   # the first search's start
         self.t_sweep: float | None = None    # the current search's start (the fallback's clock)
         self.seen: tuple | None = None       # (t, the aircraft's centre) at the last tick with a fresh fix
+        self.gate_radius = math.inf          # the gate's radius (m) at the confirmed track's last fused fix
         self.fused_times: list[float] = []   # measurement times of the fixes the guidance flew on
 
     # --- the landing starts ---------------------------------------------------------------------
@@ -278,6 +279,11 @@ class Precision:
         and the search starts on the same spot)."""
         return ACQUIRE_TIMEOUT if self.standoff < self.geometry.best_height else 0.0
 
+    def _spread(self, t: float, cov=None) -> float:
+        """The largest σ of the filter's s at t (of its innovation, with a fix's ``cov``), m."""
+        P = self.filter.at(t)[1][:3, :3] + (0.0 if cov is None else np.asarray(cov, float))
+        return math.sqrt(max(float(np.linalg.eigvalsh(P)[-1]), 0.0))
+
     def sigma_major(self, t: float) -> float:
         """The largest horizontal σ of the filter's s (m)."""
         P = self.filter.at(t)[1][:2, :2]
@@ -290,13 +296,22 @@ class Precision:
         if self.filter is None:
             self.unused += 1
             return
+        if self.state == "lost" and fix.t >= self.filter.t and self._spread(fix.t) > self.gate_radius:
+            # the lost filter's gate has grown wider than a confirmed track's: a false detection would
+            # pass it and pull the reacquisition off, so the pad is confirmed again as at the first time
+            self._acquire(fix)
+            return
         if self.state in ("tracking", "lost"):
             if fix.t <= self.filter.t - self.filter.horizon:
                 self.unused += 1
                 return
+            radius = math.sqrt(self.filter.threshold) * self._spread(fix.t, fix.cov) \
+                if self.state == "tracking" and fix.t >= self.filter.t else None
             res = self.filter.fuse(fix.t, fix.r, fix.cov)
             self.last_nis = res.nis
             if res.accepted:
+                if radius is not None:
+                    self.gate_radius = radius
                 self.fused_times.append(fix.t)
                 self.t_last_fused = max(self.t_last_fused or fix.t, fix.t)
                 self._streak = 0

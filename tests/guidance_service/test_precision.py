@@ -88,3 +88,18 @@ def test_a_search_after_a_loss_climbs_in_place_before_it_sweeps():
     s = precision.SearchPath(path, 170.0, width=17.0, reach=60.0, delay=4.0)
     assert s.offset(170.0) == (0.0, 0.0) and s.offset(173.99) == (0.0, 0.0)
     assert s.offset(175.0)[0] == pytest.approx(s.rate * 1.0)
+
+
+def test_a_lost_track_wider_than_its_gate_is_reacquired_through_the_confirmation():
+    from roost.target import RelativeFix
+    path = loiter.path("circle", [500.0, 0.0, 100.0, 1.5707963, 33.0, 500.0])
+    p = _lost_precision(path, 170.0, 2.0)
+    p.gate_radius = 0.3                       # a confirmed track's gate, narrower than the lost filter's 2 m σ
+    cov = 0.03 ** 2 * np.eye(3)
+    false = RelativeFix(170.04, np.array([1.5, -1.0, -6.0]), cov, "camera")
+    p.on_fix(false)                           # inside the lost filter's gate, yet not fused on its own
+    assert p.state == "lost" and p.filter.fused == 0 and len(p.candidates) == 1
+    for k in range(3):                        # the pad, seen three times in a row: a track again
+        p.on_fix(RelativeFix(170.08 + 0.04 * k, np.array([-0.5, 0.4, -6.0]), cov, "camera"))
+    assert p.state == "tracking" and p.tracks == 1
+    assert 170.04 not in p.fused_times
