@@ -48,13 +48,17 @@ DESCENT = {"point_mass": (1.5, 0.5), "octocopter": (3.0, 0.3)}   # (approach hei
 SIGMA_PAD_FRACTION = 0.5   # sigma_max = this × pad_radius: beyond it the drone does not go down
 OFF_PAD_TIME = 1.0         # s: a horizontal speed error counts as the offset it makes in this time
 PRECISION_SINK_GAIN = 0.15  # 1/s: the tracked descent's sink above the approach height (landing.LandingConfig)
-# Tracking the pad it sees, the drone flies a stiffer loop (LQR Q = diag(16 I, I), R = I: ω_n = 2 rad/s,
-# against 1 rad/s for the history's law): in turbulence the pad wanders about a metre over a few
-# seconds, a slower loop trails it by half a metre (Q = 4 I, ω_n = 1.4 rad/s: 0.4-0.5 m RMS per axis
-# below 3 m, moderate turbulence), and at 1.5 m the camera sees only 0.9 m around its axis, so the
-# pad slid out of view and the drone climbed to find it again. With the filter's former Singer
-# σ_b = 1.6 m/s² the stiffer loop chased the noise of its velocity estimate into contacts too fast.
-TRACKING_POSITION_WEIGHT = 16.0
+# Tracking the pad it sees, the drone flies a stiffer loop than the history's law (LQR position weight
+# 1, ω_n = 1 rad/s): Q = diag(4 I, I), R = I (ω_n = 1.4 rad/s) in the final metre, and for the point
+# mass Q = diag(16 I, I) (ω_n = 2 rad/s) above it. In turbulence the pad wanders about a metre over a
+# few seconds; the ω_n = 1.4 loop trailed it by 0.4-0.5 m RMS per axis below 3 m (moderate
+# turbulence), and at 1.5 m the camera sees only 0.9 m around its axis, so the pad slid out of view
+# and the drone climbed to find it again. In the final metre, where the contact speed is made, the
+# stiffer loop's response to the filter's velocity noise made contacts too fast (light turbulence,
+# seeds 6, 13, 14, 17, 19 of 20 at 1.04-1.28 m/s), and on the octocopter, whose attitude loop lags
+# the setpoint, everywhere (octocopter_windy_camera seeds 1, 3, 5, 7, 10 of 10 too fast at
+# 1.03-2.99 m/s; with Q = diag(4 I, I) all five landed at 0.06-0.16 m/s).
+TRACKING_POSITION_WEIGHT = {"point_mass": (4.0, 16.0), "octocopter": (4.0, 4.0)}   # (final metre, above)
 
 
 @dataclass(frozen=True)
@@ -80,6 +84,7 @@ class GuidanceConfig:
     control_rate_hz: float = 50.0
     target_sensor: TargetSensor | None = None   # the relative sensor's declared model (precision landing)
     pad_radius: float = 3.0                   # m: the relative σ the descent needs is a fraction of it
+    tracking_weights: tuple = TRACKING_POSITION_WEIGHT["point_mass"]   # the tracking loop's (final metre, above)
 
     @classmethod
     def from_scenario(cls, scn: Scenario) -> "GuidanceConfig":
@@ -103,6 +108,7 @@ class GuidanceConfig:
             estimator=scn.guidance.estimator, wind_compensation=scn.guidance.wind_compensation,
             disturbance=scn.guidance.disturbance, gps_rate_hz=d.gps.rate_hz, control_rate_hz=scn.sim.control_rate_hz,
             target_sensor=sensor, pad_radius=scn.aircraft.pad_radius,
+            tracking_weights=TRACKING_POSITION_WEIGHT[d.model],
         )
 
 
@@ -145,7 +151,8 @@ class GuidanceCore:
         F = guidance.lqr_gain(self.model)
         self.lander = landing.Lander(cfg.landing, F, cfg.r0)
         self.contact_cov = _contact_cov(self.kf.model, F, cfg)   # the drone's own error at contact, 3×3
-        self._gains = (F, guidance.lqr_gain(self.model, position_weight=TRACKING_POSITION_WEIGHT))
+        # the history's law, then the tracking loop's in the final metre and above it
+        self._gains = (F, *(guidance.lqr_gain(self.model, position_weight=w) for w in cfg.tracking_weights))
         self.samples: dict[int, np.ndarray] = {}     # key: sample time in ms (duplicates dropped)
         self.t_last_aircraft: float | None = None
         self.t_comms_lost: float | None = None
@@ -307,8 +314,9 @@ class GuidanceCore:
             if p.state == "tracking" and t - p.t_last_fused <= precision.LOST_TIMEOUT:
                 p.seen = (t, p.tracked.pos.copy())
             lander.path = p.tracked
-            if lander.F is not self._gains[1]:
-                lander.set_gain(self._gains[1])
+            gain = self._gains[1] if -float(x[2]) <= self.cfg.landing.gate_height else self._gains[2]
+            if lander.F is not gain:
+                lander.set_gain(gain)
             # the contact rule's input; not in the camera's blind zone, where waiting only lets the σ grow
             blind = p.blind(-float(x[2]))
             lander.velocity_cov = None if blind else P[3:6, 3:6]
