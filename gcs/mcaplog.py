@@ -19,9 +19,12 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
+
+from roost.errors import InputError
 
 MCAP = "telemetry.mcap"
 PROFILE = ""                 # no ROS profile: plain JSON messages
@@ -93,6 +96,35 @@ class McapLog:
             return
         self._w.finish()
         self._f.close()
+
+
+def records(path: str | Path) -> list[tuple[str, dict, float]]:
+    """(key, payload, wall) of every message of the JSON channels, in the order written, which is the
+    recorded order (what gcs.recorder.records reads from telemetry.jsonl): ``key`` is
+    ``roost/<run>/<topic>`` with the run named by the metadata record, ``wall`` the log time (s).
+    InputError naming the file when it is unreadable or not a complete MCAP (a run killed before its
+    recorder closed the file has no summary; telemetry.jsonl beside it keeps the samples)."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    try:
+        f = open(path, "rb")
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read the telemetry: {exc.strerror or exc}") from None
+    try:
+        with f:
+            reader = make_reader(f)
+            run = next((m.metadata.get("run") for m in reader.iter_metadata() if m.name == "roost"), None)
+            out = [(channel.topic, json.loads(message.data), message.log_time / 1e9)
+                   for _schema, channel, message in reader.iter_messages(log_time_order=False)
+                   if channel.message_encoding == "json"]
+    except (McapError, EOFError, OSError, ValueError, KeyError, RuntimeError, struct.error) as exc:
+        # what the mcap reader (and LZ4 under it) raise on a file cut short or damaged (OSError: a
+        # seek before the start, to a footer that is not there)
+        # what the mcap reader (and LZ4 under it) raise on a file cut short or damaged
+        raise InputError(f"{path}: not a complete MCAP file ({type(exc).__name__}: {exc})".replace("\n", " ")) from None
+    if not run:
+        raise InputError(f"{path}: no 'roost' metadata record naming the run: not a telemetry.mcap of roost up")
+    return [(f"roost/{run}/{topic}", payload, wall) for topic, payload, wall in out]
 
 
 def read(path: str | Path) -> dict[str, list[dict]]:

@@ -7,7 +7,7 @@ What `roost up` leaves in a run directory:
 | scenario.yaml     | the scenario file used                                                     |
 | summary.json      | the run's summary (docs/protocol.md), per-link counters                    |
 | telemetry.jsonl   | every Zenoh sample of the run (gcs.recorder)                               |
-| telemetry.mcap    | the same samples as MCAP, for Foxglove / PlotJuggler (gcs.mcaplog)         |
+| telemetry.mcap    | the same samples as MCAP: Foxglove, PlotJuggler, the replay (gcs.mcaplog)  |
 | <process>.tlog    | every MAVLink packet the process sent or received (roost.tlog)             |
 | <process>.log     | the process's stdout/stderr                                                |
 """
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs import recorder
+from gcs import mcaplog, recorder
 from roost import tlog, wire
 from roost.errors import InputError
 from roost.frames import local_frame
@@ -104,14 +104,14 @@ def received_history(path: Path, scn: Scenario) -> tuple[np.ndarray, np.ndarray]
     return np.array(keys, float) / 1000.0, np.array([samples[k][:n] for k in keys]).reshape(-1, n)
 
 
-def load_run(path: str | Path) -> Run:
-    """The run in directory ``path``; InputError naming what is missing."""
+def header(path: str | Path) -> tuple[Scenario, dict]:
+    """The scenario and the summary ({} before the run ended) of run directory ``path``; InputError
+    naming what is missing."""
     path = Path(path)
     if not path.is_dir():
         raise InputError(f"{path}: not a run directory (no such directory)")
-    for name in (SCENARIO, recorder.TELEMETRY):
-        if not (path / name).is_file():
-            raise InputError(f"{path}: not a run directory of roost up (no {name})")
+    if not (path / SCENARIO).is_file():
+        raise InputError(f"{path}: not a run directory of roost up (no {SCENARIO})")
     scn = load(path / SCENARIO)
     summary: dict = {}
     if (path / SUMMARY).is_file():
@@ -119,8 +119,29 @@ def load_run(path: str | Path) -> Run:
             summary = json.loads((path / SUMMARY).read_text())
         except ValueError as exc:
             raise InputError(f"{path / SUMMARY}: not valid JSON: {exc}") from None
+    return scn, summary if isinstance(summary, dict) else {}
+
+
+def telemetry_records(path: str | Path) -> tuple[str, list[tuple[str, dict, float]]]:
+    """The file read and its samples (key, payload, wall) in recorded order: the JSON channels of
+    telemetry.mcap, or telemetry.jsonl in a run directory recorded before the MCAP existed. A damaged
+    MCAP is an InputError naming it, not a silent switch to the other file."""
+    path = Path(path)
+    if (path / mcaplog.MCAP).is_file():
+        return mcaplog.MCAP, mcaplog.records(path / mcaplog.MCAP)
+    if (path / recorder.TELEMETRY).is_file():
+        return recorder.TELEMETRY, recorder.records(path / recorder.TELEMETRY)
+    raise InputError(f"{path}: not a run directory of roost up (no {mcaplog.MCAP} nor {recorder.TELEMETRY})")
+
+
+def load_run(path: str | Path) -> Run:
+    """The run in directory ``path``; InputError naming what is missing."""
+    scn, summary = header(path)
+    path = Path(path)
+    if not (path / recorder.TELEMETRY).is_file():
+        raise InputError(f"{path}: not a run directory of roost up (no {recorder.TELEMETRY})")
     telemetry = recorder.read(path / recorder.TELEMETRY)
     if not telemetry.get("truth/drone"):
         raise InputError(f"{path / recorder.TELEMETRY}: no truth/drone samples: nothing to plot")
     ht, hy = received_history(path, scn)
-    return Run(path, scn, summary if isinstance(summary, dict) else {}, telemetry, ht, hy)
+    return Run(path, scn, summary, telemetry, ht, hy)

@@ -21,6 +21,7 @@ import numpy as np
 
 from gcs.monitor_state import Estimate, MonitorState, View
 from roost import loiter
+from roost.errors import InputError
 
 PREDICTION_STEP = 2.0      # sim s between ellipses of the predicted path
 PREDICTION_AHEAD = 30.0    # sim s drawn past the planned touchdown (or past now without a plan)
@@ -134,19 +135,24 @@ def live_state() -> MonitorState:
 
 
 def replay(run_dir: str | Path) -> dict:
-    """A recorded run as {run_dir, frames: [now, every REPLAY_STEP of sim time], tracks}: the
-    telemetry folded in recorded order by the same state as live, a frame each time the clock passes
-    a step. A run recorded before guidance/history existed takes the broadcasts from guidance.tlog."""
-    from gcs import recorder, rundir
+    """A recorded run as {run_dir, telemetry, frames: [now, every REPLAY_STEP of sim time], tracks}:
+    the samples of telemetry.mcap (telemetry.jsonl in a run directory older than the MCAP; which one
+    is ``telemetry``) folded in recorded order by the same state as live, a frame each time the clock
+    passes a step. A run recorded before guidance/history existed takes the broadcasts from
+    guidance.tlog."""
+    from gcs import rundir
 
     run_dir = Path(run_dir)
-    run = rundir.load_run(run_dir)          # checks the directory, and reads the received history
+    scn, summary = rundir.header(run_dir)
+    source, records = rundir.telemetry_records(run_dir)
+    if not any(key.endswith("/truth/drone") for key, _, _ in records):
+        raise InputError(f"{run_dir / source}: no truth/drone samples: nothing to replay")
     state = MonitorState(events_kept=10_000, track_period=REPLAY_STEP / 5)
     frames: list[dict] = []
     cache: dict = {}
     next_t = 0.0
     wall = 0.0
-    for key, payload, wall in recorder.records(run_dir / recorder.TELEMETRY):
+    for key, payload, wall in records:
         state.update(key, payload, wall)
         t = payload.get("t")
         if key.endswith("/clock") and isinstance(t, (int, float)) and t >= next_t:
@@ -155,11 +161,13 @@ def replay(run_dir: str | Path) -> dict:
     final = state.view(wall)
     frames.append(now(final, cache))
     tracks = {k: rounded(v) for k, v in final.tracks.items()}
-    if "history" not in tracks and len(run.history_t):
-        tracks["history"] = rounded([[t, *y[:4]] for t, y in zip(run.history_t.tolist(), run.history_y.tolist())])
-    return {"run_dir": str(run_dir), "scenario": run.scenario.name, "frames": frames, "tracks": tracks,
-            "summary": {k: run.summary.get(k) for k in ("outcome", "reason", "miss_distance", "touchdown_time",
-                                                       "predicted_miss_sigma", "realtime_factor")}}
+    if "history" not in tracks:
+        ht, hy = rundir.received_history(run_dir, scn)
+        if len(ht):
+            tracks["history"] = rounded([[t, *y[:4]] for t, y in zip(ht.tolist(), hy.tolist())])
+    return {"run_dir": str(run_dir), "telemetry": source, "scenario": scn.name, "frames": frames, "tracks": tracks,
+            "summary": {k: summary.get(k) for k in ("outcome", "reason", "miss_distance", "touchdown_time",
+                                                   "predicted_miss_sigma", "realtime_factor")}}
 
 
 def campaign(directory: str | Path) -> dict:

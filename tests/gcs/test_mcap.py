@@ -4,9 +4,11 @@
 import json
 from collections import Counter
 
+import pytest
 from mcap.reader import make_reader
 
 from gcs import mcaplog, recorder
+from roost.errors import InputError
 from tests.sitl_support import SITL_SCENARIOS, RoostUp
 
 
@@ -60,3 +62,30 @@ def test_schema_of_is_nullable_json_types():
     types = {k: v.get("type") for k, v in schema["properties"].items()}
     assert types == {"t": ["number", "null"], "ok": ["boolean", "null"], "name": ["string", "null"],
                      "v": ["array", "null"], "q": ["object", "null"], "none": None}
+
+
+def _written(path, samples):
+    log = mcaplog.McapLog(path, "r1")
+    for name, payload, wall in samples:
+        log.write(name, payload, json.dumps(payload).encode(), wall)
+    log.close()
+    return path.read_bytes()
+
+
+def test_records_read_back_the_samples_in_the_order_written_and_a_cut_file_is_one_line(tmp_path):
+    # a late sample (an older t after a newer one) and interleaved channels: the order is the file's
+    samples = [("clock", {"t": 0.1 * (k % 7)}, 1.8e9 + 0.001 * k) for k in range(3000)]
+    samples[10:10] = [("truth/drone", {"t": 0.5, "position": [1.0, 2.0, 3.0]}, 1.8e9 + 5.0)]
+    data = _written(tmp_path / "t.mcap", samples)
+    got = mcaplog.records(tmp_path / "t.mcap")
+    assert [(k, p) for k, p, _ in got] == [(f"roost/r1/{n}", p) for n, p, _ in samples]
+    # the log time is integer nanoseconds: the wall comes back to within a microsecond
+    assert [w for *_, w in got] == pytest.approx([w for *_, w in samples], abs=1e-6, rel=0)
+    cut = tmp_path / "cut.mcap"
+    for size in (0, 8, 100, len(data) // 2, len(data) - 20, len(data) - 1):
+        cut.write_bytes(data[:size])
+        with pytest.raises(InputError) as exc:
+            mcaplog.records(cut)
+        assert str(exc.value).startswith(f"{cut}: not a complete MCAP file") and "\n" not in str(exc.value), size
+    with pytest.raises(InputError, match="cannot read the telemetry"):
+        mcaplog.records(tmp_path / "absent.mcap")

@@ -5,6 +5,7 @@ its data-* attributes and compared with the test's own Zenoh subscriber or the r
 from __future__ import annotations
 
 import json
+import shutil
 import socket
 import subprocess
 import urllib.error
@@ -12,8 +13,10 @@ import urllib.request
 
 import pytest
 
+from gcs import web_state
 from harness import campaign
 from roost import scenario, udp
+from roost.errors import InputError
 from tests.browser_support import chromium, data, wait_for, wait_http
 from tests.support import roost_cmd
 from tests.sitl_support import SITL_SCENARIOS, RoostUp, free_env, pids_with, zenoh_watch
@@ -121,13 +124,33 @@ def test_replay_of_a_run_directory_with_the_time_slider(tmp_path):
     assert rc == 0, err
     telemetry = [json.loads(line) for line in (up.run_dir / "telemetry.jsonl").read_text().splitlines()]
     drone = {r["payload"]["t"]: r["payload"] for r in telemetry if r["key"].endswith("/truth/drone")}
-    server = _serve(str(up.run_dir))
+    # The replay reads telemetry.mcap; without it (an older run directory) telemetry.jsonl, to the same frames.
+    from_mcap = web_state.replay(up.run_dir)
+    older = tmp_path / "older"
+    shutil.copytree(up.run_dir, older, ignore=shutil.ignore_patterns("telemetry.mcap"))
+    from_jsonl = web_state.replay(older)
+    assert (from_mcap["telemetry"], from_jsonl["telemetry"]) == ("telemetry.mcap", "telemetry.jsonl")
+    assert len(from_mcap["frames"]) > 50
+    assert from_mcap["frames"] == from_jsonl["frames"] and from_mcap["tracks"] == from_jsonl["tracks"]
+    # A run directory whose MCAP is cut short: one line naming the file, from the server as from the function.
+    damaged = tmp_path / "damaged"
+    shutil.copytree(older, damaged)
+    mcap = (up.run_dir / "telemetry.mcap").read_bytes()
+    (damaged / "telemetry.mcap").write_bytes(mcap[:len(mcap) // 2])
+    with pytest.raises(InputError, match="telemetry.mcap: not a complete MCAP file"):
+        web_state.replay(damaged)
+    server = _serve(str(up.run_dir), str(damaged))
     try:
         url = _url(server.stdout.readline().strip(), "roost web:")
         # read-only: nothing but GET
         with pytest.raises(urllib.error.HTTPError) as exc:
             urllib.request.urlopen(urllib.request.Request(url + "api/dir/0", method="POST"), timeout=10)
         assert exc.value.code == 405
+        with pytest.raises(urllib.error.HTTPError) as exc:
+            urllib.request.urlopen(url + "api/dir/1", timeout=60)
+        error = json.loads(exc.value.read())["error"]
+        assert exc.value.code == 422 and "damaged/telemetry.mcap: not a complete MCAP" in error
+        assert len(error.splitlines()) == 1
         with chromium() as browser:
             browser.get(url)
             end = wait_for(lambda: (v := data(browser)).get("t") and v, 60)
@@ -140,6 +163,9 @@ def test_replay_of_a_run_directory_with_the_time_slider(tmp_path):
                                    "s.value = String(Math.floor(s.max / 2)); s.oninput();")
             mid = data(browser)
             browser.save_screenshot(str(tmp_path / "replay_middle.png"))
+            browser.get(url + "?open=1")     # the damaged one: the page says why, in one line
+            assert wait_for(lambda: browser.find_element("id", "conn").text == error, 60)
+            browser.save_screenshot(str(tmp_path / "replay_damaged.png"))
     finally:
         server.kill()
         server.wait()
