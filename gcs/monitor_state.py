@@ -120,6 +120,7 @@ class View:
     touchdown_time: float | None = None
     pad_error: float | None = None           # horizontal, predicted pad − true aircraft position
     pad: tuple | None = None                 # the predicted pad [x, y, z] the guidance flies to
+    t_plan: float | None = None              # sim time of the guidance/plan sample shown (phase, pad, σ)
     precision: str | None = None             # the precision landing's state (guidance_service.precision)
     rel_sigma: float | None = None           # its relative filter's horizontal σ, m
     target_fixes: int | None = None          # relative fixes received, and gated out
@@ -313,7 +314,7 @@ class MonitorState:
                     t_last_aircraft=f.get("t_last_aircraft"), t_comms_lost=f.get("t_comms_lost"),
                     estimate=f.get("estimate"), distance_to_pad=f.get("distance_to_pad"),
                     predicted_miss_sigma=f.get("predicted_miss_sigma"), touchdown_time=f.get("touchdown_time"),
-                    pad_error=pad_error, pad=pad, precision=f.get("precision"), rel_sigma=f.get("rel_sigma"),
+                    pad_error=pad_error, pad=pad, t_plan=t_pad, precision=f.get("precision"), rel_sigma=f.get("rel_sigma"),
                     target_fixes=f.get("target_fixes"), target_rejected=f.get("target_rejected"),
                     rejected=dict(run.rejected), verdict=f.get("verdict"),
                     events=tuple(run.events), stale=stale, restarts=run.restarts,

@@ -108,7 +108,7 @@ def now(view: View, cache: dict | None = None) -> dict:
             if cache is not None:
                 cache.update(key=key, rows=pred)
     return {
-        "run": view.run, "t": view.t, "phase": view.phase, "comms": view.comms,
+        "run": view.run, "t": view.t, "phase": view.phase, "t_plan": view.t_plan, "comms": view.comms,
         "t_comms_lost": view.t_comms_lost, "t_last_aircraft": view.t_last_aircraft,
         "aircraft": _vehicle(view.aircraft), "aircraft_psi": view.aircraft_psi,
         "drone": _vehicle(view.drone), "battery": view.battery, "failsafe": view.failsafe,

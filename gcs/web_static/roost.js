@@ -70,6 +70,7 @@ function showValues(f, tracks) {
   setData(el, "t", f.t);
   setData(el, "run", f.run);
   setData(el, "phase", f.phase);
+  setData(el, "planT", f.t_plan);      // the guidance/plan sample the phase comes from
   for (const [name, v] of [["aircraft", a], ["drone", d], ["nav", n]]) {
     setData(el, name + "T", v && v.t);
     ["X", "Y", "Z"].forEach((c, i) => setData(el, name + c, v && v.position[i]));
@@ -85,6 +86,8 @@ function showValues(f, tracks) {
   const v = f.verdict;
   const ve = $("verdict");
   setData(ve, "outcome", v ? v.outcome || "" : "");
+  setData(ve, "t", v && v.t);
+  setData(ve, "missDistance", v && v.miss_distance);
   setText("verdict", v
     ? `${(v.outcome || "-").toUpperCase()} at t = ${fmt(v.t, 1)} s: miss ${fmt(v.miss_distance, 2)} m, relative speed ${fmt(v.relative_speed, 2)} m/s`
     : "no verdict yet");

@@ -22,7 +22,7 @@ from tests.support import roost_cmd
 from tests.sitl_support import SITL_SCENARIOS, RoostUp, free_env, pids_with, zenoh_watch
 
 SHORT = SITL_SCENARIOS / "sitl_short.yaml"     # comms loss at 30 s, battery low at 35 s, ~55 s of sim
-BUS = ("clock", "truth/drone", "truth/aircraft", "guidance/nav")
+BUS = ("clock", "truth/drone", "truth/aircraft", "guidance/nav", "guidance/plan", "events")
 
 
 def _url(line: str, prefix: str) -> str:
@@ -39,44 +39,71 @@ def _matches(sample_of, v: dict, name: str, key: str) -> bool:
     return [float(v[name + c]) for c in "XYZ"] == list(p[key][:3])
 
 
+def _num(v: dict, name: str) -> float | None:
+    """A number the page wrote in data-*, None where it wrote nothing (null)."""
+    return float(v[name]) if v.get(name) else None
+
+
+def _plan_matches(plan_of: dict, v: dict) -> bool | None:
+    """The page's phase and predicted miss σ are those of the bus's guidance/plan sample of the time the
+    page says they come from (None: not received yet)."""
+    p = plan_of.get(_num(v, "planT"))
+    if p is None:
+        return None
+    return (p["phase"], p["predicted_miss_sigma"]) == (v["phase"], _num(v, "predictedMissSigma"))
+
+
 def test_live_page_shows_the_bus_values_the_widening_prediction_and_the_verdict(tmp_path):
     env = free_env()
     with RoostUp(tmp_path, SHORT, "--web", "0", "--speedup", "2", env=env) as up, chromium() as browser:
         url = _url(up.proc.stdout.readline().strip(), "roost up: web page at")
         watch, seen = zenoh_watch(env["ROOST_ZENOH"], up.run, BUS, credentials=up.run_dir / "bus")
-        assert wait_http(url), f"nothing answers at {url}"
-        browser.get(url)
-        # After comms loss the page draws the fitted loiter's prediction with its σ ellipses.
-        shown = wait_for(lambda: (v := data(browser)).get("predictionN") not in (None, "", "0") and v, 120)
-        assert shown, "no predicted path on the page within 120 s"
-        assert float(shown["sigmaLast"]) > 2 * float(shown["sigmaFirst"]) > 0   # the band widens ahead
-        assert float(shown["tCommsLost"]) >= 30.0
-        # the tracks are drawn: both vehicles' truth, the filter's estimate, the broadcasts received
-        assert all(int(shown[k + "N"]) > 10 for k in ("aircraft", "drone", "nav", "history")), shown
-        lags, equal = [], []
-        for _ in range(30):
-            v = data(browser)
-            latest = max(p["t"] for p in list(seen["clock"]))
-            lags.append(latest - float(v["t"]))
-            drone = {p["t"]: p for p in list(seen["truth/drone"])}
-            aircraft = {p["t"]: p for p in list(seen["truth/aircraft"])}
-            nav = {p["t"]: p for p in list(seen["guidance/nav"])}
-            equal.append((_matches(drone, v, "drone", "position"), _matches(aircraft, v, "aircraft", "position"),
-                          _matches(nav, v, "nav", "x"),
-                          nav.get(float(v["navT"]), {}).get("position_sigma") == float(v["navSigma"])))
-            if v.get("phase") not in ("hold", "rendezvous", "descent"):
-                break
-            wait_for(lambda: False, 0.3)
-        browser.save_screenshot(str(tmp_path / "live_mid_run.png"))
-        assert min(lags) < 1.0, f"the page's sim time lagged the bus by {min(lags):.2f} s at best"
-        compared = [e for e in equal if None not in e]
-        assert compared and all(all(e) for e in compared), equal
-        outcome = wait_for(lambda: browser.find_element("id", "verdict").get_attribute("data-outcome"), 120)
-        browser.save_screenshot(str(tmp_path / "live_verdict.png"))
-        rc, out, err = up.wait(120)
-        watch.close()
+        try:   # closed on a failure too: an open Zenoh session keeps the interpreter from exiting
+            assert wait_http(url), f"nothing answers at {url}"
+            browser.get(url)
+            # After comms loss the page draws the fitted loiter's prediction with its σ ellipses.
+            shown = wait_for(lambda: (v := data(browser)).get("predictionN") not in (None, "", "0") and v, 120)
+            assert shown, "no predicted path on the page within 120 s"
+            assert float(shown["sigmaLast"]) > 2 * float(shown["sigmaFirst"]) > 0   # the band widens ahead
+            assert float(shown["tCommsLost"]) >= 30.0
+            # the tracks are drawn: both vehicles' truth, the filter's estimate, the broadcasts received
+            assert all(int(shown[k + "N"]) > 10 for k in ("aircraft", "drone", "nav", "history")), shown
+            lags, equal, phases = [], [], set()
+            for _ in range(30):
+                v = data(browser)
+                latest = max(p["t"] for p in list(seen["clock"]))
+                lags.append(latest - float(v["t"]))
+                drone = {p["t"]: p for p in list(seen["truth/drone"])}
+                aircraft = {p["t"]: p for p in list(seen["truth/aircraft"])}
+                nav = {p["t"]: p for p in list(seen["guidance/nav"])}
+                plan = {p["t"]: p for p in list(seen["guidance/plan"])}
+                equal.append((_matches(drone, v, "drone", "position"), _matches(aircraft, v, "aircraft", "position"),
+                              _matches(nav, v, "nav", "x"),
+                              nav.get(float(v["navT"]), {}).get("position_sigma") == float(v["navSigma"]),
+                              _plan_matches(plan, v)))
+                phases.add(v["phase"])
+                if v.get("phase") not in ("hold", "rendezvous", "descent"):
+                    break
+                wait_for(lambda: False, 0.3)
+            browser.save_screenshot(str(tmp_path / "live_mid_run.png"))
+            assert min(lags) < 1.0, f"the page's sim time lagged the bus by {min(lags):.2f} s at best"
+            compared = [e for e in equal if None not in e]
+            assert compared and all(all(e) for e in compared), equal
+            outcome = wait_for(lambda: browser.find_element("id", "verdict").get_attribute("data-outcome"), 120)
+            shown, last = data(browser, "verdict"), data(browser)
+            browser.save_screenshot(str(tmp_path / "live_verdict.png"))
+            rc, out, err = up.wait(120)
+            said = [e for e in list(seen["events"]) if e.get("name") == "verdict"]
+            final_phase = _plan_matches({p["t"]: p for p in list(seen["guidance/plan"])}, last)
+        finally:
+            watch.close()
     assert rc == 0, err
     assert outcome == up.summary["outcome"] == "landed"
+    # the verdict on the page is the one the bus carried, to the digit
+    assert len(said) == 1 and (shown["outcome"], float(shown["t"]), float(shown["missDistance"])) == \
+        (said[0]["outcome"], said[0]["t"], said[0]["miss_distance"]), (shown, said)
+    assert final_phase, (last.get("phase"), last.get("planT"))
+    print(f"compared {len(compared)} frames with the bus, phases on the page {sorted(phases)}")
 
 
 def _serve(*args: str, port: int = 0) -> subprocess.Popen:
