@@ -124,12 +124,21 @@ def header(path: str | Path) -> tuple[Scenario, dict]:
 
 def telemetry_records(path: str | Path) -> tuple[str, list[tuple[str, dict, float]]]:
     """The file read and its samples (key, payload, wall) in recorded order: the JSON channels of
-    telemetry.mcap, or telemetry.jsonl in a run directory recorded before the MCAP existed. A damaged
-    MCAP is an InputError naming it, not a silent switch to the other file."""
+    telemetry.mcap, or telemetry.jsonl in a run directory recorded before the MCAP existed.
+
+    A run whose recorder was killed leaves an MCAP without its footer, while every complete line of
+    its JSONL still holds: a damaged MCAP beside a JSONL is read from the JSONL, and the name returned
+    says why; a damaged MCAP alone is an InputError naming it."""
     path = Path(path)
+    jsonl = path / recorder.TELEMETRY
     if (path / mcaplog.MCAP).is_file():
-        return mcaplog.MCAP, mcaplog.records(path / mcaplog.MCAP)
-    if (path / recorder.TELEMETRY).is_file():
+        try:
+            return mcaplog.MCAP, mcaplog.records(path / mcaplog.MCAP)
+        except InputError as exc:
+            if not jsonl.is_file():
+                raise
+            return f"{recorder.TELEMETRY} ({exc})", recorder.records(jsonl)
+    if jsonl.is_file():
         return recorder.TELEMETRY, recorder.records(path / recorder.TELEMETRY)
     raise InputError(f"{path}: not a run directory of roost up (no {mcaplog.MCAP} nor {recorder.TELEMETRY})")
 

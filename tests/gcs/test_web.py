@@ -160,10 +160,16 @@ def test_replay_of_a_run_directory_with_the_time_slider(tmp_path):
     assert len(from_mcap["frames"]) > 50
     assert from_mcap["frames"] == from_jsonl["frames"] and from_mcap["tracks"] == from_jsonl["tracks"]
     # A run directory whose MCAP is cut short: one line naming the file, from the server as from the function.
-    damaged = tmp_path / "damaged"
-    shutil.copytree(older, damaged)
+    # Beside its JSONL (a run whose recorder was killed) the JSONL is read, and the name says why.
+    killed = tmp_path / "killed"
+    shutil.copytree(older, killed)
     mcap = (up.run_dir / "telemetry.mcap").read_bytes()
-    (damaged / "telemetry.mcap").write_bytes(mcap[:len(mcap) // 2])
+    (killed / "telemetry.mcap").write_bytes(mcap[:len(mcap) // 2])
+    from_killed = web_state.replay(killed)
+    assert from_killed["telemetry"].startswith("telemetry.jsonl (") and "not a complete MCAP" in from_killed["telemetry"]
+    assert from_killed["frames"] == from_jsonl["frames"]
+    damaged = tmp_path / "damaged"
+    shutil.copytree(killed, damaged, ignore=shutil.ignore_patterns("telemetry.jsonl"))
     with pytest.raises(InputError, match="telemetry.mcap: not a complete MCAP file"):
         web_state.replay(damaged)
     server = _serve(str(up.run_dir), str(damaged))
