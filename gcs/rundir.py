@@ -104,14 +104,15 @@ def received_history(path: Path, scn: Scenario) -> tuple[np.ndarray, np.ndarray]
     return np.array(keys, float) / 1000.0, np.array([samples[k][:n] for k in keys]).reshape(-1, n)
 
 
-def header(path: str | Path) -> tuple[Scenario, dict]:
+def header(path: str | Path, needs: tuple[str, ...] = ()) -> tuple[Scenario, dict]:
     """The scenario and the summary ({} before the run ended) of run directory ``path``; InputError
-    naming what is missing."""
+    naming what is missing, the files ``needs`` too, before anything is parsed."""
     path = Path(path)
     if not path.is_dir():
         raise InputError(f"{path}: not a run directory (no such directory)")
-    if not (path / SCENARIO).is_file():
-        raise InputError(f"{path}: not a run directory of roost up (no {SCENARIO})")
+    for name in (SCENARIO, *needs):
+        if not (path / name).is_file():
+            raise InputError(f"{path}: not a run directory of roost up (no {name})")
     scn = load(path / SCENARIO)
     summary: dict = {}
     if (path / SUMMARY).is_file():
@@ -145,10 +146,8 @@ def telemetry_records(path: str | Path) -> tuple[str, list[tuple[str, dict, floa
 
 def load_run(path: str | Path) -> Run:
     """The run in directory ``path``; InputError naming what is missing."""
-    scn, summary = header(path)
+    scn, summary = header(path, needs=(recorder.TELEMETRY,))
     path = Path(path)
-    if not (path / recorder.TELEMETRY).is_file():
-        raise InputError(f"{path}: not a run directory of roost up (no {recorder.TELEMETRY})")
     telemetry = recorder.read(path / recorder.TELEMETRY)
     if not telemetry.get("truth/drone"):
         raise InputError(f"{path / recorder.TELEMETRY}: no truth/drone samples: nothing to plot")
