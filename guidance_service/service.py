@@ -109,6 +109,7 @@ class Service:
         self.repeats = 0
         self.gcs = proc.endpoint(args, "gcs_udp")
         self.bus = Bus(open_client(args.zenoh, "guidance"), run_name)
+        self.bus.declare_alive("guidance")   # the drone waits for us as long as this process lives
         self.verdict = threading.Event()
         self.t_verdict: float | None = None
         self.bus.subscribe("events", self._on_event)

@@ -9,7 +9,8 @@ guidance_service/service.py), not a simplification of it:
   goes on, so these leave first); the guidance service reads them when a tick marker arrives;
 - drone → guidance: [GPS fix +] [the relative sensor's LANDING_TARGET frames +] tick marker in one datagram; the battery state every second of sim
   time (and at the event); the marker again every ``MARKER_RETRY`` of wall time until the setpoint
-  for the tick arrives or ``command_timeout`` passes (then the world's failsafe flies);
+  for the tick arrives or ``stall_timeout`` passes (the drone's --stall-timeout: this guidance
+  service's process never dies; then the world's failsafe flies);
 - guidance → drone: the setpoint answering a tick; a repeated marker for the tick it has already
   handled gets the same answer again, an older one nothing; the drone takes only the setpoint for
   its current tick (duplicates and stale answers are ignored).
@@ -40,9 +41,10 @@ from sitl.world import DroneWorld
 
 
 def drone_timeouts() -> tuple[float, float]:
-    """The drone SITL's defaults of --command-timeout and --lost-wait (wall s)."""
+    """The drone SITL's defaults of --stall-timeout (its wait for a live guidance service) and
+    --lost-wait (wall s)."""
     p = _drone_parser()
-    return p.get_default("command_timeout"), p.get_default("lost_wait")
+    return p.get_default("stall_timeout"), p.get_default("lost_wait")
 
 
 @dataclass
@@ -94,11 +96,11 @@ class _Guidance:
         return t, self.answer
 
 
-def run(scn: Scenario, faults: FaultSpec, seed: int | None = None, *, command_timeout: float | None = None,
+def run(scn: Scenario, faults: FaultSpec, seed: int | None = None, *, stall_timeout: float | None = None,
         lost_wait: float | None = None) -> Result:
     seed = scn.seed if seed is None else int(seed)
     default_timeout, default_lost = drone_timeouts()
-    command_timeout = default_timeout if command_timeout is None else command_timeout
+    stall_timeout = default_timeout if stall_timeout is None else stall_timeout
     lost_wait = default_lost if lost_wait is None else lost_wait
     frame = local_frame(scn.origin)
     world = DroneWorld(scn, seed)
@@ -127,7 +129,7 @@ def run(scn: Scenario, faults: FaultSpec, seed: int | None = None, *, command_ti
             up.push(w, ("battery", low))
             while next_status <= t + 1e-9:
                 next_status += STATUS_PERIOD
-        deadline = w + (min(lost_wait, command_timeout) if lost else command_timeout)
+        deadline = w + (min(lost_wait, stall_timeout) if lost else stall_timeout)
         retry = w + MARKER_RETRY
         u = None
         while u is None:

@@ -16,6 +16,13 @@ Keys live under ``roost/<run>/``; payloads are JSON objects with a ``t`` field (
 | guidance/history     | guidance service  | samples [[t, x, y, z, ψ], ...]: the aircraft's broadcasts received since the last one |
 | stats/<process>      | each process      | counters (sent, received, rejected by kind) at the end of a run |
 | counters/<process>   | each process      | links: the same counters so far, every COUNTERS_PERIOD of sim time (for the monitor) |
+| alive/<process>/<pid> | each process     | no payload: a Zenoh liveliness token, held while the process's session lives |
+
+The liveliness tokens (:meth:`Bus.declare_alive`, :meth:`Bus.watch_alive`) tell a process that
+waits for a peer whether the peer's process still exists: the router withdraws a token when the
+session that declared it ends (the process exits or is killed, its TCP connection closes) or misses
+its lease (10 s), and keeps it while the process is merely stopped or starved of CPU. The drone's
+lockstep gives up on a peer quickly only once its token is withdrawn (sitl/drone.py).
 
 ``truth/**`` is for the judge and the ground station only; the guidance service never subscribes
 to it (a test checks its subscriptions).
@@ -24,7 +31,8 @@ The bus is authenticated and authorised by Zenoh itself (docs/security.md, "The 
 credentials directory (:func:`write_credentials`, ``ROOST_BUS_CREDENTIALS``) the router takes only
 clients that log in with a user and password of that run (``transport/auth/usrpwd``), and its access
 control lets each user put only its own keys (:data:`PUBLISHES`): only the drone puts ``clock`` and
-the verdict's ``events``, only the aircraft ``aircraft/ack``; an ``observer`` may subscribe, not put.
+the verdict's ``events``, only the aircraft ``aircraft/ack``; an ``observer`` may subscribe, not put;
+each user may hold liveliness tokens under ``alive/<user>/`` only.
 """
 
 from __future__ import annotations
@@ -43,7 +51,7 @@ from roost.errors import InputError
 from roost.wire import ZENOH_ROUTER
 
 KEYS = ("clock", "aircraft/ack", "truth/aircraft", "truth/drone", "guidance/estimate", "guidance/nav",
-        "guidance/plan", "guidance/history", "events", "stats", "counters")
+        "guidance/plan", "guidance/history", "events", "stats", "counters", "alive")
 COUNTERS_PERIOD = 1.0   # s of sim time between counters/<process>
 
 
@@ -81,16 +89,24 @@ def _write_private(path: Path, text: str) -> None:
 
 def access_control(run: str = "*") -> dict:
     """The router's ``access_control`` section: deny by default; each user puts only its keys of run
-    ``run`` (``*``: any run), and receives and subscribes to the run's keys."""
+    ``run`` (``*``: any run) and declares liveliness tokens only under ``alive/<user>/``, and receives
+    and subscribes to the run's keys and tokens."""
     everyone = sorted(PUBLISHES)
     rules = [{"id": "subscribe", "messages": ["declare_subscriber"], "flows": ["ingress", "egress"],
               "permission": "allow", "key_exprs": [key(run, "**")]},
              {"id": "receive", "messages": ["put"], "flows": ["egress"], "permission": "allow",
-              "key_exprs": [key(run, "**")]}]
+              "key_exprs": [key(run, "**")]},
+             {"id": "watch_alive", "messages": ["declare_liveliness_subscriber", "liveliness_query"],
+              "flows": ["ingress", "egress"], "permission": "allow", "key_exprs": [key(run, "alive/**")]},
+             {"id": "told_alive", "messages": ["liveliness_token"], "flows": ["egress"], "permission": "allow",
+              "key_exprs": [key(run, "alive/**")]}]
     policies = []
     for user in everyone:
-        # One policy per user: that user's subscriptions, what it receives, and its own keys to put.
-        mine = ["subscribe", "receive"]
+        # One policy per user: that user's subscriptions, what it receives, its own keys to put and
+        # its own tokens (a process that could hold another's token would keep its peers waiting).
+        mine = ["subscribe", "receive", "watch_alive", "told_alive", f"alive_{user}"]
+        rules.append({"id": f"alive_{user}", "messages": ["liveliness_token"], "flows": ["ingress"],
+                      "permission": "allow", "key_exprs": [key(run, f"alive/{user}/**")]})
         if PUBLISHES[user]:
             rules.append({"id": f"put_{user}", "messages": ["put"], "flows": ["ingress"], "permission": "allow",
                           "key_exprs": [key(run, name) for name in PUBLISHES[user]]})
@@ -214,6 +230,35 @@ def decode(data: bytes) -> dict | None:
     return obj if isinstance(obj, dict) else None
 
 
+ALIVE = "alive"
+
+
+class Liveness:
+    """The liveliness tokens of one user's processes, as the router reports them (from Zenoh's thread)."""
+
+    def __init__(self):
+        self._held: set[str] = set()
+        self.seen = False   # a token was ever held: a process of that user was on the bus
+
+    def on_sample(self, sample) -> None:
+        name = str(sample.key_expr)
+        if sample.kind == zenoh.SampleKind.PUT:
+            self._held.add(name)
+            self.seen = True
+        else:
+            self._held.discard(name)
+
+    @property
+    def held(self) -> frozenset[str]:
+        """The tokens held now, by key."""
+        return frozenset(self._held)
+
+    @property
+    def gone(self) -> bool:
+        """A process of that user was on the bus, and none is now."""
+        return self.seen and not self._held
+
+
 class Bus:
     """A run's publishers and subscribers on one session."""
 
@@ -222,6 +267,7 @@ class Bus:
         self.run = run
         self._pubs: dict[str, Any] = {}
         self._subs: list[Any] = []
+        self._tokens: list[Any] = []
         self.subscriptions: list[str] = []   # key expressions subscribed to (the no-truth test reads it)
         self._sent_any = False
         self._held: list | None = None
@@ -252,6 +298,18 @@ class Bus:
         for pub, data in held:
             pub.put(data)
 
+    def declare_alive(self, user: str) -> None:
+        """Hold the liveliness token ``alive/<user>/<pid>`` while this session lives (the process id
+        keeps a restarted process's token apart from its predecessor's)."""
+        self._tokens.append(self.session.liveliness().declare_token(key(self.run, f"{ALIVE}/{user}/{os.getpid()}")))
+
+    def watch_alive(self, user: str) -> "Liveness":
+        """Whether a process of ``user`` holds its token, kept up to date from the router."""
+        live = Liveness()
+        self._subs.append(self.session.liveliness().declare_subscriber(key(self.run, f"{ALIVE}/{user}/**"),
+                                                                       live.on_sample, history=True))
+        return live
+
     def subscribe(self, name: str, callback: Callable[[str, dict], None]) -> None:
         expr = key(self.run, name)
 
@@ -274,6 +332,12 @@ class Bus:
             except Exception:
                 pass
         self._subs.clear()
+        for token in self._tokens:
+            try:
+                token.undeclare()
+            except Exception:
+                pass
+        self._tokens.clear()
         try:
             self.session.close()
         except Exception:

@@ -63,6 +63,7 @@ def run(args) -> int:
         print(f"{PROG}: warning: no fleet key ({signing.FLEET_ENV_KEY_FILE}, {signing.FLEET_ENV_KEY} or "
               "link.fleet_key_file): broadcasting unsigned, anyone can forge the history", file=sys.stderr, flush=True)
     bus = Bus(open_client(args.zenoh, "aircraft"), run_name)
+    bus.declare_alive("aircraft")   # the drone waits for our acks as long as this process lives
     clock: queue.SimpleQueue = queue.SimpleQueue()
     stop = threading.Event()
     bus.subscribe("clock", lambda _k, p: clock.put(p))

@@ -31,10 +31,16 @@ address (PX4's offboard convention). While waiting in step 6 the drone repeats t
 asked ticks still without a setpoint after a retry timeout adapted to the measured round trips
 (roost.lockstep.RetryTimer: at least MARKER_RETRY, doubled at each repeat), so a lost marker or
 setpoint costs a retry (the guidance service answers a repeat with the same setpoint) and a late
-one on a loaded machine does not. A wall-clock timeout (--command-timeout) keeps a dead guidance service
-from hanging the world: the drone then waits only --lost-wait per tick (until it hears a setpoint
-again) and the world's failsafe flies (hold the last setpoint 0.5 s of sim time, climb clear, brake
-to hover). Only setpoints signed with the link key are taken (roost.signing). ``--speedup N`` paces
+one on a loaded machine does not. A dead guidance service must not hang the world, and a live one
+starved of CPU must not be taken for dead (the run would no longer be the in-process loop's): so
+the drone waits for a setpoint as long as the guidance service's process lives, which its Zenoh
+liveliness token tells (roost.bus: the router withdraws it when the process exits or is killed,
+and keeps it while the process is stopped or waiting for a CPU), up to --stall-timeout (30 s wall,
+for a process alive but hung); once the token is gone, only --command-timeout (0.5 s wall). Then it
+waits only --lost-wait per tick (until it hears a setpoint again) and the world's failsafe flies
+(hold the last setpoint 0.5 s of sim time, climb clear, brake to hover). The aircraft's acks are
+waited for the same way, on the aircraft's token. As PX4's lockstep SITL, which waits for each
+step's actuator outputs, the lockstep is then deterministic on a loaded machine. Only setpoints signed with the link key are taken (roost.signing). ``--speedup N`` paces
 the same lockstep at N × wall time; ``max`` runs it as fast as the processes allow.
 
 Ground stations (--gcs-udp), and every other address that sends a HEARTBEAT, get the vehicle's
@@ -74,6 +80,7 @@ REACH_SPEED = 50.0       # m/s beyond the drone's present speed: the lookahead's
 REACH_MARGIN = 20.0      # m more, on top of the sensor's max_range
 MARKER_RETRY = 0.004     # s of wall time: the shortest wait before the tick markers are repeated
 MARKER_RETRY_MAX = 0.1   # s of wall time: the longest (several repeats still fit in --command-timeout)
+LIVENESS_LOOK = 0.1      # s of wall time: the longest wait before a peer's liveliness is looked at again
 M = wire.mavlink
 
 
@@ -94,7 +101,10 @@ def build_parser():
     p.add_argument("--speedup", type=_speedup, default=_speedup(proc.env_or("speedup", "max")), metavar="N|max",
                    help=f"sim seconds per wall second, or max (env {proc.ENV['speedup']})")
     p.add_argument("--command-timeout", type=float, default=0.5, metavar="S",
-                   help="wall seconds to wait for a tick's setpoint before flying on without it")
+                   help="wall seconds to wait for a tick's setpoint (or the aircraft's ack) before flying on "
+                        "without it, once that process's liveliness token is gone (it exited or was killed)")
+    p.add_argument("--stall-timeout", type=float, default=30.0, metavar="S",
+                   help="the same while the process lives (its token held: stopped, starved of CPU, or hung)")
     p.add_argument("--lost-wait", type=float, default=0.005, metavar="S",
                    help="wall seconds to wait per tick while the guidance service is silent (0.005: 4x real "
                         "time at 50 Hz), so a restarting service finds the world seconds on, not minutes")
@@ -128,11 +138,13 @@ class AckWaiter:
                 self._acked.add(tick)
                 self._cond.notify_all()
 
-    def wait(self, tick: int, timeout: float, retry) -> bool:
-        deadline = time.perf_counter() + timeout
+    def wait(self, tick: int, timeout, retry) -> bool:
+        """Wait for the ack of ``tick`` until ``timeout()`` wall s have passed (looked at again at
+        every retry: it shrinks when the aircraft's process goes), calling ``retry()`` every ACK_RETRY."""
+        start = time.perf_counter()
         with self._cond:
             while tick not in self._acked:
-                left = deadline - time.perf_counter()
+                left = start + timeout() - time.perf_counter()
                 if left <= 0:
                     return False
                 if not self._cond.wait(min(left, ACK_RETRY)):
@@ -178,6 +190,7 @@ class Drone:
         self.bus = Bus(open_client(args.zenoh, "drone"), run_name)
         self.acks = AckWaiter()
         self.bus.subscribe("aircraft/ack", self.acks.on_ack)
+        self.alive = {name: self.bus.watch_alive(name) for name in ("guidance", "aircraft")}
         self.guidance: tuple[str, int] | None = None   # learnt from its packets
         self.guidance_lost = False
         self.aircraft_lost = False
@@ -226,15 +239,19 @@ class Drone:
         self.guidance = addr   # only an answer to our own tick moves the address (unsigned links can be forged)
         return u if msg.time_boot_ms == want_ms else None
 
+    def _patience(self, peer: str) -> float:
+        """Wall s to wait for ``peer``'s answer: --stall-timeout while its process lives (its liveliness
+        token held, or never on the bus), --command-timeout once the token is gone (roost.bus)."""
+        return self.args.command_timeout if self.alive[peer].gone else self.args.stall_timeout
+
     def _wait_setpoint(self, t: float) -> np.ndarray | None:
         want = wire.time_ms(t)
-        timeout = min(self.args.lost_wait, self.args.command_timeout) if self.guidance_lost else self.args.command_timeout
-        now = time.perf_counter()
-        deadline = now + timeout
-        retry = (now if self._asked_at is None else self._asked_at) + self.retry.timeout()
+        start = time.perf_counter()
+        retry = (start if self._asked_at is None else self._asked_at) + self.retry.timeout()
         while True:
+            timeout = min(self.args.lost_wait, self.args.command_timeout) if self.guidance_lost else self._patience("guidance")
             now = time.perf_counter()
-            left = deadline - now
+            left = start + timeout - now
             if now >= retry:
                 # A lost marker or setpoint costs one retry, not the timeout: the guidance service
                 # answers a repeated marker with the setpoint it already computed for that tick.
@@ -244,7 +261,7 @@ class Drone:
                 self.retry.backoff()
                 retry = now + self.retry.timeout()
             # Every message of the datagram: the setpoints of the later ticks asked for come with this one.
-            for msg, addr in self.sock.recv(max(0.0, min(left, retry - now))):
+            for msg, addr in self.sock.recv(max(0.0, min(left, retry - now, LIVENESS_LOOK))):
                 self._handle(msg, addr, want)
             u = self.ahead.get(want)
             if u is not None:
@@ -265,7 +282,8 @@ class Drone:
             return u
         if not self.guidance_lost:
             self.guidance_lost = True
-            self._event(t, "guidance_timeout", f"no setpoint within {self.args.command_timeout:g} s wall: "
+            why = "guidance service gone" if self.alive["guidance"].gone else "guidance service alive but silent"
+            self._event(t, "guidance_timeout", f"{why}: no setpoint within {timeout:g} s wall: "
                                                "flying on, failsafe after 0.5 s")
         return None
 
@@ -354,9 +372,10 @@ class Drone:
         if aircraft_due or publish:
             self.bus.put("clock", {"t": t, "tick": k})
         if aircraft_due and not (self.args.realtime and k > 0):   # free-running: only the first tick waits
-            timeout = self.args.startup_timeout if k == 0 else self.args.command_timeout
-            if self.aircraft_lost:
-                timeout = min(LOST_ACK_WAIT, timeout)   # a short look each time, so a returning aircraft is found
+            def timeout() -> float:
+                if self.aircraft_lost:   # a short look each time, so a returning aircraft is found
+                    return min(LOST_ACK_WAIT, self.args.command_timeout)
+                return self.args.startup_timeout if k == 0 else self._patience("aircraft")
             w0 = time.perf_counter()
             acked = self.acks.wait(k, timeout, lambda: self.bus.put("clock", {"t": t, "tick": k}))
             self._waited += time.perf_counter() - w0

@@ -64,3 +64,46 @@ def test_profile_dir_writes_the_process_statistics(tmp_path, monkeypatch):
     assert any(func[2] == "body" for func in stats.stats)
     monkeypatch.delenv("ROOST_PROFILE_DIR")
     assert proc._profiled("roost-test", body, None) == 3 and len(os.listdir(tmp_path / "prof")) == 1
+
+
+def _hold_tokens(endpoint: str, credentials: str, run: str) -> None:
+    """A process logged in as the aircraft: its own token, and one under the guidance service's name."""
+    import time
+
+    b = bus.Bus(bus.open_client(endpoint, "aircraft", credentials), run)
+    b.declare_alive("aircraft")
+    b.session.liveliness().declare_token(bus.key(run, "alive/guidance/forged"))
+    time.sleep(600)   # until killed
+
+
+def test_a_token_lives_with_its_process_stopped_or_not_and_only_under_its_own_name(tmp_path):
+    """A process's liveliness token is held while it runs and while it is stopped (SIGSTOP: a process
+    starved of CPU looks the same to the router), and is withdrawn when it is killed; a token under
+    another user's name is refused by the router's access control."""
+    import signal
+    import time
+
+    from tests.support import start_process
+
+    run = "r1"
+    creds = bus.write_credentials(tmp_path / "bus", run)
+    endpoint = f"tcp/127.0.0.1:{udp.free_port(kind=1)}"
+    router = bus.open_router(endpoint, creds, run)
+    try:
+        drone = bus.Bus(bus.open_client(endpoint, "drone", creds), run)
+        aircraft, guidance = drone.watch_alive("aircraft"), drone.watch_alive("guidance")
+        assert not aircraft.gone and not aircraft.seen   # nobody yet: not known gone
+        child = start_process(_hold_tokens, endpoint, str(creds), run)
+        assert wait_until(lambda: aircraft.held, 10)
+        assert aircraft.held == {bus.key(run, f"alive/aircraft/{child.pid}")}
+        os.kill(child.pid, signal.SIGSTOP)
+        time.sleep(1.5)
+        stopped = aircraft.held
+        os.kill(child.pid, signal.SIGCONT)
+        child.kill()
+        assert wait_until(lambda: aircraft.gone, 10)
+        drone.close()
+    finally:
+        router.close()
+    assert stopped == {bus.key(run, f"alive/aircraft/{child.pid}")}
+    assert not guidance.seen and not guidance.gone   # the forged token never reached the drone

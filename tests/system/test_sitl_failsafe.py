@@ -1,9 +1,11 @@
-"""A guidance service that dies mid-flight must not hang the world: the drone SITL stops waiting
-after its wall-clock command timeout, the failsafe (hold, climb clear, then brake to hover) flies, and the run
-still ends with a verdict."""
+"""A guidance service that dies mid-flight must not hang the world: once its process is gone (its
+Zenoh liveliness token withdrawn) the drone SITL stops waiting after its wall-clock command timeout,
+the failsafe (hold, climb clear, then brake to hover) flies, and the run still ends with a verdict.
+One that lives but hangs (stopped for good) gets the longer --stall-timeout, then the same failsafe."""
 
 from __future__ import annotations
 
+import signal
 
 import pytest
 
@@ -14,7 +16,9 @@ from tests.support import wait_until
 pytestmark = pytest.mark.timeout(120)
 
 
-def test_killing_the_guidance_service_mid_flight_brakes_to_hover_and_still_ends_the_run():
+def _events_after_losing_guidance(stop: int, *drone_args: str):
+    """Fly sitl_failsafe by hand, send the guidance service ``stop`` at t ≥ 38 s; the events, truth/drone
+    samples and the sim time of the signal."""
     env = free_env()
     scn = str(SITL_SCENARIOS / "sitl_failsafe.yaml")   # ends at 50 s of sim time
     with Processes(env) as ps:
@@ -24,21 +28,32 @@ def test_killing_the_guidance_service_mid_flight_brakes_to_hover_and_still_ends_
             ps.start("roost-guidance", scn)
             ps.start("roost-aircraft", scn)
             # paced, so the kill lands mid-flight; a short wall timeout once the guidance service is gone
-            drone = ps.start("roost-drone", scn, "--speedup", "25", "--command-timeout", "0.3")
+            drone = ps.start("roost-drone", scn, "--speedup", "25", *drone_args)
             wait_until(lambda: any(c["t"] >= 38.0 for c in seen["clock"]), 60)
             assert seen["clock"], ps.output("roost-drone")
-            ps.procs["roost-guidance"].kill()
+            ps.procs["roost-guidance"].send_signal(stop)
             t_kill = max(c["t"] for c in seen["clock"])
             assert drone.wait(timeout=60) == 0, ps.output("roost-drone")
             wait_until(lambda: any(e["name"] == "verdict" for e in seen["events"]), 5)   # the last samples in
         finally:
             watch.close()
-    names = [e["name"] for e in seen["events"] if e.get("source") == "drone"]
+    return [e for e in seen["events"] if e.get("source") == "drone"], seen["truth/drone"], t_kill
+
+
+@pytest.mark.parametrize("stop, drone_args, why", [
+    (signal.SIGKILL, ("--command-timeout", "0.3"), "guidance service gone: no setpoint within 0.3 s wall"),
+    # alive but never answering again: a hung process, not a starved one
+    (signal.SIGSTOP, ("--stall-timeout", "1.5"), "guidance service alive but silent: no setpoint within 1.5 s wall"),
+])
+def test_losing_the_guidance_service_mid_flight_brakes_to_hover_and_still_ends_the_run(stop, drone_args, why):
+    events, truth, t_kill = _events_after_losing_guidance(stop, *drone_args)
+    names = [e["name"] for e in events]
     assert "guidance_timeout" in names and "failsafe" in names and names[-1] == "verdict", names
-    verdict = seen["events"][-1]
+    assert next(e["text"] for e in events if e["name"] == "guidance_timeout").startswith(why)
+    verdict = events[-1]
     assert verdict["outcome"] == "timeout"      # hovering, nobody flies the landing any more
     # braking to hover: long after the kill (and the failsafe's climb clear) the speed has decayed (BRAKE_GAIN 1/s)
-    late = [d for d in seen["truth/drone"] if d["t"] > t_kill + FAILSAFE_CLIMB_TIME + 8.0]
+    late = [d for d in truth if d["t"] > t_kill + FAILSAFE_CLIMB_TIME + 8.0]
     assert late and all(d["failsafe"] for d in late)
     assert max(sum(v * v for v in d["velocity"]) ** 0.5 for d in late) < 0.5
 
