@@ -10,8 +10,8 @@ by kind at both ports (``overflow``: the kernel's drops at the listening socket'
 flood's; ``overflow_peer``: its drops at the connected peer sockets, the only place a genuine
 datagram could be lost, summed over every link of every process), setpoints flown per tick, and the
 real-time factor against the clean run's, which must be at least a third of it, and the drone's
-command timeouts (a tick flown without a setpoint because none came within --command-timeout of
-wall time: late, not lost).
+timeouts (its guidance_timeout and aircraft_timeout events: it gave up waiting for a peer, which it
+does only once the peer's process is gone, or after --stall-timeout of wall time; sitl/drone.py).
 
     .venv/bin/python studies/flood_start.py [--scenario scenarios/scenario1.yaml] [--flooders 1|2]
                                             [--runs 5] [--start before|during]
@@ -55,9 +55,9 @@ def one_run(scenario: str, flooders: int, start: str | None, tmp: Path) -> tuple
                     p.start()
             rc, out, err = up.wait(timeout=900)
             s = up.summary
-            # a tick without a setpoint is the drone's wall-clock command timeout: the answer came late
-            s["guidance_timeouts"] = sum(e.get("name") == "guidance_timeout"
-                                         for e in recorder.read(up.run_dir / recorder.TELEMETRY)["events"])
+            # the drone giving up on a peer: with every peer alive, a wait beyond --stall-timeout
+            events = recorder.read(up.run_dir / recorder.TELEMETRY)["events"]
+            s["drone_timeouts"] = sum(e.get("name") in ("guidance_timeout", "aircraft_timeout") for e in events)
     finally:
         stop.set()
         for p in procs:
@@ -70,7 +70,7 @@ def describe(s: dict) -> dict:
             "aircraft_sent": s["links"]["aircraft"]["guidance"]["sent"],
             "aircraft_heard": s["links"]["guidance"]["aircraft"]["received"],
             "setpoints": s["setpoints_accepted"], "ticks": s["processes"]["drone"]["ticks"],
-            "rtf": s["realtime_factor"], "guidance_timeouts": s["guidance_timeouts"], "overflow_peer": sum(
+            "rtf": s["realtime_factor"], "drone_timeouts": s["drone_timeouts"], "overflow_peer": sum(
                 link.get("rejected", {}).get("overflow_peer", 0) for links in s["links"].values() for link in links.values())}
 
 
@@ -91,16 +91,16 @@ def main() -> int:
             d = describe(s)
             identical = all(d[key] == c[key] for key in ("outcome", "touchdown_time", "miss_distance"))
             same += (identical and d["aircraft_heard"] == d["aircraft_sent"] and d["setpoints"] == d["ticks"]
-                     and d["overflow_peer"] == 0 and d["rtf"] >= c["rtf"] / 3)
+                     and d["overflow_peer"] == 0 and d["drone_timeouts"] == 0 and d["rtf"] >= c["rtf"] / 3)
             rejected = {p: s["links"][p][peer]["rejected"] for p, peer in (("drone", "guidance"), ("guidance", "aircraft"))}
             print(f"run {k + 1}: {args.flooders} flooder(s) from {args.start}, {sent} datagrams sent; identical "
                   f"{identical}; heard {d['aircraft_heard']} of {d['aircraft_sent']} broadcasts; setpoints "
                   f"{d['setpoints']} for {d['ticks']} ticks; real-time factor {d['rtf']:.2f} against {c['rtf']:.2f} "
                   f"({d['rtf'] / c['rtf']:.2f}); genuine datagrams dropped (overflow_peer) {d['overflow_peer']}; "
-                  f"command timeouts (no setpoint within --command-timeout of wall) {d['guidance_timeouts']}; "
+                  f"drone timeouts (guidance_timeout, aircraft_timeout) {d['drone_timeouts']}; "
                   f"refused {json.dumps(rejected)}", flush=True)
         print(f"{same} of {args.runs} runs the clean run's verdict bit for bit, every broadcast heard, a setpoint "
-              f"for every tick, no genuine datagram dropped, a real-time factor at least 1/3 of the clean run's",
+              f"for every tick, no genuine datagram dropped, no drone timeout, a real-time factor at least 1/3 of the clean run's",
               flush=True)
     return 0 if same == args.runs else 1
 
