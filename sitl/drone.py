@@ -96,14 +96,24 @@ def _speedup(text: str) -> float:
     return value
 
 
+def _wall_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds, got {text!r}") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be > 0 s, got {text!r}")
+    return value
+
+
 def build_parser():
     p = proc.parser(PROG, "the drone SITL: sim clock, dynamics, GPS, battery, failsafe, judge")
     p.add_argument("--speedup", type=_speedup, default=_speedup(proc.env_or("speedup", "max")), metavar="N|max",
                    help=f"sim seconds per wall second, or max (env {proc.ENV['speedup']})")
-    p.add_argument("--command-timeout", type=float, default=0.5, metavar="S",
+    p.add_argument("--command-timeout", type=_wall_seconds, default=0.5, metavar="S",
                    help="wall seconds to wait for a tick's setpoint (or the aircraft's ack) before flying on "
                         "without it, once that process's liveliness token is gone (it exited or was killed)")
-    p.add_argument("--stall-timeout", type=float, default=30.0, metavar="S",
+    p.add_argument("--stall-timeout", type=_wall_seconds, default=30.0, metavar="S",
                    help="the same while the process lives (its token held: stopped, starved of CPU, or hung)")
     p.add_argument("--lost-wait", type=float, default=0.005, metavar="S",
                    help="wall seconds to wait per tick while the guidance service is silent (0.005: 4x real "
