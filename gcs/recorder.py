@@ -98,11 +98,16 @@ def records(path: str | Path) -> list[tuple[str, dict, float]]:
 
 
 def read(path: str | Path) -> dict[str, list[dict]]:
-    """Payloads by name (``truth/drone``, ``events``, ...) in recorded order, each with its ``wall``
-    time added as ``_wall``; the guidance service's ``events/guidance`` join the drone's ``events``,
-    in recorded order. InputError if the file is missing."""
+    """Payloads by name of the file's :func:`records` (:func:`by_name`). InputError if the file is missing."""
+    return by_name(records(path))
+
+
+def by_name(recs) -> dict[str, list[dict]]:
+    """Payloads by name (``truth/drone``, ``events``, ...) of records (key, payload, wall) in recorded
+    order, each with its ``wall`` time added as ``_wall``; the guidance service's ``events/guidance``
+    join the drone's ``events``, in recorded order."""
     out: dict[str, list[dict]] = defaultdict(list)
-    for key, payload, wall in records(path):
+    for key, payload, wall in recs:
         name = split_key(key)[1]
         out["events" if name.startswith("events/") else name].append(dict(payload, _wall=wall))
     return dict(out)

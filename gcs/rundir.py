@@ -7,7 +7,7 @@ What `roost up` leaves in a run directory:
 | scenario.yaml     | the scenario file used                                                     |
 | summary.json      | the run's summary (docs/protocol.md), per-link counters                    |
 | telemetry.jsonl   | every Zenoh sample of the run (gcs.recorder)                               |
-| telemetry.mcap    | the same samples as MCAP: Foxglove, PlotJuggler, the replay (gcs.mcaplog)  |
+| telemetry.mcap    | the same samples as MCAP: Foxglove, PlotJuggler, the replay, `roost plot`  |
 | <process>.tlog    | every MAVLink packet the process sent or received (roost.tlog)             |
 | <process>.log     | the process's stdout/stderr                                                |
 """
@@ -51,6 +51,7 @@ class Run:
     telemetry: dict                # name → list of payloads
     history_t: np.ndarray          # the aircraft samples the guidance service received
     history_y: np.ndarray          # [x, y, z, ψ] rows
+    source: str = ""               # the telemetry file read, and why when it is not the MCAP (telemetry_records)
 
     def series(self, name: str, fields: dict) -> Series:
         """``fields``: output name → (payload key, width); rows sorted by t, duplicates of t dropped."""
@@ -104,15 +105,17 @@ def received_history(path: Path, scn: Scenario) -> tuple[np.ndarray, np.ndarray]
     return np.array(keys, float) / 1000.0, np.array([samples[k][:n] for k in keys]).reshape(-1, n)
 
 
-def header(path: str | Path, needs: tuple[str, ...] = ()) -> tuple[Scenario, dict]:
+def header(path: str | Path, needs: tuple[str | tuple[str, ...], ...] = ()) -> tuple[Scenario, dict]:
     """The scenario and the summary ({} before the run ended) of run directory ``path``; InputError
-    naming what is missing, the files ``needs`` too, before anything is parsed."""
+    naming what is missing, the files ``needs`` too (a tuple of names: one of them), before anything
+    is parsed."""
     path = Path(path)
     if not path.is_dir():
         raise InputError(f"{path}: not a run directory (no such directory)")
-    for name in (SCENARIO, *needs):
-        if not (path / name).is_file():
-            raise InputError(f"{path}: not a run directory of roost up (no {name})")
+    for names in (SCENARIO, *needs):
+        names = (names,) if isinstance(names, str) else names
+        if not any((path / name).is_file() for name in names):
+            raise InputError(f"{path}: not a run directory of roost up (no {' nor '.join(names)})")
     scn = load(path / SCENARIO)
     summary: dict = {}
     if (path / SUMMARY).is_file():
@@ -141,15 +144,20 @@ def telemetry_records(path: str | Path) -> tuple[str, list[tuple[str, dict, floa
             return f"{recorder.TELEMETRY} ({exc})", recorder.records(jsonl)
     if jsonl.is_file():
         return recorder.TELEMETRY, recorder.records(path / recorder.TELEMETRY)
-    raise InputError(f"{path}: not a run directory of roost up (no {mcaplog.MCAP} nor {recorder.TELEMETRY})")
+    raise InputError(f"{path}: not a run directory of roost up (no {' nor '.join(TELEMETRY_FILES)})")
+
+
+TELEMETRY_FILES = (mcaplog.MCAP, recorder.TELEMETRY)   # what telemetry_records reads, first found
 
 
 def load_run(path: str | Path) -> Run:
-    """The run in directory ``path``; InputError naming what is missing."""
-    scn, summary = header(path, needs=(recorder.TELEMETRY,))
+    """The run in directory ``path``, its telemetry read as the replay reads it (telemetry_records:
+    the MCAP, else the JSONL); InputError naming what is missing."""
+    scn, summary = header(path, needs=(TELEMETRY_FILES,))
     path = Path(path)
-    telemetry = recorder.read(path / recorder.TELEMETRY)
+    source, records = telemetry_records(path)
+    telemetry = recorder.by_name(records)
     if not telemetry.get("truth/drone"):
-        raise InputError(f"{path / recorder.TELEMETRY}: no truth/drone samples: nothing to plot")
+        raise InputError(f"{path / source.split(' (')[0]}: no truth/drone samples: nothing to plot")
     ht, hy = received_history(path, scn)
-    return Run(path, scn, summary, telemetry, ht, hy)
+    return Run(path, scn, summary, telemetry, ht, hy, source)

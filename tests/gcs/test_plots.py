@@ -8,7 +8,7 @@ from harness import cli
 @pytest.mark.parametrize("setup, message", [
     (lambda d: None, "no such directory"),
     (lambda d: d.mkdir(), "no scenario.yaml"),
-    (lambda d: (d.mkdir(), (d / "scenario.yaml").write_text("name: x\n")), "no telemetry.jsonl"),
+    (lambda d: (d.mkdir(), (d / "scenario.yaml").write_text("name: x\n")), "no telemetry.mcap nor telemetry.jsonl"),
 ])
 def test_bad_run_dir_is_one_line_and_exit_2(tmp_path, capsys, setup, message):
     run = tmp_path / "run"
@@ -28,6 +28,18 @@ def test_scenario_errors_and_empty_telemetry_are_named(tmp_path, capsys):
     (run / "scenario.yaml").write_text(_scenario1().read_text())
     assert cli.main(["plot", str(run)]) == 2
     assert "no truth/drone samples" in capsys.readouterr().err
+
+
+def test_a_damaged_mcap_alone_is_one_line_naming_it(tmp_path, capsys):
+    """A run killed before its recorder closed the MCAP, with no JSONL beside it to fall back on."""
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "scenario.yaml").write_text(_scenario1().read_text())
+    (run / "telemetry.mcap").write_bytes(b"\x89MCAP0\r\n" + bytes(100))   # the magic, then nothing whole
+    assert cli.main(["plot", str(run)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("roost plot: error:")
+    assert "telemetry.mcap: not a complete MCAP file" in err[0]
 
 
 def _scenario1():

@@ -265,6 +265,47 @@ def test_roost_plot_draws_the_recorded_run_from_its_own_history(flight):
         assert tr.pad_pred[i, 3:] == pytest.approx(p["pad_velocity"], abs=1e-6)
 
 
+def test_roost_plot_reads_the_mcap_and_falls_back_to_the_jsonl(flight, tmp_path):
+    """`roost plot` reads telemetry.mcap as the replay does: without the JSONL it draws the run from
+    the MCAP, to the same samples as the JSONL alone; a damaged MCAP beside the JSONL is read from the
+    JSONL, and the run says why."""
+    from mcap.reader import make_reader
+
+    src = flight["run_dir"]
+    dirs = {}
+    for name, drop in (("mcap", recorder.TELEMETRY), ("jsonl", "telemetry.mcap")):
+        dirs[name] = tmp_path / name
+        shutil.copytree(src, dirs[name], ignore=shutil.ignore_patterns(drop, "plots"))
+    mcap, jsonl = load_run(dirs["mcap"]), load_run(dirs["jsonl"])
+    assert (mcap.source, jsonl.source) == ("telemetry.mcap", "telemetry.jsonl")
+    with open(src / "telemetry.mcap", "rb") as f:   # every message of the MCAP's JSON channels is read
+        summary = make_reader(f).get_summary()
+    json_messages = sum(n for cid, n in summary.statistics.channel_message_counts.items()
+                        if summary.channels[cid].message_encoding == "json")
+    assert sum(len(v) for v in mcap.telemetry.values()) > 1000
+    assert sorted(mcap.telemetry) == sorted(jsonl.telemetry)
+    for name, rows in jsonl.telemetry.items():
+        got = mcap.telemetry[name]
+        assert [{k: v for k, v in p.items() if k != "_wall"} for p in got] == \
+               [{k: v for k, v in p.items() if k != "_wall"} for p in rows], name
+        # the MCAP's log time is the recorder's wall time, in integer ns
+        assert max(abs(a["_wall"] - b["_wall"]) for a, b in zip(got, rows)) < 1e-6, name
+    assert json_messages == sum(len(v) for v in mcap.telemetry.values())
+    out = tmp_path / "plots"
+    r = subprocess.run(roost_cmd() + ["plot", str(dirs["mcap"]), "--out", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in out.glob("*.png")) == ["altitude.png", "errors.png", "estimate.png", "paths.png"]
+    # a recorder killed mid-file: the MCAP cut short, the JSONL beside it whole
+    cut = tmp_path / "cut"
+    shutil.copytree(src, cut, ignore=shutil.ignore_patterns("plots"))
+    raw = (cut / "telemetry.mcap").read_bytes()
+    (cut / "telemetry.mcap").write_bytes(raw[:len(raw) // 2])
+    damaged = load_run(cut)
+    assert damaged.source.startswith("telemetry.jsonl (") and "not a complete MCAP file" in damaged.source
+    assert damaged.telemetry == jsonl.telemetry
+
+
 def test_a_run_killed_before_comms_loss_still_plots(flight, tmp_path):
     """What a kill leaves: telemetry cut mid-line before any estimate, logs cut mid-record, no summary."""
     from gcs.plots import plot_run
