@@ -38,7 +38,7 @@ def cmd_foxglove(args) -> int:
     except ImportError:
         raise InputError("needs foxglove-sdk: pip install 'roost[web]'") from None
     from gcs import foxglove_msgs, web_state
-    from gcs.web import Feed, attach, check_viewer_options
+    from gcs.web import Feed, check_viewer_options, start_attach
     from roost import scenario
     from roost.frames import local_frame
     from roost.proc import start_lifeline
@@ -47,15 +47,16 @@ def cmd_foxglove(args) -> int:
     start_lifeline(getattr(args, "lifeline", None))
     signal.signal(signal.SIGTERM, _terminate)
     foxglove.set_log_level("WARN")
+    feed = Feed(serialise=False)
+    stop = threading.Event()
+    start_attach(args.zenoh, args.run, feed, stop, "roost foxglove")   # subscribed before it listens
+    chans = channels()                 # advertised to a client from its first connection
     try:
         server = foxglove.start_server(name="roost", host=args.host, port=args.port)
     except Exception as exc:   # the SDK's own error type: a taken port
+        stop.set()
         raise InputError(f"--port {args.port}: cannot listen on {args.host}: {exc}") from None
     print(f"roost foxglove: ws://{args.host}:{server.port}/", flush=True)
-    chans = channels()
-    feed = Feed(serialise=False)
-    stop = threading.Event()
-    threading.Thread(target=attach, args=(args.zenoh, args.run, feed, stop, "roost foxglove"), daemon=True).start()
     end = math.inf if args.duration is None else time.monotonic() + args.duration
     try:
         while time.monotonic() < end:

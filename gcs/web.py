@@ -4,8 +4,8 @@ Live, it attaches to a run over Zenoh as `roost monitor` does (subscribe to ``ro
 but for the per-tick keys, fold with :class:`gcs.monitor_state.MonitorState`); it also serves the run and campaign directories named
 on its command line, for replay. aiohttp serves the page, its one JavaScript file and JSON.
 
-A slow browser cannot slow the run: the Zenoh callback only appends the decoded sample to a bounded
-queue; every 1/``--rate`` wall s the event loop folds the queue, serialises one snapshot and wakes
+A slow browser cannot slow the run: Zenoh queues the samples in bounded rings (no Python runs per
+sample); every 1/``--rate`` wall s the event loop folds the rings, serialises one snapshot and wakes
 the clients. Each client's sender sends the newest snapshot when its previous send has drained, so
 a slow client skips frames (counted) rather than queueing them. Every route is a GET: there is no
 endpoint that changes anything.
@@ -14,7 +14,6 @@ endpoint that changes anything.
 from __future__ import annotations
 
 import asyncio
-import collections
 import json
 import math
 import sys
@@ -25,9 +24,10 @@ from pathlib import Path
 from roost.errors import InputError
 
 STATIC = Path(__file__).with_name("web_static")
-QUEUE_MAX = 200_000          # samples held between two folds (the oldest dropped beyond)
+QUEUE_MAX = 200_000          # samples held per subscription between two folds (the oldest dropped beyond)
 KEYFRAME_EVERY = 10         # frames between two that carry the tracks whole
 SEND_TIMEOUT = 10.0          # wall s a send may take before the client is dropped
+ATTACH_WAIT = 10.0           # wall s the server waits for its Zenoh subscription before it listens
 # What the page draws. Not the per-tick keys (clock, aircraft/ack: two thirds of the samples at
 # 50 Hz of sim time), which would cost this process and the router most of its work for nothing.
 WATCHED = ("truth/*", "guidance/*", "events", "counters/*", "stats/*")
@@ -37,14 +37,14 @@ PAGES = {"index.html": "text/html", "roost.js": "text/javascript", "roost.css": 
 
 
 class Feed:
-    """Zenoh samples in (any thread), one serialised snapshot out (the event loop). Also the
+    """Zenoh samples in (rings that Zenoh fills), one serialised snapshot out (the event loop). Also the
     Foxglove server's (gcs.foxglove_live), which reads :attr:`state` instead of :attr:`text`."""
 
     def __init__(self, serialise: bool = True):
         from gcs import web_state
         self.state = web_state.live_state()
         self.cache: dict = {}        # the prediction of an unchanged estimate (web_state.now)
-        self._pending: collections.deque = collections.deque(maxlen=QUEUE_MAX)
+        self._subscribers: list = []  # Zenoh subscribers, each queueing into a ring of QUEUE_MAX samples
         self.serialise = serialise
         self.text = self.full_text = json.dumps({"run": None, "full": True, "tracks": {}})
         self._since: dict[str, float] = {}   # per track, the last time in the latest full frame
@@ -52,21 +52,31 @@ class Feed:
         self.samples = 0
         self.frames_dropped = 0      # snapshots a client never got because it was still sending
 
-    def on_sample(self, sample) -> None:
-        """The Zenoh callback: decode and queue, nothing else (deque.append is atomic)."""
-        from roost.bus import decode
-        obj = decode(sample.payload.to_bytes())
-        if obj is not None:
-            self._pending.append((str(sample.key_expr), obj, time.time()))
+    def subscribe(self, session, key_expr: str) -> None:
+        """Samples of ``key_expr`` queued by Zenoh itself, in a ring that drops the oldest beyond
+        QUEUE_MAX: no Python callback per sample (a thread woken and the GIL taken per sample, at the
+        run's rate, on the cores the lockstep needs), the queue read once per fold."""
+        import zenoh
+        self._subscribers.append(session.declare_subscriber(key_expr, zenoh.handlers.RingChannel(QUEUE_MAX)))
 
     def fold(self) -> bool:
         """Fold the queued samples into the state and serialise a snapshot; False if none came."""
         from gcs import web_state
-        n = 0
-        while self._pending:
-            key, obj, wall = self._pending.popleft()
-            self.state.update(key, obj, wall)
-            n += 1
+        from roost.bus import decode
+        n, wall = 0, time.time()
+        for sub in list(self._subscribers):
+            while True:
+                try:
+                    sample = sub.try_recv()
+                except Exception:   # zenoh's own error: the subscriber of a session closed at exit
+                    self._subscribers.remove(sub)
+                    break
+                if sample is None:
+                    break
+                obj = decode(sample.payload.to_bytes())
+                if obj is not None:
+                    self.state.update(str(sample.key_expr), obj, wall)
+                    n += 1
         if n == 0 and self.version > 0:
             return False
         self.samples += n
@@ -104,6 +114,7 @@ class Server:
         self.feed = Feed()
         self._new = asyncio.Event()
         self._cache: dict[int, str] = {}
+        self.clients = 0             # open WebSockets
         self.app = web.Application()
         self.app.add_routes([web.get("/", self.index), web.get("/static/{name}", self.static),
                              web.get("/ws", self.ws), web.get("/api/dirs", self.api_dirs),
@@ -147,12 +158,15 @@ class Server:
         # no permessage-deflate: on loopback it only costs this process a compression per client per frame
         ws = self.web.WebSocketResponse(heartbeat=10.0, compress=False)
         await ws.prepare(request)
+        self.clients += 1
+        print(f"roost web: a page connected ({self.clients} open)", flush=True)
         sender = asyncio.create_task(self._send(ws))
         try:
             async for _msg in ws:      # anything a client sends is ignored: the page commands nothing
                 pass
         finally:
             sender.cancel()
+            self.clients -= 1
         return ws
 
     async def _send(self, ws) -> None:
@@ -182,23 +196,41 @@ class Server:
             await asyncio.sleep(self.period)
 
 
-def attach(endpoint: str, run: str, feed: Feed, stop: threading.Event, prog: str = "roost web") -> None:
-    """Open a Zenoh client (retrying until the router is up) and subscribe; runs in a thread."""
+def attach(endpoint: str, run: str, feed: Feed, stop: threading.Event, prog: str = "roost web",
+           ready: threading.Event | None = None) -> None:
+    """Open a Zenoh client (retrying until the router is up) and subscribe; runs in a thread.
+    ``ready`` is set once subscribed, or at the first attempt that finds no router (the server
+    need not wait for a run that has not started) or fails."""
     from roost.bus import open_client
-    while not stop.is_set():
-        try:
-            session = open_client(endpoint)
-        except Exception as exc:   # zenoh's own error type
-            if "Unable to connect" not in str(exc):
-                print(f"{prog}: --zenoh {endpoint}: {str(exc)[:200]}", file=sys.stderr, flush=True)
-                return
-            stop.wait(0.5)
-            continue
-        for name in WATCHED:
-            session.declare_subscriber(f"roost/{run}/{name}", feed.on_sample)
-        stop.wait()
-        session.close()
-        return
+    ready = ready or threading.Event()
+    try:
+        while not stop.is_set():
+            try:
+                session = open_client(endpoint)
+            except Exception as exc:   # zenoh's own error type
+                ready.set()
+                if "Unable to connect" not in str(exc):
+                    print(f"{prog}: --zenoh {endpoint}: {str(exc)[:200]}", file=sys.stderr, flush=True)
+                    return
+                stop.wait(0.5)
+                continue
+            for name in WATCHED:
+                feed.subscribe(session, f"roost/{run}/{name}")
+            ready.set()
+            stop.wait()
+            session.close()
+            return
+    finally:
+        ready.set()
+
+
+def start_attach(endpoint: str, run: str, feed: Feed, stop: threading.Event, prog: str) -> None:
+    """:func:`attach` in a thread, returning once it is subscribed (or has found no router). So a
+    server that listens only after this has seen the run from its first sample: `roost up` starts
+    its viewers and waits for their port before the lockstep's clock starts."""
+    ready = threading.Event()
+    threading.Thread(target=attach, args=(endpoint, run, feed, stop, prog, ready), daemon=True).start()
+    ready.wait(ATTACH_WAIT)
 
 
 async def _serve(args, dirs: list[Path], live: bool) -> int:
@@ -206,7 +238,7 @@ async def _serve(args, dirs: list[Path], live: bool) -> int:
     server = Server(dirs, live, args.rate)
     stop = threading.Event()
     if live:
-        threading.Thread(target=attach, args=(args.zenoh, args.run, server.feed, stop), daemon=True).start()
+        await asyncio.to_thread(start_attach, args.zenoh, args.run, server.feed, stop, "roost web")
     runner = web.AppRunner(server.app, access_log=None)
     await runner.setup()
     try:

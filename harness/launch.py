@@ -50,6 +50,7 @@ PROCESSES = {"guidance": ("roost-guidance", "guidance_service.service"),
              "drone": ("roost-drone", "sitl.drone")}
 VIEWERS = ("monitor", "web", "foxglove")   # children that watch the run: their exit does not end it
 STATS_WAIT = 5.0     # wall s to wait for every process's stats after the verdict
+VIEWER_WAIT = 30.0   # wall s for a viewer's server (--web, --foxglove) to listen before the run starts
 STOP_WAIT = 3.0      # wall s between SIGTERM and SIGKILL
 BUS_DIR = "bus"      # RUN_DIR/bus/: the run's bus credentials (roost.bus.write_credentials), mode 0600
 REFUSALS = "bus_refusals.json"   # RUN_DIR/...: what the router refused (roost-router --refusals)
@@ -391,6 +392,20 @@ def cmd_up(args) -> int:
         common = [str(scenario.resolve(args.scenario)), "--seed", str(seed), "--run", run, *ep.argv()]
         _SOURCES = _sources()
         speed = "max" if args.speedup == float("inf") else repr(args.speedup)
+        # The viewers first, each listening before the lockstep starts: their start-up (imports, the
+        # Zenoh subscription) falls outside the run's clock, and they see the run from its first sample.
+        if getattr(args, "monitor", False):
+            group.start("monitor", script("roost", "harness.cli") + ["monitor", "--zenoh", ep.zenoh, "--run", run],
+                        env, console=True)
+        if web_port is not None:
+            _start_viewer(group, "web", script("roost", "harness.cli") + [
+                "web", "--zenoh", ep.zenoh, "--run", run, "--port", str(web_port), *rate], env, "--web", web_port)
+            print(f"roost up: web page at http://127.0.0.1:{web_port}/", flush=True)
+        if fox_port is not None:
+            _start_viewer(group, "foxglove", script("roost", "harness.cli") + [
+                "foxglove", str(scenario.resolve(args.scenario)), "--zenoh", ep.zenoh, "--run", run,
+                "--port", str(fox_port), *rate], env, "--foxglove", fox_port)
+            print(f"roost up: Foxglove WebSocket at ws://127.0.0.1:{fox_port}/", flush=True)
         argvs = {}
         for name, (exe, module) in PROCESSES.items():
             if name in without:
@@ -408,18 +423,6 @@ def cmd_up(args) -> int:
                 extra += [opt for opt, src, users in _SOURCES if name in users for opt in (opt, src)]
             argvs[name] = script(exe, module) + common + extra
             group.start(name, argvs[name], env)
-        if getattr(args, "monitor", False):
-            group.start("monitor", script("roost", "harness.cli") + ["monitor", "--zenoh", ep.zenoh, "--run", run],
-                        env, console=True)
-        if web_port is not None:
-            group.start("web", script("roost", "harness.cli") + ["web", "--zenoh", ep.zenoh, "--run", run,
-                                                                 "--port", str(web_port), *rate], env)
-            print(f"roost up: web page at http://127.0.0.1:{web_port}/", flush=True)
-        if fox_port is not None:
-            group.start("foxglove", script("roost", "harness.cli") + [
-                "foxglove", str(scenario.resolve(args.scenario)), "--zenoh", ep.zenoh, "--run", run,
-                "--port", str(fox_port), *rate], env)
-            print(f"roost up: Foxglove WebSocket at ws://127.0.0.1:{fox_port}/", flush=True)
         def restart(name: str) -> bool:
             # Supervision: a guidance service that dies mid-run comes back from its journal; the
             # drone's failsafe holds the vehicle meanwhile. Anything else dying ends the run.
@@ -486,6 +489,29 @@ def _relays(ep: Endpoints, faults: FaultSpec, seed: int) -> dict:
         out[sender] = UdpRelay(("127.0.0.1", 0), parse_endpoint(getattr(ep, listener)), faults, seed,
                                name=sender).start()
     return out
+
+
+def _start_viewer(group: Group, name: str, argv: list[str], env: dict, flag: str, port: int) -> None:
+    """Start viewer ``name`` and wait until it listens on 127.0.0.1:``port``, which it says in its log
+    (not a connection test: another process may hold the port). Before the run has started, a viewer
+    that exits or does not listen within VIEWER_WAIT is the InputError of its ``flag`` (a taken port,
+    say), with the last line of its log."""
+    log = group.log_dir / f"{name}.log"
+    start = log.stat().st_size if log.exists() else 0   # a reused run directory's log is appended to
+    p = group.start(name, argv, env)
+    said = f"127.0.0.1:{port}/".encode()
+    deadline = time.monotonic() + VIEWER_WAIT
+    while time.monotonic() < deadline:
+        with open(log, "rb") as f:
+            f.seek(start)
+            if said in f.read():
+                return
+        if p.poll() is not None:
+            break
+        time.sleep(0.05)
+    why = group.log_tail(name, 1) or (f"exited with status {p.returncode}" if p.poll() is not None
+                                      else f"not listening after {VIEWER_WAIT:.0f} s")
+    raise InputError(f"{flag} {port}: the {name} server did not start: {why}")
 
 
 def _wait_verdict(collector: Collector, group: Group, scn, speedup: float, restart=None,

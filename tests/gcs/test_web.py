@@ -136,6 +136,49 @@ def test_a_page_left_open_shows_the_next_roost_up_on_its_port(tmp_path):
     assert shown["run"] == up.run and int(shown["droneN"]) > 10
 
 
+def test_the_page_server_listens_before_the_run_starts_and_sees_it_from_its_first_sample(tmp_path):
+    """`roost up --web` prints the page's address once its server listens, before the lockstep
+    starts: a client connecting at once gets in on its first attempt, is sent the empty frame of a run
+    not yet heard from, and then the drone's track from the run's first recorded sample."""
+    import asyncio
+
+    import aiohttp
+
+    async def read(url: str) -> list[dict]:
+        async with aiohttp.ClientSession() as session:   # one attempt: no retry
+            async with session.ws_connect(url + "ws", max_msg_size=0) as ws:
+                return [json.loads(msg.data) async for msg in ws]
+
+    with RoostUp(tmp_path, SHORT, "--web", "0", "--speedup", "max") as up:
+        url = _url(up.proc.stdout.readline().strip(), "roost up: web page at")
+        frames = asyncio.run(read(url))   # until the server stops with the run
+        rc, _, err = up.wait(120)
+    assert rc == 0, err
+    assert frames[0]["run"] is None, frames[0]
+    full = [f for f in frames if f["full"] and f["run"] == up.run]
+    assert full and frames[-1]["verdict"]["outcome"] == "landed"
+    recorded = [json.loads(line)["payload"] for line in (up.run_dir / "telemetry.jsonl").read_text().splitlines()
+                if json.loads(line)["key"].endswith("/truth/drone")]
+    first = full[-1]["tracks"]["drone"][0]
+    assert first[0] == pytest.approx(recorded[0]["t"], abs=1e-3)
+    assert first[1:4] == pytest.approx(recorded[0]["position"], abs=0.01)   # the frame's rows are rounded
+
+
+def test_a_taken_web_port_is_one_line_and_exit_2_before_the_run_starts(tmp_path):
+    env = free_env()
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        res = subprocess.run(roost_cmd() + ["up", str(SHORT), "--run-dir", str(tmp_path / "r"), "--web", str(port)],
+                             capture_output=True, text=True, timeout=120, env=env)
+    err = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(err) == 1, res.stderr
+    assert err[0].startswith(f"roost up: error: --web {port}: the web server did not start:") and "listen" in err[0]
+    assert not (tmp_path / "r" / "drone.log").exists()   # no vehicle was started
+    assert pids_with(env["ROOST_RUN"]) == []
+
+
 def test_a_bad_viewer_rate_is_one_line_and_exit_2_naming_it(tmp_path):
     env = free_env()
     res = subprocess.run(roost_cmd() + ["up", str(SHORT), "--run-dir", str(tmp_path / "r"), "--web", "0",
