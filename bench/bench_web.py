@@ -111,6 +111,7 @@ class CpuWatch:
         self.first: dict[int, float] = {}
         self.last: dict[int, float] = {}
         self.group: dict[int, str] = {}
+        self.series: list[tuple[float, dict[str, float]]] = []   # (wall, CPU s per group so far)
         self._stop = threading.Event()
         self._sample(start=True)
         self._thread = threading.Thread(target=self._loop, daemon=True)
@@ -135,14 +136,40 @@ class CpuWatch:
     def _loop(self) -> None:
         while not self._stop.wait(SAMPLE_PERIOD):
             self._sample()
+            self.series.append((time.time(), self.totals()))
+
+    def between(self, t0: float, t1: float) -> dict[str, float]:
+        """CPU seconds per group between wall times t0 and t1 (time.time()), interpolated between
+        the samples either side of each."""
+        def at(t):
+            ts = [w for w, _ in self.series]
+            i = next((k for k, w in enumerate(ts) if w >= t), len(ts) - 1)
+            if i == 0 or ts[i] <= t:
+                return self.series[i][1]
+            (wa, a), (wb, b) = self.series[i - 1], self.series[i]
+            return {g: a[g] + (b[g] - a[g]) * (t - wa) / (wb - wa) for g in GROUPS}
+        if not self.series:
+            return dict.fromkeys(GROUPS, 0.0)
+        a, b = at(t0), at(t1)
+        return {g: b[g] - a[g] for g in GROUPS}
+
+    def totals(self) -> dict[str, float]:
+        """CPU seconds per group so far (as of the last sample)."""
+        out = dict.fromkeys(GROUPS, 0.0)
+        for pid, group in list(self.group.items()):
+            out[group] += self.last[pid] - self.first[pid]
+        return out
+
+    def now(self) -> dict[str, float]:
+        """CPU seconds per group up to this moment (a sample taken now)."""
+        self._sample()
+        return self.totals()
 
     def stop(self) -> dict[str, float]:
         self._stop.set()
         self._thread.join()
-        out = dict.fromkeys(GROUPS, 0.0)
-        for pid, group in self.group.items():
-            out[group] += self.last[pid] - self.first[pid]
-        return out
+        self._sample()
+        return self.totals()
 
 
 def run(spec: str, scenario: str, out: Path, browser, rate: float | None) -> dict:
@@ -164,15 +191,20 @@ def run(spec: str, scenario: str, out: Path, browser, rate: float | None) -> dic
     up = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                           start_new_session=True)
     watch = CpuWatch(up.pid, browser.service.process.pid)
-    readers = None
+    readers, startup, connected = None, dict.fromkeys(GROUPS, 0.0), None
     try:
-        if case in ("server", "foxglove"):
+        if case != "none":
+            # `roost up` prints the address once its viewer listens, before the lockstep starts:
+            # the CPU taken until then is the viewer's start-up, outside the run's clock
             url = next(line for line in up.stdout if "://" in line).split()[-1]
+            startup = watch.now()
+        if case in ("server", "foxglove"):
             readers = subprocess.Popen([sys.executable, __file__, "--reader", case, url], stdin=subprocess.DEVNULL)
             watch.readers = readers.pid
         elif case == "late":
-            next(line for line in up.stdout if "://" in line)
             open_pages(browser, port, drawn=True, before=False)
+        if case in PAGES:
+            connected = pages_connected(out / "run" / "web.log", 2)
         _, err = up.communicate(timeout=900)
         cpu = watch.stop()
         shown = close_pages(browser) if case in PAGES else []
@@ -186,8 +218,31 @@ def run(spec: str, scenario: str, out: Path, browser, rate: float | None) -> dic
     if up.returncode not in (0, 1) or not (out / "s.json").exists():
         raise SystemExit(f"roost up failed: {err[-400:]}")
     s = json.loads((out / "s.json").read_text())
-    s["cpu"], s["shown"] = cpu, shown
+    s["cpu"], s["shown"], s["startup"] = cpu, shown, startup
+    first = first_tick(out / "run")
+    s["lead"] = None if connected is None or first is None else first - connected
+    # the CPU taken while the lockstep's clock ran (its first tick to the verdict): what the factor sees
+    s["run_cpu"] = watch.between(first, first + s["wall_time"]) if first and s["wall_time"] else None
     return s
+
+
+def pages_connected(log: Path, n: int, timeout: float = 30.0) -> float | None:
+    """The wall time (time.time()) at which the server's log says ``n`` pages are connected."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            if f"a page connected ({n} open)" in log.read_text(errors="replace"):
+                return time.time()
+        except OSError:
+            pass
+        time.sleep(0.05)
+    return None
+
+
+def first_tick(run_dir: Path) -> float | None:
+    """The wall time at which the run's recorder heard the drone's first truth sample: the lockstep's start."""
+    from gcs.recorder import TELEMETRY, records
+    return next((wall for key, _p, wall in records(run_dir / TELEMETRY) if key.endswith("/truth/drone")), None)
 
 
 HIDDEN = "Object.defineProperty(document, 'hidden', {get: () => true});"
@@ -303,8 +358,11 @@ def main() -> int:
                 s = run(case, args.scenario, Path(tmp) / f"{case.replace('@', '-')}-{i}", browser, args.rate)
                 cpu = ", ".join(f"{g} {v:.1f}" for g, v in s["cpu"].items())
                 factor = s["realtime_factor"]
+                lead = "" if s["lead"] is None else f"; pages connected {s['lead']:.2f} s before the first tick"
+                during = ", ".join(f"{g} {v:.2f}" for g, v in (s["run_cpu"] or {}).items())
                 print(f"  round {i + 1} {case:<9} factor {factor if factor is None else round(factor, 2)} "
-                      f"({s['outcome']}), lockstep wall {s['wall_time']} s; CPU s: {cpu}; pages showed t "
+                      f"({s['outcome']}), lockstep wall {s['wall_time']:.3f} s; CPU s: {cpu} (server's start-up "
+                      f"{s['startup']['server']:.1f}); while the clock ran: {during}{lead}; pages showed t "
                       f"{s['shown']}; load {os.getloadavg()[0]:.2f}", flush=True)
                 if factor is not None:
                     results[case].append(s)
@@ -316,7 +374,11 @@ def main() -> int:
             continue
         m = statistics.median(s["realtime_factor"] for s in rs)
         cpu = ", ".join(f"{g} {statistics.median(s['cpu'][g] for s in rs):.1f}" for g in GROUPS)
-        print(f"{case:<9} median factor {m:.2f} of {len(rs)}, ratio to none {m / base:.3f}; median CPU s: {cpu}")
+        runs = [s["run_cpu"] for s in rs if s["run_cpu"]]
+        during = ", ".join(f"{g} {statistics.median(r[g] for r in runs):.2f}" for g in GROUPS) if runs else "-"
+        pairs = [p["realtime_factor"] / n["realtime_factor"] for p, n in zip(rs, results["none"])]
+        print(f"{case:<9} median factor {m:.2f} of {len(rs)}, ratio to none {m / base:.3f} (round by round "
+              f"{', '.join(f'{r:.2f}' for r in pairs)}); median CPU s: {cpu}; while the clock ran: {during}")
     print(f"load average {os.getloadavg()[0]:.2f}")
     return 0
 
