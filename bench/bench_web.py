@@ -22,9 +22,13 @@ A case may name its viewer's rate: ``pages@1`` is ``pages`` at `roost up --viewe
 (``--rate`` sets it for the cases that name none; without either, the viewers' defaults).
 
 Each run prints its factor (summary.json: ``realtime_factor``, sim s per wall s of the lockstep) and
-the CPU seconds taken over it by the lockstep (`roost up` with its router and recorder, the aircraft,
-the drone, the guidance service), the viewer's server, the Chromium processes and the readers, from
-/proc. The end: each case's median factor, its ratio to ``none``'s, and the median CPU seconds.
+the CPU seconds taken by the lockstep (`roost up` with its router and recorder, the aircraft, the
+drone, the guidance service), the viewer's server, the Chromium processes and the readers, from
+/proc: over the whole `roost up`, until the viewer listens (its start-up, before the lockstep starts),
+and while the lockstep's clock ran (from the recorder's wall time of the drone's first truth sample,
+for the run's wall_time: what the factor sees); and, with pages, how long before that first tick
+both were connected. The end: each case's median factor, its ratio to ``none``'s (and round by
+round), and the median CPU seconds.
 
     .venv/bin/python bench/bench_web.py [--scenario scenarios/scenario1.yaml] [--repeat 3] [--rate R]
         [--cases none,server,pages,undrawn,late,foxglove] [--cases none,pages@4,pages@2,pages@1]
