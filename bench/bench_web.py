@@ -1,5 +1,6 @@
 """Does watching slow the run? `roost up --speedup max`'s real-time factor with live viewers attached
-against without, in one run of this script, the cases interleaved round by round.
+against without, in one run of this script, the cases interleaved round by round
+(their order rotated from one round to the next).
 
 The cases (``--cases``, default all):
 
@@ -358,7 +359,8 @@ def main() -> int:
         browser.get("about:blank")
         time.sleep(5)   # Chromium's own start-up, before the first run
         for i in range(args.repeat):
-            for case in cases:
+            # the order rotated round by round: no case always runs first, or right after another
+            for case in cases[i % len(cases):] + cases[:i % len(cases)]:
                 s = run(case, args.scenario, Path(tmp) / f"{case.replace('@', '-')}-{i}", browser, args.rate)
                 cpu = ", ".join(f"{g} {v:.1f}" for g, v in s["cpu"].items())
                 factor = s["realtime_factor"]
