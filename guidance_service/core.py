@@ -170,6 +170,7 @@ class GuidanceCore:
         self.waiting = False                          # the σ rule above holds the descent
         self.resumed_from: float | None = None        # set by guidance_service.journal.restore
         self.relative_fixes: list = []                # the relative sensor's fixes received (roost.target)
+        self._blind = False                           # tracked, in the camera's blind zone: no contact gate
         self.precision = None if cfg.target_sensor is None else precision.Precision(
             cfg.target_sensor, cfg.pad_radius, cfg.landing.pad_offset, cfg.landing.approach_height)
 
@@ -239,7 +240,7 @@ class GuidanceCore:
             self.lander.path = self.fit   # a late sample refined the estimate: follow it
         if self.precision is not None:
             self._precision_tick(t)
-        if self.estimates_disturbance:   # the contact gate reads the filter's velocity covariance
+        if self.estimates_disturbance and not self._blind:   # the contact gate reads the filter's velocity covariance
             self.lander.velocity_cov = self.kf.P[3:6, 3:6]
         x = self.kf.x.tolist()     # the law runs on floats (guidance_service.guidance)
         u = self.lander.setpoint(t, x[:6])
@@ -318,14 +319,19 @@ class GuidanceCore:
             if lander.F is not gain:
                 lander.set_gain(gain)
             # the contact rule's input; not in the camera's blind zone, where waiting only lets the σ grow
-            blind = p.blind(-float(x[2]))
+            # (``_blind`` keeps tick() from putting the drone filter's P_vv back: with the gate on there, the
+            # sink fell to 0.3-0.4 m/s, the drone hung 2-3.5 s in the blind zone, the σ outgrew its limit,
+            # it climbed out and lost the pad)
+            blind = self._blind = p.blind(-float(x[2]))
             lander.velocity_cov = None if blind else P[3:6, 3:6]
             if blind:
                 lander.commit(t)
             if lander.phase == landing.DESCENT:   # the miss the guidance expects if it touched down now
                 self.predicted_sigma = math.sqrt(x[0] ** 2 + x[1] ** 2 + P[0, 0] + P[1, 1])
-        elif lander.F is not self._gains[0]:
-            lander.set_gain(self._gains[0])
+        else:
+            self._blind = False
+            if lander.F is not self._gains[0]:
+                lander.set_gain(self._gains[0])
         if p.state == "searching":
             lander.path = p.search
         elif p.state == "acquiring":
