@@ -65,7 +65,11 @@ SIGMA_B_TURBULENT = np.array([1.2, 1.2, 0.6])  # m/s²: moderate turbulence (als
 SIGMA_B_FLOOR = np.array([0.15, 0.15, 0.1])    # m/s²: the drone's gusts and the loiter model's own error
 SIGMA_BETA = np.array([0.3, 0.3, 0.2])         # m/s²: β's prior, the fed-forward wind's error (3 m/s × C_d)
 Q_BETA_FLOOR = 0.01 ** 2   # (m/s²)²/s: β's random walk without a disturbance model (0.1 m/s² in 100 s)
-CLIMB_RATE = 2.0        # m/s: the climb to reacquire (the filter's 3σ grows as t^1.5 without fixes)
+# m/s: the climb to reacquire, and the hold's. The filter's 3σ grows as t^1.5 without fixes and the pad
+# leaves a lost pad's best guess at 1-3 m/s, while the footprint grows only with the height (0.41 m per
+# m): at 2 m/s the drone reached the search height 8-10 s after a loss close in, the pad 15-25 m away
+# by then. At 5 m/s (of 8 m/s² of authority) it is there in about 4 s.
+CLIMB_RATE = 5.0
 
 
 @dataclass(frozen=True)
