@@ -170,7 +170,6 @@ class GuidanceCore:
         self.waiting = False                          # the σ rule above holds the descent
         self.resumed_from: float | None = None        # set by guidance_service.journal.restore
         self.relative_fixes: list = []                # the relative sensor's fixes received (roost.target)
-        self._blind = False                           # tracked, in the camera's blind zone: no contact gate
         self.precision = None if cfg.target_sensor is None else precision.Precision(
             cfg.target_sensor, cfg.pad_radius, cfg.landing.pad_offset, cfg.landing.approach_height)
 
@@ -238,10 +237,10 @@ class GuidanceCore:
         elif self.fit is not None and self.lander.path is not None and self.lander.path is not self.fit \
                 and not self._precision_flies():
             self.lander.path = self.fit   # a late sample refined the estimate: follow it
+        if self.estimates_disturbance:   # the contact gate reads the filter's velocity covariance
+            self.lander.velocity_cov = self.kf.P[3:6, 3:6]
         if self.precision is not None:
             self._precision_tick(t)
-        if self.estimates_disturbance and not self._blind:   # the contact gate reads the filter's velocity covariance
-            self.lander.velocity_cov = self.kf.P[3:6, 3:6]
         x = self.kf.x.tolist()     # the law runs on floats (guidance_service.guidance)
         u = self.lander.setpoint(t, x[:6])
         d = self.disturbance.tolist()
@@ -318,20 +317,20 @@ class GuidanceCore:
             gain = self._gains[1] if -float(x[2]) <= self.cfg.landing.gate_height else self._gains[2]
             if lander.F is not gain:
                 lander.set_gain(gain)
-            # the contact rule's input; not in the camera's blind zone, where waiting only lets the σ grow
-            # (``_blind`` keeps tick() from putting the drone filter's P_vv back: with the gate on there, the
-            # sink fell to 0.3-0.4 m/s, the drone hung 2-3.5 s in the blind zone, the σ outgrew its limit,
-            # it climbed out and lost the pad)
-            blind = self._blind = p.blind(-float(x[2]))
-            lander.velocity_cov = None if blind else P[3:6, 3:6]
+            # The contact gate's input. With the drone filter's disturbance state it is that filter's P_vv,
+            # set in tick(), and the gate acts in the camera's blind zone too: turned off there (the blind
+            # zone crossed at the descent rate), seeds 1-100 landed fewer in light turbulence and with the
+            # radio beacon, no more in moderate turbulence (docs/precision_landing.md, "The contact gate in
+            # the blind zone"). Without that state, the relative filter's P_cc, and no gate in the blind zone.
+            blind = p.blind(-float(x[2]))
+            if not self.estimates_disturbance:
+                lander.velocity_cov = None if blind else P[3:6, 3:6]
             if blind:
                 lander.commit(t)
             if lander.phase == landing.DESCENT:   # the miss the guidance expects if it touched down now
                 self.predicted_sigma = math.sqrt(x[0] ** 2 + x[1] ** 2 + P[0, 0] + P[1, 1])
-        else:
-            self._blind = False
-            if lander.F is not self._gains[0]:
-                lander.set_gain(self._gains[0])
+        elif lander.F is not self._gains[0]:
+            lander.set_gain(self._gains[0])
         if p.state == "searching":
             lander.path = p.search
         elif p.state == "acquiring":

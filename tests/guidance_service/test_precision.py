@@ -103,18 +103,3 @@ def test_a_lost_track_wider_than_its_gate_is_reacquired_through_the_confirmation
         p.on_fix(RelativeFix(170.08 + 0.04 * k, np.array([-0.5, 0.4, -6.0]), cov, "camera"))
     assert p.state == "tracking" and p.tracks == 1
     assert 170.04 not in p.fused_times
-
-
-def test_the_blind_zone_is_crossed_at_the_descent_rate_and_the_pad_not_lost_there():
-    """Moderate turbulence, seed 13: with the final metre's contact gate left on below 1.5 × min_range
-    the sink fell to 0.3-0.4 m/s there, the drone hung 3.5 s blind, climbed out and lost the pad
-    (then searched until sim.duration); with it off, as the blind zone's rule says, it lands."""
-    scn = scenario.load("scenarios/jsbsim_turbulent_camera.yaml")
-    r = closedloop.run(scn, 13, record=True)
-    a = r.trace.arrays()
-    height = a['x'][:, 2] - a['pad'][:, 2]
-    blind = precision.BLIND_MARGIN * scn.drone.target_sensor.min_range
-    assert r.verdict.outcome == "landed"
-    assert "target_lost" not in [e.name for e in r.core.events]
-    dt = 1.0 / scn.sim.control_rate_hz
-    assert np.sum((height < blind) & (a['t'] > r.core.t_battery_low)) * dt < 2.5   # 1.6 s measured
