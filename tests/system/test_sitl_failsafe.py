@@ -17,8 +17,9 @@ pytestmark = pytest.mark.timeout(120)
 
 
 def _events_after_losing_guidance(stop: int, *drone_args: str):
-    """Fly sitl_failsafe by hand, send the guidance service ``stop`` at t ≥ 38 s; the events, truth/drone
-    samples and the sim time of the signal."""
+    """Fly sitl_failsafe by hand, send the guidance service ``stop`` at t ≥ 36 s; the events, truth/drone
+    samples and the sim time of the signal (as the watcher saw the clock: on a loaded machine it lags the
+    drone's by some ticks)."""
     env = free_env()
     scn = str(SITL_SCENARIOS / "sitl_failsafe.yaml")   # ends at 50 s of sim time
     with Processes(env) as ps:
@@ -28,8 +29,8 @@ def _events_after_losing_guidance(stop: int, *drone_args: str):
             ps.start("roost-guidance", scn)
             ps.start("roost-aircraft", scn)
             # paced, so the kill lands mid-flight; a short wall timeout once the guidance service is gone
-            drone = ps.start("roost-drone", scn, "--speedup", "25", *drone_args)
-            wait_until(lambda: any(c["t"] >= 38.0 for c in seen["clock"]), 60)
+            drone = ps.start("roost-drone", scn, "--speedup", "10", *drone_args)
+            wait_until(lambda: any(c["t"] >= 36.0 for c in seen["clock"]), 60)
             assert seen["clock"], ps.output("roost-drone")
             ps.procs["roost-guidance"].send_signal(stop)
             t_kill = max(c["t"] for c in seen["clock"])
@@ -52,8 +53,11 @@ def test_losing_the_guidance_service_mid_flight_brakes_to_hover_and_still_ends_t
     assert next(e["text"] for e in events if e["name"] == "guidance_timeout").startswith(why)
     verdict = events[-1]
     assert verdict["outcome"] == "timeout"      # hovering, nobody flies the landing any more
-    # braking to hover: long after the kill (and the failsafe's climb clear) the speed has decayed (BRAKE_GAIN 1/s)
-    late = [d for d in truth if d["t"] > t_kill + FAILSAFE_CLIMB_TIME + 8.0]
+    # braking to hover: long after the failsafe began (and its climb clear) the speed has decayed (BRAKE_GAIN
+    # 1/s). From the drone's own timeout event, not the watcher's clock, which lags it under load.
+    t_failsafe = next(e["t"] for e in events if e["name"] == "guidance_timeout")
+    assert t_kill <= t_failsafe < 41.0, (t_kill, t_failsafe)
+    late = [d for d in truth if d["t"] > t_failsafe + FAILSAFE_CLIMB_TIME + 5.0]
     assert late and all(d["failsafe"] for d in late)
     assert max(sum(v * v for v in d["velocity"]) ** 0.5 for d in late) < 0.5
 
