@@ -48,6 +48,7 @@ class Feed:
         self.serialise = serialise
         self.text = self.full_text = json.dumps({"run": None, "full": True, "tracks": {}})
         self._since: dict[str, float] = {}   # per track, the last time in the latest full frame
+        self._run = None                     # the run of the latest frame
         self.version = 0
         self.samples = 0
         self.frames_dropped = 0      # snapshots a client never got because it was still sending
@@ -85,7 +86,10 @@ class Feed:
             # the track rows would otherwise be most of every frame's serialising and parsing.
             view = self.state.view(time.time())
             snap = web_state.now(view, self.cache)
-            full = self.version % KEYFRAME_EVERY == 0
+            # and the first frame of a run: a run shorter than KEYFRAME_EVERY frames would otherwise
+            # never send its tracks whole after the empty frame of the run not yet heard from
+            full = self.version % KEYFRAME_EVERY == 0 or snap.get("run") != self._run
+            self._run = snap.get("run")
             if full:
                 snap["tracks"] = {k: web_state.rounded(rows) for k, rows in view.tracks.items()}
                 self._since = {k: rows[-1][0] for k, rows in view.tracks.items() if rows}
