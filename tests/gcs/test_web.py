@@ -18,10 +18,11 @@ from harness import campaign
 from roost import scenario, udp
 from roost.errors import InputError
 from tests.browser_support import chromium, data, wait_for, wait_http
-from tests.support import roost_cmd
+from tests.support import SCENARIOS, roost_cmd
 from tests.sitl_support import SITL_SCENARIOS, RoostUp, free_env, pids_with, zenoh_watch
 
 SHORT = SITL_SCENARIOS / "sitl_short.yaml"     # comms loss at 30 s, battery low at 35 s, ~55 s of sim
+SCENARIO1 = SCENARIOS / "scenario1.yaml"   # comms loss at 130 s, touchdown near 161 s: 81 s at --speedup 2
 BUS = ("clock", "truth/drone", "truth/aircraft", "guidance/nav", "guidance/plan", "events")
 
 
@@ -54,8 +55,10 @@ def _plan_matches(plan_of: dict, v: dict) -> bool | None:
 
 
 def test_live_page_shows_the_bus_values_the_widening_prediction_and_the_verdict(tmp_path):
+    """`roost up scenarios/scenario1.yaml --speedup 2 --web`, as a user would start it: mostly idle waits
+    at twice real time, so its 81 s of wall cost the suite little CPU."""
     env = free_env()
-    with RoostUp(tmp_path, SHORT, "--web", "0", "--speedup", "2", env=env) as up, chromium() as browser:
+    with RoostUp(tmp_path, SCENARIO1, "--web", "0", "--speedup", "2", env=env) as up, chromium() as browser:
         url = _url(up.proc.stdout.readline().strip(), "roost up: web page at")
         watch, seen = zenoh_watch(env["ROOST_ZENOH"], up.run, BUS, credentials=up.run_dir / "bus")
         try:   # closed on a failure too: an open Zenoh session keeps the interpreter from exiting
@@ -64,8 +67,9 @@ def test_live_page_shows_the_bus_values_the_widening_prediction_and_the_verdict(
             # After comms loss the page draws the fitted loiter's prediction with its σ ellipses.
             shown = wait_for(lambda: (v := data(browser)).get("predictionN") not in (None, "", "0") and v, 120)
             assert shown, "no predicted path on the page within 120 s"
-            assert float(shown["sigmaLast"]) > 2 * float(shown["sigmaFirst"]) > 0   # the band widens ahead
-            assert float(shown["tCommsLost"]) >= 30.0
+            # the band widens ahead: 0.93 m at the last broadcast to 1.44 m past the touchdown (seed 1)
+            assert float(shown["sigmaLast"]) > 1.3 * float(shown["sigmaFirst"]) > 0
+            assert float(shown["tCommsLost"]) >= 130.0
             # the tracks are drawn: both vehicles' truth, the filter's estimate, the broadcasts received
             assert all(int(shown[k + "N"]) > 10 for k in ("aircraft", "drone", "nav", "history")), shown
             lags, equal, phases = [], [], set()
