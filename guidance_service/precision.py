@@ -300,9 +300,10 @@ class Precision:
         if self.filter is None:
             self.unused += 1
             return
-        if self.state == "lost" and fix.t >= self.filter.t and self._spread(fix.t) > self.gate_radius:
-            # the lost filter's gate has grown wider than a confirmed track's: a false detection would
-            # pass it and pull the reacquisition off, so the pad is confirmed again as at the first time
+        if self.state in ("tracking", "lost") and fix.t >= self.filter.t and self._spread(fix.t) > self.gate_radius:
+            # the filter's gate has grown wider than a confirmed track's at its last fused fix (the pad
+            # unseen for a while, or lost): a false detection would pass it and pull the track off, so
+            # the pad is confirmed again as at the first time, whether or not the track is declared lost
             self._acquire(fix)
             return
         if self.state in ("tracking", "lost"):

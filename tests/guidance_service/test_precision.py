@@ -1,5 +1,6 @@
 """The precision landing's geometry, its search sweep, and a landing flown on the camera."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -103,3 +104,39 @@ def test_a_lost_track_wider_than_its_gate_is_reacquired_through_the_confirmation
         p.on_fix(RelativeFix(170.08 + 0.04 * k, np.array([-0.5, 0.4, -6.0]), cov, "camera"))
     assert p.state == "tracking" and p.tracks == 1
     assert 170.04 not in p.fused_times
+
+
+def test_a_tracked_pad_unseen_until_its_spread_outgrows_the_gate_is_confirmed_again():
+    """Declared lost or not: once the filter's spread is wider than the gate of its last fused fix, a
+    lone fix is no evidence, as in the camera's blind zone where the pad goes unseen for seconds."""
+    from roost.target import RelativeFix
+    path = loiter.path("circle", [500.0, 0.0, 100.0, 1.5707963, 33.0, 500.0])
+    p = _lost_precision(path, 170.0, 0.6)
+    p.state, p.gate_radius = "tracking", 0.3
+    cov = 0.03 ** 2 * np.eye(3)
+    p.on_fix(RelativeFix(170.04, np.array([0.9, -0.6, -0.6]), cov, "camera"))   # within 3σ: would pass the gate
+    assert p.state == "tracking" and p.filter.fused == 0 and len(p.candidates) == 1
+    for k in range(3):
+        p.on_fix(RelativeFix(170.08 + 0.04 * k, np.array([-0.3, 0.2, -0.6]), cov, "camera"))
+    assert p.tracks == 1 and 170.04 not in p.fused_times and len(p.fused_times) == 3
+
+
+def test_a_tracked_pad_within_its_gate_fuses_a_lone_fix():
+    from roost.target import RelativeFix
+    path = loiter.path("circle", [500.0, 0.0, 100.0, 1.5707963, 33.0, 500.0])
+    p = _lost_precision(path, 170.0, 0.05)
+    p.state, p.gate_radius = "tracking", 0.3
+    p.on_fix(RelativeFix(170.04, np.array([0.02, -0.03, 0.01]), 0.03 ** 2 * np.eye(3), "camera"))
+    assert p.filter.fused == 1 and p.candidates == [] and p.fused_times == [170.04]
+
+
+def test_false_fixes_in_the_blind_zone_do_not_put_the_drone_off_the_pad():
+    """Moderate turbulence, outliers at 1/s, seed 12: the drone hung 3 s in the camera's blind zone, a
+    false fix fused there into a filter 0.56 m wide set its σ to 0.06 m, a second one 1.6 s later
+    moved the pad 1.2 m under it, and it touched down 4.0 m off the pad. Now neither is fused."""
+    raw = scenario.load("scenarios/jsbsim_turbulent_camera.yaml")
+    sensor = dataclasses.replace(raw.drone.target_sensor, outlier_rate=1.0)
+    scn = dataclasses.replace(raw, drone=dataclasses.replace(raw.drone, target_sensor=sensor))
+    r = closedloop.run(scn, 12)
+    assert r.summary()["precision"]["false_fused"] == 0
+    assert r.verdict.reason != "off the pad", r.verdict
