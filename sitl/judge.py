@@ -60,14 +60,16 @@ class Judge:
         """The verdict if one falls in the physics step (t0, t1], else None."""
         return self.scan(np.array([t0, t1], dtype=float), np.stack([x0, x1]))[1]
 
-    def scan(self, ts: np.ndarray, xs: np.ndarray) -> tuple[int, Verdict | None]:
+    def scan(self, ts: np.ndarray, xs: np.ndarray, pads: np.ndarray | None = None) -> tuple[int, Verdict | None]:
         """The first verdict in the physics steps (ts[k], ts[k+1]] between the states xs[k] and xs[k+1]:
-        (k, verdict), or (−1, None) when none falls in them.
+        (k, verdict), or (−1, None) when none falls in them; ``pads``, the true pad's track at ``ts``
+        (:func:`pad_track`) when the caller has it already.
 
         A compiled pass over the pad-relative states finds the steps where a verdict may fall (a
         downward crossing of the surface, or a state too far under it near the footprint); only those
         are judged here, from the same pad samples."""
-        pads = pad_track(self.aircraft, ts, self.pad_offset)
+        if pads is None:
+            pads = pad_track(self.aircraft, ts, self.pad_offset)
         k = 0
         while True:
             k = _candidate(xs, pads, k, self.footprint_radius)

@@ -32,7 +32,7 @@ from roost.target import quat_from_euler
 from roost.pointmass import PointMass
 from roost.scenario import Scenario, ScenarioError
 from sitl import wind
-from sitl.judge import TIMEOUT, Judge, Verdict
+from sitl.judge import TIMEOUT, Judge, Verdict, pad_track
 from sitl.target_sensor import TargetSensor, pad_normal
 
 COMMAND_HOLD = 0.5      # s of sim time a silent link keeps the last setpoint
@@ -180,15 +180,7 @@ class DroneWorld:
         if self.vehicle is None:
             self._advance_point_mass(u)
         else:
-            for _ in range(self.substeps):
-                t0, x0 = self.t, self.x
-                self.x = self._physics_step(t0, x0, u)
-                self.tick += 1
-                self.t = self.tick * self.physics_dt   # from an integer count: no rounding drift
-                v = self.judge.check(t0, x0, self.t, self.x)
-                if v is not None:
-                    self.verdict = v
-                    return v
+            self._advance_vehicle(u)
         if self.verdict is None and self.t >= self.scn.sim.duration - 1e-9:
             self.verdict = Verdict(TIMEOUT, self.t, reason="no verdict by sim.duration")
         return self.verdict
@@ -210,20 +202,36 @@ class DroneWorld:
         self.x = xs[steps]
         self.verdict = v
 
-    def _physics_step(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """The octocopter's true state one physics step after (t, x), the command u held."""
-        h = self.physics_dt
-        gust = None
-        if self.wind is not None:
-            gust = wind.drag_acceleration(self.model.drag, self.wind.velocity)
-            self.wind.advance(h)
+    def _advance_vehicle(self, u: np.ndarray) -> None:
+        """The octocopter over one control period, physics step by physics step (its ground effect
+        and the verdict need every step's state); what does not depend on the state is taken for the
+        whole period at once, as for the point mass: the pad's track (one compiled call), the process
+        noise (one draw: the same numbers, in the same order, as one per step) and the wind."""
+        n, h = self.substeps, self.physics_dt
+        ts = (self.tick + self._period_steps) * h    # from the integer count, as self.t
+        pads = pad_track(self.judge.aircraft, ts, self.judge.pad_offset)
+        accel = self.model.accel_noise_density / np.sqrt(h) * self._process.standard_normal((n, 3))
+        if self.wind is not None:      # the gust is held over each physics step
+            accel = accel + wind.drag_acceleration(self.model.drag, self.wind.steps(h, n))
+        force = self.vehicle.params.mass * accel
+        xs = np.empty((n + 1, 6))
+        xs[0] = self.x
+        for k in range(n):
+            xs[k + 1] = self._physics_step(xs[k], pads[k], u, force[k])
+            self.tick += 1
+            _, v = self.judge.scan(ts[k:k + 2], xs[k:k + 2], pads[k:k + 2])
+            if v is not None:
+                self.verdict = v
+                break
+        self.t = self.tick * self.physics_dt   # from an integer count: no rounding drift
+        self.x = xs[k + 1]
+
+    def _physics_step(self, x: np.ndarray, pad: np.ndarray, u: np.ndarray, force: np.ndarray) -> np.ndarray:
+        """The octocopter's true state one physics step after x, the command u and the external force
+        (N, mission frame) held, over the true pad's [position; velocity] ``pad`` at the step's start."""
         v = self.vehicle
-        m = v.params.mass
-        accel = self.model.accel_noise_density / np.sqrt(h) * self._process.standard_normal(3)
-        if gust is not None:
-            accel = accel + gust
-        rel, _ = self.judge.relative(t, x)
+        rel = x[:3] - pad[:3]
         near = np.hypot(rel[0], rel[1]) <= self.judge.footprint_radius
         surface = x[2] - rel[2] - v.params.gear_height      # the pad, seen from the rotor plane
-        v.step(u, 0.0, h, wind_force_mission=m * accel, surface_height=surface if near else None)
-        return np.concatenate([v.position, v.velocity])
+        v.step(u, 0.0, self.physics_dt, wind_force_mission=force, surface_height=surface if near else None)
+        return v.state_mission()

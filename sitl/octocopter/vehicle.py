@@ -6,7 +6,8 @@ step, ground effect per rotor over the landing surface) → wrench observer, run
 of :mod:`sitl.octocopter.loop` on state arrays this class owns (``s``, ``omega``, the filter's and
 the observer's). Internally everything is
 world NED / body FRD (see :mod:`sitl.octocopter`); this class is the one place that converts from and
-to the mission frame (x north, y east, z up), via :func:`roost.frames.mission_to_ned`.
+to the mission frame (x north, y east, z up): via :func:`roost.frames.mission_to_ned`, and in
+:meth:`Octocopter.step`, which the SITL calls at every physics step, by the same z flip on floats.
 
     v = Octocopter(params, drag=0.1)
     v.reset(position=[13, 12, 112], velocity=[0, 0, 0])
@@ -101,14 +102,25 @@ class Octocopter:
         """Run the inner loop for ``dt_outer`` s (a multiple of 1/rate_hz) holding the guidance's acceleration setpoint (seed
         frame, m/s²) and yaw (rad). ``wind_force_mission`` (N, mission frame) acts on the body;
         ``surface_height`` (mission-frame z of the landing surface under the drone, or None) gives ground effect."""
-        a = tuple(float(x) for x in mission_to_ned(accel_cmd_mission))
-        fext = _ZERO if wind_force_mission is None else tuple(float(x) for x in mission_to_ned(wind_force_mission))
+        ax, ay, az = accel_cmd_mission        # mission (x, y, z) to NED (n, e, d): z flips sign
+        a = (float(ax), float(ay), -float(az))
+        if wind_force_mission is None:
+            fext = _ZERO
+        else:
+            fx, fy, fz = wind_force_mission
+            fext = (float(fx), float(fy), -float(fz))
         surf = None if surface_height is None else -float(surface_height)
         n = int(round(dt_outer / self.dt))
         if n < 1 or abs(n * self.dt - dt_outer) > 1e-9:
             raise ValueError(f"dt_outer must be a multiple of the {self.dt:g} s inner period, got {dt_outer}")
         self._u[:4] = (*a, float(yaw_cmd))
         self._run(n, 0, fext, _ZERO, surf)
+
+    def state_mission(self) -> np.ndarray:
+        """[position; velocity] in the mission frame."""
+        x = self.s[:6].copy()
+        x[2], x[5] = -x[2], -x[5]
+        return x
 
     @property
     def position(self) -> np.ndarray:

@@ -17,7 +17,7 @@ from roost import rng, scenario
 from roost.pointmass import PointMass
 from roost.scenario import ScenarioError
 from sitl import wind
-from sitl.judge import LANDED
+from sitl.judge import LANDED, pad_track
 from sitl.world import DroneWorld
 from tests.support import SCENARIOS
 
@@ -63,6 +63,21 @@ def test_world_flies_the_octocopter_and_its_truth():
         w.advance()
     assert np.array_equal(w.x, np.concatenate([w.vehicle.position, w.vehicle.velocity]))
     assert w.t == pytest.approx(0.5)
+
+
+def test_the_octocopter_world_stops_at_the_physics_step_its_verdict_falls_in():
+    """The period's draws are taken at once, but the world still ends at the step of the contact."""
+    scn = _short(scenario.load(SCENARIOS / "octocopter1.yaml"))
+    w = DroneWorld(scn)
+    pad = pad_track(w.judge.aircraft, np.zeros(1), w.judge.pad_offset)[0]
+    w.x = np.concatenate([pad[:3] + [0.0, 0.0, 0.006], pad[3:] + [0.0, 0.0, -0.5]])
+    w.vehicle.reset(w.x[:3], w.x[3:])
+    w.command(np.zeros(3), 0.0)
+    v = w.advance()
+    h = w.physics_dt
+    assert v is not None and v.t < w.control_dt        # within the first period, not at its end
+    assert w.t == w.tick * h and w.t - h < v.t <= w.t and w.tick < w.substeps
+    assert np.array_equal(w.x, w.vehicle.state_mission())
 
 
 def test_octocopter_physics_rate_must_divide_the_inner_loop():
@@ -204,9 +219,10 @@ def test_gear_height_is_validated_and_lifts_the_rotors_over_the_pad():
     w = DroneWorld(scenario.load(SCENARIOS / "octocopter1.yaml"))
     seen = []
     w.vehicle.step = lambda *a, surface_height=None, **k: seen.append(surface_height)
-    pad, _ = w.judge.relative(0.0, np.zeros(6))
-    x = np.concatenate([-pad + [0.0, 0.0, 0.05], np.zeros(3)])
-    w._physics_step(0.0, x, np.zeros(3))
+    w.vehicle.state_mission = lambda: np.zeros(6)
+    pad = pad_track(w.judge.aircraft, np.zeros(1), w.judge.pad_offset)[0]
+    x = np.concatenate([pad[:3] + [0.0, 0.0, 0.05], np.zeros(3)])
+    w._physics_step(x, pad, np.zeros(3), np.zeros(3))
     assert seen[-1] == pytest.approx(x[2] - 0.05 - 0.1)
-    w._physics_step(0.0, x + [20.0, 0, 0, 0, 0, 0], np.zeros(3))   # outside the 15 m footprint
+    w._physics_step(x + [20.0, 0, 0, 0, 0, 0], pad, np.zeros(3), np.zeros(3))   # outside the 15 m footprint
     assert seen[-1] is None
