@@ -123,7 +123,8 @@ def feed(core: GuidanceCore, frame, t: float, aircraft: list, battery_low: bool,
     """The guidance service's side of one tick, in its order: aircraft broadcasts, battery event, GPS
     fix ``(t_fix, position)`` already on the wire's grid, the relative sensor's LANDING_TARGET
     readings (wire.landing_target_reading) through ``intake``, then the guidance tick. Returns the
-    setpoint as it crosses the wire."""
+    setpoint as it crosses the wire. ``t`` is taken as the service reads it off the tick's marker."""
+    t = wire.tick_time(t)
     for m in aircraft:
         if isinstance(m, Heartbeat):
             core.on_aircraft_heartbeat(t)
@@ -167,7 +168,7 @@ def run(scn: Scenario, seed: int | None = None, *, record: bool = False) -> Resu
         if tick.battery_low:
             t_battery.append(tick.t)
         false_times.update(int(round(f.t * 1000.0)) for f in tick.targets if f.outlier)
-        fix = None if tick.fix is None else (tick.t, wire.quantize_position(frame, tick.fix))
+        fix = None if tick.fix is None else (wire.fix_time(tick.t), wire.quantize_position(frame, tick.fix))
         u = feed(core, frame, tick.t, tick.aircraft, tick.battery_low, fix, target_readings(tick.targets), intake)
         if trace is not None:
             _record(trace, tick.t, world, core, u)

@@ -81,7 +81,7 @@ class _Guidance:
             return None
         _, t, fix, targets = item
         if fix is not None:
-            self.fix = (t, wire.quantize_position(self.frame, fix))
+            self.fix = (wire.fix_time(t), wire.quantize_position(self.frame, fix))
         if t > self.t:   # a copy or a late one: the signed link refuses it as replayed (its frames too)
             self.targets += targets
         if t == self.t and self.answer is not None:

@@ -43,6 +43,23 @@ def time_ms(t: float) -> int:
     return int(round(t * 1000.0)) & 0xFFFFFFFF
 
 
+def time_us(t: float) -> int:
+    """Sim seconds → time_usec."""
+    return int(round(t * 1e6))
+
+
+def tick_time(t: float) -> float:
+    """Sim time t as the guidance service reads it off a tick's marker (``decode_tick``): the world's
+    t = tick × dt and the marker's ms / 1000 can differ in the last bit, and the in-process loop must
+    hand the guidance the same float as the wire does."""
+    return time_ms(t) / 1000.0
+
+
+def fix_time(t: float) -> float:
+    """Sim time t as the guidance service reads it off GPS_RAW_INT (``decode_gps``)."""
+    return time_us(t) / 1e6
+
+
 def position_fields(frame: LocalFrame, xyz_mission) -> tuple[int, int, int]:
     """Mission-frame position → (lat 1e-7°, lon 1e-7°, alt mm)."""
     lat, lon, alt = frame.mission_to_geodetic(xyz_mission)
@@ -249,7 +266,7 @@ def local_position(t: float, x_mission):
 def gps_raw(frame: LocalFrame, t: float, xyz_mission, h_acc_mm: int = 0, v_acc_mm: int = 0):
     """GPS_RAW_INT: a 3-D fix at sim time t (time_usec = sim µs); velocity, course and DOPs "unknown"."""
     lat, lon, alt = position_fields(frame, xyz_mission)
-    return mavlink.MAVLink_gps_raw_int_message(int(round(t * 1e6)), mavlink.GPS_FIX_TYPE_3D_FIX, lat, lon, alt,
+    return mavlink.MAVLink_gps_raw_int_message(time_us(t), mavlink.GPS_FIX_TYPE_3D_FIX, lat, lon, alt,
                                                UNKNOWN_U16, UNKNOWN_U16, UNKNOWN_U16, UNKNOWN_U16, 255,
                                                0, h_acc_mm, v_acc_mm, 0, 0, 0)
 
@@ -352,7 +369,7 @@ def landing_target(t: float, r_ned, q, kind: str):
     x, y, z = (float(v) for v in frd.astype(np.float32))
     f32 = lambda v: float(np.float32(v))
     return mavlink.MAVLink_landing_target_message(
-        int(round(t * 1e6)), 0, mavlink.MAV_FRAME_BODY_FRD, f32(math.atan2(y, z)), f32(math.atan2(-x, z)),
+        time_us(t), 0, mavlink.MAV_FRAME_BODY_FRD, f32(math.atan2(y, z)), f32(math.atan2(-x, z)),
         f32(math.sqrt(x * x + y * y + z * z)), 0.0, 0.0, x, y, z, [float(v) for v in qf], TARGET_TYPES[kind], 1)
 
 

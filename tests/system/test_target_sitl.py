@@ -3,6 +3,8 @@ in-process closed loop bit for bit, and its LANDING_TARGET frames are in the tlo
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from harness import closedloop
@@ -14,12 +16,24 @@ CAMERA = SITL_SCENARIOS / "sitl_short_camera.yaml"
 pytestmark = pytest.mark.timeout(180)
 
 
-def test_a_camera_run_through_roost_up_is_the_in_process_run_bit_for_bit(tmp_path):
+def test_a_camera_run_through_roost_up_is_the_in_process_run_bit_for_bit(tmp_path, monkeypatch):
     """Start the short camera scenario (outliers on: frames all flight long), wait for the verdict;
-    expect the in-process verdict, miss and touchdown time to the last digit, every frame the drone
-    measured taken by the guidance service, and each of them in the drone's tlog and the MCAP."""
+    expect the in-process verdict, miss and touchdown time to the last digit, the guidance's filter
+    at every state its journal holds (each second) equal to the in-process one's in every bit, every
+    frame the drone measured taken by the guidance service, and each of them in the drone's tlog and
+    the MCAP. The float32 setpoint rounds most differences away before they reach the verdict, so the
+    filter's float64 state is the sharper check: with the tick and fix times handed in as the world's
+    t = k × dt rather than as the wire carries them it differed from t = 1 s, by 1e-16."""
     scn = scenario.load(CAMERA)
-    ref = closedloop.run(scn)
+    states = {}
+    record = closedloop._record
+
+    def recording(trace, t, world, core, u):
+        states[core.t_kf] = (core.kf.x.tolist(), core.kf.P.tolist())
+        record(trace, t, world, core, u)
+
+    monkeypatch.setattr(closedloop, "_record", recording)
+    ref = closedloop.run(scn, record=True)
     with RoostUp(tmp_path, CAMERA, "--free-ports", "--speedup", "max", env=free_env()) as up:
         rc, out, err = up.wait(150)
         s = up.summary
@@ -40,6 +54,10 @@ def test_a_camera_run_through_roost_up_is_the_in_process_run_bit_for_bit(tmp_pat
     with open(up.run_dir / "telemetry.mcap", "rb") as fh:
         topics = [ch.topic for _s, ch, _m in make_reader(fh).iter_messages()]
     assert sum(t.endswith("truth/target_sensor") for t in topics) == counts["accepted"]
+    journal = [json.loads(line) for line in (up.run_dir / "guidance.journal.jsonl").read_text().splitlines()]
+    kept = [(e["t_kf"], (e["x"], e["P"])) for e in journal if e.get("k") == "state" and e["t_kf"] in states]
+    assert len(kept) > 40
+    assert all(states[t] == xP for t, xP in kept), next(t for t, xP in kept if states[t] != xP)
 
 
 def test_over_fault_free_links_the_frames_and_the_landing_are_the_closed_loops():
