@@ -61,6 +61,7 @@ class JournalWriter:
         self.path = Path(path)
         self._f = open(self.path, "a", encoding="utf-8")
         self._samples: set[int] = set(already.get("samples", {})) if already else set()
+        self._n_seen = -1   # len(core.samples) at the last sync
         self._last_key = None
         self._t_state = -math.inf
         self._heard: dict = dict(already.get("heard", {})) if already else {}
@@ -89,9 +90,11 @@ class JournalWriter:
         if heard and heard != self._heard:
             self._write({"k": "heard", "t": t, "streams": [[*k, int(v)] for k, v in sorted(heard.items())]})
             self._heard = dict(heard)
-        for ms in sorted(set(core.samples) - self._samples):
-            self._write({"k": "sample", "t": t, "ms": int(ms), "y": [float(v) for v in core.samples[ms]]})
-            self._samples.add(ms)
+        if len(core.samples) != self._n_seen:   # the history only grows: a new sample is a new length
+            for ms in sorted(set(core.samples) - self._samples):
+                self._write({"k": "sample", "t": t, "ms": int(ms), "y": [float(v) for v in core.samples[ms]]})
+                self._samples.add(ms)
+            self._n_seen = len(core.samples)
         key = (core.t_comms_lost, core.t_battery_low, core.lander.phase)
         if key != self._last_key or t - self._t_state >= STATE_PERIOD - 1e-9:
             self._write(state_record(core, t, signing_timestamp))

@@ -7,9 +7,11 @@ the core's answers on the wire and on Zenoh.
   the drone answers from that address, so the drone learns ours, then at 1 Hz of sim time. In the
   lockstep only that address is the drone (roost.intake's peer_address): a keyed sender elsewhere
   speaking with the drone's ids neither ends the hellos nor takes the drone's place on our socket.
-- It listens for the aircraft (--guidance-udp) but reads that socket only when a tick marker arrives:
-  the drone sends the marker (SYSTEM_TIME, time_boot_ms = sim ms) after the aircraft has acked its
-  broadcasts of the tick, so draining the socket then gives exactly the messages closedloop.run feeds.
+- It listens for the aircraft (--guidance-udp) but reads that socket only when a tick marker arrives,
+  the first of each datagram from the drone: the drone sends the marker (SYSTEM_TIME, time_boot_ms =
+  sim ms) after the aircraft has acked its broadcasts of the tick, and a request's later markers are
+  ticks without any (roost.lockstep), so draining the socket then gives exactly the messages
+  closedloop.run feeds.
 - At the marker of sim time t: aircraft messages → core.on_aircraft_heartbeat/sample(t, ...), then
   the battery-low event (BATTERY_STATUS charge_state ≥ LOW), then the GPS fix (GPS_RAW_INT), then
   the relative sensor's LANDING_TARGET frames (guidance_service.target_intake: refusals counted by
@@ -128,6 +130,7 @@ class Service:
         self.link = OffboardLink(self.scn.sim.control_rate_hz) if args.realtime else None
         self.target = (wire.DRONE_SYSID, wire.DRONE_COMPID)
         self.outbox: list = []   # for the drone, sent by _flush when the datagram's markers are handled
+        self._aircraft_read = False   # the aircraft's socket read for this datagram of the drone's
 
     def _flush(self) -> None:
         """The answers first, then the ticks' Zenoh samples (held by the bus meanwhile)."""
@@ -182,8 +185,13 @@ class Service:
     def _tick(self, t: float) -> None:
         w0 = time.perf_counter()
         self.t = t
-        for msg, _addr in self.aircraft.drain():
-            self._from_aircraft(msg, t)
+        if not self._aircraft_read:
+            for msg, _addr in self.aircraft.drain():
+                self._from_aircraft(msg, t)
+            # In the lockstep the aircraft's broadcasts of a tick are acked before the drone sends the
+            # request that starts with that tick, and a request's later ticks bring none: its socket
+            # is read once per datagram of markers (a read of an empty socket costs three recvfrom).
+            self._aircraft_read = self.link is None
         if self.battery_low:
             self.core.on_battery_low(t)
             self.battery_low = False
@@ -248,6 +256,7 @@ class Service:
                 next_hello = time.perf_counter() + HELLO_PERIOD
             msgs = self.drone.recv(HELLO_PERIOD if not heard else 0.5)
             self.bus.hold()
+            self._aircraft_read = False
             for msg, addr in msgs:
                 if wire.sender(msg) != (wire.DRONE_SYSID, wire.DRONE_COMPID):
                     self.drone.reject("wrong_sender")

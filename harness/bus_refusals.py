@@ -48,6 +48,10 @@ class Refusals:
 
     def feed(self, line: str) -> None:
         if "Put (ingress)" in line:
+            # Most lines are puts allowed, one per sample on the bus: one that names no login, while no
+            # cache computation is pending, changes nothing, and is not parsed.
+            if "is authorized to Put" in line and "Username(" not in line and not self._caching:
+                return
             self._decision(_ANSI.sub("", line))
         elif "caching permissions" in line and "(ingress)" in line:
             thread = _THREAD.search(line)

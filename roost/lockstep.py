@@ -51,6 +51,7 @@ class Ahead:
         self._got: dict[int, object] = {}
 
     def ask(self, ticks: list[int]) -> None:
+        """A new request: ``ticks`` in increasing order."""
         self.asked = list(ticks)
         self._got = {}
 
@@ -74,8 +75,9 @@ class Ahead:
 
     def flown(self, tick: int) -> None:
         """``tick`` and the ticks before it are done with: their setpoints, late or not, are stale."""
-        self.asked = [k for k in self.asked if k > tick]
-        self._got = {k: v for k, v in self._got.items() if k > tick}
+        asked, got = self.asked, self._got
+        while asked and asked[0] <= tick:   # asked in order, and every setpoint kept is for an asked tick
+            got.pop(asked.pop(0), None)
 
 
 class Answers:

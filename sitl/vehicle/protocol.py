@@ -134,6 +134,10 @@ class Vehicle:
                            ("MPC_Z_VEL_MAX_UP", "z_vel_max_up"), ("MPC_Z_VEL_MAX_DN", "z_vel_max_dn")):
             p.bind(name, lambda v, a=attr: setattr(self.gains, a, v))
         self.clients: dict = {}
+        # The earliest sim time a stream of any client is due (-inf: look): at 50 Hz ticks and 10 Hz
+        # streams most ticks have none, and a look at every client's every stream costs more than the
+        # tick's arithmetic. Whatever may change a client's streams sets it back to -inf.
+        self._stream_next = -math.inf
         self.denied = Counter()     # unsigned flight-affecting input, by kind
         self.text: list[tuple[int, str]] = []   # STATUSTEXTs for the process to send (severity, text)
         g = world.scn.drone.gps.noise_cov
@@ -159,6 +163,7 @@ class Vehicle:
     def _heartbeat_now(self) -> None:
         # A mode change is announced at once, not at the next 1 Hz heartbeat: an offboard client
         # that lost the mode to the failsafe asks for it back without waiting a second.
+        self._stream_next = -math.inf
         for c in self.clients.values():
             if "HEARTBEAT" in c.intervals:
                 c.due["HEARTBEAT"] = -math.inf
@@ -237,6 +242,7 @@ class Vehicle:
     def handle(self, msg, t: float, addr, peer_is_lockstep_guidance: bool = False) -> tuple[list, str | None]:
         """(replies to the sender, reject kind or None) for one message."""
         kind = msg.get_type()
+        self._stream_next = -math.inf   # a request may add a client or change its streams
         self._heard(addr, t, kind == "HEARTBEAT" and not peer_is_lockstep_guidance)
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             return self._command(msg, t, addr)
@@ -452,6 +458,7 @@ class Vehicle:
     def add_client(self, addr, t: float, defaults: bool = True) -> None:
         if addr in self.clients or addr is None:
             return
+        self._stream_next = -math.inf
         if len(self.clients) >= MAX_CLIENTS:
             del self.clients[min(self.clients, key=lambda a: self.clients[a].last_heard)]
         intervals = dict(DEFAULT_STREAMS) if defaults else {}
@@ -490,8 +497,11 @@ class Vehicle:
 
     def streams_due(self, t: float, fix_msg=None) -> list[tuple[object, list]]:
         """[(address, messages)] due at sim time t; ``fix_msg`` (GPS_RAW_INT of a fix now) to those who take it."""
+        if fix_msg is None and t + 1e-9 < self._stream_next:
+            return []
         out = []
         cache: dict = {}
+        soonest = math.inf
         for addr, c in self.clients.items():
             # the fix first: a client taking its tick from LOCAL_POSITION_NED has the fix of that tick
             msgs = [fix_msg] if fix_msg is not None and c.gps else []
@@ -505,6 +515,8 @@ class Vehicle:
                     msgs.append(m)
                     # the next multiple of the interval after t (no drift, no burst after a stall)
                     c.due[name] = due + interval * max(1, math.floor((t + 1e-9 - due) / interval) + 1)
+                soonest = min(soonest, c.due.get(name, -math.inf))
             if msgs:
                 out.append((addr, msgs))
+        self._stream_next = soonest
         return out
