@@ -7,6 +7,7 @@ but keeps flying (``truth``). The process in sitl/aircraft.py only puts these on
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,17 +37,22 @@ class AircraftSim:
         t, Y = measurements(scn, seed)
         self._samples = [Sample(float(ti), yi) for ti, yi in zip(t, Y)]
         self._i = 0
+        self._i_t = -math.inf   # the next sample's time (-inf: not looked at yet)
         self._next_hb = 0.0
 
     def due(self, t: float) -> list:
-        out: list = []
         eps = 1e-9
+        # Asked at every control tick (by the drone twice), due at few: the common answer first.
+        if t + eps < self._i_t and (self._next_hb > self.t_loss + eps or t + eps < self._next_hb):
+            return []
+        out: list = []
         while self._next_hb <= min(t, self.t_loss) + eps:
             out.append(Heartbeat(self._next_hb))
             self._next_hb += HEARTBEAT_PERIOD
         while self._i < len(self._samples) and self._samples[self._i].t <= t + eps:
             out.append(self._samples[self._i])
             self._i += 1
+        self._i_t = self._samples[self._i].t if self._i < len(self._samples) else math.inf
         out.sort(key=lambda m: m.t)
         return out
 

@@ -12,7 +12,8 @@ sim time t at a time:
 3. at the battery-low event, STATUSTEXT (WARNING) and BATTERY_STATUS with charge_state LOW;
 4. when a fix is due, GPS_RAW_INT (3-D fix, time_usec = sim µs, vel/cog/eph/epv unknown), then the
    relative sensor's frames arriving at t (drone.target_sensor; sitl.target_sensor), each a
-   LANDING_TARGET in MAV_FRAME_BODY_FRD with time_usec = its measurement's sim µs;
+   LANDING_TARGET in MAV_FRAME_BODY_FRD with time_usec = its measurement's sim µs, and once a second
+   HEARTBEAT and BATTERY_STATUS (charge_state LOW from the event on);
 5. the tick markers: SYSTEM_TIME with time_boot_ms = sim ms of t, and of each following tick up to
    the next one that brings the guidance service input (roost.lockstep, sitl.lookahead), in the same
    datagram as the fix; a tick already covered by such a request sends nothing;
@@ -350,15 +351,18 @@ class Drone:
                                              "r_ned": f.r_ned})
         return msg
 
-    def _telemetry(self, t: float, publish: bool, fix_msg) -> None:
+    def _status(self) -> list:
+        """The heartbeat and the battery state, for the lockstep's guidance service every second, not
+        only at the event: on a lossy link one lost datagram must not cost the landing."""
+        if self.guidance in self.vehicle.clients:   # it has the vehicle's own streams
+            return []
+        return [self.vehicle.heartbeat(), wire.battery_status(self.world.battery(), self.t_battery_low is not None)]
+
+    def _telemetry(self, t: float, publish: bool, fix_msg, status: bool) -> None:
         w = self.world
-        if self.status.due(t):
-            if not self.args.realtime and self.guidance not in self.vehicle.clients:
-                # The battery state goes to the lockstep's guidance service every second, not only at
-                # the event: on a lossy link one lost datagram must not cost the landing.
-                self.sock.send_all([self.vehicle.heartbeat(),
-                                    wire.battery_status(w.battery(), self.t_battery_low is not None)],
-                                   self.guidance, "guidance")
+        if status:
+            if self.args.realtime:
+                self.sock.send_all(self._status(), self.guidance, "guidance")
             self.bus.put("counters/drone", {"t": t, "links": self.sock.stats()})   # 1 Hz, with the heartbeat
         if publish:
             x = w.x
@@ -403,13 +407,16 @@ class Drone:
         fix = w.gps_fix()
         gps = None if fix is None else wire.gps_raw(self.frame, t, fix, self.h_acc_mm, self.v_acc_mm)
         targets = [self._landing_target(t, f) for f in w.target_frames()]
+        status = self.status.due(t)
         if self.args.realtime:
             self.sock.send_all(targets, self.guidance, "guidance")
             self.bus.release()
-            self._telemetry(t, publish, gps)
+            self._telemetry(t, publish, gps, status)
             self._serve_until(self.wall0 + (t + w.control_dt) / self.args.speedup)
             return self._fly(t, None)
-        inputs = ([] if gps is None else [gps]) + targets
+        # The status goes in the request of its tick, before the markers (sitl.lookahead flags that
+        # tick): a datagram and a round trip of its own would cost more than the two messages.
+        inputs = ([] if gps is None else [gps]) + targets + (self._status() if status else [])
         ms = wire.time_ms(t)
         if inputs or self.t_battery_low == t or not self.ahead.covers(ms):
             # One request for this tick and every following one without input (roost.lockstep).
@@ -420,7 +427,7 @@ class Drone:
             self.sock.send_all(inputs + [wire.tick_marker_ms(m) for m in ticks], self.guidance, "guidance")
             self._asked_at, self._repeated = time.perf_counter(), False
         self.bus.release()
-        self._telemetry(t, publish, gps)   # while the guidance service thinks
+        self._telemetry(t, publish, gps, status)   # while the guidance service thinks
         u = self.ahead.get(ms)
         if u is None:
             w0 = time.perf_counter()

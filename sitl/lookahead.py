@@ -20,8 +20,8 @@ from sitl.aircraft_sim import AircraftSim
 class InputSchedule:
     """``due(k)``: whether control tick k (sim time k·dt) has input for the guidance service.
 
-    ``status_period``: the drone's heartbeat/battery-status period; that datagram goes out after the
-    tick's markers, so the guidance service reads it with the next tick's, which is the tick flagged.
+    ``status_period``: the drone's heartbeat/battery-status period; those messages go out in the
+    request of their own tick, before its markers, so that tick is the one flagged.
     Its own cursors run ahead of the drone's; answers are kept, so asking twice is harmless.
     ``in_reach(m)``: whether the pad may be within the relative sensor's range at tick m (None:
     always; see sitl.target_sensor.FrameSchedule).
@@ -34,7 +34,6 @@ class InputSchedule:
         self._status = Every(status_period)
         self._t_battery = scn.mission.t_battery_low
         self._battery_done = False
-        self._status_before = False
         spec = scn.drone.target_sensor
         self._targets = None if spec is None else target_sensor.FrameSchedule(
             spec, seed, scn.sim.control_rate_hz, in_reach or (lambda _m: True))
@@ -55,6 +54,6 @@ class InputSchedule:
         gps = self._gps.due(t)
         battery = not self._battery_done and t + 1e-9 >= self._t_battery
         self._battery_done = self._battery_done or battery
-        status, self._status_before = self._status_before, self._status.due(t)
+        status = self._status.due(t)
         frame = self._targets is not None and self._targets.may_arrive(k)
         return aircraft or gps or battery or status or frame

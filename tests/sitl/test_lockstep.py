@@ -81,7 +81,7 @@ def test_retry_timer_follows_rfc6298_backs_off_and_skips_repeated_requests():
 def test_the_look_ahead_flags_every_tick_with_input_for_the_guidance():
     """Fly scenario 1's world through comms loss, battery low and GPS dropouts-free fixes, recording
     the ticks at which the drone sends the guidance service something (aircraft broadcasts due, a GPS
-    fix, the battery event, the tick after a status datagram); the look-ahead, asked in advance as the
+    fix, the battery event, a heartbeat with the battery status); the look-ahead, asked in advance as the
     drone asks it, flags each of them, and batches the rest (mean span well above one tick)."""
     scn = scenario.load(SCENARIOS / "scenario1.yaml")
     dt = 1.0 / scn.sim.control_rate_hz
@@ -89,11 +89,11 @@ def test_the_look_ahead_flags_every_tick_with_input_for_the_guidance():
     status = proc.Every(STATUS_PERIOD)
     look = InputSchedule(scn, scn.seed, dt, STATUS_PERIOD)
     n = int(round(min(scn.mission.t_battery_low + 5.0, scn.sim.duration) / dt))
-    spans, k_next, status_before = [], 0, False
+    spans, k_next = [], 0
     for k in range(n):
         assert abs(world.t - k * dt) < 1e-9
-        has_input = bool(aircraft.due(world.t)) | (world.gps_fix() is not None) | world.battery_low_due() | status_before
-        status_before = status.due(world.t)
+        has_input = bool(aircraft.due(world.t)) | (world.gps_fix() is not None) | world.battery_low_due() \
+            | status.due(world.t)
         if k == k_next:
             spans.append(lockstep.span(k, look.due))
             k_next = k + len(spans[-1])
