@@ -107,16 +107,17 @@ class MavSocket:
         if addr is None:
             return
         frames, size = [], 0
+        mav = self.mav
         for m in msgs:
-            frame = mavcodec.pack(m, self.mav)
-            self.mav.seq = (self.mav.seq + 1) % 256
+            frame = mavcodec.pack(m, mav)
+            mav.seq = (mav.seq + 1) % 256
             if frames and size + len(frame) > DATAGRAM_BUDGET:
-                self._out(b"".join(frames), len(frames), addr, peer or self.peer)
+                self._out(frames, addr, peer or self.peer)
                 frames, size = [], 0
             frames.append(frame)
             size += len(frame)
         if frames:
-            self._out(b"".join(frames), len(frames), addr, peer or self.peer)
+            self._out(frames, addr, peer or self.peer)
 
     def broadcast(self, msgs, targets) -> None:
         """The same datagram (packed, and signed, once) to each (addr, peer) of ``targets``, as a radio
@@ -125,10 +126,9 @@ class MavSocket:
         for m in msgs:
             frames.append(mavcodec.pack(m, self.mav))
             self.mav.seq = (self.mav.seq + 1) % 256
-        data = b"".join(frames)
         for addr, peer in targets:
             if addr is not None and frames:
-                self._out(data, len(frames), addr, peer)
+                self._out(frames, addr, peer)
 
     def _resolve(self, addr: Address) -> Address:
         # Once per host, not per datagram (getaddrinfo costs more than the send); failures are not
@@ -138,16 +138,17 @@ class MavSocket:
             ip = self._ips[addr[0]] = socket.gethostbyname(addr[0])
         return ip, addr[1]
 
-    def _out(self, data: bytes, count: int, addr: Address, peer: str) -> None:
+    def _out(self, frames: list[bytes], addr: Address, peer: str) -> None:
+        """One datagram of packed ``frames``; into the tlog as they are (no need to find them again)."""
         try:
-            self.sock.sendto(data, self._resolve(addr))
+            self.sock.sendto(b"".join(frames), self._resolve(addr))
         except OSError:
             # Nobody listening (ICMP refused), or an unresolvable ground station: the run goes on.
-            self.link(peer).rejected["send_error"] += count
+            self.link(peer).rejected["send_error"] += len(frames)
             return
-        self.link(peer).sent += count
+        self.link(peer).sent += len(frames)
         if _tlog is not None:
-            _tlog.write_frames(data)
+            _tlog.write_packets(frames)
 
     # --- in ----------------------------------------------------------------------------------------
 

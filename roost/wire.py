@@ -137,7 +137,7 @@ def quantize_accel(u_mission) -> np.ndarray:
 
 
 def finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)
+    return all(map(math.isfinite, values))
 
 
 # --- the MAVLink message layer ------------------------------------------------------------------------
