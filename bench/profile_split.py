@@ -12,7 +12,8 @@ in its profile, so a run stopped early is still read right).
 
 With ROOST_PROFILE_CPU the clock is the main thread's CPU time, so neither the waits of a loaded
 machine nor Zenoh's own threads are in it; the profiler's own cost per call is, and it weighs most
-on what makes many small calls.
+on what makes many small calls. The last column, calls per tick (the project's functions,
+pymavlink's and json's, and the builtins they call), is a count: the same whatever the machine's load.
 """
 
 from __future__ import annotations
@@ -57,6 +58,20 @@ def split(prof: Path) -> dict[str, float]:
     return out
 
 
+_OURS = ("/roost/", "/sitl/", "/guidance_service/", "/harness/", "pymavlink", "/json/")
+
+
+def calls(prof: Path) -> int:
+    """Calls of the project's functions (and pymavlink's, json's), and of the builtins they call."""
+    n = 0
+    for (filename, _line, _name), (_cc, nc, _tt, _ct, callers) in pstats.Stats(str(prof)).stats.items():
+        if any(w in filename for w in _OURS):
+            n += nc
+        elif filename == "~":   # a builtin: the calls made from our functions
+            n += sum(v[1] for (f, _l, _n), v in callers.items() if any(w in f for w in _OURS))
+    return n
+
+
 def ticks_of(drone_prof: Path) -> int:
     """The control ticks the drone flew: the calls of its lockstep tick."""
     for (filename, _line, name), (_cc, calls, *_rest) in pstats.Stats(str(drone_prof)).stats.items():
@@ -71,10 +86,11 @@ def main() -> None:
     args = ap.parse_args()
     ticks = ticks_of(args.dir / "roost-drone.prof")
     print(f"µs per control tick ({ticks} ticks); own time of each function, binned")
-    print(f"{'process':<10}" + "".join(f"{b:>9}" for b in (*BINS, "total")))
+    print(f"{'process':<10}" + "".join(f"{b:>9}" for b in (*BINS, "total")) + f"{'calls':>9}")
     for prof in sorted(args.dir.glob("*.prof")):
         s = split(prof)
-        print(f"{prof.stem.removeprefix('roost-'):<10}" + "".join(f"{1e6 * s[b] / ticks:9.0f}" for b in (*BINS, "total")))
+        print(f"{prof.stem.removeprefix('roost-'):<10}" + "".join(f"{1e6 * s[b] / ticks:9.0f}" for b in (*BINS, "total"))
+              + f"{calls(prof) / ticks:9.0f}")
 
 
 if __name__ == "__main__":
