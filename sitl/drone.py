@@ -353,7 +353,8 @@ class Drone:
 
     def _status(self) -> list:
         """The heartbeat and the battery state, for the lockstep's guidance service every second, not
-        only at the event: on a lossy link one lost datagram must not cost the landing."""
+        only at the event: on a lossy link one lost datagram must not cost the landing. (Free-running,
+        an offboard client has the vehicle's streams.)"""
         if self.guidance in self.vehicle.clients:   # it has the vehicle's own streams
             return []
         return [self.vehicle.heartbeat(), wire.battery_status(self.world.battery(), self.t_battery_low is not None)]
@@ -361,8 +362,6 @@ class Drone:
     def _telemetry(self, t: float, publish: bool, fix_msg, status: bool) -> None:
         w = self.world
         if status:
-            if self.args.realtime:
-                self.sock.send_all(self._status(), self.guidance, "guidance")
             self.bus.put("counters/drone", {"t": t, "links": self.sock.stats()})   # 1 Hz, with the heartbeat
         if publish:
             x = w.x
