@@ -107,7 +107,7 @@ def _keyed_sha256(key: bytes):
 
 def signature(key: bytes, signed_part) -> bytes:
     """The 6-byte MAVLink 2 signature of everything before it (header … link id and timestamp)."""
-    h = _keyed_sha256(key).copy()
+    h = (_keyed.get(key) or _keyed_sha256(key)).copy()   # a frame or two per tick each way: no call more
     h.update(signed_part)
     return h.digest()[:6]
 

@@ -202,7 +202,8 @@ def parse_datagram(mav: "mavlink.MAVLink", data: bytes) -> tuple[list, list[str]
 
 
 def sender(msg) -> tuple[int, int]:
-    return msg.get_srcSystem(), msg.get_srcComponent()
+    h = msg._header   # what get_srcSystem() and get_srcComponent() read, without their two calls per message
+    return h.srcSystem, h.srcComponent
 
 
 def expect_sender(msg, sysid: int, compid: int) -> None:
