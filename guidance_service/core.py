@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from guidance_service import consistency, error_analysis, estimation, fit_result, guidance, kalman, landing
+from guidance_service import consistency, contact, error_analysis, estimation, fit_result, guidance, kalman, landing
 from guidance_service import loiter_fit, precision, target_filter, unmodelled
 from guidance_service.kalman import KalmanFilter
 from roost.pointmass import DisturbedPointMass, PointMass
@@ -59,6 +59,8 @@ PRECISION_SINK_GAIN = 0.15  # 1/s: the tracked descent's sink above the approach
 # the setpoint, everywhere (octocopter_windy_camera seeds 1, 3, 5, 7, 10 of 10 too fast at
 # 1.03-2.99 m/s; with Q = diag(4 I, I) all five landed at 0.06-0.16 m/s).
 TRACKING_POSITION_WEIGHT = {"point_mass": (4.0, 16.0), "octocopter": (4.0, 4.0)}   # (final metre, above)
+# × max touchdown speed: the last drop's sink relative to the pad (the timed contact, docs/precision_landing.md)
+DROP_RATE = {"point_mass": 0.6, "octocopter": 0.3}
 
 
 @dataclass(frozen=True)
@@ -94,7 +96,9 @@ class GuidanceConfig:
         sensor = d.target_sensor
         # with a relative sensor: the descent starts wherever the pad is tracked (guidance_service.precision)
         precise = {} if sensor is None else {"descent_start_cap": math.inf, "sink_gain": PRECISION_SINK_GAIN,
-                                             "climb_rate": precision.CLIMB_RATE}
+                                             "climb_rate": precision.CLIMB_RATE,
+                                             "drop_height": precision.Geometry.from_spec(sensor).drop_height,
+                                             "drop_rate": DROP_RATE[d.model] * scn.mission.max_touchdown_speed}
         return cls(
             noise_std=scn.history.noise_std.vector, drag=d.drag, accel_noise_density=d.accel_noise_density,
             accel_limit=d.accel_limit, gps_cov=d.gps.noise_cov, r0=d.position, v0=d.velocity,
@@ -172,6 +176,7 @@ class GuidanceCore:
         self.relative_fixes: list = []                # the relative sensor's fixes received (roost.target)
         self.precision = None if cfg.target_sensor is None else precision.Precision(
             cfg.target_sensor, cfg.pad_radius, cfg.landing.pad_offset, cfg.landing.approach_height)
+        self.drop_timer = contact.DropTimer(precision.DROP_RISK, precision.DROP_WAIT)
 
     # --- inputs --------------------------------------------------------------------------------------
 
@@ -327,6 +332,7 @@ class GuidanceCore:
                 lander.velocity_cov = None if blind else P[3:6, 3:6]
             if blind:
                 lander.commit(t)
+            self._time_the_drop(t, x, p.filter)
             if lander.phase == landing.DESCENT:   # the miss the guidance expects if it touched down now
                 self.predicted_sigma = math.sqrt(x[0] ** 2 + x[1] ** 2 + P[0, 0] + P[1, 1])
         elif lander.F is not self._gains[0]:
@@ -336,6 +342,21 @@ class GuidanceCore:
         elif p.state == "acquiring":
             lander.path = self.fit
         self._precision_events()
+
+    def _time_the_drop(self, t: float, x: np.ndarray, rel) -> None:
+        """The timed contact: holding above the blind zone, start the last drop once its contact is
+        quiet enough (contact.drop_risk over the drop's duration, contact.DropTimer)."""
+        lander, cfg = self.lander, self.cfg.landing
+        if not lander.holding_for_drop:
+            self.drop_timer.reset()
+            return
+        height = max(-float(x[2]), 0.0)
+        P = rel.spread(t, height / cfg.drop_rate)
+        risk = contact.drop_risk(x[3:6], P[3:6, 3:6], cfg.drop_rate, cfg.max_touchdown_speed)
+        if self.drop_timer.ready(t, risk):
+            self._event(t, "contact_drop", f"last drop from {height:.2f} m at {cfg.drop_rate:.2f} m/s after "
+                                           f"{t - self.drop_timer.t0:.1f} s of hold: P(too fast) {risk:.3f}")
+            lander.drop(t)
 
     def _precision_events(self) -> None:
         for t_e, name, text in self.precision.events:

@@ -218,6 +218,16 @@ class RelativeTargetFilter:
         self._before.clear()
         self._fixes.clear()
 
+    def spread(self, t: float, horizon: float) -> np.ndarray:
+        """P predicted ``horizon`` s beyond t without a fix (the turn rate in force at t held): what the
+        filter expects to know of the relative state after a blind interval starting now."""
+        P = self.at(t)[1]
+        k = bisect.bisect_right(self.inputs.t, t) - 1
+        omega = self.inputs.omega[max(k, 0)] if self.inputs.omega else 0.0
+        d = self._transition(horizon, omega)
+        Q = d.phi @ P @ d.phi.T + d.qd
+        return 0.5 * (Q + Q.T)
+
     def sigma(self, t: float) -> float:
         """√(P_xx + P_yy) of s at t: the horizontal relative σ the descent is judged on."""
         P = self.at(t)[1]
