@@ -41,35 +41,3 @@ def drop_risk(c_hat: np.ndarray, cov_at_contact: np.ndarray, drop_rate: float, l
     c = np.asarray(c_hat, float)
     return too_fast_risk([c[0], c[1], c[2] + drop_rate], cov_at_contact, limit)
 
-
-class DropTimer:
-    """When to start the last drop: at the first moment whose ``drop_risk`` is within ``threshold``;
-    after ``max_wait`` s of holding without one, at the first moment as quiet as the quietest
-    ``share`` of the wait's moments (the best moment seen cannot be gone back to, but its like comes
-    again: the risk moves with ĉ, which the pad's wander turns over in a fraction of a second); after
-    ``2 max_wait`` s, at once (the hold must end: the landing has a clock)."""
-
-    def __init__(self, threshold: float, max_wait: float, share: float = 0.2):
-        self.threshold = float(threshold)
-        self.max_wait = float(max_wait)
-        self.share = float(share)
-        self.reset()
-
-    def reset(self) -> None:
-        self.t0: float | None = None
-        self._risks: list[float] = []
-        self._bar: float | None = None
-
-    def ready(self, t: float, risk: float) -> bool:
-        """Whether to drop at ``t``, with the drop's risk there; the hold's clock starts at the first call."""
-        if self.t0 is None:
-            self.t0 = t
-        waited = t - self.t0
-        if risk <= self.threshold or waited >= 2.0 * self.max_wait:
-            return True
-        if waited < self.max_wait:
-            self._risks.append(risk)
-            return False
-        if self._bar is None:
-            self._bar = float(np.quantile(self._risks, self.share)) if self._risks else risk
-        return risk <= self._bar

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from guidance_service import consistency, contact, error_analysis, estimation, fit_result, guidance, kalman, landing
+from guidance_service import consistency, error_analysis, estimation, fit_result, guidance, kalman, landing
 from guidance_service import loiter_fit, precision, target_filter, unmodelled
 from guidance_service.kalman import KalmanFilter
 from roost.pointmass import DisturbedPointMass, PointMass
@@ -49,18 +49,20 @@ SIGMA_PAD_FRACTION = 0.5   # sigma_max = this × pad_radius: beyond it the drone
 OFF_PAD_TIME = 1.0         # s: a horizontal speed error counts as the offset it makes in this time
 PRECISION_SINK_GAIN = 0.15  # 1/s: the tracked descent's sink above the approach height (landing.LandingConfig)
 # Tracking the pad it sees, the drone flies a stiffer loop than the history's law (LQR position weight
-# 1, ω_n = 1 rad/s): Q = diag(4 I, I), R = I (ω_n = 1.4 rad/s) in the final metre, and for the point
-# mass Q = diag(16 I, I) (ω_n = 2 rad/s) above it. In turbulence the pad wanders about a metre over a
-# few seconds; the ω_n = 1.4 loop trailed it by 0.4-0.5 m RMS per axis below 3 m (moderate
-# turbulence), and at 1.5 m the camera sees only 0.9 m around its axis, so the pad slid out of view
-# and the drone climbed to find it again. In the final metre, where the contact speed is made, the
-# stiffer loop's response to the filter's velocity noise made contacts too fast (light turbulence,
-# seeds 6, 13, 14, 17, 19 of 20 at 1.04-1.28 m/s), and on the octocopter, whose attitude loop lags
-# the setpoint, everywhere (octocopter_windy_camera seeds 1, 3, 5, 7, 10 of 10 too fast at
-# 1.03-2.99 m/s; with Q = diag(4 I, I) all five landed at 0.06-0.16 m/s).
-TRACKING_POSITION_WEIGHT = {"point_mass": (4.0, 16.0), "octocopter": (4.0, 4.0)}   # (final metre, above)
-# × max touchdown speed: the last drop's sink relative to the pad (the timed contact, docs/precision_landing.md)
-DROP_RATE = {"point_mass": 0.6, "octocopter": 0.3}
+# 1, ω_n = 1 rad/s): for the point mass Q = diag(16 I, I), R = I (ω_n = 2 rad/s) down to the pad, for
+# the octocopter Q = diag(4 I, I) (ω_n = 1.4 rad/s). In turbulence the pad wanders about a metre over a
+# few seconds; the ω_n = 1.4 loop trailed it by 0.4-0.5 m RMS per axis below 3 m (moderate turbulence),
+# and at 1.5 m the camera sees only 0.9 m around its axis, so the pad slid out of view and the drone
+# climbed to find it again. In the final metre the point mass flew the ω_n = 1.4 loop while its camera
+# was blind below 0.75 m: the stiffer loop's response to the filter's velocity noise made contacts too
+# fast then (light turbulence, seeds 6, 13, 14, 17, 19 of 20 at 1.04-1.28 m/s). With a camera that sees
+# down to 0.225 m (a nested fiducial, the JSBSim camera scenarios) the soft loop was what made the
+# contacts too fast: it followed a pad accelerating away at about 1 m/s² a second late, and the stiff
+# loop to the pad landed light turbulence 27/30 against 23/30, moderate 15/30 against 12/30
+# (docs/precision_landing.md, "The contact speed in turbulence"). The octocopter, whose attitude loop
+# lags the setpoint, keeps the softer loop everywhere (octocopter_windy_camera seeds 1, 3, 5, 7, 10 of
+# 10 too fast at 1.03-2.99 m/s with the stiff one; with Q = diag(4 I, I) all five landed at 0.06-0.16 m/s).
+TRACKING_POSITION_WEIGHT = {"point_mass": (16.0, 16.0), "octocopter": (4.0, 4.0)}   # (final metre, above)
 
 
 @dataclass(frozen=True)
@@ -96,9 +98,7 @@ class GuidanceConfig:
         sensor = d.target_sensor
         # with a relative sensor: the descent starts wherever the pad is tracked (guidance_service.precision)
         precise = {} if sensor is None else {"descent_start_cap": math.inf, "sink_gain": PRECISION_SINK_GAIN,
-                                             "climb_rate": precision.CLIMB_RATE,
-                                             "drop_height": precision.Geometry.from_spec(sensor).drop_height,
-                                             "drop_rate": DROP_RATE[d.model] * scn.mission.max_touchdown_speed}
+                                             "climb_rate": precision.CLIMB_RATE}
         return cls(
             noise_std=scn.history.noise_std.vector, drag=d.drag, accel_noise_density=d.accel_noise_density,
             accel_limit=d.accel_limit, gps_cov=d.gps.noise_cov, r0=d.position, v0=d.velocity,
@@ -176,7 +176,6 @@ class GuidanceCore:
         self.relative_fixes: list = []                # the relative sensor's fixes received (roost.target)
         self.precision = None if cfg.target_sensor is None else precision.Precision(
             cfg.target_sensor, cfg.pad_radius, cfg.landing.pad_offset, cfg.landing.approach_height)
-        self.drop_timer = contact.DropTimer(precision.DROP_RISK, precision.DROP_WAIT)
 
     # --- inputs --------------------------------------------------------------------------------------
 
@@ -332,7 +331,6 @@ class GuidanceCore:
                 lander.velocity_cov = None if blind else P[3:6, 3:6]
             if blind:
                 lander.commit(t)
-            self._time_the_drop(t, x, p.filter)
             if lander.phase == landing.DESCENT:   # the miss the guidance expects if it touched down now
                 self.predicted_sigma = math.sqrt(x[0] ** 2 + x[1] ** 2 + P[0, 0] + P[1, 1])
         elif lander.F is not self._gains[0]:
@@ -342,21 +340,6 @@ class GuidanceCore:
         elif p.state == "acquiring":
             lander.path = self.fit
         self._precision_events()
-
-    def _time_the_drop(self, t: float, x: np.ndarray, rel) -> None:
-        """The timed contact: holding above the blind zone, start the last drop once its contact is
-        quiet enough (contact.drop_risk over the drop's duration, contact.DropTimer)."""
-        lander, cfg = self.lander, self.cfg.landing
-        if not lander.holding_for_drop:
-            self.drop_timer.reset()
-            return
-        height = max(-float(x[2]), 0.0)
-        P = rel.spread(t, height / cfg.drop_rate)
-        risk = contact.drop_risk(x[3:6], P[3:6, 3:6], cfg.drop_rate, cfg.max_touchdown_speed)
-        if self.drop_timer.ready(t, risk):
-            self._event(t, "contact_drop", f"last drop from {height:.2f} m at {cfg.drop_rate:.2f} m/s after "
-                                           f"{t - self.drop_timer.t0:.1f} s of hold: P(too fast) {risk:.3f}")
-            lander.drop(t)
 
     def _precision_events(self) -> None:
         for t_e, name, text in self.precision.events:

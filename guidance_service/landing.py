@@ -31,7 +31,6 @@ import numpy as np
 from guidance_service import contact, guidance
 
 HOLD, RENDEZVOUS, DESCENT, DONE = "hold", "rendezvous", "descent", "done"
-HOLD_GAIN = 2.0   # 1/s: the timed contact's reference settles to its hold height as e^{−2τ}
 
 
 @dataclass(frozen=True)
@@ -59,11 +58,6 @@ class LandingConfig:
     descent_start_cap: float | None = None
     sink_gain: float | None = None
     climb_rate: float | None = None   # m/s of the hold's climb; None: twice the descent rate
-    # The timed contact (with a relative sensor): the descent holds at ``drop_height`` above the pad, just
-    # above the camera's blind zone, until the core starts the last drop (``drop``) in a quiet moment, at
-    # ``drop_rate``; the final metre's contact gate is then not used. None: no hold, the gate.
-    drop_height: float | None = None
-    drop_rate: float | None = None
 
 
 # --- per-axis closed forms for a = [[0, 1], [0, −c]], b = [0, 1] -----------------------------------
@@ -264,8 +258,6 @@ class Lander:
         self.gated = False        # the contact gate holds the sink this tick
         self._sink = cfg.descent_rate   # the reference's sink: lower only in the final metre's budget
         self._held = False
-        self.dropping = False     # the last drop has started (the timed contact)
-        self._hold_height: float | None = None   # the height the descent is settling to before the drop
         self.plan_height = cfg.approach_height   # the height above the pad the rendezvous ends at
 
     # --- the hover point riding on the predicted pad -------------------------------------------
@@ -360,7 +352,6 @@ class Lander:
             if self.waiting or self._held:
                 if not self._held:   # hold from the height reached: climb back from there
                     self._held, self.h_descent, self.t_descent = True, height, t
-                    self.dropping, self._hold_height = False, None   # a timed contact starts again from its hold
                 top = max(self.h_descent, self.wait_height)
                 climb = 2 * cfg.descent_rate if cfg.climb_rate is None else cfg.climb_rate
                 height = min(self.h_descent + climb * (t - self.t_descent), top)
@@ -373,9 +364,6 @@ class Lander:
                 if not self.waiting:   # navigation is good again: sink from where the hold left us
                     self._held, self.h_descent, self.t_descent, sink = False, height, t, cfg.descent_rate
                     self._sink = sink
-            elif cfg.drop_height is not None:
-                if not self.dropping:
-                    height, sink = self._approach_hold(t, height, sink)
             elif self.velocity_cov is not None and height <= cfg.gate_height:
                 sink = self._final_sink(t, xhat)
                 self.h_descent, self.t_descent, self._sink = height, t, sink
@@ -384,48 +372,12 @@ class Lander:
 
     def commit(self, t: float) -> None:
         """Sink at descent_rate from the reference's height now (the camera's blind zone: slowing there
-        only lets the relative σ grow), if a lower sink was in force; with the timed contact, drop now."""
-        if self.cfg.drop_height is not None:
-            self.drop(t)
-            return
+        only lets the relative σ grow), if a lower sink was in force."""
         if self.phase != DESCENT or self.waiting or self._held or self._sink >= self.cfg.descent_rate:
             return
-        self._anchor(t, self.cfg.descent_rate)
-
-    @property
-    def holding_for_drop(self) -> bool:
-        """The descent settles to (or waits at) ``drop_height`` for the core's ``drop``."""
-        return self.phase == DESCENT and self._hold_height is not None and not self.dropping and \
-            not self.waiting and not self._held
-
-    def _approach_hold(self, t: float, height: float, sink: float) -> tuple[float, float]:
-        """(height, sink) of the reference settling to the hold: h_d + (h₀ − h_d) e^{−k τ} once the
-        exponential's sink k (h − h_d) has fallen to the descent's (k = HOLD_GAIN), so the drone arrives
-        at the hold without the overshoot a step of the sink to 0 leaves (0.2 m, into the blind zone). A
-        descent that starts below ``drop_height`` holds where it starts."""
-        if self._hold_height is None:
-            if height > self.cfg.drop_height + sink / HOLD_GAIN:
-                return height, sink
-            self._hold_height = min(self.cfg.drop_height, height)
-            self.h_descent, self.t_descent = height, t
-        e = (self.h_descent - self._hold_height) * math.exp(-HOLD_GAIN * (t - self.t_descent))
-        return self._hold_height + e, HOLD_GAIN * e
-
-    def drop(self, t: float) -> None:
-        """Start the last drop: sink at ``drop_rate`` from the reference's height now to the contact."""
-        if self.phase != DESCENT or self.waiting or self._held or self.dropping:
-            return
-        if self._hold_height is not None:
-            height, _ = self._approach_hold(t, 0.0, 0.0)
-            self.h_descent, self.t_descent, self._sink = height, t, self.cfg.drop_rate
-        else:
-            self._anchor(t, self.cfg.drop_rate)
-        self.dropping, self._hold_height = True, None
-
-    def _anchor(self, t: float, sink: float) -> None:
         height, _ = self._profile(t - self.t_descent) if self.cfg.sink_gain is not None else \
             (self.h_descent - self._sink * (t - self.t_descent), self._sink)
-        self.h_descent, self.t_descent, self._sink = height, t, sink
+        self.h_descent, self.t_descent, self._sink = height, t, self.cfg.descent_rate
 
     def set_gain(self, F) -> None:
         """The feedback gain of the law from now on (the precision descent tracks the pad tighter)."""

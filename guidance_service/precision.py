@@ -50,9 +50,6 @@ SIGMA_FRACTION = 0.3    # the descent needs the relative σ below this × pad_ra
 RESUME_FRACTION = 0.6   # and resumes below this × the limits (σ, and the offset's sigma_max)
 MIN_HEIGHT = 4.0        # m: the lowest stand-off (above the approach height, below it the cone is narrow)
 BLIND_MARGIN = 1.5      # × min_range: below it the camera sees nothing, and not seeing is no loss
-DROP_MARGIN = 0.2       # m above the blind zone: where the descent waits for a quiet moment to drop
-DROP_RISK = 0.05        # P(too fast) at contact within which the last drop starts (contact.drop_risk)
-DROP_WAIT = 3.0         # s of the hold before the drop takes the best moment seen (contact.DropTimer)
 
 # The filter's Singer acceleration (see turbulence_model), measured on the JSBSim loiter's true pad
 # (docs/precision_landing.md): its acceleration off the coordinated turn, seeds 1-3, t = 140-200 s,
@@ -92,11 +89,6 @@ class Geometry:
     def best_height(self) -> float:
         """The height of the widest usable footprint: the cone's edge at the usable range."""
         return self.max_range * math.cos(self.half_angle)
-
-    @property
-    def drop_height(self) -> float:
-        """The height above the pad the descent waits at for its last drop: just above the blind zone."""
-        return BLIND_MARGIN * self.min_range + DROP_MARGIN
 
     def footprint(self, height: float) -> float:
         """The radius seen at ``height`` above the pad (m)."""

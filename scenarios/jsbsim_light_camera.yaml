@@ -38,7 +38,11 @@ drone:
     rate_hz: 25.0               # Hz, on every second 50 Hz tick
     latency: 0.05               # s, measurement to guidance
     fov: 60.0                   # deg, full cone about straight down
-    min_range: 0.5              # m
+    # m: the pad carries a nested fiducial (a small tag inside the large one, as AprilTag and ArUco
+    # precision-landing pads do), decoded down to 0.15 m, so the last drop is blind below 0.225 m
+    # instead of 0.75 m (docs/precision_landing.md, "The contact speed in turbulence"); the single tag's
+    # 0.5 m stays measurable with --set drone.target_sensor.min_range=0.5
+    min_range: 0.15
     max_range: 30.0             # m
     detection_probability: 0.9  # at boresight, close range
     noise_scale: 1.0            # × σ = z (0.01 + 0.01 |ω|) + 0.02 m

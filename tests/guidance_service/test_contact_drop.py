@@ -1,14 +1,13 @@
-"""The timed contact: the relative filter's spread over a blind drop and the drop's P(too fast) against
-a seeded Monte Carlo of the Singer model, the drop timer's rules, and the Lander's hold and drop
-(guidance_service.contact, target_filter.RelativeTargetFilter.spread, landing.Lander)."""
+"""The contact of a drop through the camera's blind zone: the relative filter's spread over the drop and
+the drop's P(too fast), against a seeded Monte Carlo of the Singer model, and the trade-off of the drop
+rate (guidance_service.contact.drop_risk, target_filter.RelativeTargetFilter.spread)."""
 
 import numpy as np
 import pytest
 
-from guidance_service import contact, guidance, landing
+from guidance_service import contact
 from guidance_service import target_filter as tf
 from roost import rng
-from roost.pointmass import PointMass
 
 OMEGA = 33.0 / 500.0                                                     # the scheduled loiter's turn rate
 MODEL = tf.Model(tau=0.15, sigma_b=np.array([1.2, 1.2, 0.6]), q_c=0.05 ** 2, q_beta=0.01 ** 2)   # moderate's
@@ -84,76 +83,3 @@ def test_a_shorter_blind_drop_is_less_risky_and_the_drop_rate_has_an_optimum():
     assert risk[0.3] > risk[best] and risk[0.9] > risk[best]
     long = contact.drop_risk(np.zeros(3), f.spread(0.0, 0.75 / best)[3:6, 3:6], best, 1.0)
     assert long > 2.0 * risk[best]   # the default camera's 0.75 m blind drop
-
-
-def test_the_timer_drops_at_once_when_quiet():
-    timer = contact.DropTimer(0.05, 3.0)
-    assert timer.ready(10.0, 0.04)
-
-
-def test_the_timer_waits_then_takes_a_moment_as_quiet_as_the_quietest_fifth_of_the_wait():
-    timer = contact.DropTimer(0.05, 3.0)
-    risks = [0.5, 0.3, 0.4, 0.6, 0.45, 0.7]   # during the wait: its quietest fifth, at or below 0.4
-    assert not any(timer.ready(10.0 + 0.5 * i, r) for i, r in enumerate(risks))
-    assert not timer.ready(13.0, 0.41)        # past the wait, but not as quiet
-    assert timer.ready(13.1, 0.4)
-    timer.reset()
-    assert not timer.ready(20.0, 0.9)
-    assert not timer.ready(23.0, 0.95)
-    assert timer.ready(26.0, 0.95)            # two waits: the hold ends whatever the risk
-
-
-class StillPad:
-    def state_at(self, t):
-        return np.zeros(3), np.zeros(3), np.zeros(3)
-
-    def kinematics(self, t):
-        n = np.size(t)
-        return np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
-
-
-def _descending(height: float) -> landing.Lander:
-    cfg = landing.LandingConfig(pad_offset=0.0, drag=0.1, accel_limit=8.0, descent_rate=0.5,
-                                max_touchdown_speed=1.0, drop_height=0.425, drop_rate=0.6)
-    lander = landing.Lander(cfg, guidance.lqr_gain(PointMass(0.1, 0.0)), np.zeros(3))
-    lander.path, lander.phase, lander.t_descent, lander.h_descent = StillPad(), landing.DESCENT, 0.0, height
-    return lander
-
-
-def test_the_descent_settles_to_the_hold_without_overshoot_and_waits_there():
-    lander = _descending(1.0)
-    heights, t = [], 0.0
-    while t < 6.0:
-        lander.setpoint(t, [0.0] * 6)
-        if lander.holding_for_drop:
-            heights.append(lander._approach_hold(t, 0.0, 0.0))
-        t += 0.02
-    h = np.array(heights)
-    assert len(h) > 100 and np.all(np.diff(h[:, 0]) <= 1e-12) and np.all(h[:, 0] >= 0.425)
-    assert h[0, 1] == pytest.approx(0.5, abs=0.02)   # entered at the descent's sink: continuous
-    assert h[-1, 0] == pytest.approx(0.425, abs=0.005) and h[-1, 1] < 0.01
-
-
-def test_the_drop_sinks_at_its_rate_from_the_hold_and_a_hold_for_navigation_restarts_it():
-    lander = _descending(0.43)
-    lander.setpoint(0.0, [0.0] * 6)
-    assert lander.holding_for_drop
-    lander.drop(1.0)
-    assert lander.dropping and not lander.holding_for_drop and lander._sink == 0.6
-    h0 = lander.h_descent
-    assert 0.425 <= h0 < 0.43
-    lander.waiting = True                    # the σ rule: climb back, the drop is off
-    lander.setpoint(1.1, [0.0] * 6)
-    assert not lander.dropping
-    lander.waiting = False
-    lander.setpoint(1.2, [0.0] * 6)
-    lander.setpoint(1.3, [0.0] * 6)
-    assert lander.holding_for_drop
-
-
-def test_in_the_blind_zone_the_commit_is_the_drop():
-    lander = _descending(0.3)               # a descent that starts below the hold holds where it is
-    lander.setpoint(0.0, [0.0] * 6)
-    assert lander.holding_for_drop and lander._hold_height == pytest.approx(0.3)
-    lander.commit(0.5)
-    assert lander.dropping and lander._sink == 0.6
