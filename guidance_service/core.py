@@ -49,20 +49,34 @@ SIGMA_PAD_FRACTION = 0.5   # sigma_max = this × pad_radius: beyond it the drone
 OFF_PAD_TIME = 1.0         # s: a horizontal speed error counts as the offset it makes in this time
 PRECISION_SINK_GAIN = 0.15  # 1/s: the tracked descent's sink above the approach height (landing.LandingConfig)
 # Tracking the pad it sees, the drone flies a stiffer loop than the history's law (LQR position weight
-# 1, ω_n = 1 rad/s): for the point mass Q = diag(16 I, I), R = I (ω_n = 2 rad/s) down to the pad, for
-# the octocopter Q = diag(4 I, I) (ω_n = 1.4 rad/s). In turbulence the pad wanders about a metre over a
-# few seconds; the ω_n = 1.4 loop trailed it by 0.4-0.5 m RMS per axis below 3 m (moderate turbulence),
-# and at 1.5 m the camera sees only 0.9 m around its axis, so the pad slid out of view and the drone
-# climbed to find it again. In the final metre the point mass flew the ω_n = 1.4 loop while its camera
-# was blind below 0.75 m: the stiffer loop's response to the filter's velocity noise made contacts too
-# fast then (light turbulence, seeds 6, 13, 14, 17, 19 of 20 at 1.04-1.28 m/s). With a camera that sees
-# down to 0.225 m (a nested fiducial, the JSBSim camera scenarios) the soft loop was what made the
-# contacts too fast: it followed a pad accelerating away at about 1 m/s² a second late, and the stiff
-# loop to the pad landed light turbulence 27/30 against 23/30, moderate 15/30 against 12/30
-# (docs/precision_landing.md, "The contact speed in turbulence"). The octocopter, whose attitude loop
-# lags the setpoint, keeps the softer loop everywhere (octocopter_windy_camera seeds 1, 3, 5, 7, 10 of
-# 10 too fast at 1.03-2.99 m/s with the stiff one; with Q = diag(4 I, I) all five landed at 0.06-0.16 m/s).
-TRACKING_POSITION_WEIGHT = {"point_mass": (16.0, 16.0), "octocopter": (4.0, 4.0)}   # (final metre, above)
+# 1, ω_n = 1 rad/s): Q = diag(4 I, I), R = I (ω_n = 1.4 rad/s) in the final metre, and for the point
+# mass Q = diag(16 I, I) (ω_n = 2 rad/s) above it. In turbulence the pad wanders about a metre over a
+# few seconds; the ω_n = 1.4 loop trailed it by 0.4-0.5 m RMS per axis below 3 m (moderate
+# turbulence), and at 1.5 m the camera sees only 0.9 m around its axis, so the pad slid out of view
+# and the drone climbed to find it again. In the final metre, where the contact speed is made, the
+# stiffer loop's response to the filter's velocity noise made contacts too fast (light turbulence,
+# seeds 6, 13, 14, 17, 19 of 20 at 1.04-1.28 m/s), and on the octocopter, whose attitude loop lags
+# the setpoint, everywhere (octocopter_windy_camera seeds 1, 3, 5, 7, 10 of 10 too fast at
+# 1.03-2.99 m/s; with Q = diag(4 I, I) all five landed at 0.06-0.16 m/s).
+TRACKING_POSITION_WEIGHT = {"point_mass": (4.0, 16.0), "octocopter": (4.0, 4.0)}   # (final metre, above)
+# That was with the camera blind over the final metre's last 0.75 m. A sensor that sees down to
+# SEEN_FINAL_METRE × the final metre or lower (a nested fiducial, min_range 0.15 m: blind below
+# 0.225 m) lets the point mass keep the stiff loop to the pad: with the soft one it followed a pad
+# accelerating away at about 1 m/s² a second late, and that made its contacts too fast. Seeds 1-30,
+# the JSBSim camera scenarios at min_range 0.15 m: light turbulence 27/30 with the stiff loop against
+# 23/30 at 0.5 m with the soft one (3 too fast against 7; the stiff loop at 0.5 m: 26/30, its touchdown
+# speed RMS 0.88 against 0.73 m/s), moderate 15/30 against 12/30
+# (docs/precision_landing.md, "The contact speed in turbulence").
+SEEN_FINAL_METRE = 0.5
+
+
+def tracking_weights(model: str, sensor: TargetSensor | None, gate_height: float) -> tuple[float, float]:
+    """The tracking loop's LQR position weights (final metre, above) for the airframe and its sensor."""
+    final, above = TRACKING_POSITION_WEIGHT[model]
+    if model == "point_mass" and sensor is not None and \
+            precision.BLIND_MARGIN * sensor.min_range <= SEEN_FINAL_METRE * gate_height:
+        return above, above
+    return final, above
 
 
 @dataclass(frozen=True)
@@ -112,7 +126,7 @@ class GuidanceConfig:
             estimator=scn.guidance.estimator, wind_compensation=scn.guidance.wind_compensation,
             disturbance=scn.guidance.disturbance, gps_rate_hz=d.gps.rate_hz, control_rate_hz=scn.sim.control_rate_hz,
             target_sensor=sensor, pad_radius=scn.aircraft.pad_radius,
-            tracking_weights=TRACKING_POSITION_WEIGHT[d.model],
+            tracking_weights=tracking_weights(d.model, sensor, landing.LandingConfig.gate_height),
         )
 
 

@@ -83,3 +83,29 @@ def test_a_shorter_blind_drop_is_less_risky_and_the_drop_rate_has_an_optimum():
     assert risk[0.3] > risk[best] and risk[0.9] > risk[best]
     long = contact.drop_risk(np.zeros(3), f.spread(0.0, 0.75 / best)[3:6, 3:6], best, 1.0)
     assert long > 2.0 * risk[best]   # the default camera's 0.75 m blind drop
+
+
+def test_the_point_mass_keeps_the_stiff_loop_to_the_pad_only_where_its_camera_sees_the_final_metre():
+    """The tracking loop's gains by airframe and sensor (core.tracking_weights): the point mass flies
+    Q = diag(16 I, I) down to the pad when its camera is blind only below half the final metre (the
+    nested fiducial: 0.225 m), the softer Q = diag(4 I, I) in the final metre when it is blind below
+    0.75 m (the single tag), and the octocopter the softer loop everywhere."""
+    import dataclasses
+
+    from guidance_service import core
+    from roost import scenario
+    from tests.support import SCENARIOS
+
+    def weights(name, **sensor):
+        scn = scenario.load(SCENARIOS / name)
+        spec = dataclasses.replace(scn.drone.target_sensor, **sensor)
+        return core.tracking_weights(scn.drone.model, spec, 1.0)
+
+    assert weights("jsbsim_light_camera.yaml") == (16.0, 16.0)
+    assert weights("jsbsim_light_camera.yaml", min_range=0.5) == (4.0, 16.0)
+    assert weights("scenario1_camera.yaml") == (4.0, 16.0)
+    assert weights("octocopter_windy_camera.yaml", min_range=0.15) == (4.0, 4.0)
+    # and the core flies them: one gain from the final metre down when they are equal
+    scn = scenario.load(SCENARIOS / "jsbsim_turbulent_camera.yaml")
+    g = core.GuidanceCore(core.GuidanceConfig.from_scenario(scn))._gains
+    np.testing.assert_array_equal(g[1], g[2])
