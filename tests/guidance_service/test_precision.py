@@ -50,6 +50,25 @@ def test_scenario2_with_the_camera_lands_on_the_tracked_pad():
     assert r.summary()["precision"]["false_fused"] == 0
 
 
+def test_in_light_turbulence_the_nested_fiducial_and_the_stiff_loop_make_the_contacts_slow_enough():
+    """Closed loop, jsbsim_light_camera: the four seeds of 1-30 that touched down too fast with a single
+    tag's 0.5 m minimum range (blind below 0.75 m, the final metre on the softer loop) and landed with
+    the nested fiducial's 0.15 m and the stiff loop to the pad. Measured: 1.04-1.13 m/s against
+    0.43-0.73 m/s, every miss under 0.35 m."""
+    import yaml
+
+    from harness import sweep
+    with open("scenarios/jsbsim_light_camera.yaml") as f:
+        raw = yaml.safe_load(f)
+    single = scenario.parse(sweep.put(raw, "drone.target_sensor.min_range", 0.5), "single_tag.yaml")
+    nested = scenario.load("scenarios/jsbsim_light_camera.yaml")
+    limit = nested.mission.max_touchdown_speed
+    for seed in (13, 23, 28, 30):
+        before, now = closedloop.run(single, seed).verdict, closedloop.run(nested, seed).verdict
+        assert before.outcome == "missed" and before.reason == "too fast", (seed, before)
+        assert now.outcome == "landed" and now.relative_speed < 0.8 * limit and now.miss_distance < 0.35, (seed, now)
+
+
 def _lost_precision(path, t0: float, sigma: float) -> precision.Precision:
     """A precision landing whose filter has lost the pad, with a relative σ of ``sigma`` per axis."""
     from guidance_service import target_filter as tf
