@@ -189,7 +189,8 @@ class GuidanceCore:
         self.resumed_from: float | None = None        # set by guidance_service.journal.restore
         self.relative_fixes: list = []                # the relative sensor's fixes received (roost.target)
         self.precision = None if cfg.target_sensor is None else precision.Precision(
-            cfg.target_sensor, cfg.pad_radius, cfg.landing.pad_offset, cfg.landing.approach_height)
+            cfg.target_sensor, cfg.pad_radius, cfg.landing.pad_offset, cfg.landing.approach_height,
+            cfg.accel_limit, cfg.drag)
 
     # --- inputs --------------------------------------------------------------------------------------
 
@@ -311,15 +312,20 @@ class GuidanceCore:
         if p.filter is None:
             return
         x, _ = p.filter.at(t)
+        p.push = self.disturbance
         p.step(t, -float(x[2]), self.fit)
         if p.state == "acquiring" and lander.phase == landing.DESCENT and t >= lander.plan.t_end + \
                 p.acquire_wait:
             P = unmodelled.prediction_covariance(self._history_times, self.fit, self.cfg.noise_std, self.wander, t)
             p.start_search(t, self.fit, P)
         elif p.state == "searching" and t - p.t_sweep > precision.SEARCH_TIMEOUT:
-            p.fall_back(t)
-            lander.phase = landing.HOLD
-            self._plan_history_landing(t)
+            chance = precision.landing_chance(self.miss_sigma(t), self.cfg.pad_radius)
+            if chance < precision.FALLBACK_CHANCE:
+                p.search_on(t, chance)
+            else:
+                p.fall_back(t)
+                lander.phase = landing.HOLD
+                self._plan_history_landing(t)
         if p.tracking:
             if lander.phase == landing.RENDEZVOUS:
                 lander.descend_now(t, self.kf.x[:6].tolist())

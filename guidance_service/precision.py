@@ -29,6 +29,7 @@ further than any fit of the history says) and the filter restarts from the confi
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -40,8 +41,22 @@ from roost import target
 CONE_SHARE = 0.75       # of fov/2: the detection probability is (1 − 0.75²) ≈ 0.44 of boresight there
 RANGE_SHARE = 0.75      # of max_range, the same taper in range
 ACQUIRE_TIMEOUT = 3.0   # s at the stand-off point without a track before the search
-SEARCH_TIMEOUT = 60.0   # s of search before the history-only fallback
-SEARCH_SPEED = 6.0      # m/s along the track relative to the predicted pad (0.24 m per 25 Hz frame)
+SEARCH_TIMEOUT = 60.0   # s of search before the history-only fallback, if that landing has a chance
+# The history-only landing is flown only when it lands at least this often by its own predicted miss:
+# in moderate turbulence its σ is 15-65 m and the fallback after a search never landed (seeds 1-100,
+# 23 fallbacks, all no verdict), where the search that goes on still finds the pad; in the calm
+# scenarios (σ 1.6-1.9 m) and light turbulence (about 5 m) it is kept.
+FALLBACK_CHANCE = 0.2
+# The sweep relative to the predicted pad. At 20 m/s the usable footprint (17 m wide at the search
+# height with the default camera) passes in 0.85 s, 21 frames at 25 Hz: the confirmation's 3 fixes in
+# 0.6 s still fit. Ahead of the pad the drone flies faster than the loiter, whose turn and drag at
+# 33 m/s already ask 3.3-4.6 m/s² (jsbsim_windy_scheduled): there the speed is what the budget allows.
+SEARCH_SPEED = 20.0       # m/s, at most, relative to the predicted pad
+SEARCH_SPEED_MIN = 3.0    # m/s: a sweep that creeps still covers the track
+SEARCH_SHARE = 0.75       # of accel_limit for the sweep's feed-forward; the rest for its feedback
+SEARCH_ACCEL = 3.0        # m/s² relative to the predicted pad (braking, and speeding up below the loiter's speed)
+SEARCH_REACH = 6.0        # σ along the track: the sweep's turning points go out to it
+SEARCH_ACCEL_AHEAD = 1.5  # m/s² speeding up beyond the loiter's speed: little authority is left there
 CONFIRM_HITS = 3
 CONFIRM_WINDOW = 0.6    # s
 LOST_TIMEOUT = 0.6      # s without a fused fix while the pad should be in view
@@ -101,6 +116,14 @@ class Geometry:
         return min(max(need, floor, BLIND_MARGIN * self.min_range), self.best_height)
 
 
+def landing_chance(miss_sigma: float, pad_radius: float) -> float:
+    """P(a landing within ``pad_radius``) for a horizontal miss of RMS ``miss_sigma`` (isotropic: the
+    Rayleigh law, 1 − exp(−R²/σ²) with σ² the sum of both axes' variances)."""
+    if miss_sigma <= 0.0:
+        return 1.0
+    return -math.expm1(-(pad_radius / miss_sigma) ** 2)
+
+
 def turbulence_model(misfit: float, q_c: float, q_beta: float = Q_BETA_FLOOR) -> tf.Model:
     """The filter's Singer acceleration, chosen by the history's misfit.
 
@@ -116,51 +139,102 @@ def turbulence_model(misfit: float, q_c: float, q_beta: float = Q_BETA_FLOOR) ->
 
 
 class SearchPath:
-    """The predicted path shifted along itself by θ(t) seconds: a sweep of the predicted track.
+    """The predicted path shifted along itself by ξ(t) metres: a sweep of the predicted track.
 
-    θ runs a triangle wave of growing amplitude: 0 → +A₁ → −A₂ → +A₃ …, A_k = min(k W, A_max)/V,
-    W the footprint's width, V the predicted ground speed, at ``SEARCH_SPEED`` relative to the pad."""
+    ξ runs from rest to rest between turning points 0 → +A₁ → −A₂ → +A₃ …, A_k = min(k S, A_max), S
+    the step: each leg accelerates to its cruise speed relative to the predicted pad, cruises and
+    brakes to rest at the turning point, so the reference's velocity is continuous and its
+    acceleration bounded. A leg ahead (the drone faster than the loiter) cruises at ``ahead`` and
+    speeds up at ``SEARCH_ACCEL_AHEAD``: the loiter's turn and the drag at its ground speed already take
+    most of the drone's authority; every other change of speed is at ``SEARCH_ACCEL``. The reference is
+    the path at t + θ, θ = ξ/V with V the predicted ground speed at the search's start."""
 
-    def __init__(self, path, t0: float, width: float, reach: float, delay: float = 0.0):
+    def __init__(self, path, t0: float, step: float, reach: float, delay: float = 0.0,
+                 ahead: float = SEARCH_SPEED, behind: float = SEARCH_SPEED):
         self.path = path
-        self.t0 = t0 + max(delay, 0.0)    # θ = 0 until then: the climb to the search height, in place
+        self.t0 = t0 + max(delay, 0.0)    # ξ = 0 until then: the climb to the search height, in place
         _, v, _ = path.state_at(t0)
-        V = max(float(np.hypot(v[0], v[1])), 1.0)
-        self.rate = SEARCH_SPEED / V                     # dθ/dt on a leg
-        self.step = max(width, 1.0) / V                  # amplitude increment per leg, s
-        self.reach = max(reach, width) / V               # largest amplitude, s
-        self._legs = self._make_legs()
+        self.V = max(float(np.hypot(v[0], v[1])), 1.0)
+        self.step = max(step, 1.0)                       # m
+        self.reach = max(reach, self.step)               # m
+        self.ahead, self.behind = ahead, behind          # m/s, relative to the predicted pad
+        self._segments = self._make_segments()
+        self._starts = [s[0] for s in self._segments]
 
-    def _make_legs(self) -> list[tuple[float, float, float]]:
-        """(start time, θ at start, direction) for each leg, until the sweep has repeated once."""
-        legs, t, theta, k, sign = [], self.t0, 0.0, 1, 1.0
+    def _make_segments(self) -> list[tuple[float, float, float, float]]:
+        """(start time, ξ, ξ̇, ξ̈) of each constant-acceleration piece, over 200 legs."""
+        segs, t, xi, k, sign = [], self.t0, 0.0, 1, 1.0
         for _ in range(200):
-            target_theta = sign * min(k * self.step, self.reach)
-            legs.append((t, theta, math.copysign(1.0, target_theta - theta)))
-            t += abs(target_theta - theta) / self.rate
-            theta, k, sign = target_theta, k + 1, -sign
-        return legs
+            target = sign * min(k * self.step, self.reach)
+            d = math.copysign(1.0, target - xi)
+            length = abs(target - xi)
+            speed, a_up = (self.ahead, SEARCH_ACCEL_AHEAD) if d > 0 else (self.behind, SEARCH_ACCEL)
+            a_down = SEARCH_ACCEL
+            peak = min(speed, math.sqrt(2.0 * length / (1.0 / a_up + 1.0 / a_down)))
+            cruise = (length - 0.5 * peak * peak * (1.0 / a_up + 1.0 / a_down)) / peak
+            segs.append((t, xi, 0.0, d * a_up))
+            t, xi = t + peak / a_up, xi + d * 0.5 * peak * peak / a_up
+            if cruise > 0.0:
+                segs.append((t, xi, d * peak, 0.0))
+                t, xi = t + cruise, xi + d * peak * cruise
+            segs.append((t, xi, d * peak, -d * a_down))
+            t, xi = t + peak / a_down, target
+            k, sign = k + 1, -sign
+        segs.append((t, xi, 0.0, 0.0))
+        return segs
+
+    def along(self, t: float) -> tuple[float, float, float]:
+        """(ξ, ξ̇, ξ̈) at t: metres along the track ahead of the predicted pad, and their rates."""
+        if t < self.t0:
+            return 0.0, 0.0, 0.0
+        t_s, xi, rate, acc = self._segments[bisect.bisect_right(self._starts, t) - 1]
+        dt = t - t_s
+        return xi + rate * dt + 0.5 * acc * dt * dt, rate + acc * dt, acc
 
     def offset(self, t: float) -> tuple[float, float]:
-        """(θ(t), θ̇(t))."""
-        if t < self.t0:
-            return 0.0, 0.0
-        leg = self._legs[0]
-        for cand in self._legs:
-            if cand[0] > t:
-                break
-            leg = cand
-        t_start, theta, direction = leg
-        return theta + direction * self.rate * (t - t_start), direction * self.rate
+        """(θ(t), θ̇(t)): the shift in time along the predicted path."""
+        xi, rate, _ = self.along(t)
+        return xi / self.V, rate / self.V
 
     def state_at(self, t: float):
-        theta, rate = self.offset(t)
-        p, v, a = self.path.state_at(t + theta)
-        return p, np.asarray(v) * (1.0 + rate), np.asarray(a) * (1.0 + rate) ** 2
+        xi, rate, acc = self.along(t)
+        p, v, a = self.path.state_at(t + xi / self.V)
+        v = np.asarray(v, float)
+        return p, v * (1.0 + rate / self.V), np.asarray(a) * (1.0 + rate / self.V) ** 2 + v * (acc / self.V)
 
     def kinematics(self, t):
         rows = [self.state_at(float(s)) for s in np.atleast_1d(t)]
         return tuple(np.array([r[i] for r in rows]) for i in range(3))
+
+
+def sweep_speeds(path, t: float, accel_limit: float, drag: float, push, horizon: float = 60.0) -> tuple[float, float]:
+    """(ahead, behind): the sweep's cruise speeds relative to the predicted pad (m/s, at most
+    ``SEARCH_SPEED``) whose feed-forward, the path's turn and drag at the shifted ground speed less the
+    fed-forward wind's push ``push`` (C_d w), stays within ``SEARCH_SHARE`` × accel_limit over the
+    next ``horizon`` s of the path, so the feedback and the sweep's own accelerations keep the rest."""
+    ts = t + np.arange(0.0, horizon + 1e-9, 2.0)
+    _, v, a = path.kinematics(ts)
+    V = max(float(np.hypot(*np.asarray(path.state_at(t)[1])[:2])), 1.0)
+    budget = SEARCH_SHARE * accel_limit
+    push = np.asarray(push, float)
+
+    def ok(rate: float) -> bool:
+        u = a * (1.0 + rate) ** 2 + drag * v * (1.0 + rate) - push
+        return float(np.max(np.linalg.norm(u, axis=1))) <= budget
+
+    def largest(sign: float) -> float:
+        top = SEARCH_SPEED / V
+        if ok(sign * top):
+            return SEARCH_SPEED
+        lo, hi = 0.0, top
+        if not ok(0.0):
+            return SEARCH_SPEED_MIN
+        for _ in range(20):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if ok(sign * mid) else (lo, mid)
+        return max(lo * V, SEARCH_SPEED_MIN)
+
+    return largest(1.0), largest(-1.0)
 
 
 class OffsetPath:
@@ -233,8 +307,11 @@ class Precision:
     for each relative fix, ``step`` at every tick (with the drone's state and the known input), and
     reads ``state``, ``filter``, ``events``."""
 
-    def __init__(self, spec, pad_radius: float, pad_offset: float, approach_height: float):
+    def __init__(self, spec, pad_radius: float, pad_offset: float, approach_height: float,
+                 accel_limit: float = math.inf, drag: float = 0.0):
         self.spec = spec
+        self.accel_limit, self.drag = accel_limit, drag   # the sweep's budget (sweep_speeds)
+        self.push = np.zeros(3)   # C_d w, the fitted wind's push the core feeds forward (set by it)
         self.geometry = Geometry.from_spec(spec)
         self.pad_radius = pad_radius
         self.pad_offset = pad_offset
@@ -261,6 +338,7 @@ class Precision:
         self.t_search: float | None = None   # the first search's start
         self.t_sweep: float | None = None    # the current search's start (the fallback's clock)
         self.seen: tuple | None = None       # (t, the aircraft's centre) at the last tick with a fresh fix
+        self.t_in_view: float | None = None  # lost: since when the lost filter's mean is within the view
         self.gate_radius = math.inf          # the gate's radius (m) at the confirmed track's last fused fix
         self.fused_times: list[float] = []   # measurement times of the fixes the guidance flew on
 
@@ -375,31 +453,66 @@ class Precision:
         if self.state == "tracking" and self.t_last_fused is not None and t - self.t_last_fused > LOST_TIMEOUT:
             if not self.blind(height):
                 self._to(t, "lost", "target_lost", f"no fix for {t - self.t_last_fused:.1f} s: climbing to reacquire")
-        if self.state == "lost" and path is not None and \
-                3.0 * self.sigma_major(t) > self.geometry.footprint(self.geometry.best_height):
+        if self.state == "lost" and path is not None and self._search_after_loss(t, height):
             # centred where the pad was last seen, not where the lost filter's drifting mean has it now
             # and only once up at the search height: the pad is most likely still close by
             t_seen, seen = self.seen if self.seen is not None else (t, self.tracked.state_at(t)[0])
             climb = (self.geometry.best_height - height) / CLIMB_RATE
-            self.start_search(t, OffsetPath(path, t_seen, seen), delay=climb)
+            # no reach: the pad wanders off that point by tens of metres in 10-20 s (docs/precision_landing.md)
+            self.start_search(t, OffsetPath(path, t_seen, seen), delay=climb, reach=math.inf)
         self.candidates = [c for c in self.candidates if t - c.t0 <= CONFIRM_WINDOW]
         earliest = min([self.filter.earliest] + [c.filter.earliest for c in self.candidates])
         self.inputs.prune(earliest)
 
-    def start_search(self, t: float, path, cov=None, delay: float = 0.0) -> None:
-        """Sweep along ``path`` out to 3σ along its track, σ from ``cov`` (the horizontal 2×2 of where
-        the pad may be: the prediction's, unmodelled motion included) or else the filter's."""
+    def _search_after_loss(self, t: float, height: float) -> bool:
+        """Whether a lost pad is searched for now: once its 3σ outgrows the widest footprint, but only
+        after the camera has looked where the lost filter has it (its mean within the footprint at
+        the drone's height for ``LOST_TIMEOUT``) or once its σ alone outgrows that footprint. A pad
+        found by a sweep at up to 20 m/s relative speed is overflown by V²/(2a) ≈ 30 m while the
+        drone brakes, out of view, and is lost there; the filter's prediction stays within a few
+        metres of it for the 4-6 s the drone needs to come back, while its σ passes a third of the
+        footprint in about 2 s (moderate turbulence, seed 28), and a new sweep from the point last
+        seen sent the drone away from it."""
+        widest = self.geometry.footprint(self.geometry.best_height)
+        sigma = self.sigma_major(t)
+        if 3.0 * sigma <= widest:
+            self.t_in_view = None
+            return False
+        x, _ = self.filter.at(t)
+        if math.hypot(x[0], x[1]) > self.geometry.footprint(height):
+            self.t_in_view = None
+        elif self.t_in_view is None:
+            self.t_in_view = t
+        return sigma > widest or (self.t_in_view is not None and t - self.t_in_view >= LOST_TIMEOUT)
+
+    def start_search(self, t: float, path, cov=None, delay: float = 0.0, reach: float | None = None) -> None:
+        """Sweep along ``path``, in steps of the larger of the footprint's width and σ along its track,
+        out to ``reach`` (m; by default ``SEARCH_REACH`` σ, at least two footprints); σ from ``cov`` (the
+        horizontal 2×2 of where the pad may be: the prediction's, unmodelled motion included) or else
+        the filter's."""
         P = self.filter.at(t)[1][:2, :2] if cov is None else np.asarray(cov, float)[:2, :2]
         _, v, _ = path.state_at(t)
         along = np.array([v[0], v[1]]) / max(float(np.hypot(v[0], v[1])), 1e-9)
         sigma_along = math.sqrt(max(float(along @ P @ along), 0.0))
         width = 2.0 * self.geometry.footprint(self.geometry.best_height)
-        self.search = SearchPath(path, t, width, max(3.0 * sigma_along, 2.0 * width), delay)
+        reach = max(SEARCH_REACH * sigma_along, 2.0 * width) if reach is None else reach
+        ahead, behind = (SEARCH_SPEED, SEARCH_SPEED) if not math.isfinite(self.accel_limit) else \
+            sweep_speeds(path, t, self.accel_limit, self.drag, self.push, SEARCH_TIMEOUT)
+        self.search = SearchPath(path, t, max(width, sigma_along), reach, delay, ahead, behind)
+        extent = f"±{reach:.0f} m" if math.isfinite(reach) else "ever further"
         self.t_search = t if self.t_search is None else self.t_search
         self.t_sweep = t
         self._to(t, "searching", "search_started",
-                 f"pad not seen: searching ±{max(3.0 * sigma_along, 2.0 * width):.0f} m along the predicted "
-                 f"track at {self.geometry.best_height:.0f} m")
+                 f"pad not seen: searching {extent} along the predicted track at "
+                 f"{self.geometry.best_height:.0f} m, {ahead:.0f} m/s ahead and {behind:.0f} m/s behind the pad")
+
+    def search_on(self, t: float, chance: float) -> None:
+        """The search's clock runs out, but the history-only landing would land with only ``chance``:
+        the sweep goes on, its clock restarted."""
+        self.t_sweep = t
+        self._to(t, "searching", "search_started",
+                 f"pad not found in {SEARCH_TIMEOUT:.0f} s of search, the history-only landing would land with "
+                 f"p = {chance:.2f}: searching on")
 
     def fall_back(self, t: float) -> None:
         self._to(t, "fallback", "precision_fallback",

@@ -26,16 +26,39 @@ def test_standoff_height_puts_the_3_sigma_region_inside_the_usable_cone():
 
 def test_search_sweeps_along_the_track_continuously_and_within_its_reach():
     path = loiter.path("circle", [500.0, 0.0, 100.0, 1.5707963, 33.0, 500.0])
-    s = precision.SearchPath(path, 160.0, width=17.0, reach=60.0)
-    ts = np.arange(160.0, 260.0, 0.02)
-    theta = np.array([s.offset(t)[0] for t in ts])
-    assert np.max(np.abs(np.diff(theta))) <= s.rate * 0.02 + 1e-12     # no jumps
-    assert np.max(np.abs(theta)) * 33.0 == pytest.approx(60.0, abs=0.5)  # reaches ±reach along the track
-    assert theta.max() > 0 and theta.min() < 0                           # ahead and behind
-    # the reference's velocity is its position's derivative (the pad's at t + θ, times 1 + θ̇)
-    t, h = 171.3, 1e-4
-    p1, p0 = s.state_at(t + h)[0], s.state_at(t - h)[0]
-    assert np.allclose((p1 - p0) / (2 * h), s.state_at(t)[1], atol=1e-3)
+    s = precision.SearchPath(path, 160.0, step=17.0, reach=100.0, ahead=9.0, behind=20.0)
+    ts = np.arange(160.0, 400.0, 0.02)
+    xi, rate, acc = np.array([s.along(t) for t in ts]).T
+    assert np.max(np.abs(np.diff(xi))) <= 20.0 * 0.02 + 1e-9                # no jumps
+    assert np.max(np.abs(np.diff(rate))) <= precision.SEARCH_ACCEL * 0.02 + 1e-9   # nor in the speed
+    assert rate.max() == pytest.approx(9.0) and rate.min() == pytest.approx(-20.0)
+    assert np.all(acc[rate > 1e-9] <= precision.SEARCH_ACCEL_AHEAD + 1e-12)  # speeding up ahead: gently
+    assert xi.max() == pytest.approx(100.0, abs=1e-3) and xi.min() == pytest.approx(-100.0, abs=1e-3)
+    turns = [float(s.along(seg[0])[0]) for seg in s._segments[:12] if seg[2] == 0.0]
+    assert turns[:4] == pytest.approx([0.0, 17.0, -34.0, 51.0])              # at rest at each turning point
+    # the reference's velocity and acceleration are its position's derivatives
+    for t in (161.3, 171.3, 183.0, 200.0):
+        h = 1e-4
+        (p1, v1, _), (p0, v0, _), (_, v, a) = s.state_at(t + h), s.state_at(t - h), s.state_at(t)
+        assert np.allclose((p1 - p0) / (2 * h), v, atol=1e-4)
+        assert np.allclose((v1 - v0) / (2 * h), a, atol=1e-3)
+
+
+def test_sweep_speeds_keep_the_feed_forward_within_its_share_of_the_authority():
+    path = loiter.path("circle", [500.0, 0.0, 100.0, 1.5707963, 33.0, 500.0])
+    push = 0.1 * np.array([6.0, 0.0, 0.0])
+    ahead, behind = precision.sweep_speeds(path, 160.0, 8.0, 0.1, push)
+    ts = 160.0 + np.arange(0.0, 61.0, 2.0)
+    _, v, a = path.kinematics(ts)
+
+    def peak(speed):
+        k = 1.0 + speed / 33.0
+        return float(np.max(np.linalg.norm(a * k * k + 0.1 * v * k - push, axis=1)))
+
+    budget = precision.SEARCH_SHARE * 8.0
+    assert peak(ahead) <= budget < peak(ahead + 0.01)                   # the fastest within the budget
+    assert 5.0 < ahead < precision.SEARCH_SPEED and behind == precision.SEARCH_SPEED   # behind is cheap
+    assert precision.sweep_speeds(path, 160.0, 30.0, 0.1, push) == (precision.SEARCH_SPEED,) * 2
 
 
 def test_scenario2_with_the_camera_lands_on_the_tracked_pad():
@@ -69,18 +92,19 @@ def test_in_light_turbulence_the_nested_fiducial_and_the_stiff_loop_make_the_con
         assert now.outcome == "landed" and now.relative_speed < 0.8 * limit and now.miss_distance < 0.35, (seed, now)
 
 
-def _lost_precision(path, t0: float, sigma: float) -> precision.Precision:
-    """A precision landing whose filter has lost the pad, with a relative σ of ``sigma`` per axis."""
+def _lost_precision(path, t0: float, sigma: float, s=(0.0, 0.0, 0.0)) -> precision.Precision:
+    """A precision landing whose filter has lost the pad, with a relative σ of ``sigma`` per axis and
+    the pad at ``s`` from the drone."""
     from guidance_service import target_filter as tf
     p = precision.Precision(TargetSensor(), 3.0, 4.0, 1.5)
     p.model = precision.turbulence_model(2.0, 0.05 ** 2)
     P0 = np.diag([sigma ** 2] * 3 + [0.1] * 3 + [0.01] * 6)
-    p.filter = tf.RelativeTargetFilter(p.model, p.inputs, t0, np.zeros(12), P0)
+    p.filter = tf.RelativeTargetFilter(p.model, p.inputs, t0, np.r_[s, np.zeros(9)], P0)
     p.state = "lost"
     return p
 
 
-def test_search_reach_is_three_sigma_of_the_given_covariance_along_the_track():
+def test_search_reach_is_six_sigma_of_the_given_covariance_along_the_track():
     path = loiter.path("circle", [500.0, 0.0, 100.0, 1.5707963, 33.0, 500.0])
     p = _lost_precision(path, 160.0, 0.1)
     _, v, _ = path.state_at(160.0)
@@ -88,7 +112,8 @@ def test_search_reach_is_three_sigma_of_the_given_covariance_along_the_track():
     cross = np.array([-along[1], along[0]])
     cov = 40.0 ** 2 * np.outer(along, along) + 3.0 ** 2 * np.outer(cross, cross)
     p.start_search(160.0, path, cov)
-    assert p.search.reach * math.hypot(v[0], v[1]) == pytest.approx(120.0)   # 3 × 40 m, not the filter's 0.1 m
+    assert p.search.reach == pytest.approx(240.0)   # 6 × 40 m, not the filter's 0.1 m
+    assert p.search.step == pytest.approx(40.0)     # in steps of σ, wider than the footprint
     assert p.t_sweep == 160.0 and p.state == "searching"
 
 
@@ -99,15 +124,32 @@ def test_a_lost_pad_is_searched_for_where_it_was_last_seen():
     p.seen = (168.0, seen)
     p.tracked.set(170.0, seen + [40.0, 0.0, 4.0], np.zeros(3), np.zeros(3))   # the lost filter's drifted mean
     p.step(170.0, 10.0, path)
+    assert p.state == "lost"                  # the camera looks where the lost filter has the pad first
+    p.step(170.02 + precision.LOST_TIMEOUT, 10.0, path)
     assert p.state == "searching"
     assert np.allclose(p.search.path.state_at(168.0)[0], seen)
+    assert math.isinf(p.search.reach)         # ever wider: the pad wanders off that point
+
+
+def test_a_pad_overflown_out_of_view_is_searched_for_only_once_its_sigma_outgrows_the_view():
+    path = loiter.path("circle", [500.0, 0.0, 100.0, 1.5707963, 33.0, 500.0])
+    p = _lost_precision(path, 170.0, 3.5, s=(30.0, 0.0, -20.0))   # 3σ beyond the widest footprint, σ within it
+    p.seen = (169.0, np.asarray(path.state_at(169.0)[0]))
+    widest = p.geometry.footprint(p.geometry.best_height)
+    assert 3.0 * p.sigma_major(170.0) > widest > p.sigma_major(170.0)
+    t = 170.0
+    while p.state == "lost" and t < 200.0:
+        p.step(t, 20.0, path)
+        t += 0.1
+    assert p.state == "searching"
+    assert p.sigma_major(p.t_sweep) > widest >= p.sigma_major(p.t_sweep - 0.1)
 
 
 def test_a_search_after_a_loss_climbs_in_place_before_it_sweeps():
     path = loiter.path("circle", [500.0, 0.0, 100.0, 1.5707963, 33.0, 500.0])
-    s = precision.SearchPath(path, 170.0, width=17.0, reach=60.0, delay=4.0)
-    assert s.offset(170.0) == (0.0, 0.0) and s.offset(173.99) == (0.0, 0.0)
-    assert s.offset(175.0)[0] == pytest.approx(s.rate * 1.0)
+    s = precision.SearchPath(path, 170.0, step=17.0, reach=60.0, delay=4.0)
+    assert s.along(170.0) == (0.0, 0.0, 0.0) and s.along(173.99) == (0.0, 0.0, 0.0)
+    assert s.along(175.0)[0] == pytest.approx(0.5 * precision.SEARCH_ACCEL_AHEAD * 1.0 ** 2)
 
 
 def test_a_lost_track_wider_than_its_gate_is_reacquired_through_the_confirmation():
@@ -159,3 +201,33 @@ def test_false_fixes_in_the_blind_zone_do_not_put_the_drone_off_the_pad():
     r = closedloop.run(scn, 12)
     assert r.summary()["precision"]["false_fused"] == 0
     assert r.verdict.reason != "off the pad", r.verdict
+
+
+def test_landing_chance_is_the_rayleigh_law_of_the_rms_miss():
+    rng = np.random.default_rng(7)
+    n = 200_000
+    for rms in (1.5, 3.0, 20.0):
+        miss = rng.normal(0.0, rms / math.sqrt(2.0), size=(n, 2))   # isotropic, RMS horizontal miss = rms
+        hit = float(np.mean(np.hypot(miss[:, 0], miss[:, 1]) <= 3.0))
+        p = precision.landing_chance(rms, 3.0)
+        assert abs(hit - p) < 4.0 * math.sqrt(p * (1.0 - p) / n) + 1e-4
+    assert precision.landing_chance(0.0, 3.0) == 1.0
+
+
+def test_a_search_with_no_chance_left_for_the_history_only_landing_goes_on():
+    path = loiter.path("circle", [500.0, 0.0, 100.0, 1.5707963, 33.0, 500.0])
+    p = _lost_precision(path, 160.0, 0.1)
+    p.start_search(160.0, path, 20.0 ** 2 * np.eye(2))
+    first = p.search
+    p.search_on(220.0, precision.landing_chance(30.0, 3.0))
+    assert p.state == "searching" and p.t_sweep == 220.0 and p.search is first   # the same sweep, a new clock
+    assert [e[1] for e in p.events][-1] == "search_started"
+
+
+def test_a_pad_far_beyond_the_prediction_is_found_by_the_sweep_in_moderate_turbulence():
+    # seed 21: the pad 36-65 m ahead of the prediction (σ along the track 13.8 m) for the whole search
+    r = closedloop.run(scenario.load("scenarios/jsbsim_turbulent_camera.yaml"), 21)
+    names = [e.name for e in r.core.events]
+    assert "precision_fallback" not in names
+    assert names.index("search_started") < names.index("target_acquired")   # found by the sweep
+    assert r.verdict.miss_distance is not None and r.verdict.miss_distance < 1.0   # and landed on
