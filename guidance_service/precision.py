@@ -8,17 +8,21 @@ States (``Precision.state``, on ``guidance/plan``):
   has fallen to about half its boresight value), and waits there up to ``ACQUIRE_TIMEOUT`` (not at
   all when the 3σ region did not fit: the stand-off is then where the search starts);
 - ``searching``: not seen; the reference runs along the predicted track, ahead of and behind the
-  predicted pad (the along-track error dominates the prediction's), on an expanding sweep out to 3σ
-  of the prediction's along-track error, at the height of the widest usable footprint; after
-  ``SEARCH_TIMEOUT`` of one search without a track, the fallback;
+  predicted pad (the along-track error dominates the prediction's), from rest to rest between turning
+  points that step out by the larger of the footprint's width and σ along the track, to
+  ``SEARCH_REACH`` σ of the prediction's along-track error, at up to ``SEARCH_SPEED`` relative to the
+  predicted pad (ahead of it, what the drone's authority leaves: ``sweep_speeds``), at the height of
+  the widest usable footprint; after ``SEARCH_TIMEOUT`` of one search without a track, the fallback,
+  or, when the history-only landing would land with less than ``FALLBACK_CHANCE``, more search;
 - ``tracking``: a track confirmed (``CONFIRM_HITS`` mutually consistent fixes within
   ``CONFIRM_WINDOW``, so a false detection, uniform in the field of view, cannot start one), the
   relative filter (guidance_service.target_filter) fuses the gated fixes and the guidance flies on it;
 - ``lost``: no fix fused for ``LOST_TIMEOUT`` while the pad should be visible: the drone stops
   sinking and climbs to where the filter's 3σ region fits in the cone again, and reacquires; once
   the 3σ outgrows the widest footprint, a search centred where the pad was last seen, which climbs
-  in place to the search height before it sweeps;
-- ``fallback``: never acquired by the end of the search: the history-only landing (a detection
+  in place to the search height before it sweeps, ever wider;
+- ``fallback``: never acquired by the end of the search, and the history-only landing has a chance
+  (``landing_chance`` of its predicted miss at least ``FALLBACK_CHANCE``): that landing (a detection
   confirmed later is still taken).
 
 Acquisition against the prior: the filter starts from the history's prediction (its prior). When a
@@ -42,10 +46,10 @@ CONE_SHARE = 0.75       # of fov/2: the detection probability is (1 − 0.75²) 
 RANGE_SHARE = 0.75      # of max_range, the same taper in range
 ACQUIRE_TIMEOUT = 3.0   # s at the stand-off point without a track before the search
 SEARCH_TIMEOUT = 60.0   # s of search before the history-only fallback, if that landing has a chance
-# The history-only landing is flown only when it lands at least this often by its own predicted miss:
-# in moderate turbulence its σ is 15-65 m and the fallback after a search never landed (seeds 1-100,
-# 23 fallbacks, all no verdict), where the search that goes on still finds the pad; in the calm
-# scenarios (σ 1.6-1.9 m) and light turbulence (about 5 m) it is kept.
+# The history-only landing is flown only when it lands at least this often by its own predicted miss
+# (landing_chance). In moderate turbulence that σ was 20-65 m at the fallback, and none of the 23
+# fallbacks of seeds 1-100 landed (all no verdict by sim.duration), where a search that goes on can
+# still find the pad; the calm scenarios' σ (1.6-1.9 m) and light turbulence's (about 5 m) keep it.
 FALLBACK_CHANCE = 0.2
 # The sweep relative to the predicted pad. At 20 m/s the usable footprint (17 m wide at the search
 # height with the default camera) passes in 0.85 s, 21 frames at 25 Hz: the confirmation's 3 fixes in
@@ -338,7 +342,6 @@ class Precision:
         self.t_search: float | None = None   # the first search's start
         self.t_sweep: float | None = None    # the current search's start (the fallback's clock)
         self.seen: tuple | None = None       # (t, the aircraft's centre) at the last tick with a fresh fix
-        self.t_in_view: float | None = None  # lost: since when the lost filter's mean is within the view
         self.gate_radius = math.inf          # the gate's radius (m) at the confirmed track's last fused fix
         self.fused_times: list[float] = []   # measurement times of the fixes the guidance flew on
 
@@ -453,7 +456,8 @@ class Precision:
         if self.state == "tracking" and self.t_last_fused is not None and t - self.t_last_fused > LOST_TIMEOUT:
             if not self.blind(height):
                 self._to(t, "lost", "target_lost", f"no fix for {t - self.t_last_fused:.1f} s: climbing to reacquire")
-        if self.state == "lost" and path is not None and self._search_after_loss(t, height):
+        if self.state == "lost" and path is not None and \
+                3.0 * self.sigma_major(t) > self.geometry.footprint(self.geometry.best_height):
             # centred where the pad was last seen, not where the lost filter's drifting mean has it now
             # and only once up at the search height: the pad is most likely still close by
             t_seen, seen = self.seen if self.seen is not None else (t, self.tracked.state_at(t)[0])
@@ -463,27 +467,6 @@ class Precision:
         self.candidates = [c for c in self.candidates if t - c.t0 <= CONFIRM_WINDOW]
         earliest = min([self.filter.earliest] + [c.filter.earliest for c in self.candidates])
         self.inputs.prune(earliest)
-
-    def _search_after_loss(self, t: float, height: float) -> bool:
-        """Whether a lost pad is searched for now: once its 3σ outgrows the widest footprint, but only
-        after the camera has looked where the lost filter has it (its mean within the footprint at
-        the drone's height for ``LOST_TIMEOUT``) or once its σ alone outgrows that footprint. A pad
-        found by a sweep at up to 20 m/s relative speed is overflown by V²/(2a) ≈ 30 m while the
-        drone brakes, out of view, and is lost there; the filter's prediction stays within a few
-        metres of it for the 4-6 s the drone needs to come back, while its σ passes a third of the
-        footprint in about 2 s (moderate turbulence, seed 28), and a new sweep from the point last
-        seen sent the drone away from it."""
-        widest = self.geometry.footprint(self.geometry.best_height)
-        sigma = self.sigma_major(t)
-        if 3.0 * sigma <= widest:
-            self.t_in_view = None
-            return False
-        x, _ = self.filter.at(t)
-        if math.hypot(x[0], x[1]) > self.geometry.footprint(height):
-            self.t_in_view = None
-        elif self.t_in_view is None:
-            self.t_in_view = t
-        return sigma > widest or (self.t_in_view is not None and t - self.t_in_view >= LOST_TIMEOUT)
 
     def start_search(self, t: float, path, cov=None, delay: float = 0.0, reach: float | None = None) -> None:
         """Sweep along ``path``, in steps of the larger of the footprint's width and σ along its track,

@@ -124,25 +124,9 @@ def test_a_lost_pad_is_searched_for_where_it_was_last_seen():
     p.seen = (168.0, seen)
     p.tracked.set(170.0, seen + [40.0, 0.0, 4.0], np.zeros(3), np.zeros(3))   # the lost filter's drifted mean
     p.step(170.0, 10.0, path)
-    assert p.state == "lost"                  # the camera looks where the lost filter has the pad first
-    p.step(170.02 + precision.LOST_TIMEOUT, 10.0, path)
     assert p.state == "searching"
     assert np.allclose(p.search.path.state_at(168.0)[0], seen)
     assert math.isinf(p.search.reach)         # ever wider: the pad wanders off that point
-
-
-def test_a_pad_overflown_out_of_view_is_searched_for_only_once_its_sigma_outgrows_the_view():
-    path = loiter.path("circle", [500.0, 0.0, 100.0, 1.5707963, 33.0, 500.0])
-    p = _lost_precision(path, 170.0, 3.5, s=(30.0, 0.0, -20.0))   # 3σ beyond the widest footprint, σ within it
-    p.seen = (169.0, np.asarray(path.state_at(169.0)[0]))
-    widest = p.geometry.footprint(p.geometry.best_height)
-    assert 3.0 * p.sigma_major(170.0) > widest > p.sigma_major(170.0)
-    t = 170.0
-    while p.state == "lost" and t < 200.0:
-        p.step(t, 20.0, path)
-        t += 0.1
-    assert p.state == "searching"
-    assert p.sigma_major(p.t_sweep) > widest >= p.sigma_major(p.t_sweep - 0.1)
 
 
 def test_a_search_after_a_loss_climbs_in_place_before_it_sweeps():
