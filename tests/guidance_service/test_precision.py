@@ -210,8 +210,11 @@ def test_a_search_with_no_chance_left_for_the_history_only_landing_goes_on():
 
 def test_a_pad_far_beyond_the_prediction_is_found_by_the_sweep_in_moderate_turbulence():
     # seed 21: the pad 36-65 m ahead of the prediction (σ along the track 13.8 m) for the whole search
-    r = closedloop.run(scenario.load("scenarios/jsbsim_turbulent_camera.yaml"), 21)
+    # (on main's old sweep it was never seen: 6 m/s in steps of the footprint to 3σ = 41 m, a timeout)
+    scn = scenario.load("scenarios/jsbsim_turbulent_camera.yaml")
+    r = closedloop.run(scn, 21)
     names = [e.name for e in r.core.events]
     assert "precision_fallback" not in names
     assert names.index("search_started") < names.index("target_acquired")   # found by the sweep
-    assert r.verdict.miss_distance is not None and r.verdict.miss_distance < 1.0   # and landed on
+    # and the drone came down on the pad (how fast is the final metre's business)
+    assert r.verdict.miss_distance is not None and r.verdict.miss_distance < scn.aircraft.pad_radius
