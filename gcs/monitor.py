@@ -198,10 +198,10 @@ def cmd_monitor(args) -> int:
         return 1
 
     def on_sample(sample) -> None:
-        from roost.bus import decode
-        obj = decode(sample.payload.to_bytes())
-        if obj is not None:
-            samples.put((str(sample.key_expr), obj, time.time()))
+        from roost.bus import objects
+        name, wall = str(sample.key_expr), time.time()
+        for _text, obj in objects(sample.payload.to_bytes()):   # one, or a batch's
+            samples.put((name, obj, wall))
 
     sub = session.declare_subscriber(f"roost/{args.run}/**", on_sample)
     period = SCREEN_PERIOD if tty else LINE_PERIOD

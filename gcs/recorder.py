@@ -1,8 +1,9 @@
 """The Zenoh telemetry of a run as JSON Lines: one record per sample, ``{"key", "wall", "payload"}``.
 
 ``key`` is the full key expression (``roost/<run>/<name>``), ``wall`` the Unix time the recorder
-received it, ``payload`` the sample's JSON object. Each line is flushed as it is written, so a
-killed run keeps everything recorded up to the kill; :func:`read` skips a last line cut in half.
+received it, ``payload`` the sample's JSON object (one record per object of a batch: roost.bus).
+Each line is flushed as it is written, so a killed run keeps everything recorded up to the kill;
+:func:`read` skips a last line cut in half.
 Beside it, the same samples go to ``telemetry.mcap`` (gcs.mcaplog) for Foxglove and PlotJuggler.
 """
 
@@ -37,19 +38,23 @@ class Recorder:
         self._sub = session.declare_subscriber(bus.key(run, "**"), self._on)
 
     def _on(self, sample) -> None:
-        obj = bus.decode(sample.payload.to_bytes())
-        if obj is None:
+        found = bus.objects(sample.payload.to_bytes())
+        if not found:
             self.dropped += 1
             return
         key, wall = str(sample.key_expr), time.time()
-        line = json.dumps({"key": key, "wall": wall, "payload": obj}, separators=(",", ":"))
+        # The payloads' own text (roost.bus.objects), not parsed and written again: one record per
+        # object of a batch, all with the wall time the batch came.
+        head = f'{{"key":{json.dumps(key)},"wall":{wall!r},"payload":'
+        lines = "".join(f"{head}{text}}}\n" for text, _obj in found)
         with self._lock:
             if not self._f.closed:
-                self._f.write(line + "\n")
-                self.records += 1
+                self._f.write(lines)
+                self.records += len(found)
                 if self.mcap is not None:
                     name = (split_key(key) or (None, key))[1]
-                    self.mcap.write(name, obj, json.dumps(obj, separators=(",", ":")).encode(), wall)
+                    for text, obj in found:
+                        self.mcap.write(name, obj, text.encode(), wall)
 
     def close(self, typed=None) -> None:
         """``typed``: records → frames of typed messages (gcs.foxglove_msgs.frames), added to the

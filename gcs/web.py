@@ -63,7 +63,7 @@ class Feed:
     def fold(self) -> bool:
         """Fold the queued samples into the state and serialise a snapshot; False if none came."""
         from gcs import web_state
-        from roost.bus import decode
+        from roost.bus import objects
         n, wall = 0, time.time()
         for sub in list(self._subscribers):
             while True:
@@ -74,9 +74,9 @@ class Feed:
                     break
                 if sample is None:
                     break
-                obj = decode(sample.payload.to_bytes())
-                if obj is not None:
-                    self.state.update(str(sample.key_expr), obj, wall)
+                name = str(sample.key_expr)
+                for _text, obj in objects(sample.payload.to_bytes()):   # one, or a batch's (roost.bus)
+                    self.state.update(name, obj, wall)
                     n += 1
         if n == 0 and self.version > 0:
             return False

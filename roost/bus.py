@@ -18,6 +18,14 @@ Keys live under ``roost/<run>/``; payloads are JSON objects with a ``t`` field (
 | counters/<process>   | each process      | links: the same counters so far, every COUNTERS_PERIOD of sim time (for the monitor) |
 | alive/<process>/<pid> | each process     | no payload: a Zenoh liveliness token, held while the process's session lives |
 
+A sample's payload may also be several such objects, one per line (JSON Lines): :meth:`Bus.put`
+gathers the samples of a key that nobody waits for (:data:`BATCHED`: the clock between the
+aircraft's broadcasts, truth, guidance, counters) for up to :data:`BATCH_WINDOW` of wall time and
+puts them as one sample, since each sample costs the router, every subscriber and the publisher's
+own Zenoh threads some 200 µs of CPU (docs/performance.md). A sample that is the first for a while
+goes at once, so at real time nothing waits. Every reader unpacks them (:func:`objects`): the
+recorder writes one record per object, so a recording is the same either way.
+
 The liveliness tokens (:meth:`Bus.declare_alive`, :meth:`Bus.watch_alive`) tell a process that
 waits for a peer whether the peer's process still exists: the router withdraws a token when the
 session that declared it ends (the process exits or is killed, its TCP connection closes) or misses
@@ -53,6 +61,10 @@ from roost.wire import ZENOH_ROUTER
 KEYS = ("clock", "aircraft/ack", "truth/aircraft", "truth/drone", "guidance/estimate", "guidance/nav",
         "guidance/plan", "guidance/history", "events", "stats", "counters", "alive")
 COUNTERS_PERIOD = 1.0   # s of sim time between counters/<process>
+# The keys whose samples may wait (names or prefixes): no process waits for them, and at --speedup
+# max each comes hundreds of times a second. The clock the drone waits on is put with now=True.
+BATCHED = ("clock", "truth/", "guidance/", "counters/")
+BATCH_WINDOW = 0.05     # s of wall time: the longest a batched sample waits for the next put
 
 
 def key(run: str, name: str) -> str:
@@ -230,6 +242,29 @@ def decode(data: bytes) -> dict | None:
     return obj if isinstance(obj, dict) else None
 
 
+def objects(data: bytes) -> list[tuple[str, dict]]:
+    """The JSON objects of a sample with their text: one, or one per line of a batch
+    (:meth:`Bus.put`); [] for anything else (hostile or garbled input, a batch with a garbled line)."""
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        return []
+    lines = text.split("\n") if "\n" in text else [text]
+    out = []
+    for line in lines:
+        try:
+            obj = json.loads(line)
+        except ValueError:
+            obj = None
+        if not isinstance(obj, dict):
+            # not a batch after all: one object written over several lines is one sample
+            whole = decode(data) if len(lines) > 1 else None
+            return [] if whole is None else [(json.dumps(whole, separators=(",", ":")), whole)]
+        # The text as sent, unless a character in it would end a line of a JSON Lines file.
+        out.append((line if line.isprintable() else json.dumps(obj, separators=(",", ":")), obj))
+    return out
+
+
 ALIVE = "alive"
 
 
@@ -271,19 +306,45 @@ class Bus:
         self.subscriptions: list[str] = []   # key expressions subscribed to (the no-truth test reads it)
         self._sent_any = False
         self._held: list | None = None
+        self._pending: dict[str, list[bytes]] = {}   # batched samples not yet put, by key
+        self._put_at: dict[str, float] = {}          # wall time of each batched key's last put
 
-    def put(self, name: str, payload: dict) -> None:
+    def put(self, name: str, payload: dict, now: bool = False) -> None:
+        """Put ``payload`` on ``name``; a key of :data:`BATCHED` may wait up to BATCH_WINDOW for the
+        next ones, unless ``now`` (a peer waits for it), which puts it at once after its key's
+        waiting samples, in one sample."""
         # In the caller's thread: a publisher thread costs the lockstep more in GIL hand-overs than
         # the puts it takes off the critical path (docs/performance.md). Encoded now, so a held
         # sample is the payload as it was, whatever its arrays become.
         self._sent_any = True
+        data = encode(payload)
+        if not now and name.startswith(BATCHED):
+            self._pending.setdefault(name, []).append(data)
+            if self._held is None:
+                self._put_due(time.perf_counter())
+        elif self._held is None:
+            self._put(name, data)
+        else:
+            self._held.append((name, data))
+
+    def _put(self, name: str, data: bytes | None = None) -> None:
+        """Put ``name``'s waiting samples and ``data``, as one sample."""
+        pending = self._pending.pop(name, None)
+        if pending:
+            if data is not None:
+                pending.append(data)
+            data = b"\n".join(pending)
+            self._put_at[name] = time.perf_counter()
+        if data is None:
+            return
         pub = self._pubs.get(name)
         if pub is None:
             pub = self._pubs[name] = self.session.declare_publisher(key(self.run, name))
-        if self._held is None:
-            pub.put(encode(payload))
-        else:
-            self._held.append((pub, encode(payload)))
+        pub.put(data)
+
+    def _put_due(self, wall: float) -> None:
+        for name in [n for n in self._pending if wall - self._put_at.get(n, -math.inf) >= BATCH_WINDOW]:
+            self._put(name)
 
     def hold(self) -> None:
         """Keep the samples put from now on until :meth:`release`: a process that answers its peer
@@ -293,10 +354,19 @@ class Bus:
             self._held = []
 
     def release(self) -> None:
-        """Put the held samples, in the order they were put."""
+        """Put the held samples, in the order they were put, and the batched ones that have waited
+        BATCH_WINDOW."""
         held, self._held = self._held or [], None
-        for pub, data in held:
-            pub.put(data)
+        for name, data in held:
+            self._put(name, data)
+        if self._pending:
+            self._put_due(time.perf_counter())
+
+    def flush(self) -> None:
+        """Put every sample still waiting."""
+        self.release()
+        for name in list(self._pending):
+            self._put(name)
 
     def declare_alive(self, user: str) -> None:
         """Hold the liveliness token ``alive/<user>/<pid>`` while this session lives (the process id
@@ -314,16 +384,16 @@ class Bus:
         expr = key(self.run, name)
 
         def _on(sample) -> None:
-            obj = decode(sample.payload.to_bytes())
-            if obj is not None:
-                callback(str(sample.key_expr), obj)
+            name = str(sample.key_expr)
+            for _text, obj in objects(sample.payload.to_bytes()):
+                callback(name, obj)
 
         self._subs.append(self.session.declare_subscriber(expr, _on))
         self.subscriptions.append(expr)
 
     def close(self, linger: float = 0.05) -> None:
         """Give the router ``linger`` s to take the last samples put (if any), then close."""
-        self.release()
+        self.flush()
         if self._sent_any:
             time.sleep(linger)
         for s in self._subs:

@@ -382,15 +382,15 @@ class Drone:
         publish = self.telemetry.due(t)
         if not aircraft_due:
             self.bus.hold()   # nobody waits for this tick's samples: put once the request is out
-        if aircraft_due or publish:
-            self.bus.put("clock", {"t": t, "tick": k})
+        if aircraft_due or publish:   # waited for only where the aircraft has something due (roost.bus.BATCHED)
+            self.bus.put("clock", {"t": t, "tick": k}, now=aircraft_due)
         if aircraft_due and not (self.args.realtime and k > 0):   # free-running: only the first tick waits
             def timeout() -> float:
                 if self.aircraft_lost:   # a short look each time, so a returning aircraft is found
                     return min(LOST_ACK_WAIT, self.args.command_timeout)
                 return self.args.startup_timeout if k == 0 else self._patience("aircraft")
             w0 = time.perf_counter()
-            acked = self.acks.wait(k, timeout, lambda: self.bus.put("clock", {"t": t, "tick": k}))
+            acked = self.acks.wait(k, timeout, lambda: self.bus.put("clock", {"t": t, "tick": k}, now=True))
             self._waited += time.perf_counter() - w0
             if acked and self.aircraft_lost:
                 self.aircraft_lost = False
