@@ -72,6 +72,10 @@ def bench(path: Path, runs: int) -> tuple[float, float]:
         if s.get("round_trips"):
             print(f"          {s['round_trips']} setpoint requests for {s['processes']['drone']['ticks']} ticks "
                   f"({s['processes']['drone']['ticks'] / s['round_trips']:.2f} ticks per round trip)")
+        if s.get("aircraft_waits"):
+            print(f"          {s['aircraft_waits']} waits for the aircraft's ack, {s['aircraft_waited']:.3f} s of wall in all "
+                  f"({1e3 * s['aircraft_waited'] / s['aircraft_waits']:.2f} ms each, "
+                  f"{100 * s['aircraft_waited'] / s['wall_time']:.1f} % of the lockstep)")
         v = ref.verdict
         dt = None if s["touchdown_time"] is None or v.miss_distance is None else s["touchdown_time"] - v.t
         dm = None if s["miss_distance"] is None or v.miss_distance is None else s["miss_distance"] - v.miss_distance

@@ -268,6 +268,8 @@ def summary(scn, seed: int, run: str, verdict: dict | None, stats: dict, total_w
         "setpoints_accepted": drone.get("setpoints_accepted"),
         "broadcasts_signed": guidance.get("fleet_signed"),   # the guidance service took signed history only
         "round_trips": drone.get("setpoint_requests"),   # batched lockstep requests (roost.lockstep)
+        "aircraft_waits": drone.get("aircraft_waits"),     # ticks at which the drone waited for the aircraft's ack
+        "aircraft_waited": drone.get("aircraft_waited"),   # and the wall s it waited in all
         "realtime": drone.get("realtime"),                 # free-running (no lockstep)
         "clock_slipped": drone.get("clock_slipped"),       # free-running: wall s the drone fell behind and slipped
         "denied_unsigned": drone.get("denied_unsigned"),   # unsigned flight-affecting input refused, by kind

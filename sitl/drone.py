@@ -213,6 +213,7 @@ class Drone:
         self.n_text = 0
         self.was_failsafe = False
         self._waited = 0.0   # wall s spent blocked on the aircraft and the guidance service (not busy)
+        self.aircraft_waits, self.aircraft_waited = 0, 0.0   # the aircraft's acks waited for, and the wall s
         self.slipped = 0.0   # free-running: wall s the clock slipped behind the wall clock
 
     def _pad_in_reach(self, m: int) -> bool:
@@ -391,7 +392,10 @@ class Drone:
                 return self.args.startup_timeout if k == 0 else self._patience("aircraft")
             w0 = time.perf_counter()
             acked = self.acks.wait(k, timeout, lambda: self.bus.put("clock", {"t": t, "tick": k}, now=True))
-            self._waited += time.perf_counter() - w0
+            waited = time.perf_counter() - w0
+            self._waited += waited
+            self.aircraft_waits += 1
+            self.aircraft_waited += waited
             if acked and self.aircraft_lost:
                 self.aircraft_lost = False
                 self._event(t, "aircraft_restored", "aircraft simulator acking again: lockstep restored")
@@ -505,7 +509,8 @@ class Drone:
                                      "setpoints_accepted": self.setpoints_accepted, "signed": self.signer is not None,
                                      "setpoint_requests": self.setpoint_requests, "marker_repeats": self.marker_repeats,
                                      "denied_unsigned": dict(self.vehicle.denied), "realtime": self.args.realtime,
-                                     "clock_slipped": self.slipped,
+                                     "clock_slipped": self.slipped, "aircraft_waits": self.aircraft_waits,
+                                     "aircraft_waited": self.aircraft_waited,
                                      "verdict": v, "sim_time": self.world.t, "run_wall_time": wall,
                                      **self.busy.as_dict()})
 

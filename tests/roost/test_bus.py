@@ -53,6 +53,59 @@ def test_samples_arrive_in_order_and_close_lets_the_last_ones_out():
         assert [g for g in got if g[0] == name] == [x for x in sent if x[0] == name]
 
 
+def test_samples_nobody_waits_for_go_together_and_unpack_to_each_one_in_order(monkeypatch):
+    """Within the batch window a key's samples wait and go as one Zenoh sample, the first of a while
+    at once; a sample put ``now`` takes its key's waiting ones along, ahead of it; a key outside
+    BATCHED is never held back; each subscriber gets every payload, in the order put."""
+    monkeypatch.setattr(bus, "BATCH_WINDOW", 3600.0)   # nothing goes for the window's sake here
+    endpoint = f"tcp/127.0.0.1:{udp.free_port(kind=1)}"
+    router = bus.open_router(endpoint)
+    raw: list[tuple[str, bytes]] = []
+    got: list[tuple[str, int]] = []
+    try:
+        listener = bus.Bus(bus.open_client(endpoint), "r1")
+        for name in ("truth/drone", "clock", "events"):
+            listener.subscribe(name, lambda key, p: got.append((key.split("/", 2)[2], p["k"])))
+        sub = listener.session.declare_subscriber(
+            bus.key("r1", "**"), lambda s: raw.append((str(s.key_expr).split("/", 2)[2], s.payload.to_bytes())))
+        talker = bus.Bus(bus.open_client(endpoint), "r1")
+        probes: list = []
+        listener.subscribe("aircraft/ack", lambda key, p: probes.append(p))
+        assert wait_until(lambda: talker.put("aircraft/ack", {"t": 0.0}) or probes, 10, poll=0.05)
+        raw.clear()
+        for k in range(40):
+            talker.put("truth/drone", {"t": 0.1 * k, "k": k})
+        for k in range(40, 43):
+            talker.put("clock", {"t": 0.1 * k, "k": k})
+        talker.put("clock", {"t": 4.3, "k": 43}, now=True)   # the aircraft's tick: a peer waits for it
+        talker.put("events", {"t": 4.3, "k": 44})
+        assert wait_until(lambda: len(got) >= 5, 10)          # the first truth, the clocks, the event
+        talker.close()                                        # and the truth still waiting
+        assert wait_until(lambda: len(got) >= 45, 10)
+        sub.undeclare()
+        listener.close()
+    finally:
+        router.close()
+    assert [g for g in got if g[0] == "truth/drone"] == [("truth/drone", k) for k in range(40)]
+    assert [g for g in got if g[0] == "clock"] == [("clock", k) for k in range(40, 44)]
+    assert [g for g in got if g[0] == "events"] == [("events", 44)]
+    samples = [(name, data.count(b"\n") + 1) for name, data in raw if name != "aircraft/ack"]
+    # each key's first at once, the clock put now with the two that waited, the rest at close
+    assert samples == [("truth/drone", 1), ("clock", 1), ("clock", 3), ("events", 1), ("truth/drone", 39)]
+
+
+def test_objects_reads_one_object_a_batch_and_refuses_the_rest():
+    one, two = bus.encode({"t": 1.0, "x": [1, 2]}), bus.encode({"t": 1.1, "s": "a"})
+    assert bus.objects(one) == [(one.decode(), {"t": 1.0, "x": [1, 2]})]
+    assert [obj for _text, obj in bus.objects(one + b"\n" + two)] == [{"t": 1.0, "x": [1, 2]}, {"t": 1.1, "s": "a"}]
+    assert bus.objects(b'{\n  "t": 2.0\n}') == [('{"t":2.0}', {"t": 2.0})]   # one object over several lines
+    for hostile in (b"\xff not json", b"[1, 2]", one + b"\n[1]", one + b"\n{", b""):
+        assert bus.objects(hostile) == []
+    # a line separator inside a string (JSON allows it raw) would cut a JSON Lines record: escaped
+    text, obj = bus.objects('{"s": "a\u2028b"}'.encode())[0]
+    assert obj == {"s": "a\u2028b"} and "\u2028" not in text and len(text.splitlines()) == 1
+
+
 def test_profile_dir_writes_the_process_statistics(tmp_path, monkeypatch):
     monkeypatch.setenv("ROOST_PROFILE_DIR", str(tmp_path / "prof"))
 
