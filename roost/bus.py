@@ -311,8 +311,8 @@ class Bus:
 
     def put(self, name: str, payload: dict, now: bool = False) -> None:
         """Put ``payload`` on ``name``; a key of :data:`BATCHED` may wait up to BATCH_WINDOW for the
-        next ones, unless ``now`` (a peer waits for it), which puts it at once after its key's
-        waiting samples, in one sample."""
+        next ones, unless ``now`` (a peer waits for it). A sample that does not wait goes after every
+        waiting one (its key's in the same sample)."""
         # In the caller's thread: a publisher thread costs the lockstep more in GIL hand-overs than
         # the puts it takes off the critical path (docs/performance.md). Encoded now, so a held
         # sample is the payload as it was, whatever its arrays become.
@@ -323,9 +323,16 @@ class Bus:
             if self._held is None:
                 self._put_due(time.perf_counter())
         elif self._held is None:
-            self._put(name, data)
+            self._put_now(name, data)
         else:
             self._held.append((name, data))
+
+    def _put_now(self, name: str, data: bytes) -> None:
+        # Every waiting sample first: a process's samples keep their order around those that someone
+        # waits for (the verdict comes after the last truth, an ack after the clocks before it).
+        for other in [n for n in self._pending if n != name]:
+            self._put(other)
+        self._put(name, data)
 
     def _put(self, name: str, data: bytes | None = None) -> None:
         """Put ``name``'s waiting samples and ``data``, as one sample."""
@@ -358,7 +365,7 @@ class Bus:
         BATCH_WINDOW."""
         held, self._held = self._held or [], None
         for name, data in held:
-            self._put(name, data)
+            self._put_now(name, data)
         if self._pending:
             self._put_due(time.perf_counter())
 

@@ -21,7 +21,6 @@ A repeated clock tick (the drone retries when an ack is late) is acked again and
 from __future__ import annotations
 
 import math
-import queue
 import sys
 import threading
 import time
@@ -64,53 +63,60 @@ def run(args) -> int:
               "link.fleet_key_file): broadcasting unsigned, anyone can forge the history", file=sys.stderr, flush=True)
     bus = Bus(open_client(args.zenoh, "aircraft"), run_name)
     bus.declare_alive("aircraft")   # the drone waits for our acks as long as this process lives
-    clock: queue.SimpleQueue = queue.SimpleQueue()
-    stop = threading.Event()
-    bus.subscribe("clock", lambda _k, p: clock.put(p))
-    bus.subscribe("events", lambda _k, p: stop.set() if p.get("name") == "verdict" else None)
     hb = wire.heartbeat(wire.mavlink.MAV_TYPE_FIXED_WING, wire.mavlink.MAV_AUTOPILOT_GENERIC)
     truth_every = proc.Every(TRUTH_PERIOD)
     counters_every = proc.Every(COUNTERS_PERIOD)
     busy = proc.BusyClock()
-    last_tick, t = -1, 0.0
+    lock = threading.Lock()
+    state = {"tick": -1, "t": 0.0, "open": True}
+
+    def on_clock(tick: int, t: float) -> None:
+        w0 = time.perf_counter()
+        if tick <= state["tick"]:
+            bus.put("aircraft/ack", {"t": t, "tick": tick})
+            return
+        state["tick"], state["t"] = tick, t
+        due = sim.due(t)
+        if due and signer is not None:
+            signer.catch_up()
+        for m in due:
+            msgs = [hb] if isinstance(m, Heartbeat) else [
+                wire.global_position(frame, m.t, m.y[:3], m.y[4:7] if m.y.size >= 7 else (0.0, 0.0, 0.0),
+                                     psi=float(m.y[3])),
+                wire.attitude(m.t, float(m.y[3]), *map(float, sim.path.attitude([m.t])[0, :2]))]
+            sock.broadcast(msgs, ((guidance, "guidance"), (gcs, "gcs")))
+        if due:
+            bus.put("aircraft/ack", {"t": t, "tick": tick})
+        # Nobody should talk to us: whatever arrives on our socket is counted (and ignored).
+        for _msg, _addr in sock.drain():
+            sock.reject("unexpected")
+        if truth_every.due(t):
+            pos, vel, psi = sim.truth(t)
+            bus.put("truth/aircraft", {"t": t, "position": pos, "velocity": vel, "psi": psi})
+        if counters_every.due(t):
+            bus.put("counters/aircraft", {"t": t, "links": sock.stats()})
+        busy.ticks += 1
+        busy.busy += time.perf_counter() - w0
+
+    def on_sample(_key: str, payload: dict) -> None:
+        # In Zenoh's own thread, which is awake already: handing each clock to the main thread would
+        # add a thread's wake-up to every ack the drone waits for.
+        tick_t = _clock(payload)
+        with lock:
+            if tick_t is not None and state["open"]:
+                on_clock(*tick_t)
+
+    stop = threading.Event()
+    bus.subscribe("clock", on_sample)
+    bus.subscribe("events", lambda _k, p: stop.set() if p.get("name") == "verdict" else None)
     try:
-        while not stop.is_set():
-            try:
-                tick_t = _clock(clock.get(timeout=0.2))
-            except queue.Empty:
-                continue
-            if tick_t is None:
-                continue
-            w0 = time.perf_counter()
-            tick, t = tick_t
-            if tick <= last_tick:
-                bus.put("aircraft/ack", {"t": t, "tick": tick})
-                continue
-            last_tick = tick
-            due = sim.due(t)
-            if due and signer is not None:
-                signer.catch_up()
-            for m in due:
-                msgs = [hb] if isinstance(m, Heartbeat) else [
-                    wire.global_position(frame, m.t, m.y[:3], m.y[4:7] if m.y.size >= 7 else (0.0, 0.0, 0.0),
-                                         psi=float(m.y[3])),
-                    wire.attitude(m.t, float(m.y[3]), *map(float, sim.path.attitude([m.t])[0, :2]))]
-                sock.broadcast(msgs, ((guidance, "guidance"), (gcs, "gcs")))
-            if due:
-                bus.put("aircraft/ack", {"t": t, "tick": tick})
-            # Nobody should talk to us: whatever arrives on our socket is counted (and ignored).
-            for _msg, _addr in sock.drain():
-                sock.reject("unexpected")
-            if truth_every.due(t):
-                pos, vel, psi = sim.truth(t)
-                bus.put("truth/aircraft", {"t": t, "position": pos, "velocity": vel, "psi": psi})
-            if counters_every.due(t):
-                bus.put("counters/aircraft", {"t": t, "links": sock.stats()})
-            busy.ticks += 1
-            busy.busy += time.perf_counter() - w0
+        while not stop.wait(0.2):   # a short wait: signals are handled between two
+            pass
     finally:
-        sock.count_queued()
-        bus.put("stats/aircraft", {"t": t, "links": sock.stats(), **busy.as_dict()})
+        with lock:
+            state["open"] = False
+            sock.count_queued()
+            bus.put("stats/aircraft", {"t": state["t"], "links": sock.stats(), **busy.as_dict()})
         bus.close()
         sock.close()
     return 0

@@ -56,6 +56,14 @@ class AircraftSim:
         out.sort(key=lambda m: m.t)
         return out
 
+    def next_time(self) -> float:
+        """The time of the next broadcast :meth:`due` will hand out (inf: none left); ``due(t)`` is
+        not empty exactly when t reaches it."""
+        eps = 1e-9
+        hb = self._next_hb if self._next_hb <= self.t_loss + eps else math.inf
+        sample = self._samples[self._i].t if self._i < len(self._samples) else math.inf
+        return min(hb, sample)
+
     def truth(self, t: float) -> tuple[np.ndarray, np.ndarray, float]:
         """(position, velocity, heading) of the true aircraft at t (heading unwrapped)."""
         pos, vel, _ = self.path.state_at(t)

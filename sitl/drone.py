@@ -54,6 +54,7 @@ then `stats/drone`, and the process exits 0.
 from __future__ import annotations
 
 import argparse
+import copy
 import math
 import sys
 import threading
@@ -214,6 +215,9 @@ class Drone:
         self.was_failsafe = False
         self._waited = 0.0   # wall s spent blocked on the aircraft and the guidance service (not busy)
         self.aircraft_waits, self.aircraft_waited = 0, 0.0   # the aircraft's acks waited for, and the wall s
+        self._clocked = -1         # the last tick whose clock went ahead of it (_clock_ahead)
+        self._clock_checked = 0    # the request last looked at for it
+        self.clocks_ahead = 0      # the aircraft's ticks clocked ahead
         self.slipped = 0.0   # free-running: wall s the clock slipped behind the wall clock
 
     def _pad_in_reach(self, m: int) -> bool:
@@ -383,7 +387,8 @@ class Drone:
         publish = self.telemetry.due(t)
         if not aircraft_due:
             self.bus.hold()   # nobody waits for this tick's samples: put once the request is out
-        if aircraft_due or publish:   # waited for only where the aircraft has something due (roost.bus.BATCHED)
+        if (aircraft_due or publish) and k > self._clocked:   # not sent ahead (_clock_ahead)
+            # waited for only where the aircraft has something due; the others may wait (roost.bus.BATCHED)
             self.bus.put("clock", {"t": t, "tick": k}, now=aircraft_due)
         if aircraft_due and not (self.args.realtime and k > 0):   # free-running: only the first tick waits
             def timeout() -> float:
@@ -436,10 +441,34 @@ class Drone:
             w0 = time.perf_counter()
             u = self._wait_setpoint(t)
             self._waited += time.perf_counter() - w0
+        if u is not None and self.setpoint_requests > self._clock_checked:
+            self._clock_checked = self.setpoint_requests
+            self._clock_ahead(k)
         self.ahead.flown(ms)
         if u is not None:
             self.setpoints_accepted += 1
         return self._fly(t, u)
+
+    def _clock_ahead(self, k: int) -> None:
+        """With every tick of the request in flight answered, the guidance service has read the
+        aircraft's socket for the last time before the tick that follows the request, where the next
+        request starts and its next read is. If the aircraft has broadcasts due there, that tick's
+        clock goes now, and the 10 Hz clocks before it (in order: the aircraft's truth follows them),
+        so that its ack is on its way while the drone flies the request's ticks, not waited for after."""
+        asked = self.ahead.asked
+        if not asked or asked[0] != wire.time_ms(self.world.t) or self.ahead.missing():
+            return
+        w = self.world
+        last = k + len(asked)   # the tick after the request
+        t_of = lambda m: (m * w.substeps) * w.physics_dt   # as DroneWorld counts its time
+        if self.schedule.next_time() > t_of(last) + 1e-9:
+            return
+        probe = copy.copy(self.telemetry)   # which of the ticks between put the clock at 10 Hz
+        ticks = [m for m in range(k + 1, last) if probe.due(t_of(m))] + [last]
+        for m in ticks:
+            self.bus.put("clock", {"t": t_of(m), "tick": m}, now=m == last)
+        self._clocked = last
+        self.clocks_ahead += 1
 
     def _fly(self, t: float, u) -> object:
         cmd = self.vehicle.control(t, u)   # the lockstep's setpoint in OFFBOARD, else the vehicle's own
@@ -510,6 +539,7 @@ class Drone:
                                      "setpoint_requests": self.setpoint_requests, "marker_repeats": self.marker_repeats,
                                      "denied_unsigned": dict(self.vehicle.denied), "realtime": self.args.realtime,
                                      "clock_slipped": self.slipped, "aircraft_waits": self.aircraft_waits,
+                                     "clocks_ahead": self.clocks_ahead,
                                      "aircraft_waited": self.aircraft_waited,
                                      "verdict": v, "sim_time": self.world.t, "run_wall_time": wall,
                                      **self.busy.as_dict()})

@@ -79,19 +79,23 @@ def test_samples_nobody_waits_for_go_together_and_unpack_to_each_one_in_order(mo
             talker.put("clock", {"t": 0.1 * k, "k": k})
         talker.put("clock", {"t": 4.3, "k": 43}, now=True)   # the aircraft's tick: a peer waits for it
         talker.put("events", {"t": 4.3, "k": 44})
-        assert wait_until(lambda: len(got) >= 5, 10)          # the first truth, the clocks, the event
-        talker.close()                                        # and the truth still waiting
+        talker.put("truth/drone", {"t": 4.4, "k": 45})        # waits: the window has not passed
         assert wait_until(lambda: len(got) >= 45, 10)
+        assert ("truth/drone", 45) not in got
+        talker.close()                                        # lets it out
+        assert wait_until(lambda: len(got) >= 46, 10)
         sub.undeclare()
         listener.close()
     finally:
         router.close()
-    assert [g for g in got if g[0] == "truth/drone"] == [("truth/drone", k) for k in range(40)]
+    assert [g for g in got if g[0] == "truth/drone"] == [("truth/drone", k) for k in [*range(40), 45]]
     assert [g for g in got if g[0] == "clock"] == [("clock", k) for k in range(40, 44)]
     assert [g for g in got if g[0] == "events"] == [("events", 44)]
     samples = [(name, data.count(b"\n") + 1) for name, data in raw if name != "aircraft/ack"]
-    # each key's first at once, the clock put now with the two that waited, the rest at close
-    assert samples == [("truth/drone", 1), ("clock", 1), ("clock", 3), ("events", 1), ("truth/drone", 39)]
+    # each key's first at once; the clock put now after the truth that waited, with the two clocks
+    # that did: a process's samples keep their order around the ones a peer waits for
+    assert samples == [("truth/drone", 1), ("clock", 1), ("truth/drone", 39), ("clock", 3), ("events", 1),
+                       ("truth/drone", 1)]
 
 
 def test_objects_reads_one_object_a_batch_and_refuses_the_rest():
