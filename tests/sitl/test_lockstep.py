@@ -4,6 +4,8 @@ tick at which the drone really has input for the guidance service."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from roost import lockstep, proc, scenario
@@ -104,3 +106,22 @@ def test_the_look_ahead_flags_every_tick_with_input_for_the_guidance():
     mean = np.mean([len(s) for s in spans])
     print(f"{n} ticks in {len(spans)} requests: {mean:.2f} ticks per round trip")
     assert mean > 3.0
+
+
+def test_the_aircrafts_next_broadcast_time_says_when_due_hands_one_out():
+    """next_time() is what the drone clocks the aircraft ahead by: due(t) is not empty exactly at
+    the ticks t reaching it, and it moves only when due hands the broadcasts out."""
+    scn = scenario.load(SCENARIOS / "scenario1.yaml")
+    sim = AircraftSim(scn, scn.seed)
+    dt = 1.0 / scn.sim.control_rate_hz
+    handed = 0
+    for k in range(int(round((scn.history.t_comms_loss + 2.0) / dt))):
+        t = k * dt
+        ahead = sim.next_time()
+        assert sim.next_time() == ahead   # looking does not consume
+        due = sim.due(t)
+        assert bool(due) == (ahead <= t + 1e-9)
+        assert all(m.t == ahead for m in due[:1])
+        handed += len(due)
+    assert sim.next_time() == math.inf
+    assert handed == scn.history.samples + int(scn.history.t_comms_loss) + 1   # the samples and 1 Hz heartbeats
