@@ -5,7 +5,9 @@ its CPU clock (every thread: Zenoh's own and the subscriber's callback) counts t
 sample once: encoded and put, routed, received, decoded. The samples are spread out in time, as a
 run's are (``--gap`` wall s between puts), so each one wakes the threads it passes through, as in a
 run at --speedup max. The payload is truth/drone's. ``--subscribers N`` adds subscribers (a run's
-`clock` reaches the aircraft and the recorder, most keys only the recorder).
+`clock` reaches the aircraft and the recorder, most keys only the recorder). Each round runs twice,
+interleaved: every put a Zenoh sample of its own (a batch window of 0), and with roost.bus's
+BATCH_WINDOW, the samples of up to that much wall time in one; the CPU is per put either way.
 
     .venv/bin/python bench/bench_bus.py [--samples 5000] [--gap 0.0005] [--subscribers 1] [--rounds 3]
 """
@@ -19,6 +21,7 @@ import socket
 import threading
 import time
 
+from roost import bus
 from roost.bus import Bus, open_client, open_router
 from roost.udp import free_port
 
@@ -54,6 +57,7 @@ def one_round(endpoint: str, samples: int, gap: float, subscribers: int) -> tupl
     for _ in range(samples):
         pub.put("truth/drone", PAYLOAD)
         time.sleep(gap)
+    pub.flush()   # the last batch
     done.wait(30.0)
     used = cpu() - c0
     for b in (pub, *subs):
@@ -78,13 +82,18 @@ def main() -> None:
     idle = (cpu() - c0) / args.samples
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; {args.samples} samples, "
           f"{args.gap * 1e6:.0f} µs apart, {args.subscribers} subscriber(s); the gaps alone {idle * 1e6:.1f} µs each")
-    per = []
+    windows = (0.0, bus.BATCH_WINDOW)
+    per: dict[float, list[float]] = {w: [] for w in windows}
     for i in range(args.rounds):
-        s, got = one_round(endpoint, args.samples, args.gap, args.subscribers)
-        per.append(s - idle)
-        print(f"round {i + 1}: {got} of {args.samples} received, {1e6 * (s - idle):.0f} µs of CPU per sample "
-              "(publisher, router, subscribers)")
-    print(f"best {1e6 * min(per):.0f}, worst {1e6 * max(per):.0f} µs of CPU per sample")
+        for window in windows:
+            bus.BATCH_WINDOW = window
+            s, got = one_round(endpoint, args.samples, args.gap, args.subscribers)
+            per[window].append(s - idle)
+            print(f"round {i + 1}, batch window {1e3 * window:g} ms: {got} of {args.samples} received, "
+                  f"{1e6 * (s - idle):.0f} µs of CPU per put (publisher, router, subscribers)")
+    for window in windows:
+        print(f"batch window {1e3 * window:g} ms: best {1e6 * min(per[window]):.0f}, worst "
+              f"{1e6 * max(per[window]):.0f} µs of CPU per put")
     router.close()
 
 

@@ -1,8 +1,9 @@
 """`roost-aircraft`: the aircraft simulator process (docs/protocol.md). A shell around sitl.aircraft_sim.
 
-On each `clock` tick it puts on the wire every broadcast that is due (AircraftSim.due), to the
-guidance service and to the ground-station port, then publishes `aircraft/ack` so the drone SITL,
-which waits for that ack only at ticks where it knows something is due, can go on in lockstep.
+On each `clock` tick (in Zenoh's callback thread, which has it already) it puts on the wire every
+broadcast that is due (AircraftSim.due), to the guidance service and to the ground-station port,
+then publishes `aircraft/ack` so the drone SITL, which waits for that ack only at ticks where it
+knows something is due, can go on in lockstep.
 
 What goes on the wire, from sysid 2 / compid 1:
 - HEARTBEAT at 1 Hz of sim time, MAV_TYPE_FIXED_WING, until t_comms_loss;

@@ -8,7 +8,9 @@ sim time t at a time:
    the physics);
 2. if the aircraft has broadcasts due at t (known from a private AircraftSim of the same scenario and
    seed: the schedule, not the data), wait for `aircraft/ack` {tick: k}, republishing the clock while
-   waiting, so the aircraft's datagrams are in the guidance service's socket before step 5;
+   waiting, so the aircraft's datagrams are in the guidance service's socket before step 5; that
+   clock went ahead, once the request before tick k was answered (Drone._clock_ahead), so the ack
+   is usually there or on its way;
 3. at the battery-low event, STATUSTEXT (WARNING) and BATTERY_STATUS with charge_state LOW;
 4. when a fix is due, GPS_RAW_INT (3-D fix, time_usec = sim µs, vel/cog/eph/epv unknown), then the
    relative sensor's frames arriving at t (drone.target_sensor; sitl.target_sensor), each a
