@@ -11,7 +11,7 @@ Keys live under ``roost/<run>/``; payloads are JSON objects with a ``t`` field (
 | guidance/estimate    | guidance service  | q {x0..rho}, cov 6×6, iterations, converged, residual_rms, samples |
 | guidance/nav         | guidance service  | x [r; v], P 6×6, position_sigma                                |
 | guidance/plan        | guidance service  | phase, predicted_miss_sigma, touchdown_time, pad, pad_velocity, distance_to_pad, t_last_aircraft, t_comms_lost, samples |
-| events               | drone SITL        | source, name, text (and for the verdict: outcome, miss_distance, relative_speed) |
+| events               | drone SITL        | source, name, text (and for the verdict: outcome, miss_distance, relative_speed, clock_tick) |
 | events/guidance      | guidance service  | source, name, text                                             |
 | guidance/history     | guidance service  | samples [[t, x, y, z, ψ], ...]: the aircraft's broadcasts received since the last one |
 | stats/<process>      | each process      | counters (sent, received, rejected by kind) at the end of a run |

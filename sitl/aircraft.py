@@ -34,6 +34,7 @@ from sitl.aircraft_sim import AircraftSim, Heartbeat
 
 PROG = "roost-aircraft"
 TRUTH_PERIOD = 0.1   # s of sim time between truth/aircraft samples
+FINAL_CLOCK_WAIT = 2.0   # s of wall time, at most, for the clocks put before the verdict
 
 
 def build_parser():
@@ -108,11 +109,24 @@ def run(args) -> int:
                 on_clock(*tick_t)
 
     stop = threading.Event()
+    last = {"tick": -1}   # the drone's last clock before its verdict
+
+    def on_event(_key: str, payload: dict) -> None:
+        if payload.get("name") == "verdict":
+            tick = payload.get("clock_tick")
+            last["tick"] = tick if isinstance(tick, int) else -1
+            stop.set()
+
     bus.subscribe("clock", on_sample)
-    bus.subscribe("events", lambda _k, p: stop.set() if p.get("name") == "verdict" else None)
+    bus.subscribe("events", on_event)
     try:
         while not stop.wait(0.2):   # a short wait: signals are handled between two
             pass
+        # The clocks put before the verdict may come after it (another subscription): handled first,
+        # so that the truth goes to the end of the flight.
+        deadline = time.perf_counter() + FINAL_CLOCK_WAIT
+        while state["tick"] < last["tick"] and time.perf_counter() < deadline:
+            time.sleep(0.005)
     finally:
         with lock:
             state["open"] = False

@@ -217,7 +217,7 @@ class Drone:
         self.was_failsafe = False
         self._waited = 0.0   # wall s spent blocked on the aircraft and the guidance service (not busy)
         self.aircraft_waits, self.aircraft_waited = 0, 0.0   # the aircraft's acks waited for, and the wall s
-        self._clocked = -1         # the last tick whose clock went ahead of it (_clock_ahead)
+        self._clocked = -1         # the last tick whose clock was put (ahead of it: _clock_ahead)
         self._clock_checked = 0    # the request last looked at for it
         self.clocks_ahead = 0      # the aircraft's ticks clocked ahead
         self.slipped = 0.0   # free-running: wall s the clock slipped behind the wall clock
@@ -392,6 +392,7 @@ class Drone:
         if (aircraft_due or publish) and k > self._clocked:   # not sent ahead (_clock_ahead)
             # waited for only where the aircraft has something due; the others may wait (roost.bus.BATCHED)
             self.bus.put("clock", {"t": t, "tick": k}, now=aircraft_due)
+            self._clocked = k
         if aircraft_due and not (self.args.realtime and k > 0):   # free-running: only the first tick waits
             def timeout() -> float:
                 if self.aircraft_lost:   # a short look each time, so a returning aircraft is found
@@ -530,8 +531,9 @@ class Drone:
         if verdict.reason:
             text += f" ({verdict.reason})"
         severity = M.MAV_SEVERITY_NOTICE if verdict.outcome == LANDED else M.MAV_SEVERITY_CRITICAL
-        self._event(verdict.t, "verdict", text, severity, **{k: v[k] for k in
-                                                             ("outcome", "miss_distance", "relative_speed", "reason")})
+        # clock_tick: the last clock put, which the aircraft handles before it stops (its truth to the end)
+        self._event(verdict.t, "verdict", text, severity, clock_tick=self._clocked,
+                    **{k: v[k] for k in ("outcome", "miss_distance", "relative_speed", "reason")})
         self.sock.count_queued()
         sensor = self.world.target_sensor
         extra = {} if sensor is None else {"target_sensor": {"slots": sensor.slots, "detections": sensor.detections,
