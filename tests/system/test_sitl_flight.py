@@ -12,6 +12,7 @@ import subprocess
 
 import pytest
 
+from gcs import recorder
 from harness import closedloop
 from roost import scenario, udp, wire
 from tests.support import SCENARIOS, roost_cmd, wait_until
@@ -80,10 +81,12 @@ def test_scenario1_lands_within_35_s_of_battery_low_while_under_attack(tmp_path)
 
 def test_lockstep_is_deterministic_across_speedups(tmp_path):
     """The same scenario and seed at --speedup max and --speedup 20: same outcome, touchdown within
-    one control period, miss within 1 cm (and both as the in-process closed loop)."""
+    one control period, miss within 1 cm (and both as the in-process closed loop); the same
+    recording of the flight, however the bus put its samples together, the truth of both vehicles
+    at 10 Hz of sim time to the verdict."""
     path = SITL_SCENARIOS / "sitl_short.yaml"
     scn = scenario.load(path)
-    runs = {}
+    runs, flights = {}, {}
     for speed in ("max", "20"):
         d = tmp_path / speed
         d.mkdir()
@@ -91,6 +94,14 @@ def test_lockstep_is_deterministic_across_speedups(tmp_path):
             rc, out, err = up.wait()
             assert rc in (0, 1), err
             runs[speed] = up.summary
+        rec = recorder.read(up.run_dir / recorder.TELEMETRY)
+        flights[speed] = {name: [{k: v for k, v in p.items() if k != "_wall"} for p in rec[name]]
+                          for name in ("clock", "aircraft/ack", "truth/aircraft", "truth/drone", "guidance/nav",
+                                       "guidance/plan")}
+    assert flights["max"] == flights["20"]
+    truth_t = [p["t"] for p in flights["max"]["truth/aircraft"]]
+    assert truth_t == [p["t"] for p in flights["max"]["truth/drone"]]
+    assert len(truth_t) == int(runs["max"]["sim_time"] * 10) + 1 and truth_t[-1] > runs["max"]["sim_time"] - 0.1
     fast, paced = runs["max"], runs["20"]
     assert fast["outcome"] == paced["outcome"] == "landed"
     assert abs(fast["touchdown_time"] - paced["touchdown_time"]) <= 1.0 / scn.sim.control_rate_hz
