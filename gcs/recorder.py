@@ -1,4 +1,4 @@
-"""The Zenoh telemetry of a run as JSON Lines: one record per sample, ``{"key", "wall", "payload"}``.
+"""The Zenoh telemetry of a run as JSON Lines: one record per payload, ``{"key", "wall", "payload"}``.
 
 ``key`` is the full key expression (``roost/<run>/<name>``), ``wall`` the Unix time the recorder
 received it, ``payload`` the sample's JSON object (one record per object of a batch: roost.bus).
