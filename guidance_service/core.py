@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from guidance_service import consistency, error_analysis, estimation, fit_result, guidance, kalman, landing
-from guidance_service import loiter_fit, precision, target_filter, unmodelled
+from guidance_service import loiter_fit, precision, schedule_lag, target_filter, unmodelled
 from guidance_service.kalman import KalmanFilter
 from roost.pointmass import DisturbedPointMass, PointMass
 from roost.scenario import Disturbance, Scenario, TargetSensor
@@ -178,6 +178,9 @@ class GuidanceCore:
         self.selection: loiter_fit.Selection | None = None   # every candidate's fit, with "auto"
         self.history_check: consistency.HistoryCheck | None = None   # of the history behind ``fit``
         self.wander: unmodelled.Wander | None = None   # the motion the fit's misfit reveals (None: none)
+        # With the relative sensor: where the acquisition and the first search look for the pad, the fit
+        # without a scheduled aircraft's lagging samples (guidance_service.schedule_lag; else the fit)
+        self.acquisition_fit: fit_result.LoiterFit | None = None
         self._history_times = np.zeros(0)             # the sample times behind ``fit``
         self._fit_count = 0
         self.t_battery_low: float | None = None
@@ -296,8 +299,9 @@ class GuidanceCore:
         # β's random walk: the drone's gusts (2σ²/τ of its disturbance model, the worst axis), at least the floor's
         q_beta = precision.Q_BETA_FLOOR if dist is None or not dist.active else max(
             precision.Q_BETA_FLOOR, max(2.0 * s * s / tau for s, tau in zip(dist.accel_std, dist.tau)))
-        height = p.start(t, self.fit, self.kf.x[:6], self.kf.P[:6, :6], self.cfg.accel_noise_density ** 2, q_beta)
-        plan = self.lander.start_landing(t, self.kf.x[:6], self.fit, height=height, sink=0.0)
+        height = p.start(t, self.fit, self.kf.x[:6], self.kf.P[:6, :6], self.cfg.accel_noise_density ** 2, q_beta,
+                         centre=self.acquisition_fit)
+        plan = self.lander.start_landing(t, self.kf.x[:6], self.acquisition_fit, height=height, sink=0.0)
         self.predicted_sigma = self.miss_sigma(plan.t_end)
         self._event(t, "landing", f"rendezvous to the stand-off point {height:.1f} m above the predicted pad "
                                   f"planned: T={plan.horizon:.1f} s, predicted sigma there "
@@ -317,7 +321,7 @@ class GuidanceCore:
         if p.state == "acquiring" and lander.phase == landing.DESCENT and t >= lander.plan.t_end + \
                 p.acquire_wait:
             P = unmodelled.prediction_covariance(self._history_times, self.fit, self.cfg.noise_std, self.wander, t)
-            p.start_search(t, self.fit, P)
+            p.start_search(t, self.acquisition_fit, P)
         elif p.state == "searching" and t - p.t_sweep > precision.SEARCH_TIMEOUT:
             chance = precision.landing_chance(self.miss_sigma(t), self.cfg.pad_radius)
             if chance < precision.FALLBACK_CHANCE:
@@ -358,7 +362,7 @@ class GuidanceCore:
         if p.state == "searching":
             lander.path = p.search
         elif p.state == "acquiring":
-            lander.path = self.fit
+            lander.path = self.acquisition_fit
         self._precision_events()
 
     def _precision_events(self) -> None:
@@ -482,6 +486,8 @@ class GuidanceCore:
             self.wander = None
             self._event(t, "wander_failed", f"unmodelled motion not estimated ({exc}): predicted sigma without it")
         self._history_times = ts
+        self.acquisition_fit = self.fit if self.precision is None else \
+            schedule_lag.leading_fit(ts, Y, self.cfg.noise_std, self.fit)
         if not self.history_check.consistent:
             self._event(t, "history_inconsistent", f"the history is not one loiter (p={self.history_check.p_value:.1e}:"
                                                    f" chi2 {self.history_check.chi2:.0f} on {self.history_check.dof}"

@@ -347,11 +347,13 @@ class Precision:
 
     # --- the landing starts ---------------------------------------------------------------------
 
-    def start(self, t: float, fit, drone_x, drone_P, q_c: float, q_beta: float = Q_BETA_FLOOR) -> float:
-        """Initialise the filter from the history's prediction; returns the stand-off height."""
+    def start(self, t: float, fit, drone_x, drone_P, q_c: float, q_beta: float = Q_BETA_FLOOR,
+              centre=None) -> float:
+        """Initialise the filter from the history's prediction (``fit``'s covariance, the mean of
+        ``centre``, by default ``fit``); returns the stand-off height."""
         self.fit = fit
         self.model = turbulence_model(fit.misfit, q_c, q_beta)
-        x0, P0 = tf.prior(fit, t, self.pad_offset, drone_x, drone_P, self.model.sigma_b, SIGMA_BETA)
+        x0, P0 = tf.prior(fit, t, self.pad_offset, drone_x, drone_P, self.model.sigma_b, SIGMA_BETA, centre)
         self.filter = tf.RelativeTargetFilter(self.model, self.inputs, t, x0, P0)
         self.standoff = self.geometry.standoff_height(self.sigma_major(t))
         self._to(t, "acquiring")

@@ -322,14 +322,16 @@ def pad_jacobian(model, q, t: float, h: float = 1e-3) -> np.ndarray:
     return np.vstack([G[1], (G[2] - G[0]) / (2.0 * h)])
 
 
-def prior(fit, t: float, pad_offset: float, drone_x, drone_P, sigma_b, sigma_beta) -> tuple[np.ndarray, np.ndarray]:
+def prior(fit, t: float, pad_offset: float, drone_x, drone_P, sigma_b, sigma_beta,
+          centre=None) -> tuple[np.ndarray, np.ndarray]:
     """(x0, P0) at t from the history's fit (q, its covariance widened by the misfit's Birge ratio:
-    guidance_service.loiter_fit) and the drone's filter ([r; v] and its 6 × 6 covariance).
+    guidance_service.loiter_fit) and the drone's filter ([r; v] and its 6 × 6 covariance); the mean
+    from ``centre`` instead when given (a path with ``state_at``: guidance_service.schedule_lag).
 
     s = pad − r, c = v_pad − v: the means differ, the covariances add (the history and the drone's
     GPS are independent); b starts from its stationary law N(0, diag σ_b²), β from N(0, diag σ_β²)."""
     from roost import loiter   # the loiter models: a sibling layer's, imported where needed
-    pos, vel, _ = fit.state_at(t)
+    pos, vel, _ = (fit if centre is None else centre).state_at(t)
     pad = np.asarray(pos, float) + np.array([0.0, 0.0, pad_offset])
     J = pad_jacobian(loiter.get(fit.model), fit.q, t)
     P_pad = J @ (np.asarray(fit.cov, float) * fit.misfit) @ J.T
