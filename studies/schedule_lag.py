@@ -7,8 +7,8 @@ with the scenario's estimator (guidance.estimator: schedule) as the guidance fit
 lag left out (guidance_service.schedule_lag.leading_fit); the true aircraft is compared with each
 prediction at ``--times`` (default 140, 160, 180, 200 s), along the predicted ground course (> 0: the
 aircraft ahead of the prediction) and across it (> 0: right of it), and normalised by the
-prediction's own σ along the track (guidance_service.unmodelled.prediction_covariance: the fit's
-covariance and the misfit's wander; the leading fit's from its own samples).
+σ along the track of the least-squares fit's prediction (guidance_service.unmodelled.prediction_covariance:
+the fit's covariance and the misfit's wander), which the precision landing's search takes for both.
 
 Tables, per turbulence (``--turbulence``, default moderate,light,none):
   1. per predictor and time: along-track error mean, RMS, the count ahead of the prediction, the
@@ -52,18 +52,19 @@ def seeds(text: str) -> list[int]:
     return list(range(int(lo), int(hi or lo) + 1))
 
 
-def errors(fit, t_hist, Y, sigma, truth: np.ndarray, times: np.ndarray, wander_from=None):
-    """(along, cross, σ_along) of the truth against ``fit``'s prediction at ``times``."""
+def errors(fit, t_hist, Y, sigma, truth: np.ndarray, times: np.ndarray, cov_fit=None):
+    """(along, cross, σ_along) of the truth against ``fit``'s prediction at ``times``; σ from
+    ``cov_fit``'s prediction covariance (by default ``fit``'s), the misfit's wander included."""
     pos, vel, _ = fit.kinematics(times)
     chi = np.arctan2(vel[:, 1], vel[:, 0])
     d = truth[:, :2] - pos[:, :2]
     along = d[:, 0] * np.cos(chi) + d[:, 1] * np.sin(chi)
     cross = -d[:, 0] * np.sin(chi) + d[:, 1] * np.cos(chi)
-    th, Yh = wander_from if wander_from is not None else (t_hist, Y)
-    wander = unmodelled.estimate(th, Yh, fit, sigma)
+    cov_fit = fit if cov_fit is None else cov_fit
+    wander = unmodelled.estimate(t_hist, Y, cov_fit, sigma)
     sig = []
     for tk, c in zip(times, chi):
-        P = unmodelled.prediction_covariance(th, fit, sigma, wander, float(tk))
+        P = unmodelled.prediction_covariance(t_hist, cov_fit, sigma, wander, float(tk))
         e = np.array([math.cos(c), math.sin(c)])
         sig.append(math.sqrt(max(float(e @ P[:2, :2] @ e), 0.0)))
     return along, cross, np.array(sig)
@@ -79,7 +80,7 @@ def fly_seed(scn, seed: int, times: np.ndarray) -> dict:
     keep = ~schedule_lag.lagging(lead, t, Y, sigma) if lead is not fit else np.ones(t.size, bool)
     truth = f.path.kinematics(times)[0]
     out = {"fit": errors(fit, t, Y, sigma, truth, times),
-           "leading": errors(lead, t, Y, sigma, truth, times, (t[keep], Y[keep]))}
+           "leading": errors(lead, t, Y, sigma, truth, times, fit)}
     behind, _, _ = jpath.tracking_errors(scn, f, BINS)
     a = scn.aircraft
     sched = circle.measure((a.x0, a.y0, a.z0, a.psi0, a.speed, a.radius), np.array([130.0, 170.0]))
