@@ -218,3 +218,16 @@ def test_a_pad_far_beyond_the_prediction_is_found_by_the_sweep_in_moderate_turbu
     assert names.index("search_started") < names.index("target_acquired")   # found by the sweep
     # and the drone came down on the pad (how fast is the final metre's business)
     assert r.verdict.miss_distance is not None and r.verdict.miss_distance < scn.aircraft.pad_radius
+
+
+def test_the_search_centred_without_the_schedules_lag_finds_a_pad_the_least_squares_prediction_missed():
+    # seed 4: the sweep along the least-squares prediction never saw the pad (a timeout, still searching
+    # at 240 s); along the fit without its lagging samples (guidance_service.schedule_lag) the search that
+    # starts at 160 s confirms it at 191 s, consistent with the prior, and the drone lands on it
+    scn = scenario.load("scenarios/jsbsim_turbulent_camera.yaml")
+    r = closedloop.run(scn, 4)
+    names = [e.name for e in r.core.events]
+    assert r.core.acquisition_fit is not r.core.fit
+    assert "precision_fallback" not in names
+    assert names.index("search_started") < names.index("target_acquired")
+    assert r.verdict.miss_distance is not None and r.verdict.miss_distance < scn.aircraft.pad_radius
