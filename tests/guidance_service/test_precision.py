@@ -74,10 +74,11 @@ def test_scenario2_with_the_camera_lands_on_the_tracked_pad():
 
 
 def test_in_light_turbulence_the_nested_fiducial_and_the_stiff_loop_make_the_contacts_slow_enough():
-    """Closed loop, jsbsim_light_camera: the four seeds of 1-30 that touched down too fast with a single
-    tag's 0.5 m minimum range (blind below 0.75 m, the final metre on the softer loop) and landed with
-    the nested fiducial's 0.15 m and the stiff loop to the pad. Measured: 1.04-1.13 m/s against
-    0.43-0.73 m/s, every miss under 0.35 m."""
+    """Closed loop, jsbsim_light_camera: seeds of 1-30 that touched down too fast with a single tag's
+    0.5 m minimum range (blind below 0.75 m, the final metre on the softer loop) and landed with the
+    nested fiducial's 0.15 m and the stiff loop to the pad. Measured: 1.06-1.13 m/s against
+    0.43-0.72 m/s, every miss under 0.35 m. (Seed 23 was the fourth, until the acquisition was
+    centred on the fit without the schedule's lag: its single tag now lands too.)"""
     import yaml
 
     from harness import sweep
@@ -86,7 +87,7 @@ def test_in_light_turbulence_the_nested_fiducial_and_the_stiff_loop_make_the_con
     single = scenario.parse(sweep.put(raw, "drone.target_sensor.min_range", 0.5), "single_tag.yaml")
     nested = scenario.load("scenarios/jsbsim_light_camera.yaml")
     limit = nested.mission.max_touchdown_speed
-    for seed in (13, 23, 28, 30):
+    for seed in (13, 28, 30):
         before, now = closedloop.run(single, seed).verdict, closedloop.run(nested, seed).verdict
         assert before.outcome == "missed" and before.reason == "too fast", (seed, before)
         assert now.outcome == "landed" and now.relative_speed < 0.8 * limit and now.miss_distance < 0.35, (seed, now)
