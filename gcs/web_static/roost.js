@@ -44,6 +44,30 @@ function setRows(id, rows, build) {
   $(id).replaceChildren(...rows.map(build));
 }
 
+let linkCells = new Map();   // "process ↔ peer" → its counts' cell
+
+function setLinks(links) {
+  // The counters change at every frame: the rows are built when the processes and peers change, and
+  // otherwise only the cells whose counts changed are rewritten (not the table rebuilt).
+  const names = links.map(([name]) => name).join("\n");
+  if (written.get("links") !== names) {
+    written.set("links", names);
+    linkCells = new Map();
+    $("links").replaceChildren(...links.map(([name]) => {
+      const tr = document.createElement("tr"), th = document.createElement("th"), td = document.createElement("td");
+      th.textContent = name;
+      tr.append(th, td);
+      linkCells.set(name, td);
+      written.delete("link " + name);   // a new cell: written below
+      return tr;
+    }));
+  }
+  for (const [name, text] of links) {
+    const k = "link " + name;
+    if (written.get(k) !== text) { written.set(k, text); linkCells.get(name).textContent = text; }
+  }
+}
+
 function showValues(f, tracks) {
   const el = $("values");
   setText("v-run", f.run || "-");
@@ -97,13 +121,7 @@ function showValues(f, tracks) {
       links.push([`${proc} ↔ ${peer}`, `${c.sent ?? "-"} sent, ${c.received ?? "-"} received, ${c.rejected} rejected`]);
     }
   }
-  setRows("links", links, ([name, text]) => {
-    const tr = document.createElement("tr");
-    tr.innerHTML = `<th></th><td></td>`;
-    tr.children[0].textContent = name;
-    tr.children[1].textContent = text;
-    return tr;
-  });
+  setLinks(links);
   setRows("events", f.events || [], ([t, src, name, text]) => {
     const li = document.createElement("li");
     li.textContent = `t=${fmt(t, 2)} ${src} ${name}: ${text}`;
@@ -112,23 +130,113 @@ function showValues(f, tracks) {
   });
 }
 
+// --- drawing only what changed ----------------------------------------------------------------
+// Without a GPU every path stroked is CPU taken from the cores the run shares, at every frame. The
+// tracks only grow, so each canvas keeps what it has drawn of them and adds only their new segments;
+// it is redrawn whole only when what lies under them (its scale or axes, the prediction, the events)
+// has changed, or when a track no longer begins with the rows drawn (the replay's slider moved back,
+// a long track thinned by the monitor's state, another run).
+
+class Drawn {
+  constructor() { this.key = null; this.tracks = {}; }
+
+  // true when the canvas must be redrawn whole (then call reset)
+  stale(key, tracks, names) {
+    return key !== this.key || names.some((k) => {
+      const d = this.tracks[k], rows = tracks[k] || [];
+      return d && (d.n > rows.length || (d.n > 0 && rows[d.n - 1][0] !== d.t));
+    });
+  }
+
+  reset(key) { this.key = key; this.tracks = {}; }
+
+  // the rows of track `name` not drawn yet: a line continues from its last point drawn, its dashes
+  // in phase (lineDashOffset: the length drawn so far); dots are one path, filled once
+  append(ctx, name, rows, map, style) {
+    const d = this.tracks[name] || (this.tracks[name] = { n: 0, t: null, len: 0 });
+    if (rows.length <= d.n) return;
+    if (style.dot) {
+      ctx.beginPath();
+      for (let i = d.n; i < rows.length; i++) {
+        const [u, v] = map(rows[i]);
+        ctx.moveTo(u + style.dot, v);
+        ctx.arc(u, v, style.dot, 0, 2 * Math.PI);
+      }
+      ctx.fillStyle = style.color;
+      ctx.fill();
+    } else if (rows.length >= 2) {
+      const i0 = Math.max(d.n - 1, 0), drawn = d.len;
+      let [pu, pv] = map(rows[i0]);
+      ctx.beginPath();
+      ctx.moveTo(pu, pv);
+      for (let i = i0 + 1; i < rows.length; i++) {
+        const [u, v] = map(rows[i]);
+        ctx.lineTo(u, v);
+        d.len += Math.hypot(u - pu, v - pv);
+        pu = u; pv = v;
+      }
+      ctx.setLineDash(style.dash || []);
+      ctx.lineDashOffset = drawn;
+      ctx.strokeStyle = style.color;
+      ctx.lineWidth = style.width;
+      ctx.stroke();
+      ctx.setLineDash([]);
+      ctx.lineDashOffset = 0;
+    }
+    d.n = rows.length;
+    d.t = rows[rows.length - 1][0];
+  }
+}
+
+const TRACKS = ["aircraft", "history", "drone", "nav"];   // in the order drawn, each over the one before
+const STYLE = {
+  aircraft: { color: C.aircraft, width: 1.2, dash: [5, 4] }, drone: { color: C.drone, width: 2 },
+  nav: { color: C.nav, width: 1, dash: [2, 3] },
+};
+
+const held = {};   // live axis ranges: name → {run, lo, hi}
+
+function range(name, lo, hi, margin, run) {
+  // Replayed: [lo, hi]. Live: the range held so far, widened past [lo, hi] by `margin` of its span
+  // only when [lo, hi] leaves it, so that an axis (and all that is drawn against it) changes seldom.
+  if (replay) return [lo, hi];
+  let h = held[name];
+  if (!h || h.run !== run) h = held[name] = { run, lo, hi };
+  const span = Math.max(hi - lo, h.hi - h.lo, 1e-9);
+  if (lo < h.lo) h.lo = lo - margin * span;
+  if (hi > h.hi) h.hi = hi + margin * span;
+  return [h.lo, h.hi];
+}
+
+function offscreen(cv) {
+  // a canvas of cv's size, not in the page: a layer drawn once and copied
+  if (!cv.layer) { cv.layer = document.createElement("canvas"); cv.layer.width = cv.width; cv.layer.height = cv.height; }
+  return cv.layer;
+}
+
 // --- the plan view -------------------------------------------------------------------------------
 
 function extent(f, tracks) {
-  const xs = [], ys = [];
-  const add = (x, y) => { if (Number.isFinite(x) && Number.isFinite(y)) { xs.push(x); ys.push(y); } };
+  let x0 = Infinity, x1 = -Infinity, y0 = Infinity, y1 = -Infinity;
+  const add = (x, y) => {
+    if (Number.isFinite(x) && Number.isFinite(y)) { x0 = Math.min(x0, x); x1 = Math.max(x1, x); y0 = Math.min(y0, y); y1 = Math.max(y1, y); }
+  };
   for (const k of ["aircraft", "drone", "history"]) for (const r of tracks[k] || []) add(r[1], r[2]);
   for (const r of f.prediction || []) add(r[1], r[2]);
   for (const v of [f.aircraft, f.drone]) if (v) add(v.position[0], v.position[1]);
   if (f.pad) add(f.pad[0], f.pad[1]);
-  if (!xs.length) return null;
-  return { x0: Math.min(...xs), x1: Math.max(...xs), y0: Math.min(...ys), y1: Math.max(...ys) };
+  return x0 <= x1 ? { x0, x1, y0, y1 } : null;
 }
 
 function grow(b, e) {
+  // Outgrown, the view is widened by a twentieth of its span beyond the new extent, on that side: the
+  // view (and so every track drawn in it) changes a few times in a run, not at every frame.
   if (!b) return e;
-  if (!e) return b;
-  return { x0: Math.min(b.x0, e.x0), x1: Math.max(b.x1, e.x1), y0: Math.min(b.y0, e.y0), y1: Math.max(b.y1, e.y1) };
+  if (!e || (e.x0 >= b.x0 && e.x1 <= b.x1 && e.y0 >= b.y0 && e.y1 <= b.y1)) return b;
+  const g = { x0: Math.min(b.x0, e.x0), x1: Math.max(b.x1, e.x1), y0: Math.min(b.y0, e.y0), y1: Math.max(b.y1, e.y1) };
+  const mx = 0.05 * (g.x1 - g.x0), my = 0.05 * (g.y1 - g.y0);
+  return { x0: e.x0 < b.x0 ? g.x0 - mx : g.x0, x1: e.x1 > b.x1 ? g.x1 + mx : g.x1,
+    y0: e.y0 < b.y0 ? g.y0 - my : g.y0, y1: e.y1 > b.y1 ? g.y1 + my : g.y1 };
 }
 
 function projector(canvas, b) {
@@ -136,7 +244,7 @@ function projector(canvas, b) {
   const cx = (b.y0 + b.y1) / 2, cy = (b.x0 + b.x1) / 2;
   const span = Math.max(b.y1 - b.y0, (b.x1 - b.x0) * (W / H), 50) * 1.08;
   const s = (W - 2 * m) / span;
-  return { s, px: (x, y) => [W / 2 + (y - cx) * s, H / 2 - (x - cy) * s] };
+  return { s, key: `${s}|${cx}|${cy}`, px: (x, y) => [W / 2 + (y - cx) * s, H / 2 - (x - cy) * s] };
 }
 
 function line(ctx, pts, color, width = 1.5, dash = []) {
@@ -180,29 +288,40 @@ function atTime(rows, t) {
   return a.map((x, k) => x + w * (b[k] - x));
 }
 
-function drawPlan(f, tracks) {
+const planDrawn = new Drawn();
+const LEGEND = [["broadcasts received", C.history], ["aircraft, judge's truth", C.aircraft],
+  ["predicted path, 1σ ellipses", C.predicted], ["drone (truth)", C.drone], ["drone filter, 1σ", C.nav],
+  ["predicted pad, miss σ", C.pad], ["rendezvous", C.rendezvous]];
+
+function drawPlan(f, tracks, predKey) {
   const cv = $("plan"), ctx = cv.getContext("2d");
-  ctx.clearRect(0, 0, cv.width, cv.height);
   if (boundsRun !== f.run || replay) { bounds = null; boundsRun = f.run; }
   bounds = grow(bounds, extent(f, replay ? replay.tracks : tracks));
-  if (!bounds) { label(ctx, "waiting for a run…", 20, 30); return; }
+  if (!bounds) { ctx.clearRect(0, 0, cv.width, cv.height); planDrawn.reset(null); label(ctx, "waiting for a run…", 20, 30); return; }
   const P = projector(cv, bounds);
-  const pts = (rows) => rows.map((r) => P.px(r[1], r[2]));
-  // the predicted path and its 1σ ellipses: the band widens with the time since the last broadcast
   const pred = f.prediction || [];
-  for (const [, x, y, , a, b, th] of pred) {
-    const [u, v] = P.px(x, y);
-    ctx.beginPath();
-    // canvas angle from the screen's x axis (east) clockwise; θ is from north towards east
-    ctx.ellipse(u, v, Math.max(a * P.s, 0.5), Math.max(b * P.s, 0.5), th - Math.PI / 2, 0, 2 * Math.PI);
-    ctx.fillStyle = C.band; ctx.fill();
-    ctx.strokeStyle = "rgba(43,108,176,0.35)"; ctx.lineWidth = 1; ctx.stroke();
+  // Under the markers: a layer of the predicted path with its 1σ ellipses (the band widens with the
+  // time since the last broadcast), and over it the tracks, added to as they grow.
+  const base = offscreen(cv), bx = base.getContext("2d");
+  const key = `${f.run}|${P.key}|${predKey}`;
+  if (planDrawn.stale(key, tracks, TRACKS)) {
+    planDrawn.reset(key);
+    bx.clearRect(0, 0, base.width, base.height);
+    for (const [, x, y, , a, b, th] of pred) {
+      const [u, v] = P.px(x, y);
+      bx.beginPath();
+      // canvas angle from the screen's x axis (east) clockwise; θ is from north towards east
+      bx.ellipse(u, v, Math.max(a * P.s, 0.5), Math.max(b * P.s, 0.5), th - Math.PI / 2, 0, 2 * Math.PI);
+      bx.fillStyle = C.band; bx.fill();
+      bx.strokeStyle = "rgba(43,108,176,0.35)"; bx.lineWidth = 1; bx.stroke();
+    }
+    line(bx, pred.map((r) => P.px(r[1], r[2])), C.predicted, 2);
   }
-  line(ctx, pts(pred), C.predicted, 2);
-  line(ctx, pts(tracks.aircraft || []), C.aircraft, 1.2, [5, 4]);
-  for (const r of tracks.history || []) { const [u, v] = P.px(r[1], r[2]); dot(ctx, u, v, 2.2, C.history); }
-  line(ctx, pts(tracks.drone || []), C.drone, 2);
-  line(ctx, pts(tracks.nav || []), C.nav, 1, [2, 3]);
+  const map = (r) => P.px(r[1], r[2]);
+  for (const k of TRACKS) planDrawn.append(bx, k, tracks[k] || [], map, k === "history" ? { color: C.history, dot: 2.2 } : STYLE[k]);
+  ctx.globalCompositeOperation = "copy";   // the layer replaces the picture: no clearing pass
+  ctx.drawImage(base, 0, 0);
+  ctx.globalCompositeOperation = "source-over";
   if (f.aircraft) {
     const [u, v] = P.px(f.aircraft.position[0], f.aircraft.position[1]);
     dot(ctx, u, v, 5, C.aircraft);
@@ -230,81 +349,106 @@ function drawPlan(f, tracks) {
     ctx.fillStyle = C.rendezvous; ctx.font = "16px system-ui"; ctx.fillText("✶", u - 6, v + 6);
     label(ctx, `rendezvous t=${fmt(f.touchdown_time, 1)} s`, u, v - 10, C.rendezvous);
   }
-  legend(ctx, [["broadcasts received", C.history], ["aircraft, judge's truth", C.aircraft],
-    ["predicted path, 1σ ellipses", C.predicted], ["drone (truth)", C.drone], ["drone filter, 1σ", C.nav],
-    ["predicted pad, miss σ", C.pad], ["rendezvous", C.rendezvous]]);
+  ctx.drawImage(legend(), 0, 0);
   scaleBar(ctx, P, cv.height);
 }
 
-function legend(ctx, items) {
+let legendCanvas = null;
+
+function legend() {
+  // drawn once, copied at every frame
+  if (legendCanvas) return legendCanvas;
+  legendCanvas = document.createElement("canvas");
+  legendCanvas.width = 220; legendCanvas.height = 24 + 16 * LEGEND.length;
+  const ctx = legendCanvas.getContext("2d");
   ctx.font = "12px system-ui, sans-serif";
-  items.forEach(([text, color], i) => {
+  LEGEND.forEach(([text, color], i) => {
     ctx.fillStyle = color; ctx.fillRect(12, 12 + 16 * i, 12, 10);
     ctx.fillStyle = C.text; ctx.fillText(text, 30, 21 + 16 * i);
   });
+  return legendCanvas;
 }
 
 // --- altitude and events against time -------------------------------------------------------------
 
-function timeAxis(f, tracks) {
-  let t1 = f.t || 1;
+function timeAxis(f) {
+  // to the prediction's end, or (before there is one) to now, held live with a fifth to spare
+  let t1 = 0;
   for (const r of f.prediction || []) t1 = Math.max(t1, r[0]);
-  return [0, t1];
+  return [0, Math.max(t1, range("t", 0, f.t || 1, 0.2, f.run)[1])];
 }
 
-function drawAlt(f, tracks) {
+function eventsKey(f) {
+  const ev = f.events || [];
+  return ev.length ? `${ev.length}|${ev[ev.length - 1][0]}` : "0";
+}
+
+const altDrawn = new Drawn();
+
+function drawAlt(f, tracks, predKey, axis) {
   const cv = $("alt"), ctx = cv.getContext("2d"), W = cv.width, H = cv.height, m = 36;
-  ctx.clearRect(0, 0, W, H);
-  const [t0, t1] = timeAxis(f, tracks);
-  const zs = [];
-  for (const k of ["aircraft", "drone", "history"]) for (const r of tracks[k] || []) zs.push(r[3]);
-  for (const r of f.prediction || []) zs.push(r[3] + r[7], r[3] - r[7]);
-  if (!zs.length) return;
-  const z0 = Math.min(...zs) - 2, z1 = Math.max(...zs) + 2;
+  const [t0, t1] = axis;
+  let lo = Infinity, hi = -Infinity;
+  for (const k of ["aircraft", "drone", "history"]) for (const r of tracks[k] || []) { lo = Math.min(lo, r[3]); hi = Math.max(hi, r[3]); }
+  for (const r of f.prediction || []) { lo = Math.min(lo, r[3] - r[7]); hi = Math.max(hi, r[3] + r[7]); }
+  if (!(lo <= hi)) { ctx.clearRect(0, 0, W, H); altDrawn.reset(null); return; }
+  const [z0, z1] = range("z", lo - 2, hi + 2, 0.1, f.run);
   const px = (t, z) => [m + (t - t0) / (t1 - t0 || 1) * (W - m - 8), H - 18 - (z - z0) / (z1 - z0 || 1) * (H - 30)];
-  ctx.fillStyle = C.text; ctx.font = "11px system-ui";
-  ctx.fillText(`z up (m) ${fmt(z1, 0)}`, 4, 12); ctx.fillText(fmt(z0, 0), 4, H - 20);
-  ctx.fillText(`sim t (s) ${fmt(t0, 0)} … ${fmt(t1, 0)}`, W - 130, H - 4);
-  const pred = f.prediction || [];
-  if (pred.length > 1) {
-    ctx.beginPath();
-    pred.forEach((r, i) => { const [u, v] = px(r[0], r[3] + r[7]); i ? ctx.lineTo(u, v) : ctx.moveTo(u, v); });
-    [...pred].reverse().forEach((r) => { const [u, v] = px(r[0], r[3] - r[7]); ctx.lineTo(u, v); });
-    ctx.fillStyle = C.band; ctx.fill();
+  const key = `${f.run}|${t0}|${t1}|${z0}|${z1}|${predKey}|${eventsKey(f)}`;
+  if (altDrawn.stale(key, tracks, TRACKS)) {
+    altDrawn.reset(key);
+    ctx.clearRect(0, 0, W, H);
+    ctx.fillStyle = C.text; ctx.font = "11px system-ui";
+    ctx.fillText(`z up (m) ${fmt(z1, 0)}`, 4, 12); ctx.fillText(fmt(z0, 0), 4, H - 20);
+    ctx.fillText(`sim t (s) ${fmt(t0, 0)} … ${fmt(t1, 0)}`, W - 130, H - 4);
+    const pred = f.prediction || [];
+    if (pred.length > 1) {
+      ctx.beginPath();
+      pred.forEach((r, i) => { const [u, v] = px(r[0], r[3] + r[7]); i ? ctx.lineTo(u, v) : ctx.moveTo(u, v); });
+      [...pred].reverse().forEach((r) => { const [u, v] = px(r[0], r[3] - r[7]); ctx.lineTo(u, v); });
+      ctx.fillStyle = C.band; ctx.fill();
+    }
+    line(ctx, pred.map((r) => px(r[0], r[3])), C.predicted, 1.5);
+    for (const [t] of f.events || []) {
+      if (t === null) continue;
+      const [u] = px(t, z0);
+      line(ctx, [[u, 14], [u, H - 18]], "rgba(0,0,0,0.25)", 1, [3, 3]);
+    }
   }
-  line(ctx, pred.map((r) => px(r[0], r[3])), C.predicted, 1.5);
-  line(ctx, (tracks.aircraft || []).map((r) => px(r[0], r[3])), C.aircraft, 1.2, [5, 4]);
-  for (const r of tracks.history || []) { const [u, v] = px(r[0], r[3]); dot(ctx, u, v, 1.8, C.history); }
-  line(ctx, (tracks.drone || []).map((r) => px(r[0], r[3])), C.drone, 1.8);
-  line(ctx, (tracks.nav || []).map((r) => px(r[0], r[3])), C.nav, 1, [2, 3]);
-  for (const [t, , name] of f.events || []) {
-    if (t === null) continue;
-    const [u] = px(t, z0);
-    line(ctx, [[u, 14], [u, H - 18]], "rgba(0,0,0,0.25)", 1, [3, 3]);
-  }
+  const map = (r) => px(r[0], r[3]);
+  for (const k of TRACKS) altDrawn.append(ctx, k, tracks[k] || [], map, k === "history" ? { color: C.history, dot: 1.8 } : STYLE[k]);
 }
 
-function drawSigma(f, tracks) {
+const sigmaDrawn = new Drawn();
+
+function drawSigma(f, tracks, predKey, axis) {
   // the horizontal 1σ (major semi-axis) of the predicted aircraft position, and the drone filter's σ
   const cv = $("sigma"), ctx = cv.getContext("2d"), W = cv.width, H = cv.height, m = 36;
-  ctx.clearRect(0, 0, W, H);
-  const [t0, t1] = timeAxis(f, tracks);
+  const [t0, t1] = axis;
   const pred = f.prediction || [], nav = tracks.nav || [];
-  const top = Math.max(1, ...pred.map((r) => r[4]), ...nav.map((r) => r[4]), f.predicted_miss_sigma || 0) * 1.1;
+  let peak = Math.max(1, f.predicted_miss_sigma || 0);
+  for (const r of pred) peak = Math.max(peak, r[4]);
+  for (const r of nav) peak = Math.max(peak, r[4]);
+  const top = range("sigma", 0, peak * 1.1, 0.1, f.run)[1];
   const px = (t, s) => [m + (t - t0) / (t1 - t0 || 1) * (W - m - 8), H - 16 - s / top * (H - 30)];
-  ctx.fillStyle = C.text; ctx.font = "11px system-ui";
-  ctx.fillText(`1σ (m) ${fmt(top, 1)}`, 4, 12); ctx.fillText("0", 4, H - 18);
-  line(ctx, pred.map((r) => px(r[0], r[4])), C.predicted, 2);
-  line(ctx, nav.map((r) => px(r[0], r[4])), C.nav, 1.5);
-  if (f.t_comms_lost !== null) { const [u] = px(f.t_comms_lost, 0); line(ctx, [[u, 14], [u, H - 16]], C.history, 1, [3, 3]); }
-  ctx.fillStyle = C.predicted; ctx.fillText("predicted aircraft position, horizontal 1σ (grows after comms loss)", m + 80, 14);
-  ctx.fillStyle = C.nav; ctx.fillText("drone filter position σ", m + 80, 28);
+  const key = `${f.run}|${t0}|${t1}|${top}|${predKey}|${f.t_comms_lost}`;
+  if (sigmaDrawn.stale(key, tracks, ["nav"])) {
+    sigmaDrawn.reset(key);
+    ctx.clearRect(0, 0, W, H);
+    ctx.fillStyle = C.text; ctx.font = "11px system-ui";
+    ctx.fillText(`1σ (m) ${fmt(top, 1)}`, 4, 12); ctx.fillText("0", 4, H - 18);
+    line(ctx, pred.map((r) => px(r[0], r[4])), C.predicted, 2);
+    if (f.t_comms_lost !== null) { const [u] = px(f.t_comms_lost, 0); line(ctx, [[u, 14], [u, H - 16]], C.history, 1, [3, 3]); }
+    ctx.fillStyle = C.predicted; ctx.fillText("predicted aircraft position, horizontal 1σ (grows after comms loss)", m + 80, 14);
+    ctx.fillStyle = C.nav; ctx.fillText("drone filter position σ", m + 80, 28);
+  }
+  sigmaDrawn.append(ctx, "nav", nav, (r) => px(r[0], r[4]), { color: C.nav, width: 1.5 });
 }
 
-function drawTimeline(f, tracks) {
+function drawTimeline(f, tracks, predKey, axis) {
   const cv = $("timeline"), ctx = cv.getContext("2d"), W = cv.width, H = cv.height, m = 36;
   ctx.clearRect(0, 0, W, H);
-  const [t0, t1] = timeAxis(f, tracks);
+  const [t0, t1] = axis;
   const u = (t) => m + (t - t0) / (t1 - t0 || 1) * (W - m - 8);
   line(ctx, [[m, H - 14], [W - 8, H - 14]], C.text, 1);
   if (f.t !== null) line(ctx, [[u(f.t), 4], [u(f.t), H - 10]], C.drone, 2);
@@ -320,10 +464,13 @@ function drawTimeline(f, tracks) {
 
 function render(f, tracks) {
   showValues(f, tracks);
-  drawPlan(f, tracks);
-  drawAlt(f, tracks);
-  drawSigma(f, tracks);
-  drawTimeline(f, tracks);
+  // the prediction as text: what the canvases drawn under the tracks depend on (equal text, same path)
+  const predKey = JSON.stringify(f.prediction || []);
+  const axis = timeAxis(f);
+  drawPlan(f, tracks, predKey);
+  drawAlt(f, tracks, predKey, axis);
+  drawSigma(f, tracks, predKey, axis);
+  drawTimeline(f, tracks, predKey, axis);
 }
 
 // --- live ------------------------------------------------------------------------------------------
