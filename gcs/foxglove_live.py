@@ -38,12 +38,13 @@ def cmd_foxglove(args) -> int:
     except ImportError:
         raise InputError("needs foxglove-sdk: pip install 'roost[web]'") from None
     from gcs import foxglove_msgs, web_state
-    from gcs.web import Feed, check_viewer_options, start_attach
+    from gcs.web import Feed, check_viewer_options, start_attach, yield_to_the_run
     from roost import scenario
     from roost.frames import local_frame
     from roost.proc import start_lifeline
     check_viewer_options(args)
     frame = local_frame(scenario.load(args.scenario).origin)
+    yield_to_the_run()
     start_lifeline(getattr(args, "lifeline", None))
     signal.signal(signal.SIGTERM, _terminate)
     foxglove.set_log_level("WARN")

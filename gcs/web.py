@@ -25,20 +25,22 @@ from roost.errors import InputError
 
 STATIC = Path(__file__).with_name("web_static")
 QUEUE_MAX = 200_000          # samples held per subscription between two folds (the oldest dropped beyond)
-KEYFRAME_EVERY = 10         # frames between two that carry the tracks whole
 SEND_TIMEOUT = 10.0          # wall s a send may take before the client is dropped
 ATTACH_WAIT = 10.0           # wall s the server waits for its Zenoh subscription before it listens
 # What the page draws. Not the per-tick keys (clock, aircraft/ack: two thirds of the samples at
 # 50 Hz of sim time), which would cost this process and the router most of its work for nothing.
 WATCHED = ("truth/*", "guidance/*", "events", "counters/*", "stats/*")
+# A viewer runs this much nicer than what started it (os.nice): on cores the lockstep fills, the
+# scheduler gives the run's processes the CPU first and the viewer the gaps between their wake-ups.
+VIEWER_NICE = 10
 DEFAULT_ZENOH = "tcp/127.0.0.1:7447"
 DEFAULT_PORT = 8765
 PAGES = {"index.html": "text/html", "roost.js": "text/javascript", "roost.css": "text/css"}
 
 
 class Feed:
-    """Zenoh samples in (rings that Zenoh fills), one serialised snapshot out (the event loop). Also the
-    Foxglove server's (gcs.foxglove_live), which reads :attr:`state` instead of :attr:`text`."""
+    """Zenoh samples in (rings that Zenoh fills), a snapshot out (the event loop): :meth:`frame`. Also
+    the Foxglove server's (gcs.foxglove_live), which reads :attr:`state` instead."""
 
     def __init__(self, serialise: bool = True):
         from gcs import web_state
@@ -46,9 +48,12 @@ class Feed:
         self.cache: dict = {}        # the prediction of an unchanged estimate (web_state.now)
         self._subscribers: list = []  # Zenoh subscribers, each queueing into a ring of QUEUE_MAX samples
         self.serialise = serialise
-        self.text = self.full_text = json.dumps({"run": None, "full": True, "tracks": {}})
-        self._since: dict[str, float] = {}   # per track, the last time in the latest full frame
-        self._run = None                     # the run of the latest frame
+        self.head = json.dumps({"run": None})   # the newest snapshot but its tracks, as JSON
+        self._rows: dict[str, list[str]] = {}   # per track, each row as JSON (rounded), in time order
+        self._last: dict[str, float] = {}       # per track, the time of the last row in _rows
+        self._run = None                        # the run of the newest snapshot
+        self._prediction = (None, "[]")         # the prediction rows last serialised, and their JSON
+        self.generation = 0          # bumped when the tracks no longer extend the rows sent: sent whole again
         self.version = 0
         self.samples = 0
         self.frames_dropped = 0      # snapshots a client never got because it was still sending
@@ -62,7 +67,6 @@ class Feed:
 
     def fold(self) -> bool:
         """Fold the queued samples into the state and serialise a snapshot; False if none came."""
-        from gcs import web_state
         from roost.bus import objects
         n, wall = 0, time.time()
         for sub in list(self._subscribers):
@@ -82,26 +86,50 @@ class Feed:
             return False
         self.samples += n
         if self.serialise:
-            # Tracks whole every KEYFRAME_EVERY frames, else only their rows since that full frame:
-            # the track rows would otherwise be most of every frame's serialising and parsing.
-            view = self.state.view(time.time())
-            snap = web_state.now(view, self.cache)
-            # and the first frame of a run: a run shorter than KEYFRAME_EVERY frames would otherwise
-            # never send its tracks whole after the empty frame of the run not yet heard from
-            full = self.version % KEYFRAME_EVERY == 0 or snap.get("run") != self._run
-            self._run = snap.get("run")
-            if full:
-                snap["tracks"] = {k: web_state.rounded(rows) for k, rows in view.tracks.items()}
-                self._since = {k: rows[-1][0] for k, rows in view.tracks.items() if rows}
-            else:
-                snap["tracks"] = {k: web_state.rounded(r for r in rows if r[0] > self._since.get(k, -math.inf))
-                                  for k, rows in view.tracks.items()}
-            snap["full"] = full
-            self.text = json.dumps(snap, separators=(",", ":"), allow_nan=False, default=_none)
-            if full:
-                self.full_text = self.text
+            self._serialise(self.state.view(time.time()))
         self.version += 1
         return True
+
+    def _serialise(self, view) -> None:
+        """The snapshot but its tracks as JSON (:attr:`head`), and the tracks' new rows, each row
+        serialised once: a frame is then the rows a client has not been sent, joined (:meth:`frame`)."""
+        from gcs import web_state
+        snap = web_state.now(view, self.cache)
+        if snap["run"] != self._run:
+            self._run, self._rows, self._last = snap["run"], {}, {}
+            self.generation += 1
+        for k, rows in view.tracks.items():
+            have = self._rows.setdefault(k, [])
+            n = len(have)
+            if n and (len(rows) < n or rows[n - 1][0] != self._last[k]):
+                # thinned by the state (a track longer than it keeps): every client is sent it whole again
+                have.clear()
+                n = 0
+                self.generation += 1
+            have.extend(json.dumps(r, separators=(",", ":"), allow_nan=False) for r in web_state.rounded(rows[n:]))
+            if rows:
+                self._last[k] = rows[-1][0]
+        # the predicted path (120 rows of 8 numbers) is the same list until its estimate or plan changes
+        pred = snap.pop("prediction")
+        if pred is not self._prediction[0]:
+            self._prediction = (pred, json.dumps(pred, separators=(",", ":"), allow_nan=False))
+        head = json.dumps(snap, separators=(",", ":"), allow_nan=False, default=_none)
+        self.head = f'{{"prediction":{self._prediction[1]},{head[1:]}'
+
+    def frame(self, sent: dict) -> str:
+        """The newest snapshot for one client, whose ``sent`` (a dict of its own, updated here) says
+        how many rows of each track it has been sent: the rows since, or all of them (``"full":
+        true``: the page replaces its tracks) at its first frame, at a new run and after a thinning.
+        So a client that skipped frames (still sending) is sent every row it missed."""
+        full = sent.get(None) != self.generation
+        if full:
+            sent.clear()
+            sent[None] = self.generation
+        parts = []
+        for k, rows in self._rows.items():
+            parts.append(f'"{k}":[{",".join(rows[sent.get(k, 0):])}]')
+            sent[k] = len(rows)
+        return f'{{"full":{"true" if full else "false"},"tracks":{{{",".join(parts)}}},{self.head[1:]}'
 
 
 def _none(_obj):
@@ -174,21 +202,18 @@ class Server:
         return ws
 
     async def _send(self, ws) -> None:
-        sent = 0
-        try:   # first the latest full frame: the later ones carry only the tracks' rows since it
-            await asyncio.wait_for(ws.send_str(self.feed.full_text), SEND_TIMEOUT)
-        except (asyncio.TimeoutError, ConnectionError, RuntimeError):
-            await ws.close()
-            return
+        sent: dict = {}    # what this client has been sent of the tracks (Feed.frame)
+        version = None
         while not ws.closed:
-            if self.feed.version == sent:
+            if self.feed.version == version:
                 self._new.clear()
                 await self._new.wait()
                 continue
-            self.feed.frames_dropped += max(0, self.feed.version - sent - 1) if sent else 0
-            sent = self.feed.version
+            if version is not None:
+                self.feed.frames_dropped += max(0, self.feed.version - version - 1)
+            version = self.feed.version
             try:
-                await asyncio.wait_for(ws.send_str(self.feed.text), SEND_TIMEOUT)
+                await asyncio.wait_for(ws.send_str(self.feed.frame(sent)), SEND_TIMEOUT)
             except (asyncio.TimeoutError, ConnectionError, RuntimeError):
                 await ws.close()
                 return
@@ -281,6 +306,14 @@ def check_viewer_options(args) -> None:
         raise InputError(f"--duration: must be > 0 seconds, got {args.duration}")
 
 
+def yield_to_the_run() -> None:
+    """Lower this process's CPU priority by VIEWER_NICE: a viewer must not take the run's CPU when
+    both want it. Called before any thread starts (Linux's nice is per thread, inherited by the
+    threads a thread starts: Zenoh's, asyncio's)."""
+    import os
+    os.nice(VIEWER_NICE)
+
+
 def _terminate(signum, frame):
     raise SystemExit(128 + signum)
 
@@ -301,6 +334,7 @@ def cmd_web(args) -> int:
         if not d.is_dir() or not (is_campaign(d) or (d / SCENARIO).is_file()):
             raise InputError(f"{d}: neither a run directory of roost up nor a campaign directory")
     from roost.proc import start_lifeline
+    yield_to_the_run()
     start_lifeline(getattr(args, "lifeline", None))
     signal.signal(signal.SIGTERM, _terminate)
     live = not dirs or args.zenoh is not None   # directories alone: a replay server, no Zenoh

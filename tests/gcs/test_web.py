@@ -159,11 +159,14 @@ def test_the_page_server_listens_before_the_run_starts_and_sees_it_from_its_firs
         rc, _, err = up.wait(120)
     assert rc == 0, err
     assert frames[0]["run"] is None, frames[0]
-    full = [f for f in frames if f["full"] and f["run"] == up.run]
-    assert full and frames[-1]["verdict"]["outcome"] == "landed"
+    ours = [f for f in frames if f["run"] == up.run]
+    # the run's first frame carries its tracks whole, the later ones the rows since (the page appends them)
+    assert ours[0]["full"] and not any(f["full"] for f in ours[1:]) and ours[-1]["verdict"]["outcome"] == "landed"
+    drone = [row for f in ours for row in f["tracks"].get("drone", [])]
+    assert [r[0] for r in drone] == sorted({r[0] for r in drone})   # each row sent once, in time order
     recorded = [json.loads(line)["payload"] for line in (up.run_dir / "telemetry.jsonl").read_text().splitlines()
                 if json.loads(line)["key"].endswith("/truth/drone")]
-    first = full[-1]["tracks"]["drone"][0]
+    first = drone[0]
     assert first[0] == pytest.approx(recorded[0]["t"], abs=1e-3)
     assert first[1:4] == pytest.approx(recorded[0]["position"], abs=0.01)   # the frame's rows are rounded
 
