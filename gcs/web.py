@@ -26,6 +26,9 @@ from roost.errors import InputError
 STATIC = Path(__file__).with_name("web_static")
 QUEUE_MAX = 200_000          # samples held per subscription between two folds (the oldest dropped beyond)
 SEND_TIMEOUT = 10.0          # wall s a send may take before the client is dropped
+SIM_STEP = 0.25              # sim s the run's clock advances before the next frame (a slow run: fewer frames)
+FOLLOW = 1.0                 # sim s: the page keeps within this of the run while the wall rate allows
+FAST_PERIOD = 1.0            # wall s between frames of a run too fast to follow within FOLLOW
 ATTACH_WAIT = 10.0           # wall s the server waits for its Zenoh subscription before it listens
 # What the page draws. Not the per-tick keys (clock, aircraft/ack: two thirds of the samples at
 # 50 Hz of sim time), which would cost this process and the router most of its work for nothing.
@@ -38,12 +41,41 @@ DEFAULT_PORT = 8765
 PAGES = {"index.html": "text/html", "roost.js": "text/javascript", "roost.css": "text/css"}
 
 
+class Pace:
+    """When the next frame is due, at each fold (every 1/rate wall s). Frames follow sim time: none
+    before the run's clock has advanced SIM_STEP (a run slower than real time, or paused, gets fewer).
+    While frames at the rate keep the page within FOLLOW of sim time (up to rate × FOLLOW times real
+    time: --speedup 2 at the default 2 frames/s), every fold that is due makes one. A faster run
+    (--speedup max) cannot be followed that closely at a rate the browser can afford: it gets one frame
+    per FAST_PERIOD wall s, its tracks growing, and at once a frame with each new event (the verdict)."""
+
+    def __init__(self, rate: float):
+        self.period = 1.0 / rate
+        self.t = self.wall = None       # the sim and wall time of the latest frame
+        self.events = 0                 # the events it showed
+
+    def due(self, t: float | None, events: int, wall: float) -> bool:
+        if self.t is None or t is None or events != self.events or t < self.t:
+            return self._made(t, events, wall)
+        dt, dw = t - self.t, wall - self.wall
+        if dt < SIM_STEP:
+            return False
+        # 1.25: the folds' own jitter, and a lockstep running a little ahead of its --speedup
+        fast = dt / max(dw, 1e-3) * self.period > 1.25 * FOLLOW
+        return self._made(t, events, wall) if not fast or dw >= 0.95 * FAST_PERIOD else False
+
+    def _made(self, t, events: int, wall: float) -> bool:
+        self.t, self.events, self.wall = t, events, wall
+        return True
+
+
 class Feed:
     """Zenoh samples in (rings that Zenoh fills), a snapshot out (the event loop): :meth:`frame`. Also
     the Foxglove server's (gcs.foxglove_live), which reads :attr:`state` instead."""
 
-    def __init__(self, serialise: bool = True):
+    def __init__(self, serialise: bool = True, pace: Pace | None = None):
         from gcs import web_state
+        self.pace = pace             # None: a frame at every fold that found samples
         self.state = web_state.live_state()
         self.cache: dict = {}        # the prediction of an unchanged estimate (web_state.now)
         self._subscribers: list = []  # Zenoh subscribers, each queueing into a ring of QUEUE_MAX samples
@@ -54,6 +86,7 @@ class Feed:
         self._run = None                        # the run of the newest snapshot
         self._prediction = (None, "[]")         # the prediction rows last serialised, and their JSON
         self.generation = 0          # bumped when the tracks no longer extend the rows sent: sent whole again
+        self._pending = False        # samples folded since the latest frame
         self.version = 0
         self.samples = 0
         self.frames_dropped = 0      # snapshots a client never got because it was still sending
@@ -66,7 +99,8 @@ class Feed:
         self._subscribers.append(session.declare_subscriber(key_expr, zenoh.handlers.RingChannel(QUEUE_MAX)))
 
     def fold(self) -> bool:
-        """Fold the queued samples into the state and serialise a snapshot; False if none came."""
+        """Fold the queued samples into the state and, if a frame is due (:attr:`pace`), serialise a
+        snapshot: True if it made one."""
         from roost.bus import objects
         n, wall = 0, time.time()
         for sub in list(self._subscribers):
@@ -82,11 +116,16 @@ class Feed:
                 for _text, obj in objects(sample.payload.to_bytes()):   # one, or a batch's (roost.bus)
                     self.state.update(name, obj, wall)
                     n += 1
-        if n == 0 and self.version > 0:
-            return False
         self.samples += n
+        self._pending = self._pending or n > 0
+        if not self._pending and self.version > 0:
+            return False
+        view = self.state.view(time.time())
+        if self.pace is not None and self.version > 0 and not self.pace.due(view.t, len(view.events), time.monotonic()):
+            return False   # folded, its frame made at a later fold
+        self._pending = False
         if self.serialise:
-            self._serialise(self.state.view(time.time()))
+            self._serialise(view)
         self.version += 1
         return True
 
@@ -143,7 +182,7 @@ class Server:
         self.dirs = dirs
         self.live = live
         self.period = 1.0 / rate
-        self.feed = Feed()
+        self.feed = Feed(pace=Pace(rate))
         self._new = asyncio.Event()
         self._cache: dict[int, str] = {}
         self.clients = 0             # open WebSockets
