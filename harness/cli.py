@@ -197,7 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dirs", nargs="*", metavar="DIR", help="run or campaign directories to open (replay)")
     p.add_argument("--zenoh", metavar="ENDPOINT",
                    help="attach live to this router (default tcp/127.0.0.1:7447; without DIRs only)")
-    _viewer_options(p, port=8765, rate=2.0, rate_help="live frames per wall second to each page")   # --lifeline: roost up --web
+    _viewer_options(p, port=8765, rate=2.0, rate_help="live frames per wall second to each page, at most (a run too fast to follow: one per wall s)")   # --lifeline: roost up --web
 
     p = sub.add_parser("foxglove", help="serve a live run to Foxglove (WebSocket, typed channels)")
     p.add_argument("scenario", help="the run's scenario file (its origin places the map's fixes)")

@@ -372,10 +372,11 @@ function legend() {
 // --- altitude and events against time -------------------------------------------------------------
 
 function timeAxis(f) {
-  // to the prediction's end, or (before there is one) to now, held live with a fifth to spare
+  // to the prediction's end, or (before there is one) to now, held live with half of it to spare: at
+  // --speedup max a frame comes every 10-25 s of sim time, and an axis outgrown redraws its canvas whole
   let t1 = 0;
   for (const r of f.prediction || []) t1 = Math.max(t1, r[0]);
-  return [0, Math.max(t1, range("t", 0, f.t || 1, 0.2, f.run)[1])];
+  return [0, Math.max(t1, range("t", 0, f.t || 1, 0.5, f.run)[1])];
 }
 
 function eventsKey(f) {
