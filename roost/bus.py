@@ -22,8 +22,9 @@ A sample's payload may also be several such objects, one per line (JSON Lines): 
 gathers the samples of a key that nobody waits for (:data:`BATCHED`: the clock between the
 aircraft's broadcasts, truth, guidance, counters) for up to :data:`BATCH_WINDOW` of wall time and
 puts them as one sample, since each sample costs the router, every subscriber and the publisher's
-own Zenoh threads some 200 µs of CPU (docs/performance.md). A sample that is the first for a while
-goes at once, so at real time nothing waits. Every reader unpacks them (:func:`objects`): the
+own Zenoh threads some 200 µs of CPU (docs/performance.md). The window is one for all keys, so the
+samples of one tick go together; the first after a window without any goes at once, so at real
+time nothing waits. Every reader unpacks them (:func:`objects`): the
 recorder writes one record per object, so a recording is the same either way.
 
 The liveliness tokens (:meth:`Bus.declare_alive`, :meth:`Bus.watch_alive`) tell a process that
@@ -307,7 +308,7 @@ class Bus:
         self._sent_any = False
         self._held: list | None = None
         self._pending: dict[str, list[bytes]] = {}   # batched samples not yet put, by key
-        self._put_at: dict[str, float] = {}          # wall time of each batched key's last put
+        self._flushed_at = -math.inf                 # wall time the batch window last let them go
 
     def put(self, name: str, payload: dict, now: bool = False) -> None:
         """Put ``payload`` on ``name``; a key of :data:`BATCHED` may wait up to BATCH_WINDOW for the
@@ -341,7 +342,6 @@ class Bus:
             if data is not None:
                 pending.append(data)
             data = b"\n".join(pending)
-            self._put_at[name] = time.perf_counter()
         if data is None:
             return
         pub = self._pubs.get(name)
@@ -350,8 +350,12 @@ class Bus:
         pub.put(data)
 
     def _put_due(self, wall: float) -> None:
-        for name in [n for n in self._pending if wall - self._put_at.get(n, -math.inf) >= BATCH_WINDOW]:
-            self._put(name)
+        # One window for all keys, not one per key: the samples of one tick (an estimate and the plan
+        # that says when comms were lost) reach a viewer together, not up to a window apart.
+        if wall - self._flushed_at >= BATCH_WINDOW:
+            for name in list(self._pending):
+                self._put(name)
+            self._flushed_at = wall
 
     def hold(self) -> None:
         """Keep the samples put from now on until :meth:`release`: a process that answers its peer

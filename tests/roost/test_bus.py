@@ -54,8 +54,8 @@ def test_samples_arrive_in_order_and_close_lets_the_last_ones_out():
 
 
 def test_samples_nobody_waits_for_go_together_and_unpack_to_each_one_in_order(monkeypatch):
-    """Within the batch window a key's samples wait and go as one Zenoh sample, the first of a while
-    at once; a sample put ``now`` takes its key's waiting ones along, ahead of it; a key outside
+    """Within the batch window a key's samples wait and go as one Zenoh sample, the first after a
+    window without one at once (one window for every key); a sample put ``now`` takes its key's waiting ones along, ahead of it; a key outside
     BATCHED is never held back; each subscriber gets every payload, in the order put."""
     monkeypatch.setattr(bus, "BATCH_WINDOW", 3600.0)   # nothing goes for the window's sake here
     endpoint = f"tcp/127.0.0.1:{udp.free_port(kind=1)}"
@@ -92,10 +92,10 @@ def test_samples_nobody_waits_for_go_together_and_unpack_to_each_one_in_order(mo
     assert [g for g in got if g[0] == "clock"] == [("clock", k) for k in range(40, 44)]
     assert [g for g in got if g[0] == "events"] == [("events", 44)]
     samples = [(name, data.count(b"\n") + 1) for name, data in raw if name != "aircraft/ack"]
-    # each key's first at once; the clock put now after the truth that waited, with the two clocks
-    # that did: a process's samples keep their order around the ones a peer waits for
-    assert samples == [("truth/drone", 1), ("clock", 1), ("truth/drone", 39), ("clock", 3), ("events", 1),
-                       ("truth/drone", 1)]
+    # the first at once, and it opens the one window of every key; the clock put now after the truth
+    # that waited, with the three clocks that did: a process's samples keep their order around the
+    # ones a peer waits for
+    assert samples == [("truth/drone", 1), ("truth/drone", 39), ("clock", 4), ("events", 1), ("truth/drone", 1)]
 
 
 def test_objects_reads_one_object_a_batch_and_refuses_the_rest():
