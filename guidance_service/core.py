@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from guidance_service import consistency, error_analysis, estimation, fit_result, guidance, kalman, landing
-from guidance_service import loiter_fit, precision, schedule_lag, target_filter, unmodelled
+from guidance_service import loiter_fit, precision, schedule_lag, target_filter, unmodelled, view_hold
 from guidance_service.kalman import KalmanFilter
 from roost.pointmass import DisturbedPointMass, PointMass
 from roost.scenario import Disturbance, Scenario, TargetSensor
@@ -194,6 +194,9 @@ class GuidanceCore:
         self.precision = None if cfg.target_sensor is None else precision.Precision(
             cfg.target_sensor, cfg.pad_radius, cfg.landing.pad_offset, cfg.landing.approach_height,
             cfg.accel_limit, cfg.drag)
+        # a camera's view shrinks with the height: close in, the descent waits for the pad to be well inside it
+        self.view_hold = view_hold.ViewHold(cfg.target_sensor.fov) \
+            if cfg.target_sensor is not None and cfg.target_sensor.kind == "camera" else None
 
     # --- inputs --------------------------------------------------------------------------------------
 
@@ -355,6 +358,8 @@ class GuidanceCore:
                 lander.velocity_cov = None if blind else P[3:6, 3:6]
             if blind:
                 lander.commit(t)
+            if self.view_hold is not None:
+                lander.view_sink = self._view_sink(t, x, P, blind)
             if lander.phase == landing.DESCENT:   # the miss the guidance expects if it touched down now
                 self.predicted_sigma = math.sqrt(x[0] ** 2 + x[1] ** 2 + P[0, 0] + P[1, 1])
         elif lander.F is not self._gains[0]:
@@ -364,6 +369,20 @@ class GuidanceCore:
         elif p.state == "acquiring":
             lander.path = self.acquisition_fit
         self._precision_events()
+
+    def _view_sink(self, t: float, x, P, blind: bool) -> float | None:
+        """The sink the camera's view asks (guidance_service.view_hold), while the pad is tracked and the
+        drone descends above the blind zone; a new descent (after the σ rule's hold or a loss) gets a new
+        hold budget."""
+        hold = self.view_hold
+        if self.waiting or self.precision.state != "tracking" or self.lander.phase != landing.DESCENT:
+            hold.reset()
+            return None
+        if blind:
+            return None
+        sigma = math.sqrt(max(float(np.linalg.eigvalsh(P[:2, :2])[-1]), 0.0))
+        hold.step(t, math.hypot(x[0], x[1]), sigma, -float(x[2]))
+        return hold.sink
 
     def _precision_events(self) -> None:
         for t_e, name, text in self.precision.events:

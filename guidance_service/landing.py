@@ -258,6 +258,10 @@ class Lander:
         self.gated = False        # the contact gate holds the sink this tick
         self._sink = cfg.descent_rate   # the reference's sink: lower only in the final metre's budget
         self._held = False
+        # the sink the camera's view asks close in (guidance_service.view_hold: 0 holds, < 0 climbs), set
+        # by the core; None: the descent's own
+        self.view_sink: float | None = None
+        self._viewing = False
         self.plan_height = cfg.approach_height   # the height above the pad the rendezvous ends at
 
     # --- the hover point riding on the predicted pad -------------------------------------------
@@ -364,9 +368,15 @@ class Lander:
                 if not self.waiting:   # navigation is good again: sink from where the hold left us
                     self._held, self.h_descent, self.t_descent, sink = False, height, t, cfg.descent_rate
                     self._sink = sink
+            elif self.view_sink is not None:   # the pad near the edge of the view: re-centre under it first
+                sink, self._viewing = self.view_sink, True
+                self.h_descent, self.t_descent, self._sink = height, t, sink
             elif self.velocity_cov is not None and height <= cfg.gate_height:
                 sink = self._final_sink(t, xhat)
-                self.h_descent, self.t_descent, self._sink = height, t, sink
+                self.h_descent, self.t_descent, self._sink, self._viewing = height, t, sink, False
+            elif self._viewing:   # the view's hold is over: sink again from the height it left
+                self.h_descent, self.t_descent, self._sink, self._viewing = height, t, cfg.descent_rate, False
+                sink = cfg.descent_rate
             x_ref, u_ref = self._hover(self.path, t, height, sink=sink)
         return guidance.law(xhat, x_ref, u_ref, self._F_rows, cfg.accel_limit)
 
