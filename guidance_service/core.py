@@ -372,13 +372,11 @@ class GuidanceCore:
 
     def _view_sink(self, t: float, x, P, blind: bool) -> float | None:
         """The sink the camera's view asks (guidance_service.view_hold), while the pad is tracked and the
-        drone descends above the blind zone; a new descent (after the σ rule's hold or a loss) gets a new
-        hold budget."""
+        drone descends above the blind zone, within one budget for the landing (repeated descents after
+        losses had each their own in the first flights, and ended in more timeouts)."""
         hold = self.view_hold
-        if self.waiting or self.precision.state != "tracking" or self.lander.phase != landing.DESCENT:
-            hold.reset()
-            return None
-        if blind:
+        if blind or self.waiting or self.precision.state != "tracking" or self.lander.phase != landing.DESCENT:
+            hold.pause()
             return None
         sigma = math.sqrt(max(float(np.linalg.eigvalsh(P[:2, :2])[-1]), 0.0))
         hold.step(t, math.hypot(x[0], x[1]), sigma, -float(x[2]))

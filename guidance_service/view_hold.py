@@ -20,7 +20,7 @@ and while the drone is above the camera's blind zone:
 - the sink resumes once m < RESUME_SHARE R(h).
 
 A hold must end (the landing has a clock, and waiting only lets the pad wander): after
-``HOLD_BUDGET`` s of holding and climbing in one descent, the rule lets the descent go on.
+``HOLD_BUDGET`` s of holding and climbing in one landing, the rule lets the descent go on.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ CLIMB_SHARE = 0.9     # of R(h): climb beyond it
 RESUME_SHARE = 0.5    # of R(h): sink again below it
 K_SIGMA = 2.0         # σ of the filter's horizontal offset added to its mean
 CLIMB_RATE = 0.3      # m/s: the view grows by tan(fov/2) × 0.3 m per second
-HOLD_BUDGET = 3.0     # s of hold and climb per descent, at most
+HOLD_BUDGET = 3.0     # s of hold and climb per landing, at most
 
 SINK, HOLD, CLIMB = "sink", "hold", "climb"
 
@@ -52,16 +52,21 @@ def view_share(offset: float, sigma: float, height: float, fov_deg: float) -> fl
 
 @dataclass
 class ViewHold:
-    """The rule's state over one descent: the mode in force and the hold time spent."""
+    """The rule's state over one landing: the mode in force and the hold time spent."""
 
     fov_deg: float
     mode: str = SINK
-    spent: float = 0.0          # s held or climbed in this descent
+    spent: float = 0.0          # s held or climbed in this landing
     t_last: float | None = None
 
     def reset(self) -> None:
-        """A new descent (the σ rule took the drone up, or the pad was lost): a fresh budget."""
+        """A new landing: a fresh budget."""
         self.mode, self.spent, self.t_last = SINK, 0.0, None
+
+    def pause(self) -> None:
+        """Not descending on a tracked pad (the σ rule's hold, a loss): the descent's own sink, the
+        budget spent so far kept."""
+        self.mode, self.t_last = SINK, None
 
     def step(self, t: float, offset: float, sigma: float, height: float) -> str:
         """The mode at t for the filter's horizontal offset ``offset`` (m) and its σ ``sigma`` (m) at

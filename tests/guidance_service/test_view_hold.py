@@ -44,7 +44,7 @@ def test_the_rule_holds_climbs_and_sinks_again_with_hysteresis():
     assert [view_hold.ViewHold(60.0, mode=m).sink for m in (SINK, HOLD, CLIMB)] == [None, 0.0, -view_hold.CLIMB_RATE]
 
 
-def test_a_hold_ends_after_its_budget_and_a_new_descent_gets_a_new_one():
+def test_a_hold_ends_after_its_budget_for_the_landing():
     rule = view_hold.ViewHold(60.0)
     dt, modes = 0.02, []
     for k in range(300):   # the pad at the edge of the view for 6 s
@@ -52,8 +52,10 @@ def test_a_hold_ends_after_its_budget_and_a_new_descent_gets_a_new_one():
     n_climb = modes.index(SINK)
     assert set(modes[:n_climb]) == {CLIMB} and set(modes[n_climb:]) == {SINK}
     assert n_climb * dt == pytest.approx(view_hold.HOLD_BUDGET, abs=dt)
-    rule.reset()
-    assert rule.step(10.0, 0.4, 0.02, 0.6) == CLIMB
+    rule.pause()             # a loss, and a new descent on the pad found again: no new budget
+    assert rule.step(10.0, 0.4, 0.02, 0.6) == SINK
+    rule.reset()             # a new landing
+    assert rule.step(20.0, 0.4, 0.02, 0.6) == CLIMB
 
 
 @pytest.mark.parametrize("view_sink, rate", [(0.0, 0.0), (-view_hold.CLIMB_RATE, view_hold.CLIMB_RATE)])
