@@ -35,6 +35,9 @@ class Trace:
     pad: list = field(default_factory=list)      # true pad [r; v]
     pad_pred: list = field(default_factory=list)  # predicted pad [r; v] (nan before an estimate)
     phase: list = field(default_factory=list)
+    rel: list = field(default_factory=list)      # the relative filter's [ŝ; ĉ] (pad − drone; nan without one)
+    rel_P: list = field(default_factory=list)    # its covariance of [ŝ; ĉ], 6×6
+    precision: list = field(default_factory=list)   # the precision landing's state ("off" without a sensor)
 
     def arrays(self) -> dict:
         return {k: np.asarray(v) for k, v in self.__dict__.items()}
@@ -197,3 +200,12 @@ def _record(trace: Trace, t: float, world: DroneWorld, core: GuidanceCore, u: np
     else:
         trace.pad_pred.append(np.full(6, np.nan))
     trace.phase.append(core.lander.phase)
+    p = core.precision
+    if p is not None and p.filter is not None:
+        x, P = p.filter.at(t)
+        trace.rel.append(x[:6].copy())
+        trace.rel_P.append(P[:6, :6].copy())
+    else:
+        trace.rel.append(np.full(6, np.nan))
+        trace.rel_P.append(np.full((6, 6), np.nan))
+    trace.precision.append("off" if p is None else p.state)

@@ -72,3 +72,21 @@ def test_the_cores_construction_compiles_all_that_its_flight_calls():
     kf.predict(np.ones(3), 0.02)
     kf.update(np.zeros(3))
     assert [list(k.signatures) for k in kernels] == compiled
+
+
+def test_the_trace_of_a_camera_landing_carries_the_relative_filter_without_changing_the_flight():
+    """record=True adds the relative filter's [ŝ; ĉ] and covariance to the trace (studies/close_in.py
+    reads them) and flies the same flight; while the pad is tracked, the true horizontal offset lies
+    within the filter's 3σ ellipse at about the χ²₂ rate (measured: 585 ticks, all inside, mean
+    squared Mahalanobis distance 1.88 against χ²₂'s 2)."""
+    scn = scenario.load("scenarios/scenario2_camera.yaml")
+    plain, traced = closedloop.run(scn, 2), closedloop.run(scn, 2, record=True)
+    assert (traced.verdict.t, traced.verdict.miss_distance, traced.verdict.relative_speed) == \
+           (plain.verdict.t, plain.verdict.miss_distance, plain.verdict.relative_speed)
+    a = traced.trace.arrays()
+    tracked = a["precision"] == "tracking"
+    assert tracked.sum() > 500 and np.all(np.isnan(a["rel"][a["precision"] == "off"]))
+    err = (a["pad"][:, :2] - a["x"][:, :2] - a["rel"][:, :2])[tracked]
+    P = a["rel_P"][tracked][:, :2, :2]
+    d2 = np.einsum("ki,kij,kj->k", err, np.linalg.inv(P), err)
+    assert np.mean(d2 <= 9.0) >= 0.95 and 1.0 < np.mean(d2) < 3.0     # χ²₂: P(≤ 9) = 0.989, mean 2
