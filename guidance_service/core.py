@@ -70,13 +70,26 @@ TRACKING_POSITION_WEIGHT = {"point_mass": (4.0, 16.0), "octocopter": (4.0, 4.0)}
 SEEN_FINAL_METRE = 0.5
 
 
+def _sees_low(model: str, sensor: TargetSensor | None, gate_height: float) -> bool:
+    """The point mass with a sensor blind only below SEEN_FINAL_METRE × the final metre."""
+    return model == "point_mass" and sensor is not None and \
+        precision.BLIND_MARGIN * sensor.min_range <= SEEN_FINAL_METRE * gate_height
+
+
 def tracking_weights(model: str, sensor: TargetSensor | None, gate_height: float) -> tuple[float, float]:
     """The tracking loop's LQR position weights (final metre, above) for the airframe and its sensor."""
     final, above = TRACKING_POSITION_WEIGHT[model]
-    if model == "point_mass" and sensor is not None and \
-            precision.BLIND_MARGIN * sensor.min_range <= SEEN_FINAL_METRE * gate_height:
-        return above, above
-    return final, above
+    return (above, above) if _sees_low(model, sensor, gate_height) else (final, above)
+
+
+def view_hold_applies(model: str, sensor: TargetSensor | None, gate_height: float) -> bool:
+    """Whether the descent waits for the pad to be well inside the camera's view close in
+    (guidance_service.view_hold): where it was flown, the point mass on the stiff loop to the pad with a
+    camera seeing down to the nested fiducial's 0.15 m, whose view there (R = 0.13 m at the 0.225 m blind
+    zone, 60°) is narrower than the loop's tracking error in turbulence. Not with a single tag (blind
+    below 0.75 m: the calm camera scenarios, the octocopter) nor with the omnidirectional beacon, whose
+    flights are then those without the rule, bit for bit."""
+    return sensor is not None and sensor.kind == "camera" and _sees_low(model, sensor, gate_height)
 
 
 @dataclass(frozen=True)
@@ -103,6 +116,7 @@ class GuidanceConfig:
     target_sensor: TargetSensor | None = None   # the relative sensor's declared model (precision landing)
     pad_radius: float = 3.0                   # m: the relative σ the descent needs is a fraction of it
     tracking_weights: tuple = TRACKING_POSITION_WEIGHT["point_mass"]   # the tracking loop's (final metre, above)
+    view_hold: bool = False                   # the descent close in waits for the pad well inside the view
 
     @classmethod
     def from_scenario(cls, scn: Scenario) -> "GuidanceConfig":
@@ -127,6 +141,7 @@ class GuidanceConfig:
             disturbance=scn.guidance.disturbance, gps_rate_hz=d.gps.rate_hz, control_rate_hz=scn.sim.control_rate_hz,
             target_sensor=sensor, pad_radius=scn.aircraft.pad_radius,
             tracking_weights=tracking_weights(d.model, sensor, landing.LandingConfig.gate_height),
+            view_hold=view_hold_applies(d.model, sensor, landing.LandingConfig.gate_height),
         )
 
 
@@ -195,8 +210,7 @@ class GuidanceCore:
             cfg.target_sensor, cfg.pad_radius, cfg.landing.pad_offset, cfg.landing.approach_height,
             cfg.accel_limit, cfg.drag)
         # a camera's view shrinks with the height: close in, the descent waits for the pad to be well inside it
-        self.view_hold = view_hold.ViewHold(cfg.target_sensor.fov) \
-            if cfg.target_sensor is not None and cfg.target_sensor.kind == "camera" else None
+        self.view_hold = view_hold.ViewHold(cfg.target_sensor.fov) if cfg.view_hold else None
 
     # --- inputs --------------------------------------------------------------------------------------
 

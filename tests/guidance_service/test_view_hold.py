@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from guidance_service import guidance, landing, view_hold
+from guidance_service.core import GuidanceConfig, GuidanceCore
 from guidance_service.view_hold import CLIMB, HOLD, SINK
+from harness import closedloop
 from roost import circle, loiter, scenario
 from roost.pointmass import PointMass
 from tests.support import SCENARIOS
@@ -87,3 +89,27 @@ def test_the_lander_holds_or_climbs_as_the_view_asks_and_then_sinks_again(view_s
     L.view_sink = None
     h1 = fly(2.0)
     assert h1 - fly(1.0) == pytest.approx(cfg.descent_rate, abs=0.02)
+
+
+@pytest.mark.parametrize("name, applies", [
+    ("jsbsim_light_camera", True), ("jsbsim_turbulent_camera", True),
+    ("scenario1_camera", False), ("scenario2_camera", False), ("scenario3_camera", False),
+    ("octocopter_windy_camera", False), ("jsbsim_turbulent_beacon", False)])
+def test_the_hold_flies_only_where_it_was_flown(name, applies):
+    """The nested fiducial's camera on the point mass: on. A single tag (the calm scenarios, the
+    octocopter) or the beacon: off, so that their flights are the ones without it, bit for bit."""
+    cfg = GuidanceConfig.from_scenario(scenario.load(f"scenarios/{name}.yaml"))
+    assert cfg.view_hold is applies
+    assert (GuidanceCore(cfg).view_hold is not None) is applies
+
+
+def test_in_light_turbulence_the_hold_keeps_the_pad_in_view_and_lands_a_contact_that_was_too_fast(monkeypatch):
+    """Seed 19 of light turbulence: without the hold (no budget) the pad left the view at 0.63 m and
+    the contact was too fast (1.21 m/s); with it, the descent held and climbed while the pad neared the
+    edge, and landed."""
+    scn = scenario.load("scenarios/jsbsim_light_camera.yaml")
+    held = closedloop.run(scn, 19)
+    assert held.verdict.outcome == "landed" and held.core.view_hold.spent > 0.0
+    monkeypatch.setattr(view_hold, "HOLD_BUDGET", 0.0)
+    plain = closedloop.run(scn, 19)
+    assert plain.verdict.reason == "too fast" and plain.core.view_hold.spent == 0.0
