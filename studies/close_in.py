@@ -8,9 +8,9 @@ camera sees about its axis there, the true horizontal relative velocity against 
 σ of both (√(P_xx + P_yy)), and the precision state; then the contact's relative velocity split into
 its horizontal and vertical parts, and when and at what height the last fix was fused.
 
-    .venv/bin/python studies/close_in.py scenarios/jsbsim_light_camera.yaml --seeds 19,21
-    .venv/bin/python studies/close_in.py scenarios/jsbsim_turbulent_camera.yaml --seeds 2,10,11,18,20,21
-    .venv/bin/python studies/close_in.py scenarios/jsbsim_light_camera.yaml --seeds 1,13 --fov 90
+    .venv/bin/python studies/close_in.py scenarios/jsbsim_light_camera.yaml --seeds 19,21 --no-view-hold
+    .venv/bin/python studies/close_in.py scenarios/jsbsim_turbulent_camera.yaml --seeds 2,10,11,18,20,21 --no-view-hold
+    .venv/bin/python studies/close_in.py scenarios/jsbsim_light_camera.yaml --seeds 1,13 --fov 90 --no-view-hold
 
 With ``--budget`` (no scenario): the contact's budget on paper. The judge's 1 m/s is 3-D; the
 vertical part is the sink v plus the pad's own vertical wander (σ 0.28 m/s, its measured velocity
@@ -34,6 +34,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from guidance_service import view_hold
 from harness import closedloop
 from roost import scenario
 from roost.errors import InputError
@@ -93,6 +94,8 @@ def main(argv=None) -> int:
     ap.add_argument("scenario", nargs="?")
     ap.add_argument("--seeds", default="1", help="comma-separated seeds (default 1)")
     ap.add_argument("--fov", type=float, help="the camera's full cone (deg) instead of the scenario's")
+    ap.add_argument("--no-view-hold", action="store_true",
+                    help="fly without the view hold (guidance_service.view_hold): its budget 0, so it never acts")
     ap.add_argument("--budget", action="store_true", help="the contact's budget on paper instead of a flight")
     args = ap.parse_args(argv)
     if args.budget:
@@ -121,6 +124,8 @@ def main(argv=None) -> int:
             return 2
         sensor = dataclasses.replace(scn.drone.target_sensor, fov=args.fov)
         scn = dataclasses.replace(scn, drone=dataclasses.replace(scn.drone, target_sensor=sensor))
+    if args.no_view_hold:
+        view_hold.HOLD_BUDGET = 0.0   # read at every step: the rule returns SINK, the lander its own descent
     for seed in seeds:
         r = closedloop.run(scn, seed, record=True)
         v = r.verdict

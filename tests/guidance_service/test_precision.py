@@ -73,15 +73,18 @@ def test_scenario2_with_the_camera_lands_on_the_tracked_pad():
     assert r.summary()["precision"]["false_fused"] == 0
 
 
-def test_in_light_turbulence_the_nested_fiducial_and_the_stiff_loop_make_the_contacts_slow_enough():
+def test_in_light_turbulence_the_nested_fiducial_and_the_stiff_loop_make_the_contacts_slow_enough(monkeypatch):
     """Closed loop, jsbsim_light_camera: seeds of 1-30 that touched down too fast with a single tag's
     0.5 m minimum range (blind below 0.75 m, the final metre on the softer loop) and landed with the
     nested fiducial's 0.15 m and the stiff loop to the pad. Measured: 1.06-1.13 m/s against
     0.43-0.72 m/s, every miss under 0.35 m. (Seed 23 was the fourth, until the acquisition was
-    centred on the fit without the schedule's lag: its single tag now lands too.)"""
+    centred on the fit without the schedule's lag: its single tag now lands too.) Without the view
+    hold, which came later (docs/precision_landing.md, "The view close in")."""
     import yaml
 
+    from guidance_service import view_hold
     from harness import sweep
+    monkeypatch.setattr(view_hold, "HOLD_BUDGET", 0.0)
     with open("scenarios/jsbsim_light_camera.yaml") as f:
         raw = yaml.safe_load(f)
     single = scenario.parse(sweep.put(raw, "drone.target_sensor.min_range", 0.5), "single_tag.yaml")
