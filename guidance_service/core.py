@@ -210,7 +210,8 @@ class GuidanceCore:
             cfg.target_sensor, cfg.pad_radius, cfg.landing.pad_offset, cfg.landing.approach_height,
             cfg.accel_limit, cfg.drag)
         # a camera's view shrinks with the height: close in, the descent waits for the pad to be well inside it
-        self.view_hold = view_hold.ViewHold(cfg.target_sensor.fov) if cfg.view_hold else None
+        self.view_hold = view_hold.ViewHold(cfg.target_sensor.fov, view_hold.FLOOR_BLIND * precision.BLIND_MARGIN *
+                                            cfg.target_sensor.min_range) if cfg.view_hold else None
 
     # --- inputs --------------------------------------------------------------------------------------
 

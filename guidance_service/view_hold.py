@@ -20,7 +20,10 @@ and while the drone is above the camera's blind zone:
 - the sink resumes once m < RESUME_SHARE R(h).
 
 A hold must end (the landing has a clock, and waiting only lets the pad wander): after
-``HOLD_BUDGET`` s of holding and climbing in one landing, the rule lets the descent go on.
+``HOLD_BUDGET`` s of holding and climbing in one landing, the rule lets the descent go on. Nor does
+it act below ``floor`` (FLOOR_BLIND × the blind zone's height): a view that narrow (R = 0.26 m at
+0.45 m, 60°) is within the loop's error in calm air too, and hovering there in steady wind lost the
+pad and touched down 0.77-0.93 m off its centre (seeds 9 and 21, against 0.09 m without the hold).
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ RESUME_SHARE = 0.5    # of R(h): sink again below it
 K_SIGMA = 2.0         # σ of the filter's horizontal offset added to its mean
 CLIMB_RATE = 0.3      # m/s: the view grows by tan(fov/2) × 0.3 m per second
 HOLD_BUDGET = 3.0     # s of hold and climb per landing, at most
+FLOOR_BLIND = 2.0     # × the blind zone's height: the rule's floor
 
 SINK, HOLD, CLIMB = "sink", "hold", "climb"
 
@@ -55,6 +59,7 @@ class ViewHold:
     """The rule's state over one landing: the mode in force and the hold time spent."""
 
     fov_deg: float
+    floor: float = 0.0          # m: below it the descent goes on (the view there is too narrow to wait for)
     mode: str = SINK
     spent: float = 0.0          # s held or climbed in this landing
     t_last: float | None = None
@@ -74,7 +79,7 @@ class ViewHold:
         if self.t_last is not None and self.mode != SINK:
             self.spent += max(t - self.t_last, 0.0)
         self.t_last = t
-        if self.spent >= HOLD_BUDGET:
+        if self.spent >= HOLD_BUDGET or height < self.floor:
             self.mode = SINK
             return self.mode
         share = view_share(offset, sigma, height, self.fov_deg)
