@@ -113,3 +113,10 @@ def test_in_light_turbulence_the_hold_keeps_the_pad_in_view_and_lands_a_contact_
     monkeypatch.setattr(view_hold, "HOLD_BUDGET", 0.0)
     plain = closedloop.run(scn, 19)
     assert plain.verdict.reason == "too fast" and plain.core.view_hold.spent == 0.0
+
+
+def test_below_its_floor_the_rule_lets_the_descent_go_on_and_spends_nothing():
+    rule = view_hold.ViewHold(60.0, floor=0.45)
+    assert rule.step(0.0, 0.2, 0.02, 0.44) == SINK       # share 0.95 of R(0.44) = 0.25 m, but below the floor
+    assert rule.step(1.0, 0.2, 0.02, 0.44) == SINK and rule.spent == 0.0
+    assert rule.step(1.02, 0.2, 0.02, 0.46) == CLIMB      # 0.90 of R(0.46) = 0.27 m, above it
