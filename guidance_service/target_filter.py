@@ -198,17 +198,27 @@ class RelativeTargetFilter:
             return self.x, self.P
         if t - self.t > 2.0 * self.horizon:
             self._settle(t - self.horizon)
+        x0, P0 = self._predicted(t)
+        self._memo = ((self.t, id(self.x)), t, x0, P0)
+        return x0, P0
+
+    def peek(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(x, P) at t as :meth:`at` would give them, without settling the delayed state or moving
+        the memo: for a recorder, which must not change the flight it records (its t is the world's
+        k × dt, the guidance's the wire's, and going on from the one rather than the other changes
+        the last bits)."""
+        if t <= self.t:
+            return self.x, self.P
+        return self._predicted(t)
+
+    def _predicted(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         # Each tick asks for a later t from the same delayed state: go on from the last answer (the
         # inputs before it do not change), so a tick costs one interval, not all since the last fix.
-        base = (self.t, id(self.x))
-        if self._memo is not None and self._memo[0] == base and self._memo[1] <= t:
+        if self._memo is not None and self._memo[0] == (self.t, id(self.x)) and self._memo[1] <= t:
             _, t0, x0, P0 = self._memo
         else:
             t0, x0, P0 = self.t, self.x, self.P
-        if t != t0:
-            x0, P0 = self._propagate(x0, P0, t0, t)
-        self._memo = (base, t, x0, P0)
-        return x0, P0
+        return (x0, P0) if t == t0 else self._propagate(x0, P0, t0, t)
 
     def _settle(self, t: float) -> None:
         """Move the delayed state to t without a fix: nothing measured before t can be fused any more

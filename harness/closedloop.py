@@ -202,7 +202,7 @@ def _record(trace: Trace, t: float, world: DroneWorld, core: GuidanceCore, u: np
     trace.phase.append(core.lander.phase)
     p = core.precision
     if p is not None and p.filter is not None:
-        x, P = p.filter.at(t)
+        x, P = p.filter.peek(t)   # not at(): the record must not move the filter's memo
         trace.rel.append(x[:6].copy())
         trace.rel_P.append(P[:6, :6].copy())
     else:

@@ -159,6 +159,24 @@ def test_out_of_sequence_fixes_give_the_in_order_estimate():
     assert b.fused == a.fused == 12
 
 
+def test_peek_gives_at_s_answer_and_leaves_the_next_ones_alone():
+    """A recorder peeks at the filter at the world's t, a hair from the guidance's: the filter's
+    later answers must be those of a filter nobody peeked at, to the bit."""
+    P0 = np.diag([4.0] * 3 + [1.0] * 3 + [0.5] * 3 + BETA)
+    a = tf.RelativeTargetFilter(MODEL, tf.Inputs(), 0.0, np.zeros(tf.N), P0)
+    b = tf.RelativeTargetFilter(MODEL, tf.Inputs(), 0.0, np.zeros(tf.N), P0)
+    for f in (a, b):
+        f.inputs.set(0.0, [0.1, -0.2, 0.0], OMEGA)
+        f.fuse(DT, np.array([0.2, 0.1, 5.0]), R, gated=False)
+    for k in range(2, 200):   # past 2 × the horizon, where at() settles the delayed state
+        t = k * DT
+        xa, Pa = a.at(t)
+        xp, Pp = b.peek(t * (1 + 1e-15))
+        xb, Pb = b.at(t)
+        assert xa.tobytes() == xb.tobytes() and Pa.tobytes() == Pb.tobytes()
+        assert np.allclose(xp, xb, rtol=0, atol=1e-9) and np.allclose(Pp, Pb, rtol=0, atol=1e-9)
+
+
 def test_a_fix_older_than_the_buffer_is_refused_and_counted():
     f = tf.RelativeTargetFilter(MODEL, tf.Inputs(), 10.0, np.zeros(tf.N), np.eye(tf.N))
     f.inputs.set(10.0, np.zeros(3), OMEGA)
