@@ -463,13 +463,12 @@ class Drone:
             return
         w = self.world
         last = k + len(asked)   # the tick after the request
-        t_of = lambda m: (m * w.substeps) * w.physics_dt   # as DroneWorld counts its time
-        if self.schedule.next_time() > t_of(last) + 1e-9:
+        if self.schedule.next_time() > w.time_at(last) + 1e-9:
             return
         probe = copy.copy(self.telemetry)   # which of the ticks between put the clock at 10 Hz
-        ticks = [m for m in range(k + 1, last) if probe.due(t_of(m))] + [last]
+        ticks = [m for m in range(k + 1, last) if probe.due(w.time_at(m))] + [last]
         for m in ticks:
-            self.bus.put("clock", {"t": t_of(m), "tick": m}, now=m == last)
+            self.bus.put("clock", {"t": w.time_at(m), "tick": m}, now=m == last)
         self._clocked = last
         self.clocks_ahead += 1
 

@@ -89,6 +89,11 @@ class DroneWorld:
         self.failsafe_climb_time = FAILSAFE_CLIMB_TIME
         self.accel_limit = d.accel_limit
 
+    def time_at(self, k: int) -> float:
+        """The sim time of control tick k, counted as the world counts its own (physics steps × their
+        dt, from an integer: no rounding drift), so a clock put ahead carries the time it will have."""
+        return (k * self.substeps) * self.physics_dt
+
     # --- sensors -----------------------------------------------------------------------------------
 
     def gps_fix(self) -> np.ndarray | None:
